@@ -1,0 +1,47 @@
+"""Face and vertex normals of triangle meshes (float64, vectorised)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def newell_face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Newell normals of triangles, unit length, (M, 3) float64.
+
+    vertices: (N, 3) float64; faces: (M, 3) int.  Newell's sum
+    n_x = sum_i (y_i - y_j)(z_i + z_j), j = i + 1 (cyclic), equals the cross
+    product for a triangle.  It is evaluated on vertices taken relative to
+    each face's first vertex: the sums z_i + z_j would otherwise carry a large
+    offset from the origin and cancel it inexactly.  Zero-area faces get a
+    zero normal (they must not poison vertex normals).
+    """
+    p = vertices[faces]                       # (M, 3, 3)
+    p = p - p[:, :1, :]
+    q = np.roll(p, -1, axis=1)                # next vertex of each corner
+    d = p - q
+    s = p + q
+    n = np.stack([
+        np.sum(d[..., 1] * s[..., 2], axis=1),
+        np.sum(d[..., 2] * s[..., 0], axis=1),
+        np.sum(d[..., 0] * s[..., 1], axis=1),
+    ], axis=1)
+    return unit_rows(n)
+
+
+def vertex_normals(n_vertices: int, faces: np.ndarray, face_normals: np.ndarray) -> np.ndarray:
+    """Gouraud's vertex normals: normalised sum of the unit normals of adjacent faces.
+
+    (N, 3) float64.  Degenerate faces contribute zero; a vertex with no usable
+    face (or whose normals cancel) gets a zero normal, which lights as ambient only.
+    """
+    acc = np.zeros((n_vertices, 3))
+    for corner in range(3):
+        np.add.at(acc, faces[:, corner], face_normals)
+    return unit_rows(acc)
+
+
+def unit_rows(v: np.ndarray, eps: float = 1e-300) -> np.ndarray:
+    """Rows of v scaled to unit length; rows shorter than eps become zero."""
+    length = np.linalg.norm(v, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(length > eps, v / np.where(length > eps, length, 1.0), 0.0)
+    return out

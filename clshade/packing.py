@@ -1,0 +1,88 @@
+"""Lights, materials and toon bands packed into the flat arrays the kernels read.
+
+The record layouts are the ones lighting.h declares (LIGHT_STRIDE,
+PRODUCT_STRIDE, MATERIAL_STRIDE).  Everything here is float64; the renderer
+casts to the kernel's real type.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import validate as v
+from .errors import ValidationError
+from .scene import Material, PointLight, SpotLight
+
+LIGHT_STRIDE = 16
+PRODUCT_STRIDE = 9
+MATERIAL_STRIDE = 4
+DEFAULT_TOON_BANDS = (0.75, 0.5, 0.25, 0.0)   # the lecture's table
+
+
+def check_lights(lights) -> tuple:
+    lights = (lights,) if isinstance(lights, (PointLight, SpotLight)) else tuple(lights)
+    for i, light in enumerate(lights):
+        if not isinstance(light, (PointLight, SpotLight)):
+            raise ValidationError(f"lights[{i}]: expected a PointLight or SpotLight, got {type(light).__name__}")
+    return lights
+
+
+def toon_bands(toon) -> np.ndarray | None:
+    """None for no toon; True for the lecture's table; else the band lower edges.
+
+    Returns the edges sorted ascending (the kernel's order), float64."""
+    if toon is None or toon is False:
+        return None
+    if toon is True:
+        toon = DEFAULT_TOON_BANDS
+    bands = v.finite_array("toon", toon, (None,))
+    if not 1 <= bands.size <= 32:
+        raise ValidationError(f"toon: expected 1 to 32 band edges, got {bands.size}")
+    if np.any(bands < 0) or np.any(bands > 1):
+        raise ValidationError(f"toon: band edges must lie in [0, 1] (values of L.N), got {bands.tolist()}")
+    if np.unique(bands).size != bands.size:
+        raise ValidationError(f"toon: band edges must be distinct, got {bands.tolist()}")
+    return np.sort(bands)
+
+
+def pack_lights(lights, view: np.ndarray) -> np.ndarray:
+    """(max(n, 1), LIGHT_STRIDE) float64: lights moved to eye space by view (4, 4)."""
+    out = np.zeros((max(len(lights), 1), LIGHT_STRIDE))
+    rot = view[:3, :3]
+    for i, light in enumerate(lights):
+        pos = view @ np.asarray(light.position)
+        out[i, 0:4] = pos
+        out[i, 9:12] = light.attenuation
+        if isinstance(light, SpotLight) and light.cutoff != 180.0:
+            d = rot @ np.asarray(light.direction)
+            out[i, 4:7] = d / np.linalg.norm(d)
+            out[i, 7] = light.cos_cutoff
+            out[i, 8] = light.exponent
+            out[i, 12] = 1.0
+    return out
+
+
+def pack_materials(materials) -> np.ndarray:
+    """(n, MATERIAL_STRIDE) float64: shininess and output alpha per material."""
+    out = np.zeros((len(materials), MATERIAL_STRIDE))
+    for i, m in enumerate(materials):
+        out[i, 0] = m.shininess
+        out[i, 1] = m.diffuse[3]
+    return out
+
+
+def pack_products(materials, lights) -> np.ndarray:
+    """(n_materials, max(n_lights, 1), PRODUCT_STRIDE) float64: the lecture's
+    AmbientProduct, DiffuseProduct, SpecularProduct (RGB) per material and light."""
+    out = np.zeros((len(materials), max(len(lights), 1), PRODUCT_STRIDE))
+    for i, m in enumerate(materials):
+        for k, light in enumerate(lights):
+            out[i, k, 0:3] = np.multiply(m.ambient[:3], light.ambient[:3])
+            out[i, k, 3:6] = np.multiply(m.diffuse[:3], light.diffuse[:3])
+            out[i, k, 6:9] = np.multiply(m.specular[:3], light.specular[:3])
+    return out
+
+
+def check_material(material) -> Material:
+    if not isinstance(material, Material):
+        raise ValidationError(f"material: expected a clshade.Material, got {type(material).__name__}")
+    return material

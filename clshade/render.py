@@ -1,0 +1,202 @@
+"""The renderer: host rasterizer + OpenCL lighting, and the Frame it returns."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyopencl as cl
+
+from . import packing
+from . import validate as v
+from .device import describe, find_device
+from .errors import ValidationError
+from .geometry import eye_space_geometry
+from .programs import PRECISIONS, SPECULAR_MODELS, ProgramCache, build_options
+from .raster import GBuffer, rasterize
+from .scene import Scene
+
+SHADINGS = ("flat", "gouraud", "phong", "toon")
+_MF = cl.mem_flags
+
+
+def real_dtype(precision: str):
+    """numpy dtype of the kernel's real type for a precision name."""
+    return np.float64 if precision == "double" else np.float32
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One rendered frame.
+
+    color: (H, W, 4) RGBA, float32 (float64 for precision='double'), linear and
+    unclamped (several lights can sum above 1; to_uint8 and save clamp).
+    gbuffer: the GBuffer it was shaded from.  timings: seconds per stage
+    (build: kernel compilation, 0 once cached; raster; upload; shade;
+    download; total).  shading, specular, precision:
+    how it was made."""
+    color: np.ndarray
+    gbuffer: GBuffer
+    timings: dict
+    shading: str
+    specular: str
+    precision: str
+    device: str = ""
+    extra: dict = field(default_factory=dict)
+
+    def to_uint8(self) -> np.ndarray:
+        """(H, W, 4) uint8: colour clamped to [0, 1] and rounded."""
+        return np.floor(np.clip(self.color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+    def save(self, path) -> None:
+        """Write the frame as an RGBA PNG."""
+        from PIL import Image
+        Image.fromarray(self.to_uint8(), mode="RGBA").save(str(path))
+
+
+class Renderer:
+    """Renders scenes on one OpenCL device.
+
+    device: None (CLSHADE_DEVICE, PYOPENCL_CTX, else PoCL's CPU device), a
+    pyopencl.Device, or a substring of a platform or device name.  Program
+    variants are built on first use and reused for the renderer's lifetime."""
+
+    def __init__(self, device=None):
+        self.device = find_device(device)
+        self.context = cl.Context([self.device])
+        self.queue = cl.CommandQueue(self.context,
+                                     properties=cl.command_queue_properties.PROFILING_ENABLE)
+        self.programs = ProgramCache(self.context)
+
+    def __repr__(self) -> str:
+        return f"Renderer({describe(self.device)})"
+
+    # -- buffers ---------------------------------------------------------
+    def _in(self, array: np.ndarray) -> cl.Buffer:
+        array = np.ascontiguousarray(array)
+        if array.nbytes == 0:                  # OpenCL has no empty buffers
+            array = np.zeros(1, dtype=array.dtype)
+        return cl.Buffer(self.context, _MF.READ_ONLY | _MF.COPY_HOST_PTR, hostbuf=array)
+
+    def _out(self, nbytes: int) -> cl.Buffer:
+        return cl.Buffer(self.context, _MF.WRITE_ONLY, size=max(int(nbytes), 1))
+
+    def _lighting_args(self, materials, lights, view, bands, real) -> list:
+        n_lights = len(lights)
+        band_array = np.zeros(1) if bands is None else bands
+        return [np.int32(n_lights),
+                self._in(packing.pack_lights(lights, view).astype(real)),
+                self._in(packing.pack_products(materials, lights).astype(real)),
+                self._in(packing.pack_materials(materials).astype(real)),
+                np.int32(0 if bands is None else bands.size),
+                self._in(band_array.astype(real))]
+
+    def _run(self, kernel, n: int, args: list) -> cl.Event:
+        kernel.set_args(*args)
+        global_size = ((max(n, 1) + 63) // 64) * 64
+        return cl.enqueue_nd_range_kernel(self.queue, kernel, (global_size,), None)
+
+    def _variant(self, source: str, precision: str, specular: str, toon: bool) -> dict:
+        return self.programs.kernels(source, build_options(precision, specular, toon))
+
+    # -- public API --------------------------------------------------------
+    def shade_points(self, positions, normals, material, lights, *, specular="blinn",
+                     toon=None, precision="float") -> np.ndarray:
+        """The lighting kernel at arbitrary eye-space points.
+
+        positions, normals: (N, 3) float (any length normals; zero = no
+        normal, ambient only); material: a Material; lights: PointLight /
+        SpotLight or a sequence of them, taken to be in eye space already;
+        specular: 'blinn' or 'phong'; toon: None, True (the lecture's bands)
+        or a sequence of band lower edges; precision: float, double or fast.
+        Returns (N, 4) RGBA, float32 (float64 for precision='double')."""
+        p = v.bounded_coordinates("positions", v.finite_array("positions", positions, (None, 3)))
+        n = v.finite_array("normals", normals, (p.shape[0], 3))
+        material = packing.check_material(material)
+        lights = packing.check_lights(lights)
+        v.choice("specular", specular, SPECULAR_MODELS)
+        v.choice("precision", precision, PRECISIONS)
+        bands = packing.toon_bands(toon)
+        real = real_dtype(precision)
+        kern = self._variant("shade_vertices.cl", precision, specular, bands is not None)["shade_vertices"]
+        count = p.shape[0]
+        out = self._out(count * 4 * np.dtype(real).itemsize)
+        args = [np.int32(count), self._in(p.T.astype(real)), self._in(n.T.astype(real)),
+                self._in(np.zeros(count, np.int32))]
+        args += self._lighting_args((material,), lights, np.eye(4), bands, real)
+        self._run(kern, count, args + [out])
+        result = np.empty((count, 4), dtype=real)
+        if count:
+            cl.enqueue_copy(self.queue, result, out)
+        return result
+
+    def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
+               specular: str = "blinn", precision: str = "float", toon=True) -> Frame:
+        """Render scene into a width x height Frame.
+
+        shading: flat (lighting once per face, Newell normal at the centroid),
+        gouraud (lighting per vertex, colours interpolated), phong (lighting per
+        pixel) or toon (per pixel with L.N quantised to the bands given by toon:
+        True for the lecture's table, or a sequence of band edges)."""
+        if not isinstance(scene, Scene):
+            raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
+        width, height = v.image_size(width, height)
+        v.choice("shading", shading, SHADINGS)
+        v.choice("specular", specular, SPECULAR_MODELS)
+        v.choice("precision", precision, PRECISIONS)
+        bands = packing.toon_bands(toon if shading == "toon" else None)
+        if shading == "toon" and bands is None:
+            raise ValidationError("toon: shading='toon' needs bands (True or a sequence), got None")
+        real = real_dtype(precision)
+        t0 = time.perf_counter()
+        # Kernels first, so that a first frame's build time is reported on its own.
+        if shading in ("phong", "toon"):
+            kern = self._variant("shade_pixels.cl", precision, specular, bands is not None)["shade_pixels"]
+        else:
+            kerns = self._variant("shade_vertices.cl", precision, specular, False)
+        t_build = time.perf_counter()
+
+        geom = eye_space_geometry(scene)
+        gb = rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=real)
+        t_raster = time.perf_counter()
+
+        n_pix = width * height
+        bg = [real(c) for c in scene.background]
+        light_args = self._lighting_args(geom.materials, scene.lights, scene.camera.view, bands, real)
+        out = self._out(n_pix * 4 * np.dtype(real).itemsize)
+        flat_face = gb.face_id.reshape(-1)
+        if shading in ("phong", "toon"):
+            bufs = [self._in(gb.position_planes), self._in(gb.normal_planes),
+                    self._in(gb.material_id.reshape(-1))]
+            self.queue.finish()
+            t_upload = time.perf_counter()
+            self._run(kern, n_pix, [np.int32(n_pix), *bufs, *bg, *light_args, out])
+        else:
+            if shading == "gouraud":
+                pts, nrm, mats = geom.vertices, geom.vertex_normals, geom.vertex_material
+            else:
+                pts, nrm, mats = geom.face_centroids, geom.face_normals, geom.face_material
+            count = pts.shape[0]
+            point_colors = self._out(count * 4 * np.dtype(real).itemsize)
+            point_bufs = [self._in(pts.T.astype(real)), self._in(nrm.T.astype(real)), self._in(mats)]
+            face_buf = self._in(flat_face)
+            if shading == "gouraud":
+                resolve_bufs = [self._in(gb.bary_planes), self._in(geom.faces.reshape(-1))]
+            self.queue.finish()
+            t_upload = time.perf_counter()
+            self._run(kerns["shade_vertices"], count, [np.int32(count), *point_bufs, *light_args, point_colors])
+            if shading == "gouraud":
+                self._run(kerns["gouraud_resolve"], n_pix,
+                          [np.int32(n_pix), face_buf, *resolve_bufs, point_colors, *bg, out])
+            else:
+                self._run(kerns["flat_resolve"], n_pix, [np.int32(n_pix), face_buf, point_colors, *bg, out])
+        self.queue.finish()
+        t_shade = time.perf_counter()
+        color = np.empty((height, width, 4), dtype=real)
+        cl.enqueue_copy(self.queue, color, out)
+        t_end = time.perf_counter()
+        timings = {"build": t_build - t0, "raster": t_raster - t_build, "upload": t_upload - t_raster, "shade": t_shade - t_upload,
+                   "download": t_end - t_shade, "total": t_end - t0}
+        return Frame(color=color, gbuffer=gb, timings=timings, shading=shading, specular=specular,
+                     precision=precision, device=describe(self.device))
+

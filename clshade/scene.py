@@ -1,0 +1,323 @@
+"""The scene model, in world space: meshes, materials, lights, camera.
+
+All classes validate their arguments on construction (see
+:mod:`clshade.validate`) and are immutable afterwards.  Colours are RGBA
+(an RGB triple gets alpha 1: opaque by default), positions are float64.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from . import normals as _normals
+from . import transforms
+from . import validate as v
+from .errors import ValidationError
+
+
+class Mesh:
+    """A triangle mesh.
+
+    vertices: (N, 3) float (float32 or float64 accepted, stored float64), finite.
+    faces: (M, 3) integer vertex indices in [0, N).
+    vertex_normals: optional (N, 3) normals to use instead of Gouraud's averages.
+    face_normals: optional (M, 3) normals for flat shading instead of the
+    triangles' Newell normals (e.g. the normal of the polygon a triangle came from).
+    """
+
+    def __init__(self, vertices, faces, *, vertex_normals=None, face_normals=None):
+        self.vertices = v.finite_array("vertices", vertices, (None, 3))
+        if self.vertices.shape[0] == 0:
+            raise ValidationError("vertices: expected at least one vertex, got an empty array")
+        f = np.asarray(faces)
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise ValidationError(f"faces: expected shape (M, 3) of vertex indices, got {f.shape}")
+        if f.shape[0] == 0:
+            raise ValidationError("faces: expected at least one triangle, got an empty array")
+        if not np.issubdtype(f.dtype, np.integer):
+            raise ValidationError(f"faces: expected an integer dtype, got {f.dtype}")
+        if f.min() < 0 or f.max() >= self.vertices.shape[0]:
+            bad = f.min() if f.min() < 0 else f.max()
+            raise ValidationError(
+                f"faces: vertex indices must lie in [0, {self.vertices.shape[0]}), found {int(bad)}")
+        self.faces = f.astype(np.int32)
+        self._given_vertex_normals = None if vertex_normals is None else \
+            v.finite_array("vertex_normals", vertex_normals, (self.vertices.shape[0], 3))
+        self._given_face_normals = None if face_normals is None else \
+            v.finite_array("face_normals", face_normals, (self.faces.shape[0], 3))
+
+    @property
+    def n_vertices(self) -> int:
+        return self.vertices.shape[0]
+
+    @property
+    def n_faces(self) -> int:
+        return self.faces.shape[0]
+
+    @cached_property
+    def face_normals(self) -> np.ndarray:
+        """(M, 3) float64 unit face normals (Newell unless given); zero for degenerate faces."""
+        if self._given_face_normals is not None:
+            return _normals.unit_rows(self._given_face_normals)
+        return _normals.newell_face_normals(self.vertices, self.faces)
+
+    @cached_property
+    def vertex_normals(self) -> np.ndarray:
+        """(N, 3) float64 unit vertex normals (given, or the average of adjacent face normals)."""
+        if self._given_vertex_normals is not None:
+            return _normals.unit_rows(self._given_vertex_normals)
+        return _normals.vertex_normals(self.n_vertices, self.faces,
+                                       _normals.newell_face_normals(self.vertices, self.faces))
+
+    def __repr__(self) -> str:
+        return f"Mesh(n_vertices={self.n_vertices}, n_faces={self.n_faces})"
+
+
+@dataclass(frozen=True)
+class Material:
+    """Phong material: RGBA reflectivities and the specular exponent (the lecture's defaults).
+
+    The output alpha of a lit point is the diffuse alpha."""
+    ambient: tuple = (0.2, 0.2, 0.2, 1.0)
+    diffuse: tuple = (1.0, 0.8, 0.0, 1.0)
+    specular: tuple = (1.0, 1.0, 1.0, 1.0)
+    shininess: float = 100.0
+
+    def __post_init__(self):
+        for name in ("ambient", "diffuse", "specular"):
+            object.__setattr__(self, name, tuple(v.rgba(name, getattr(self, name)).tolist()))
+        object.__setattr__(self, "shininess", v.scalar("shininess", self.shininess, minimum=0.0))
+
+
+def _attenuation(value) -> tuple:
+    att = v.vector("attenuation", value, 3)
+    if np.any(att < 0):
+        raise ValidationError(f"attenuation: (kc, kl, kq) must be >= 0, got {tuple(att.tolist())}")
+    if not np.any(att > 0):
+        raise ValidationError("attenuation: (kc, kl, kq) must not all be 0 (1/0 light); use (1, 0, 0) for none")
+    return tuple(att.tolist())
+
+
+def _homogeneous(name: str, value) -> np.ndarray:
+    p = v.vector(name, value, (3, 4))
+    if p.shape[0] == 3:
+        p = np.append(p, 1.0)
+    w = p[3]
+    if w != 0:
+        with np.errstate(over="ignore"):
+            p = np.append(p[:3] / w, 1.0)      # a point: store it with w = 1
+        if not np.all(np.isfinite(p)):
+            raise ValidationError(f"{name}: x/w overflows; w = {w:g} is too small")
+    elif not np.any(p[:3] != 0):
+        raise ValidationError(f"{name}: a directional light (w = 0) needs a non-zero direction")
+    v.bounded_coordinates(name, p[:3])
+    return p
+
+
+@dataclass(frozen=True)
+class PointLight:
+    """A point light (w = 1) or directional light (w = 0) in homogeneous world coordinates.
+
+    position: 3 or 4 numbers; 3 means w = 1.  A directional light's xyz points
+    towards the light.  attenuation: (kc, kl, kq) of 1 / (kc + kl d + kq d^2),
+    ignored for directional lights."""
+    position: tuple
+    ambient: tuple = (0.2, 0.2, 0.2, 1.0)
+    diffuse: tuple = (1.0, 1.0, 1.0, 1.0)
+    specular: tuple = (1.0, 1.0, 1.0, 1.0)
+    attenuation: tuple = (1.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "position", tuple(_homogeneous("position", self.position).tolist()))
+        for name in ("ambient", "diffuse", "specular"):
+            object.__setattr__(self, name, tuple(v.rgba(name, getattr(self, name)).tolist()))
+        object.__setattr__(self, "attenuation", _attenuation(self.attenuation))
+
+    @property
+    def directional(self) -> bool:
+        return self.position[3] == 0.0
+
+
+@dataclass(frozen=True)
+class SpotLight:
+    """A spotlight: a point light whose light is limited to a cone.
+
+    position: 3 or 4 numbers (w must not be 0).  direction: the cone's axis
+    (non-zero, normalised here).  cutoff: half-angle in degrees, in [0, 90], or
+    180 for no cone (a plain point light).  exponent: alpha >= 0 of the
+    cos(phi)^alpha falloff inside the cone."""
+    position: tuple
+    direction: tuple
+    cutoff: float
+    exponent: float = 0.0
+    ambient: tuple = (0.2, 0.2, 0.2, 1.0)
+    diffuse: tuple = (1.0, 1.0, 1.0, 1.0)
+    specular: tuple = (1.0, 1.0, 1.0, 1.0)
+    attenuation: tuple = (1.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        pos = _homogeneous("position", self.position)
+        if pos[3] == 0:
+            raise ValidationError("position: a SpotLight needs a finite position (w != 0); use PointLight for w = 0")
+        object.__setattr__(self, "position", tuple(pos.tolist()))
+        d = v.vector("direction", self.direction, 3)
+        length = np.linalg.norm(d)
+        if not length > 0:
+            raise ValidationError("direction: expected a non-zero spot direction, got a zero-length vector")
+        object.__setattr__(self, "direction", tuple((d / length).tolist()))
+        c = v.scalar("cutoff", self.cutoff)
+        if not (0.0 <= c <= 90.0 or c == 180.0):
+            raise ValidationError(f"cutoff: expected degrees in [0, 90] or exactly 180 (no cone), got {c:g}")
+        object.__setattr__(self, "cutoff", c)
+        object.__setattr__(self, "exponent", v.scalar("exponent", self.exponent, minimum=0.0))
+        for name in ("ambient", "diffuse", "specular"):
+            object.__setattr__(self, name, tuple(v.rgba(name, getattr(self, name)).tolist()))
+        object.__setattr__(self, "attenuation", _attenuation(self.attenuation))
+
+    @property
+    def directional(self) -> bool:
+        return False
+
+    @property
+    def cos_cutoff(self) -> float:
+        """cos(cutoff), exact at 0 and 90 degrees; -2 (everything inside) for 180."""
+        if self.cutoff == 180.0:
+            return -2.0
+        if self.cutoff == 90.0:
+            return 0.0
+        return float(np.cos(np.radians(self.cutoff)))
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A camera: view matrix plus a perspective or orthographic projection.
+
+    Build it with :meth:`look_at` (perspective) or :meth:`orthographic`."""
+    eye: tuple
+    at: tuple
+    up: tuple
+    projection: str = "perspective"
+    fov_y: float = 45.0
+    height: float = 2.0
+    near: float = 0.1
+    far: float = 100.0
+
+    def __post_init__(self):
+        eye = v.vector("eye", self.eye, 3)
+        at = v.vector("at", self.at, 3)
+        up = v.vector("up", self.up, 3)
+        f = at - eye
+        if not np.linalg.norm(f) > 0:
+            raise ValidationError("eye, at: the camera needs eye != at (no view direction)")
+        if not np.linalg.norm(up) > 0:
+            raise ValidationError("up: expected a non-zero up vector")
+        sin_angle = np.linalg.norm(np.cross(f / np.linalg.norm(f), up / np.linalg.norm(up)))
+        if sin_angle < 1e-6:
+            raise ValidationError("up: must not be parallel to the view direction (at - eye)")
+        v.choice("projection", self.projection, ("perspective", "orthographic"))
+        near = v.scalar("near", self.near, minimum=0.0, exclusive_minimum=True)
+        far = v.scalar("far", self.far)
+        if not far > near:
+            raise ValidationError(f"far: expected far > near = {near:g}, got {far:g}")
+        fov = v.scalar("fov_y", self.fov_y, minimum=0.0, exclusive_minimum=True)
+        if not fov < 180:
+            raise ValidationError(f"fov_y: expected degrees in (0, 180), got {fov:g}")
+        h = v.scalar("height", self.height, minimum=0.0, exclusive_minimum=True)
+        for name, value in (("eye", eye), ("at", at), ("up", up)):
+            object.__setattr__(self, name, tuple(value.tolist()))
+        for name, value in (("near", near), ("far", far), ("fov_y", fov), ("height", h)):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def look_at(cls, eye, at, up, fov_y=45.0, near=0.1, far=100.0) -> "Camera":
+        """Perspective camera at eye looking at at; fov_y is the vertical field of view in degrees."""
+        return cls(eye, at, up, "perspective", fov_y=fov_y, near=near, far=far)
+
+    @classmethod
+    def orthographic(cls, eye, at, up, height=2.0, near=0.1, far=100.0) -> "Camera":
+        """Orthographic camera; height is the world-space height of the view volume."""
+        return cls(eye, at, up, "orthographic", height=height, near=near, far=far)
+
+    @property
+    def view(self) -> np.ndarray:
+        """(4, 4) float64 world-to-eye matrix."""
+        return transforms.look_at(np.array(self.eye), np.array(self.at), np.array(self.up))
+
+    def projection_matrix(self, aspect: float) -> np.ndarray:
+        """(4, 4) float64 eye-to-clip matrix for an image of the given width/height."""
+        if self.projection == "perspective":
+            return transforms.perspective(self.fov_y, aspect, self.near, self.far)
+        return transforms.orthographic(self.height / 2.0, aspect, self.near, self.far)
+
+
+class Object:
+    """A mesh placed in the world with a material.
+
+    model: (4, 4) affine model matrix (last row 0 0 0 1) with an invertible
+    3x3 part; None means identity."""
+
+    def __init__(self, mesh: Mesh, material: Material | None = None, model=None):
+        if not isinstance(mesh, Mesh):
+            raise ValidationError(f"mesh: expected a clshade.Mesh, got {type(mesh).__name__}")
+        if material is None:
+            material = Material()
+        if not isinstance(material, Material):
+            raise ValidationError(f"material: expected a clshade.Material, got {type(material).__name__}")
+        m = np.eye(4) if model is None else v.finite_array("model", model, (4, 4))
+        if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
+            raise ValidationError(f"model: expected an affine matrix with last row (0, 0, 0, 1), got {m[3].tolist()}")
+        a = m[:3, :3]
+        scale = np.max(np.abs(a))
+        if not scale > 0 or abs(np.linalg.det(a / scale)) < 1e-12:
+            raise ValidationError("model: the 3x3 part must be invertible (a zero scale flattens the mesh)")
+        self.mesh, self.material, self.model = mesh, material, m
+
+    def __repr__(self) -> str:
+        return f"Object({self.mesh!r}, {self.material!r})"
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Objects, lights and a camera; background is the RGBA of empty pixels."""
+    objects: tuple
+    lights: tuple
+    camera: Camera
+    background: tuple = field(default=(0.0, 0.0, 0.0, 1.0))
+
+    def __post_init__(self):
+        objs = (self.objects,) if isinstance(self.objects, Object) else tuple(self.objects)
+        if not objs:
+            raise ValidationError("objects: expected at least one clshade.Object")
+        for i, o in enumerate(objs):
+            if not isinstance(o, Object):
+                raise ValidationError(f"objects[{i}]: expected a clshade.Object, got {type(o).__name__}")
+        lights = (self.lights,) if isinstance(self.lights, (PointLight, SpotLight)) else tuple(self.lights)
+        for i, light in enumerate(lights):
+            if not isinstance(light, (PointLight, SpotLight)):
+                raise ValidationError(f"lights[{i}]: expected a PointLight or SpotLight, got {type(light).__name__}")
+        if not isinstance(self.camera, Camera):
+            raise ValidationError(f"camera: expected a clshade.Camera, got {type(self.camera).__name__}")
+        object.__setattr__(self, "objects", objs)
+        object.__setattr__(self, "lights", lights)
+        object.__setattr__(self, "background", tuple(v.rgba("background", self.background).tolist()))
+
+
+def _from_pyvista(cls, data) -> "Mesh":
+    """Mesh of a pyvista/VTK surface: polygons are triangulated (fan, by VTK)."""
+    try:
+        import pyvista as pv
+    except ImportError as exc:  # pragma: no cover - pyvista is a dependency
+        raise ImportError("Mesh.from_pyvista needs pyvista") from exc
+    if not isinstance(data, pv.DataSet):
+        raise ValidationError(f"polydata: expected a pyvista dataset, got {type(data).__name__}")
+    surf = data.extract_surface() if not isinstance(data, pv.PolyData) else data
+    tri = surf.triangulate()
+    faces = tri.faces.reshape(-1, 4)
+    if faces.size == 0:
+        raise ValidationError("polydata: the dataset has no polygons to render")
+    return cls(np.asarray(tri.points, dtype=np.float64), faces[:, 1:])
+
+
+Mesh.from_pyvista = classmethod(_from_pyvista)

@@ -1,0 +1,58 @@
+"""Built-in meshes: analytic shapes and pyvista's bundled example meshes.
+
+Every name here needs no download.  Meshes are centred at the origin; the
+bundled examples are scaled to fit a unit sphere."""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ValidationError
+from .scene import Mesh
+
+
+def sphere(radius: float = 1.0, theta: int = 64, phi: int = 32) -> Mesh:
+    """UV sphere with theta x phi segments, analytic (exact) vertex normals."""
+    import pyvista as pv
+    data = pv.Sphere(radius=radius, theta_resolution=theta, phi_resolution=phi)
+    mesh = Mesh.from_pyvista(data)
+    return Mesh(mesh.vertices, mesh.faces, vertex_normals=mesh.vertices / radius)
+
+
+def torus(ring_radius: float = 1.0, cross_radius: float = 0.35, u: int = 96, v: int = 48) -> Mesh:
+    """Torus around the z axis with u x v segments."""
+    import pyvista as pv
+    data = pv.ParametricTorus(ringradius=ring_radius, crosssectionradius=cross_radius,
+                              u_res=u, v_res=v, w_res=1)
+    data = data.clean()
+    return Mesh.from_pyvista(data)
+
+
+def plane(size: float = 1.0, resolution: int = 1) -> Mesh:
+    """Square in the xz plane (normal +y), size x size, resolution^2 quads."""
+    import pyvista as pv
+    data = pv.Plane(center=(0, 0, 0), direction=(0, 1, 0), i_size=size, j_size=size,
+                    i_resolution=resolution, j_resolution=resolution)
+    return Mesh.from_pyvista(data)
+
+
+def cube(size: float = 1.0) -> Mesh:
+    """Axis-aligned cube with separate vertices per face (sharp edges)."""
+    import pyvista as pv
+    return Mesh.from_pyvista(pv.Cube(x_length=size, y_length=size, z_length=size, clean=False))
+
+
+def bundled(name: str) -> Mesh:
+    """One of pyvista's bundled example meshes (airplane, ant, nut), fitted to a unit sphere."""
+    from pyvista import examples
+    loaders = {"airplane": examples.load_airplane, "ant": examples.load_ant, "nut": examples.load_nut}
+    if name not in loaders:
+        raise ValidationError(f"name: expected one of {', '.join(sorted(loaders))}, got {name!r}")
+    mesh = Mesh.from_pyvista(loaders[name]())
+    centre = (mesh.vertices.max(axis=0) + mesh.vertices.min(axis=0)) / 2
+    radius = np.max(np.linalg.norm(mesh.vertices - centre, axis=1))
+    return Mesh((mesh.vertices - centre) / radius, mesh.faces)
+
+
+BUILTIN = {"sphere": sphere, "torus": torus, "plane": plane, "cube": cube,
+           "airplane": lambda: bundled("airplane"), "ant": lambda: bundled("ant"),
+           "nut": lambda: bundled("nut")}

@@ -1,0 +1,81 @@
+"""4x4 homogeneous transforms (OpenGL conventions, float64, column vectors).
+
+The camera looks down -z in eye space; clip space has -w <= x, y, z <= w
+inside the view volume.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def look_at(eye: np.ndarray, at: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """View matrix (4, 4) float64 taking world points to eye space (eye at the origin)."""
+    f = at - eye
+    f = f / np.linalg.norm(f)
+    s = np.cross(f, up)
+    s = s / np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ eye
+    return m
+
+
+def perspective(fov_y_deg: float, aspect: float, near: float, far: float) -> np.ndarray:
+    """OpenGL perspective projection (4, 4) float64 (gluPerspective)."""
+    t = 1.0 / np.tan(np.radians(fov_y_deg) / 2.0)
+    m = np.zeros((4, 4))
+    m[0, 0] = t / aspect
+    m[1, 1] = t
+    m[2, 2] = (far + near) / (near - far)
+    m[2, 3] = 2.0 * far * near / (near - far)
+    m[3, 2] = -1.0
+    return m
+
+
+def orthographic(half_height: float, aspect: float, near: float, far: float) -> np.ndarray:
+    """OpenGL orthographic projection (glOrtho) of a symmetric volume, (4, 4) float64."""
+    m = np.eye(4)
+    m[0, 0] = 1.0 / (half_height * aspect)
+    m[1, 1] = 1.0 / half_height
+    m[2, 2] = -2.0 / (far - near)
+    m[2, 3] = -(far + near) / (far - near)
+    return m
+
+
+def transform_points(m: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply an affine (4, 4) matrix to (N, 3) points; returns (N, 3) float64."""
+    return points @ m[:3, :3].T + m[:3, 3]
+
+
+def normal_matrix(model_view: np.ndarray) -> np.ndarray:
+    """Inverse-transpose of the upper 3x3 of the model-view matrix, (3, 3) float64.
+
+    Normals transformed by it stay perpendicular to surfaces under non-uniform
+    scaling (ModelView itself is only right for rigid motions)."""
+    return np.linalg.inv(model_view[:3, :3]).T
+
+
+def translation(offset) -> np.ndarray:
+    """(4, 4) float64 translation by offset (3,)."""
+    m = np.eye(4)
+    m[:3, 3] = offset
+    return m
+
+
+def scaling(factors) -> np.ndarray:
+    """(4, 4) float64 scaling; factors is a number or (3,) per axis."""
+    m = np.eye(4)
+    m[:3, :3] = np.diag(np.broadcast_to(np.asarray(factors, dtype=np.float64), (3,)))
+    return m
+
+
+def rotation(angle_deg: float, axis) -> np.ndarray:
+    """(4, 4) float64 rotation by angle_deg about axis (3,) (right-handed, Rodrigues)."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    t = np.radians(angle_deg)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    m = np.eye(4)
+    m[:3, :3] = np.eye(3) + np.sin(t) * k + (1 - np.cos(t)) * (k @ k)
+    return m

@@ -1,0 +1,75 @@
+/* shade_vertices.cl: the same lighting over point sets other than pixels.
+ *
+ *   shade_vertices   lighting at n points (mesh vertices for Gouraud, face
+ *                    centroids with Newell normals for flat, or arbitrary
+ *                    points for Renderer.shade_points); planes as in
+ *                    shade_pixels.cl, output RGBA interleaved n * 4.
+ *   gouraud_resolve  per pixel: the face's three vertex colours blended by the
+ *                    G-buffer's perspective-correct barycentrics.
+ *   flat_resolve     per pixel: the colour of the pixel's face.
+ * In both resolves face_id < 0 marks an empty pixel, which gets the background.
+ */
+#include "lighting.h"
+
+__kernel void shade_vertices(const int n_points,
+                             __global const real *position,
+                             __global const real *normal,
+                             __global const int *material,
+                             LIGHTING_PARAMS,
+                             __global real *color)
+{
+    const size_t i = get_global_id(0);
+    if (i >= (size_t)n_points) return;
+    const size_t n = (size_t)n_points;
+    real c[4];
+    clshade_light(position[i], position[n + i], position[2 * n + i],
+                  normal[i], normal[n + i], normal[2 * n + i],
+                  material[i], LIGHTING_ARGS, c);
+    color[4 * i + 0] = c[0];
+    color[4 * i + 1] = c[1];
+    color[4 * i + 2] = c[2];
+    color[4 * i + 3] = c[3];
+}
+
+__kernel void gouraud_resolve(const int n_pixels,
+                              __global const int *face_id,
+                              __global const real *bary,        /* 3 planes of n_pixels */
+                              __global const int *faces,        /* n_faces * 3 vertex ids */
+                              __global const real *vertex_color, /* n_vertices * 4 */
+                              const real bg_r, const real bg_g,
+                              const real bg_b, const real bg_a,
+                              __global real *color)
+{
+    const size_t i = get_global_id(0);
+    if (i >= (size_t)n_pixels) return;
+    const size_t n = (size_t)n_pixels;
+    const int f = face_id[i];
+    real c[4] = {bg_r, bg_g, bg_b, bg_a};
+    if (f >= 0) {
+        const real b0 = bary[i], b1 = bary[n + i], b2 = bary[2 * n + i];
+        __global const real *c0 = vertex_color + 4 * (size_t)faces[3 * (size_t)f + 0];
+        __global const real *c1 = vertex_color + 4 * (size_t)faces[3 * (size_t)f + 1];
+        __global const real *c2 = vertex_color + 4 * (size_t)faces[3 * (size_t)f + 2];
+        for (int j = 0; j < 4; ++j)
+            c[j] = b0 * c0[j] + b1 * c1[j] + b2 * c2[j];
+    }
+    for (int j = 0; j < 4; ++j) color[4 * i + j] = c[j];
+}
+
+__kernel void flat_resolve(const int n_pixels,
+                           __global const int *face_id,
+                           __global const real *face_color,   /* n_faces * 4 */
+                           const real bg_r, const real bg_g,
+                           const real bg_b, const real bg_a,
+                           __global real *color)
+{
+    const size_t i = get_global_id(0);
+    if (i >= (size_t)n_pixels) return;
+    const int f = face_id[i];
+    real c[4] = {bg_r, bg_g, bg_b, bg_a};
+    if (f >= 0) {
+        __global const real *fc = face_color + 4 * (size_t)f;
+        for (int j = 0; j < 4; ++j) c[j] = fc[j];
+    }
+    for (int j = 0; j < 4; ++j) color[4 * i + j] = c[j];
+}
