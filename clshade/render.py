@@ -33,7 +33,8 @@ class Frame:
     unclamped (several lights can sum above 1; to_uint8 and save clamp).
     gbuffer: the GBuffer it was shaded from.  timings: seconds per stage
     (build: kernel compilation, 0 once cached; raster; upload; shade;
-    download; total).  shading, specular, precision:
+    download; total; kernel: device time of the lighting kernels from OpenCL
+    profiling events, part of shade).  shading, specular, precision:
     how it was made."""
     color: np.ndarray
     gbuffer: GBuffer
@@ -91,10 +92,13 @@ class Renderer:
                 np.int32(0 if bands is None else bands.size),
                 self._in(band_array.astype(real))]
 
-    def _run(self, kernel, n: int, args: list) -> cl.Event:
+    def _run(self, kernel, n: int, args: list, events: list | None = None) -> cl.Event:
         kernel.set_args(*args)
         global_size = ((max(n, 1) + 63) // 64) * 64
-        return cl.enqueue_nd_range_kernel(self.queue, kernel, (global_size,), None)
+        event = cl.enqueue_nd_range_kernel(self.queue, kernel, (global_size,), None)
+        if events is not None:
+            events.append(event)
+        return event
 
     def _variant(self, source: str, precision: str, specular: str, toon: bool) -> dict:
         return self.programs.kernels(source, build_options(precision, specular, toon))
@@ -164,13 +168,14 @@ class Renderer:
         bg = [real(c) for c in scene.background]
         light_args = self._lighting_args(geom.materials, scene.lights, scene.camera.view, bands, real)
         out = self._out(n_pix * 4 * np.dtype(real).itemsize)
+        events: list = []
         flat_face = gb.face_id.reshape(-1)
         if shading in ("phong", "toon"):
             bufs = [self._in(gb.position_planes), self._in(gb.normal_planes),
                     self._in(gb.material_id.reshape(-1))]
             self.queue.finish()
             t_upload = time.perf_counter()
-            self._run(kern, n_pix, [np.int32(n_pix), *bufs, *bg, *light_args, out])
+            self._run(kern, n_pix, [np.int32(n_pix), *bufs, *bg, *light_args, out], events)
         else:
             if shading == "gouraud":
                 pts, nrm, mats = geom.vertices, geom.vertex_normals, geom.vertex_material
@@ -184,19 +189,23 @@ class Renderer:
                 resolve_bufs = [self._in(gb.bary_planes), self._in(geom.faces.reshape(-1))]
             self.queue.finish()
             t_upload = time.perf_counter()
-            self._run(kerns["shade_vertices"], count, [np.int32(count), *point_bufs, *light_args, point_colors])
+            self._run(kerns["shade_vertices"], count,
+                      [np.int32(count), *point_bufs, *light_args, point_colors], events)
             if shading == "gouraud":
                 self._run(kerns["gouraud_resolve"], n_pix,
-                          [np.int32(n_pix), face_buf, *resolve_bufs, point_colors, *bg, out])
+                          [np.int32(n_pix), face_buf, *resolve_bufs, point_colors, *bg, out], events)
             else:
-                self._run(kerns["flat_resolve"], n_pix, [np.int32(n_pix), face_buf, point_colors, *bg, out])
+                self._run(kerns["flat_resolve"], n_pix,
+                          [np.int32(n_pix), face_buf, point_colors, *bg, out], events)
         self.queue.finish()
         t_shade = time.perf_counter()
         color = np.empty((height, width, 4), dtype=real)
         cl.enqueue_copy(self.queue, color, out)
         t_end = time.perf_counter()
         timings = {"build": t_build - t0, "raster": t_raster - t_build, "upload": t_upload - t_raster, "shade": t_shade - t_upload,
-                   "download": t_end - t_shade, "total": t_end - t0}
+                   "download": t_end - t_shade, "total": t_end - t0,
+                   # device time of the lighting kernels, from OpenCL profiling events
+                   "kernel": sum((e.profile.end - e.profile.start) * 1e-9 for e in events)}
         return Frame(color=color, gbuffer=gb, timings=timings, shading=shading, specular=specular,
                      precision=precision, device=describe(self.device))
 

@@ -1,0 +1,35 @@
+"""Shared fixtures: the OpenCL renderer (device chosen by CLSHADE_DEVICE, PoCL
+by default) and small scenes.
+
+Tolerances used across the suite (colours are in [0, 1] per light term):
+FLOAT_TOL for float32 kernels against the float64 reference, DOUBLE_TOL for
+the double-precision build."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import clshade
+from clshade import shapes
+
+FLOAT_TOL = 1e-5
+FAST_TOL = 5e-5
+DOUBLE_TOL = 1e-9
+
+
+@pytest.fixture(scope="session")
+def renderer():
+    return clshade.Renderer()
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)
+
+
+def simple_scene(mesh=None, material=None, lights=None, camera=None, model=None, background=(0, 0, 0, 1)):
+    mesh = mesh if mesh is not None else shapes.sphere(1.0, 32, 16)
+    material = material or clshade.Material(shininess=40)
+    lights = lights if lights is not None else [clshade.PointLight((2.0, 3.0, 4.0))]
+    camera = camera or clshade.Camera.look_at((0, 0, 4), (0, 0, 0), (0, 1, 0), fov_y=45)
+    return clshade.Scene([clshade.Object(mesh, material, model)], lights, camera, background)

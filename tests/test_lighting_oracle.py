@@ -1,0 +1,60 @@
+"""The lighting kernel against the float64 numpy reference on random points."""
+import numpy as np
+import pytest
+
+import clshade
+from clshade import reference
+
+from conftest import DOUBLE_TOL, FAST_TOL, FLOAT_TOL
+
+
+def random_setup(rng, n=4000):
+    # Points in front of the camera, arbitrary normals (unnormalised on purpose).
+    positions = rng.uniform(-3, 3, size=(n, 3)) - np.array([0, 0, 6])
+    normals = rng.normal(size=(n, 3)) * rng.uniform(0.1, 5, size=(n, 1))
+    material = clshade.Material(ambient=(0.1, 0.2, 0.3), diffuse=(0.7, 0.5, 0.3, 0.8),
+                                specular=(0.9, 0.9, 0.6), shininess=25)
+    lights = [
+        clshade.PointLight((1, 2, -2), ambient=(0.1, 0.1, 0.1), diffuse=(0.6, 0.6, 0.6),
+                           specular=(0.5, 0.5, 0.5), attenuation=(1, 0.05, 0.02)),
+        clshade.PointLight((0.3, 1, 0.5, 0), diffuse=(0.3, 0.2, 0.1), specular=(0.2, 0.2, 0.2)),
+        clshade.SpotLight((0, 3, -4), direction=(0, -1, -0.3), cutoff=40, exponent=3,
+                          diffuse=(0.5, 0.5, 0.7), specular=(0.3, 0.3, 0.3)),
+    ]
+    return positions, normals, material, lights
+
+
+@pytest.mark.parametrize("precision,tol", [("float", FLOAT_TOL), ("fast", FAST_TOL), ("double", DOUBLE_TOL)])
+@pytest.mark.parametrize("specular", ["blinn", "phong"])
+@pytest.mark.parametrize("toon", [None, True])
+def test_kernel_matches_reference(renderer, rng, precision, tol, specular, toon):
+    p, n, m, lights = random_setup(rng)
+    got = renderer.shade_points(p, n, m, lights, specular=specular, toon=toon, precision=precision)
+    want = reference.shade_points(p, n, m, lights, specular=specular, toon=toon)
+    assert got.shape == (p.shape[0], 4)
+    assert got.dtype == (np.float64 if precision == "double" else np.float32)
+    assert np.all(np.isfinite(got))
+    if toon:
+        # A point whose L.N lies within rounding of a band edge may fall on
+        # either side; exclude those (measured in float64) from the comparison.
+        near_edge = np.zeros(p.shape[0], bool)
+        for light in lights:
+            pos = np.asarray(light.position)
+            L = pos[:3] - p * pos[3]
+            L /= np.linalg.norm(L, axis=1, keepdims=True)
+            ndotl = np.sum(L * n / np.linalg.norm(n, axis=1, keepdims=True), axis=1)
+            for edge in (0.0, 0.25, 0.5, 0.75):
+                near_edge |= np.abs(ndotl - edge) < 1e-4
+        got, want = got[~near_edge], want[~near_edge]
+    np.testing.assert_allclose(got, want, atol=tol, rtol=0)
+
+
+def test_output_alpha_is_material_diffuse_alpha(renderer, rng):
+    p, n, m, lights = random_setup(rng, 50)
+    got = renderer.shade_points(p, n, m, lights)
+    np.testing.assert_array_equal(got[:, 3], np.float32(0.8))
+
+
+def test_no_lights_gives_black_with_alpha(renderer):
+    got = renderer.shade_points([[0, 0, -1]], [[0, 0, 1]], clshade.Material(), [])
+    np.testing.assert_array_equal(got, [[0, 0, 0, 1]])
