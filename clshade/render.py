@@ -134,6 +134,36 @@ class Renderer:
             cl.enqueue_copy(self.queue, result, out)
         return result
 
+    def interpolate_colors(self, face_id, barycentric, faces, vertex_colors, background=(0, 0, 0, 1),
+                           precision="float") -> np.ndarray:
+        """Gouraud's interpolation step on its own (the gouraud_resolve kernel).
+
+        face_id: (P,) int, -1 for empty; barycentric: (P, 3) weights of the
+        face's corners; faces: (F, 3) int vertex ids; vertex_colors: (V, 4).
+        Returns (P, 4): sum_i barycentric[:, i] * vertex_colors[faces[face_id, i]],
+        background where face_id < 0."""
+        real = real_dtype(v.choice("precision", precision, PRECISIONS))
+        fid = np.asarray(face_id, dtype=np.int32).reshape(-1)
+        bary = v.finite_array("barycentric", barycentric, (fid.size, 3))
+        colors = v.finite_array("vertex_colors", vertex_colors, (None, 4))
+        f = np.asarray(faces)
+        if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
+            raise ValidationError(f"faces: expected (F, 3) integer vertex ids, got {f.shape} {f.dtype}")
+        if f.size and (f.min() < 0 or f.max() >= colors.shape[0]):
+            raise ValidationError(f"faces: vertex ids must lie in [0, {colors.shape[0]})")
+        if fid.size and fid.max() >= f.shape[0]:
+            raise ValidationError(f"face_id: ids must be < {f.shape[0]} (the number of faces)")
+        bg = [real(c) for c in v.rgba("background", background)]
+        kern = self._variant("shade_vertices.cl", precision, "blinn", False)["gouraud_resolve"]
+        out = self._out(fid.size * 4 * np.dtype(real).itemsize)
+        self._run(kern, fid.size, [np.int32(fid.size), self._in(fid), self._in(bary.T.astype(real)),
+                                   self._in(f.astype(np.int32).reshape(-1)), self._in(colors.astype(real)),
+                                   *bg, out])
+        result = np.empty((fid.size, 4), dtype=real)
+        if fid.size:
+            cl.enqueue_copy(self.queue, result, out)
+        return result
+
     def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
                specular: str = "blinn", precision: str = "float", toon=True) -> Frame:
         """Render scene into a width x height Frame.
