@@ -18,6 +18,13 @@ from .scene import Scene
 
 SHADINGS = ("flat", "gouraud", "phong", "toon")
 _MF = cl.mem_flags
+#: Bytes per pixel a frame holds at once, in units of the real type's size:
+#: G-buffer planes (position, normal, barycentrics: 9), colour (4) on host and
+#: device, plus face id, material id and depth (4-byte each) on both sides.
+_REALS_PER_PIXEL = 9 * 2 + 4 * 2
+_BYTES_PER_PIXEL_FIXED = 3 * 4 * 2
+#: Rasterizer working set per pixel (fragments, keys, float64 attributes).
+_RASTER_BYTES_PER_PIXEL = 200
 
 
 def real_dtype(precision: str):
@@ -100,6 +107,33 @@ class Renderer:
             events.append(event)
         return event
 
+    def check_frame_fits(self, width: int, height: int, precision: str) -> None:
+        """Raise ValidationError when a width x height frame cannot be held by
+        the device (largest buffer, total memory) or by the host."""
+        import os
+        n = width * height
+        item = np.dtype(real_dtype(precision)).itemsize
+        largest = 4 * n * item                      # the colour buffer
+        device_total = n * (_REALS_PER_PIXEL * item + _BYTES_PER_PIXEL_FIXED) // 2
+        host_total = n * (_REALS_PER_PIXEL * item + _BYTES_PER_PIXEL_FIXED + _RASTER_BYTES_PER_PIXEL)
+        try:
+            host_memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            host_memory = None
+        gib = 2.0 ** 30
+        problems = []
+        if largest > self.device.max_mem_alloc_size:
+            problems.append(f"a {largest / gib:.1f} GiB buffer, over the device's largest allocation "
+                            f"({self.device.max_mem_alloc_size / gib:.1f} GiB)")
+        if device_total > self.device.global_mem_size:
+            problems.append(f"{device_total / gib:.1f} GiB on the device, over its "
+                            f"{self.device.global_mem_size / gib:.1f} GiB")
+        if host_memory and host_total > 0.8 * host_memory:
+            problems.append(f"about {host_total / gib:.1f} GiB of host memory, over 80% of {host_memory / gib:.1f} GiB")
+        if problems:
+            raise ValidationError(f"width, height: a {width}x{height} {precision} frame needs "
+                                  + " and ".join(problems) + "; render a smaller image")
+
     def _variant(self, source: str, precision: str, specular: str, toon: bool) -> dict:
         return self.programs.kernels(source, build_options(precision, specular, toon))
 
@@ -181,6 +215,7 @@ class Renderer:
         bands = packing.toon_bands(toon if shading == "toon" else None)
         if shading == "toon" and bands is None:
             raise ValidationError("toon: shading='toon' needs bands (True or a sequence), got None")
+        self.check_frame_fits(width, height, precision)
         real = real_dtype(precision)
         t0 = time.perf_counter()
         # Kernels first, so that a first frame's build time is reported on its own.

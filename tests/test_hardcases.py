@@ -1,0 +1,159 @@
+"""Hard cases: the numerical contract, on the float, fast (-cl-fast-relaxed-math)
+and double builds, against the float64 reference and the agreed answers.
+
+Tolerances: float 1e-5, fast 5e-5, double 1e-9, relative to max(1, |value|)
+(the d -> 0 case is a million)."""
+import numpy as np
+import pytest
+
+import clshade
+from clshade import reference, shapes
+from clshade.geometry import eye_space_geometry
+from clshade.hardcases import CASES
+from clshade.normals import newell_face_normals
+from clshade.transforms import rotation, scaling, translation
+
+from conftest import DOUBLE_TOL, FAST_TOL, FLOAT_TOL, simple_scene
+
+TOL = {"float": FLOAT_TOL, "fast": FAST_TOL, "double": DOUBLE_TOL}
+BUILDS = ["float", "fast", "double"]
+
+
+@pytest.mark.parametrize("precision", BUILDS)
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def test_point_case(renderer, case, precision):
+    p, n = case.arrays()
+    got = renderer.shade_points(p, n, case.material, case.lights, specular=case.specular, precision=precision)
+    want = reference.shade_points(p, n, case.material, case.lights, specular=case.specular)
+    assert np.all(np.isfinite(got)), f"{case.name}: non-finite output {got}"
+    scale = np.maximum(1.0, np.abs(want))
+    assert np.all(np.abs(got - want) <= TOL[precision] * scale), f"{case.name}: {got} vs reference {want}"
+    if case.expect is not None:
+        expect = np.asarray(case.expect, dtype=np.float64)
+        np.testing.assert_allclose(want, expect, rtol=1e-12, atol=1e-12, err_msg=f"reference, {case.name}")
+        assert np.all(np.abs(got - expect) <= TOL[precision] * np.maximum(1.0, np.abs(expect)))
+
+
+# -- whole frames ---------------------------------------------------------
+
+def frame_vs_reference(renderer, scene, w, h, shading, precision):
+    frame = renderer.render(scene, w, h, shading=shading, precision=precision)
+    want, gb = reference.render(scene, w, h, shading=shading)
+    assert np.all(np.isfinite(frame.color))
+    np.testing.assert_array_equal(frame.gbuffer.face_id, gb.face_id)
+    scale = np.maximum(1.0, np.abs(want))
+    assert np.max(np.abs(frame.color - want) / scale) <= TOL[precision]
+    return frame
+
+
+@pytest.mark.parametrize("precision", ["float", "fast"])
+def test_light_inside_a_mesh(renderer, precision):
+    # The light at the sphere's centre lights only the inside: seen from outside, ambient only.
+    scene = simple_scene(lights=[clshade.PointLight((0, 0, 0))])
+    frame = frame_vs_reference(renderer, scene, 48, 48, "phong", precision)
+    lit = frame.color[frame.gbuffer.covered][:, :3]
+    np.testing.assert_allclose(lit, 0.2 * 0.2, atol=TOL[precision])
+
+
+@pytest.mark.parametrize("precision", ["float", "fast"])
+def test_camera_inside_a_mesh(renderer, precision):
+    # From the centre of a sphere every pixel sees its inside; the outward normals face away.
+    cam = clshade.Camera.look_at((0, 0, 0), (0, 0, -1), (0, 1, 0), fov_y=90, near=0.05)
+    scene = simple_scene(mesh=shapes.sphere(2.0, 32, 16), camera=cam, lights=[clshade.PointLight((0, 0.5, 0))])
+    frame = frame_vs_reference(renderer, scene, 40, 30, "phong", precision)
+    assert frame.gbuffer.covered.all()
+
+
+@pytest.mark.parametrize("precision", ["float", "fast"])
+def test_mesh_crossing_the_near_plane(renderer, precision):
+    cam = clshade.Camera.look_at((0, 0, 0.9), (0, 0, 0), (0, 1, 0), near=0.5)
+    frame = frame_vs_reference(renderer, simple_scene(camera=cam), 48, 36, "phong", precision)
+    assert frame.gbuffer.covered.any()
+
+
+@pytest.mark.parametrize("precision", ["float", "fast"])
+@pytest.mark.parametrize("offset", [1e6, 1e7])
+def test_very_large_world_coordinates(renderer, precision, offset):
+    # Object, camera and light far from the origin, camera close to the object:
+    # the host builds eye space in float64, so the image equals the one at the origin.
+    shift = np.array([offset, -offset, offset])
+    mesh = shapes.torus(1.0, 0.4, 32, 16)
+    base = simple_scene(mesh=mesh, lights=[clshade.PointLight((2, 3, 4))],
+                        camera=clshade.Camera.look_at((0, 0.5, 3.5), (0, 0, 0), (0, 1, 0)))
+    moved = simple_scene(mesh=mesh, model=translation(shift), lights=[clshade.PointLight(tuple(shift + (2, 3, 4)))],
+                         camera=clshade.Camera.look_at(tuple(shift + (0, 0.5, 3.5)), tuple(shift), (0, 1, 0)))
+    a = renderer.render(base, 64, 48, precision=precision)
+    b = frame_vs_reference(renderer, moved, 64, 48, "phong", precision)
+    same = a.gbuffer.face_id == b.gbuffer.face_id
+    assert same.mean() > 0.995            # silhouettes may move by a snapping step
+    assert np.max(np.abs(a.color[same] - b.color[same])) < 1e-4
+
+
+@pytest.mark.parametrize("shading", clshade.SHADINGS)
+def test_degenerate_triangles_coincident_vertices_and_slivers(renderer, shading):
+    # A plane whose quads are split into a sliver fan plus zero-area triangles
+    # and duplicated (coincident) vertices: no NaN anywhere, no hole.
+    w = h = 48
+    n = 24
+    xs = np.linspace(-1, 1, n + 1)
+    verts = [[x, -1.0, 0.0] for x in xs] + [[0.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.5, 0.5, 0.0]]
+    top, dup, extra = n + 1, n + 2, n + 3
+    faces = [[i, i + 1, top] for i in range(n)]                       # slivers sharing the apex
+    faces += [[0, n // 2, n], [top, dup, top], [extra, extra, extra]]  # zero-area: collinear, repeated ids
+    mesh = clshade.Mesh(np.asarray(verts), np.asarray(faces))
+    assert np.all(np.isfinite(mesh.vertex_normals))
+    cam = clshade.Camera.orthographic((0, 0, 3), (0, 0, 0), (0, 1, 0), height=2.0, near=1, far=5)
+    scene = simple_scene(mesh=mesh, camera=cam, lights=[clshade.PointLight((0, 0, 3))])
+    frame = frame_vs_reference(renderer, scene, w, h, shading, "float")
+    # the triangle (-1,-1) (1,-1) (0,1) covers the pixel centres strictly inside it
+    yy, xx = np.mgrid[0:h, 0:w] + 0.5
+    X, Y = xx / w * 2 - 1, 1 - yy / h * 2
+    inside = (Y > -1) & (Y < 1 - 2 * np.abs(X)) & (np.abs(2 * np.abs(X) - (1 - Y)) > 1e-9)
+    np.testing.assert_array_equal(frame.gbuffer.covered[inside], True)
+
+
+def test_sub_pixel_triangles_leave_no_holes(renderer):
+    # 20k triangles on a 40 x 40 image: most are smaller than a pixel.
+    fine = simple_scene(mesh=shapes.sphere(1.0, 200, 100))
+    coarse = simple_scene(mesh=shapes.sphere(1.0, 400, 200))
+    a = renderer.render(fine, 40, 40).gbuffer.covered
+    b = renderer.render(coarse, 40, 40).gbuffer.covered
+    # the silhouette of a unit sphere at distance 4 (fov 45): a disc; compare the interior
+    yy, xx = np.mgrid[0:40, 0:40] + 0.5
+    r_px = 20 / np.tan(np.radians(22.5)) * np.tan(np.arcsin(1 / 4))
+    inner = np.hypot(xx - 20, yy - 20) < r_px - 1
+    assert a[inner].all() and b[inner].all()
+
+
+def test_non_uniform_scaling_keeps_normals_perpendicular():
+    model = rotation(30, (0, 1, 1)) @ scaling((3.0, 0.5, 1.0))
+    scene = simple_scene(mesh=shapes.sphere(1.0, 24, 12), model=model)
+    geom = eye_space_geometry(scene)
+    # the transformed face normals must match the normals of the transformed triangles
+    true = newell_face_normals(geom.vertices, geom.faces)
+    ok = np.linalg.norm(true, axis=1) > 0
+    cos = np.sum(true[ok] * geom.face_normals[ok], axis=1)
+    np.testing.assert_allclose(cos, 1.0, atol=1e-9)
+    # and every vertex normal stays perpendicular to the surface's tangent directions:
+    # edges around a vertex are nearly perpendicular to its normal for a fine mesh
+    edges = geom.vertices[geom.faces[:, 1]] - geom.vertices[geom.faces[:, 0]]
+    nv = geom.vertex_normals[geom.faces[:, 0]]
+    rel = np.abs(np.sum(edges * nv, axis=1)) / np.linalg.norm(edges, axis=1)
+    assert np.median(rel) < 0.15
+
+
+def test_model_matrix_normals_not_modelview(renderer):
+    # Rendering an ellipsoid: kernel agrees with the reference (which uses the
+    # same inverse-transpose) and the lit image is finite; a plain ModelView
+    # normal would tilt the highlight.
+    scene = simple_scene(mesh=shapes.sphere(1.0, 32, 16), model=scaling((1.5, 0.4, 1.0)))
+    frame_vs_reference(renderer, scene, 48, 48, "phong", "float")
+
+
+def test_double_needs_fp64(renderer, monkeypatch):
+    from clshade.programs import ProgramCache
+    cache = ProgramCache(renderer.context)
+    monkeypatch.setattr(cache, "supports_double", lambda: False)
+    monkeypatch.setattr(renderer, "programs", cache)
+    with pytest.raises(clshade.PrecisionError, match="cl_khr_fp64"):
+        renderer.shade_points([[0, 0, -1]], [[0, 0, 1]], clshade.Material(), [], precision="double")
