@@ -1,0 +1,208 @@
+"""Bad input: every public constructor and function rejects it before any
+kernel runs, with a ValidationError that names the argument."""
+import numpy as np
+import pytest
+
+import clshade
+from clshade import shapes
+
+from conftest import simple_scene
+
+V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+F = np.array([[0, 1, 2]])
+CAM = dict(eye=(0, 0, 3), at=(0, 0, 0), up=(0, 1, 0))
+
+
+def raises(name, fn, *args, **kw):
+    with pytest.raises(clshade.ValidationError) as info:
+        fn(*args, **kw)
+    assert name in str(info.value), f"message does not name {name!r}: {info.value}"
+    return str(info.value)
+
+
+# -- Mesh --------------------------------------------------------------------
+@pytest.mark.parametrize("vertices,faces,name", [
+    (V[:, :2], F, "vertices"),                                   # (N, 2)
+    (np.where(V == 1, np.nan, V), F, "vertices"),                # NaN
+    (np.where(V == 1, np.inf, V), F, "vertices"),                # Inf
+    (np.zeros((0, 3)), np.zeros((0, 3), int), "vertices"),       # empty mesh
+    (V, np.zeros((0, 3), int), "faces"),                         # no triangles
+    (V, F.astype(float), "faces"),                               # float indices
+    (V, np.array([[0, 1, -1]]), "faces"),                        # negative index
+    (V, np.array([[0, 1, 3]]), "faces"),                         # out of range
+    (V, np.array([[0, 1, 2, 0]]), "faces"),                      # quads, not triangles
+    ([["a", "b", "c"]], F, "vertices"),                          # not numbers
+])
+def test_bad_mesh(vertices, faces, name):
+    raises(name, clshade.Mesh, vertices, faces)
+
+
+def test_mesh_accepts_float32_and_float64():
+    a = clshade.Mesh(V.astype(np.float32), F)
+    b = clshade.Mesh(V, F.astype(np.int64))
+    assert a.vertices.dtype == b.vertices.dtype == np.float64
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+
+
+def test_bad_given_normals():
+    raises("vertex_normals", clshade.Mesh, V, F, vertex_normals=np.zeros((2, 3)))
+    raises("face_normals", clshade.Mesh, V, F, face_normals=np.full((1, 3), np.nan))
+
+
+# -- Material ------------------------------------------------------------------
+@pytest.mark.parametrize("kw,name", [
+    (dict(diffuse=(-0.1, 0.5, 0.5)), "diffuse"),
+    (dict(ambient=(0.1, 0.2)), "ambient"),
+    (dict(specular=(0.1, 0.2, 0.3, 0.4, 0.5)), "specular"),
+    (dict(diffuse=(0.5, np.nan, 0.5)), "diffuse"),
+    (dict(diffuse=(0.5, 0.5, 0.5, 1.5)), "alpha"),
+    (dict(shininess=-1), "shininess"),
+    (dict(shininess=np.inf), "shininess"),
+    (dict(shininess="shiny"), "shininess"),
+])
+def test_bad_material(kw, name):
+    raises(name, clshade.Material, **kw)
+
+
+# -- Lights ----------------------------------------------------------------------
+@pytest.mark.parametrize("kw,name", [
+    (dict(position=(1, 2)), "position"),
+    (dict(position=(1, np.nan, 2)), "position"),
+    (dict(position=(0, 0, 0, 0)), "position"),                 # directional with no direction
+    (dict(position=(1e19, 0, 0)), "position"),                 # overflows float lighting
+    (dict(position=(1, 2, 3), attenuation=(0, 0, 0)), "attenuation"),
+    (dict(position=(1, 2, 3), attenuation=(1, -0.1, 0)), "attenuation"),
+    (dict(position=(1, 2, 3), diffuse=(-1, 0, 0)), "diffuse"),
+])
+def test_bad_point_light(kw, name):
+    raises(name, clshade.PointLight, **kw)
+
+
+@pytest.mark.parametrize("kw,name", [
+    (dict(direction=(0, 0, 0)), "direction"),
+    (dict(cutoff=120), "cutoff"),
+    (dict(cutoff=-5), "cutoff"),
+    (dict(cutoff=179.9), "cutoff"),
+    (dict(exponent=-1), "exponent"),
+    (dict(position=(0, 1, 0, 0)), "position"),                # a spotlight needs a position
+])
+def test_bad_spot_light(kw, name):
+    args = dict(position=(0, 3, 0), direction=(0, -1, 0), cutoff=30, exponent=2)
+    args.update(kw)
+    raises(name, clshade.SpotLight, **args)
+
+
+def test_spot_cutoff_edges_accepted():
+    for c in (0, 90, 180):
+        assert clshade.SpotLight((0, 1, 0), (0, -1, 0), c).cutoff == c
+
+
+# -- Camera ----------------------------------------------------------------------
+@pytest.mark.parametrize("kw,name", [
+    (dict(eye=(1, 1, 1), at=(1, 1, 1)), "eye"),
+    (dict(up=(0, 0, 2)), "up"),                                # parallel to the view direction
+    (dict(up=(0, 0, 0)), "up"),
+    (dict(near=0), "near"),
+    (dict(near=-1), "near"),
+    (dict(near=5, far=5), "far"),
+    (dict(near=5, far=1), "far"),
+    (dict(fov_y=0), "fov_y"),
+    (dict(fov_y=180), "fov_y"),
+    (dict(eye=(0, np.inf, 3)), "eye"),
+])
+def test_bad_camera(kw, name):
+    args = dict(CAM)
+    args.update(kw)
+    raises(name, clshade.Camera.look_at, **args)
+
+
+def test_bad_orthographic_height():
+    raises("height", clshade.Camera.orthographic, height=0, **CAM)
+
+
+# -- Object and Scene ------------------------------------------------------------
+def test_bad_object():
+    mesh = clshade.Mesh(V, F)
+    raises("mesh", clshade.Object, V)
+    raises("material", clshade.Object, mesh, material="red")
+    raises("model", clshade.Object, mesh, model=np.eye(3))
+    raises("model", clshade.Object, mesh, model=np.diag([1.0, 1.0, 0.0, 1.0]))           # flattens the mesh
+    m = np.eye(4)
+    m[3, 0] = 1
+    raises("model", clshade.Object, mesh, model=m)                                      # projective, not affine
+    raises("model", clshade.Object, mesh, model=np.full((4, 4), np.nan))
+
+
+def test_bad_scene():
+    obj = clshade.Object(clshade.Mesh(V, F))
+    cam = clshade.Camera.look_at(**CAM)
+    raises("objects", clshade.Scene, [], [], cam)
+    raises("objects[1]", clshade.Scene, [obj, "x"], [], cam)
+    raises("lights[0]", clshade.Scene, [obj], ["sun"], cam)
+    raises("camera", clshade.Scene, [obj], [], "camera")
+    raises("background", clshade.Scene, [obj], [], cam, background=(1, 1))
+
+
+def test_eye_space_coordinates_bounded(renderer):
+    far = clshade.Object(clshade.Mesh(V * 1e18, F), model=np.diag([100.0, 100.0, 100.0, 1.0]))
+    scene = clshade.Scene([far], [clshade.PointLight((0, 0, 1))], clshade.Camera.look_at(**CAM))
+    raises("objects[0]", renderer.render, scene, 8, 8)
+
+
+# -- render and shade_points -------------------------------------------------------
+@pytest.mark.parametrize("kw,name", [
+    (dict(width=0), "width"),
+    (dict(height=-3), "height"),
+    (dict(width=10.5), "width"),
+    (dict(width=100000), "width"),
+    (dict(width=16384, height=16384), "width, height"),        # beyond host memory: clear error, no crash
+    (dict(shading="gooch"), "shading"),
+    (dict(specular="cook-torrance"), "specular"),
+    (dict(precision="half"), "precision"),
+    (dict(shading="toon", toon=(0.5, 1.5)), "toon"),
+    (dict(shading="toon", toon=(0.5, 0.5)), "toon"),
+    (dict(shading="toon", toon=None), "toon"),
+])
+def test_bad_render_arguments(renderer, kw, name):
+    args = dict(width=16, height=16)
+    args.update(kw)
+    raises(name, renderer.render, simple_scene(mesh=shapes.cube()), **args)
+
+
+def test_render_needs_a_scene(renderer):
+    raises("scene", renderer.render, "scene.toml", 8, 8)
+
+
+@pytest.mark.parametrize("positions,normals,name", [
+    (np.zeros((4, 2)), np.zeros((4, 3)), "positions"),
+    (np.zeros((4, 3)), np.zeros((3, 3)), "normals"),
+    (np.full((4, 3), np.nan), np.zeros((4, 3)), "positions"),
+    (np.zeros((4, 3)), np.full((4, 3), -np.inf), "normals"),
+    (np.full((1, 3), 1e20), np.zeros((1, 3)), "positions"),
+])
+def test_bad_shade_points(renderer, positions, normals, name):
+    raises(name, renderer.shade_points, positions, normals, clshade.Material(), [clshade.PointLight((0, 0, 1))])
+
+
+def test_shade_points_bad_material_and_lights(renderer):
+    p = np.zeros((1, 3))
+    raises("material", renderer.shade_points, p, p, "gold", [])
+    raises("lights[0]", renderer.shade_points, p, p, clshade.Material(), [(1, 2, 3)])
+
+
+def test_reference_validates_the_same_way():
+    from clshade import reference
+    raises("normals", reference.shade_points, np.zeros((2, 3)), np.zeros((1, 3)), clshade.Material(), [])
+    raises("specular", reference.shade_points, np.zeros((1, 3)), np.zeros((1, 3)), clshade.Material(), [],
+           specular="ward")
+
+
+def test_nothing_runs_before_validation(renderer, monkeypatch):
+    # A bad argument is rejected before any program is built or kernel queued.
+    calls = []
+    monkeypatch.setattr(renderer, "_run", lambda *a, **k: calls.append(a))
+    with pytest.raises(clshade.ValidationError):
+        renderer.shade_points(np.zeros((2, 3)), np.zeros((2, 3)), clshade.Material(), [], toon=(2.0,))
+    with pytest.raises(clshade.ValidationError):
+        renderer.render(simple_scene(), 16, 16, precision="quad")
+    assert calls == []
