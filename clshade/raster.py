@@ -221,6 +221,24 @@ def _fragments(t: _RasterTriangles, width: int):
     return np.concatenate(pix_parts), np.concatenate(key_parts), np.concatenate(tri_parts)
 
 
+def _scan(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int):
+    """Clip, set up and scan all faces: (setup, pixel index, key, triangle) of every fragment."""
+    verts_clip = np.concatenate([geometry.vertices, np.ones((geometry.n_vertices, 1))], axis=1) @ projection.T
+    tri_clip = verts_clip[geometry.faces]                    # (F, 3, 4)
+    simple, piece_clip, piece_bary, piece_face = _clip_stage(tri_clip)
+    all_clip = np.concatenate([tri_clip[simple], piece_clip])
+    all_face = np.concatenate([simple, piece_face]).astype(np.int32)
+    t = _setup(all_clip, all_face, piece_bary, simple.size, width, height)
+    return (t, *_fragments(t, width))
+
+
+def coverage_count(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(H, W) int32: how many triangles cover each pixel centre, before the depth
+    test (a diagnostic: a closed mesh seen from outside gives an even count)."""
+    _, pix, _, _ = _scan(geometry, projection, width, height)
+    return np.bincount(pix, minlength=width * height).astype(np.int32).reshape(height, width)
+
+
 def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
               dtype=np.float32) -> GBuffer:
     """Rasterize eye-space geometry into a G-buffer.
@@ -229,14 +247,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     width, height: image size in pixels; dtype: float type of the G-buffer planes.
     """
     n_pix = width * height
-    verts_clip = np.concatenate([geometry.vertices, np.ones((geometry.n_vertices, 1))], axis=1) @ projection.T
-    tri_clip = verts_clip[geometry.faces]                    # (F, 3, 4)
-    simple, piece_clip, piece_bary, piece_face = _clip_stage(tri_clip)
-    all_clip = np.concatenate([tri_clip[simple], piece_clip])
-    all_face = np.concatenate([simple, piece_face]).astype(np.int32)
-    t = _setup(all_clip, all_face, piece_bary, simple.size, width, height)
-
-    pix, key, tri = _fragments(t, width)
+    t, pix, key, tri = _scan(geometry, projection, width, height)
     zbuf = np.full(n_pix, np.iinfo(np.uint64).max, dtype=np.uint64)
     np.minimum.at(zbuf, pix, key)
     won = key == zbuf[pix]

@@ -75,6 +75,16 @@ class Mesh:
         return f"Mesh(n_vertices={self.n_vertices}, n_faces={self.n_faces})"
 
 
+#: Exponents below this are taken as 0: a float32 kernel cannot hold them, and
+#: x^tiny differs from x^0 at x = 0 (0 versus 1), so every build must agree.
+MIN_EXPONENT = 1e-30
+
+
+def _exponent(name: str, value) -> float:
+    e = v.scalar(name, value, minimum=0.0, maximum=1e30)   # float32 must hold it
+    return 0.0 if e < MIN_EXPONENT else e
+
+
 @dataclass(frozen=True)
 class Material:
     """Phong material: RGBA reflectivities and the specular exponent (the lecture's defaults).
@@ -88,7 +98,7 @@ class Material:
     def __post_init__(self):
         for name in ("ambient", "diffuse", "specular"):
             object.__setattr__(self, name, tuple(v.rgba(name, getattr(self, name)).tolist()))
-        object.__setattr__(self, "shininess", v.scalar("shininess", self.shininess, minimum=0.0))
+        object.__setattr__(self, "shininess", _exponent("shininess", self.shininess))
 
 
 def _attenuation(value) -> tuple:
@@ -171,7 +181,7 @@ class SpotLight:
         if not (0.0 <= c <= 90.0 or c == 180.0):
             raise ValidationError(f"cutoff: expected degrees in [0, 90] or exactly 180 (no cone), got {c:g}")
         object.__setattr__(self, "cutoff", c)
-        object.__setattr__(self, "exponent", v.scalar("exponent", self.exponent, minimum=0.0))
+        object.__setattr__(self, "exponent", _exponent("exponent", self.exponent))
         for name in ("ambient", "diffuse", "specular"):
             object.__setattr__(self, name, tuple(v.rgba(name, getattr(self, name)).tolist()))
         object.__setattr__(self, "attenuation", _attenuation(self.attenuation))

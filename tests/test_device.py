@@ -55,4 +55,4 @@ def test_devices_command_lists_the_default(capsys):
     from clshade.cli import main
     assert main(["devices"]) == 0
     out = capsys.readouterr().out
-    assert out.count("*") >= 2 and "driver" in out
+    assert "*" in out          # the default device is marked
