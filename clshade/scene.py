@@ -314,20 +314,24 @@ class Scene:
         object.__setattr__(self, "background", tuple(v.rgba("background", self.background).tolist()))
 
 
-def _from_pyvista(cls, data) -> "Mesh":
-    """Mesh of a pyvista/VTK surface: polygons are triangulated (fan, by VTK)."""
-    try:
-        import pyvista as pv
-    except ImportError as exc:  # pragma: no cover - pyvista is a dependency
-        raise ImportError("Mesh.from_pyvista needs pyvista") from exc
-    if not isinstance(data, pv.DataSet):
-        raise ValidationError(f"polydata: expected a pyvista dataset, got {type(data).__name__}")
-    surf = data.extract_surface() if not isinstance(data, pv.PolyData) else data
-    tri = surf.triangulate()
-    faces = tri.faces.reshape(-1, 4)
-    if faces.size == 0:
-        raise ValidationError("polydata: the dataset has no polygons to render")
-    return cls(np.asarray(tri.points, dtype=np.float64), faces[:, 1:])
+def _from_pyvista(cls, polydata, *, keep_normals: bool = False) -> "Mesh":
+    """Mesh of a pyvista/VTK dataset (see :func:`clshade.meshio.from_pyvista`)."""
+    from . import meshio
+    return meshio.from_pyvista(cls, polydata, keep_normals=keep_normals)
+
+
+def _to_pyvista(self, *, normals: bool = True):
+    """This mesh as a pyvista.PolyData (see :func:`clshade.meshio.to_pyvista`)."""
+    from . import meshio
+    return meshio.to_pyvista(self, normals=normals)
+
+
+def _read(cls, path, *, keep_normals: bool = False) -> "Mesh":
+    """Read a mesh file via pyvista (see :func:`clshade.meshio.read`)."""
+    from . import meshio
+    return meshio.read(cls, path, keep_normals=keep_normals)
 
 
 Mesh.from_pyvista = classmethod(_from_pyvista)
+Mesh.to_pyvista = _to_pyvista
+Mesh.read = classmethod(_read)
