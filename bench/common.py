@@ -1,0 +1,281 @@
+"""What every suite shares: the environment record, timing, scenes, image metrics.
+
+Timing rules (the same in every suite):
+- warm-up runs are made first and never counted (kernel builds, caches);
+- a reported time is the median of the repeated runs that follow;
+- frame times are wall clock (time.perf_counter around Renderer.render and
+  its per-stage timings); kernel times are device time from OpenCL profiling
+  events (the queue of a Renderer has profiling enabled).
+"""
+from __future__ import annotations
+
+import datetime
+import hashlib
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+import pyopencl as cl
+
+import clshade
+from clshade import shapes, transforms
+
+
+# -- environment --------------------------------------------------------------
+def cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def environment(device, argv=None, quick=False) -> dict:
+    """The record every suite carries: device, driver, host and versions."""
+    import pyvista
+    try:
+        import vtk
+        vtk_version = vtk.vtkVersion.GetVTKVersion()
+    except Exception:              # pragma: no cover - vtk comes with pyvista
+        vtk_version = None
+    plat = device.platform
+    return {
+        "device": device.name.strip(),
+        "device_type": cl.device_type.to_string(device.type),
+        "compute_units": int(device.max_compute_units),
+        "global_mem_bytes": int(device.global_mem_size),
+        "platform": plat.name.strip(),
+        "platform_version": plat.version.strip(),     # PoCL puts its version and LLVM's here
+        "driver_version": device.driver_version.strip(),
+        "opencl_version": device.version.strip(),
+        "fp64": bool(device.double_fp_config),
+        "cpu_model": cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "os": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pyopencl": cl.VERSION_TEXT,
+        "pyvista": pyvista.__version__,
+        "vtk": vtk_version,
+        "clshade": getattr(clshade, "__version__", "?"),
+        "command_line": " ".join(["python -m bench"] + list(sys.argv[1:] if argv is None else argv)),
+        "quick": bool(quick),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def device_slug(device) -> str:
+    """File-name form of a device: platform and device name, lower case."""
+    plat = device.platform.name.lower()
+    plat = "pocl" if "portable computing language" in plat else plat.split()[0]
+    text = f"{plat}-{device.name}".lower()
+    out = "".join(c if c.isalnum() else "-" for c in text)
+    while "--" in out:
+        out = out.replace("--", "-")
+    return out.strip("-")
+
+
+# -- timing --------------------------------------------------------------------
+def median(values):
+    values = [v for v in values if v is not None]
+    return float(statistics.median(values)) if values else None
+
+
+def timed(fn, repeats: int, warmup: int = 1):
+    """Run fn warmup times (discarded), then repeats times; returns (list of
+    wall seconds, last result)."""
+    result = None
+    for _ in range(warmup):
+        result = fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t0)
+    return times, result
+
+
+def event_seconds(event) -> float:
+    return (event.profile.end - event.profile.start) * 1e-9
+
+
+class KernelTimer(clshade.Renderer):
+    """A Renderer that, when asked, enqueues each lighting kernel of a render
+    `repeats` more times with exactly the arguments the render set, and keeps
+    the profiling events of those extra runs.  This times the kernel alone,
+    repeatedly, on the render's own G-buffer, with no second rasterization.
+
+    It hooks Renderer._run (a private method).  If that hook is gone or its
+    signature changed, `supported` is False and suites fall back to the
+    'kernel' timing of repeated renders."""
+
+    def __init__(self, device=None):
+        super().__init__(device)
+        self.repeats = 0
+        self.log: dict = {}
+        self.supported = hasattr(clshade.Renderer, "_run")
+
+    def _run(self, kernel, n, args, events=None):        # noqa: D401 - hook
+        first = super()._run(kernel, n, args, events)
+        if self.repeats:
+            extra = []
+            for _ in range(self.repeats):
+                super()._run(kernel, n, args, extra)
+            self.log.setdefault(kernel.function_name, []).append(extra)
+        return first
+
+    def kernel_seconds(self, scene, width, height, repeats, **render_args):
+        """(median device seconds of one shading pass, per-kernel medians, frame).
+
+        A warm-up render first (kernel build); then one render with the
+        kernels enqueued 1 + repeats times, the first of which is not counted."""
+        self.render(scene, width, height, **render_args)
+        self.log = {}
+        self.repeats = repeats
+        try:
+            frame = self.render(scene, width, height, **render_args)
+            self.queue.finish()
+        finally:
+            self.repeats = 0
+        per_kernel = {}
+        for name, runs in self.log.items():
+            per_kernel[name] = median([event_seconds(e) for batch in runs for e in batch])
+        if per_kernel and all(len(b) == repeats for runs in self.log.values() for b in runs):
+            return sum(per_kernel.values()), per_kernel, frame, "profiling events, kernel re-enqueued on the frame's G-buffer"
+        # fallback: the 'kernel' timing of repeated renders
+        times = []
+        for _ in range(repeats):
+            frame = self.render(scene, width, height, **render_args)
+            times.append(frame.timings["kernel"])
+        return median(times), {}, frame, "profiling events of repeated renders"
+
+
+class RasterMemo:
+    """`with memo:` makes Renderer.render reuse the G-buffer of an identical
+    earlier rasterization (same geometry, projection, size and dtype); the
+    cache outlives the block (two entries).  Used only for renders whose
+    time is not reported (warm-ups, specular-only and throughput frames):
+    a timed frame never runs inside it, so frame times include the raster."""
+
+    def __init__(self, entries: int = 2):
+        self.cache: dict = {}
+        self.entries = entries
+        self._original = None
+
+    def _rasterize(self, geom, projection, width, height, *args, **kwargs):
+        h = hashlib.sha1()
+        for a in (geom.vertices, geom.faces, geom.vertex_normals, geom.face_material, projection):
+            h.update(np.ascontiguousarray(a).tobytes())
+        key = (h.hexdigest(), width, height, repr(args), repr(sorted(kwargs.items())))
+        if key not in self.cache:
+            while len(self.cache) >= self.entries:
+                self.cache.pop(next(iter(self.cache)))
+            self.cache[key] = self._original(geom, projection, width, height, *args, **kwargs)
+        return self.cache[key]
+
+    def __enter__(self):
+        import clshade.render as render_module
+        self._original = getattr(render_module, "rasterize", None)
+        if self._original is not None:
+            render_module.rasterize = self._rasterize
+        return self
+
+    def __exit__(self, *exc):
+        import clshade.render as render_module
+        if self._original is not None:
+            render_module.rasterize = self._original
+        self._original = None
+        return False
+
+
+def memo_raster():
+    """A RasterMemo for one block."""
+    return RasterMemo()
+
+
+# -- scenes ---------------------------------------------------------------------
+SHINY = clshade.Material(ambient=(0.2, 0.2, 0.2), diffuse=(0.8, 0.3, 0.1), specular=(1, 1, 1), shininess=80)
+
+
+def key_light():
+    return clshade.PointLight((3.0, 4.0, 5.0), ambient=(0.15, 0.15, 0.15), diffuse=(0.9, 0.9, 0.9),
+                              specular=(1, 1, 1))
+
+
+def specular_only(material: clshade.Material) -> clshade.Material:
+    """The same material with ambient and diffuse reflectivity 0 (alpha kept):
+    the lighting is linear in ka, kd, ks, so a render with it is exactly the
+    specular term of the same shading mode."""
+    return clshade.Material(ambient=(0, 0, 0, 1), diffuse=(0, 0, 0, material.diffuse[3]),
+                            specular=material.specular, shininess=material.shininess)
+
+
+def torus_analytic_normals(mesh: clshade.Mesh, ring_radius=1.0) -> clshade.Mesh:
+    """The torus mesh (around z) with exact normals: p minus its nearest ring point."""
+    p = mesh.vertices
+    rho = np.linalg.norm(p[:, :2], axis=1)
+    ring = np.zeros_like(p)
+    ring[:, :2] = p[:, :2] * (ring_radius / np.where(rho > 0, rho, 1.0))[:, None]
+    return clshade.Mesh(p, mesh.faces, vertex_normals=p - ring)
+
+
+def object_scene(mesh, material=SHINY, kind="sphere", lights=None) -> clshade.Scene:
+    """One object in front of the camera, the key light: the accuracy and
+    end-to-end scenes.  Torus and bundled meshes are tilted to show depth."""
+    if kind == "torus":
+        model = transforms.rotation(-60, (1, 0, 0))
+        eye = (0, 0, 3.4)
+    elif kind == "mesh":
+        model = transforms.rotation(-50, (1, 0, 0)) @ transforms.rotation(20, (0, 0, 1))
+        eye = (0, 0, 2.0)
+    else:
+        model = None
+        eye = (0, 0, 2.8)
+    camera = clshade.Camera.look_at(eye=eye, at=(0, 0, 0), up=(0, 1, 0), fov_y=45)
+    return clshade.Scene([clshade.Object(mesh, material, model)], lights or [key_light()], camera,
+                         background=(0.0, 0.0, 0.0, 1.0))
+
+
+def screen_filling_scene(n_lights: int, theta=256, phi=128) -> clshade.Scene:
+    """A sphere close enough to cover every pixel of a 16:9 frame (the
+    throughput G-buffer: all pixels lit), with n_lights point lights spread
+    over a hemisphere in front of it."""
+    rng = np.random.default_rng(7)
+    lights = []
+    for k in range(n_lights):
+        d = rng.normal(size=3)
+        d[2] = abs(d[2]) + 0.3
+        d = d / np.linalg.norm(d) * 4.0
+        lights.append(clshade.PointLight(tuple(d), ambient=(0.02, 0.02, 0.02),
+                                         diffuse=(0.6 / np.sqrt(n_lights),) * 3,
+                                         specular=(0.5 / np.sqrt(n_lights),) * 3,
+                                         attenuation=(1.0, 0.05, 0.01)))
+    camera = clshade.Camera.look_at(eye=(0, 0, 1.3), at=(0, 0, 0), up=(0, 1, 0), fov_y=45, near=0.05)
+    return clshade.Scene([clshade.Object(shapes.sphere(1.0, theta, phi), SHINY)], lights, camera)
+
+
+# -- image metrics ----------------------------------------------------------------
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    return rgb[..., 0] * 0.2126 + rgb[..., 1] * 0.7152 + rgb[..., 2] * 0.0722
+
+
+def image_errors(test: np.ndarray, ref: np.ndarray) -> dict:
+    """Errors of a test frame against the reference, on displayed values (RGB
+    clamped to [0, 1], the range a PNG keeps): RMSE, max abs, PSNR (peak 1)."""
+    a = np.clip(np.asarray(test, np.float64)[..., :3], 0, 1)
+    b = np.clip(np.asarray(ref, np.float64)[..., :3], 0, 1)
+    d = a - b
+    mse = float(np.mean(d * d))
+    return {"rmse": float(np.sqrt(mse)), "max_abs": float(np.max(np.abs(d))),
+            "psnr_db": float(10 * np.log10(1.0 / mse)) if mse > 0 else float("inf")}
+
+
+def highlight_energy(spec_rgb: np.ndarray) -> float:
+    """Energy of a specular-only image: the sum of its (unclamped) luminance."""
+    return float(np.sum(luminance(np.asarray(spec_rgb, np.float64)[..., :3])))

@@ -1,0 +1,7 @@
+"""Peers the lighting kernel is measured against, in the same run:
+
+numpy_shade  the same shading, vectorised numpy in float32 (bench-only code)
+c_shade      the same shading in C with OpenMP, compiled at bench time with the
+             system compiler (-O3 -march=native -fopenmp), loaded with ctypes
+roofline     OpenCL copy kernels over the same bytes: the device's memory limit
+"""

@@ -1,0 +1,86 @@
+"""The C/OpenMP peer: bench/peers/shade.c compiled now with the system compiler.
+
+Two builds: "c" (-O3 -march=native -fopenmp: IEEE float, as the float kernel
+promises) and "c_fastmath" (the same plus -ffast-math, which lets the compiler
+vectorise powf through libmvec; the counterpart of precision='fast').
+compiler() returns None when no C compiler is found; the suites then skip
+this peer with a note."""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+SOURCE = Path(__file__).with_name("shade.c")
+BASE_FLAGS = ["-O3", "-march=native", "-fopenmp", "-shared", "-fPIC"]
+BUILDS = {"c": [], "c_fastmath": ["-ffast-math"]}
+
+
+def compiler() -> str | None:
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def compiler_version(cc: str) -> str:
+    try:
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=20).stdout
+        return out.splitlines()[0].strip() if out else "?"
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+
+
+class CShade:
+    """One compiled build; call it like the kernel."""
+
+    def __init__(self, build: str = "c"):
+        cc = compiler()
+        if cc is None:
+            raise RuntimeError("no C compiler found (set CC, or install gcc/clang)")
+        flags = BASE_FLAGS + BUILDS[build]
+        source = SOURCE.read_bytes()
+        digest = hashlib.sha1(source + " ".join([cc] + flags).encode()).hexdigest()[:12]
+        folder = Path(tempfile.gettempdir()) / f"clshade-bench-{os.getuid() if hasattr(os, 'getuid') else 0}"
+        folder.mkdir(exist_ok=True)
+        lib = folder / f"shade-{build}-{digest}.so"
+        if not lib.exists():
+            tmp = lib.with_suffix(f".{os.getpid()}.tmp")
+            proc = subprocess.run([cc, *flags, str(SOURCE), "-o", str(tmp), "-lm"],
+                                  capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"compiling {SOURCE.name} failed: {proc.stderr.strip()[:2000]}")
+            os.replace(tmp, lib)
+        self.flags = " ".join(flags)
+        self.compiler = compiler_version(cc)
+        self.lib = ctypes.CDLL(str(lib))
+        f = ctypes.c_float
+        p = ctypes.c_void_p
+        self.lib.shade_pixels.argtypes = [ctypes.c_int, p, p, p, f, f, f, f, ctypes.c_int, p, p, p, p]
+        self.lib.shade_pixels.restype = None
+        self.lib.omp_threads.restype = ctypes.c_int
+        self.threads = int(self.lib.omp_threads())
+
+    def __call__(self, position_planes, normal_planes, material_id, lights, products, materials,
+                 background, out=None):
+        pos = np.ascontiguousarray(position_planes, np.float32).reshape(3, -1)
+        nrm = np.ascontiguousarray(normal_planes, np.float32).reshape(3, -1)
+        mat = np.ascontiguousarray(material_id, np.int32).reshape(-1)
+        lights = np.ascontiguousarray(lights, np.float32)
+        products = np.ascontiguousarray(products, np.float32)
+        materials = np.ascontiguousarray(materials, np.float32)
+        n_lights = products.shape[1] if products.ndim == 3 else 1
+        n = mat.size
+        if out is None:
+            out = np.empty((n, 4), np.float32)
+        bg = [float(c) for c in background]
+        self.lib.shade_pixels(n, pos.ctypes.data, nrm.ctypes.data, mat.ctypes.data, *bg, n_lights,
+                              lights.ctypes.data, products.ctypes.data, materials.ctypes.data,
+                              out.ctypes.data)
+        return out

@@ -1,0 +1,138 @@
+"""Suite 6, resources: peak resident memory of one big frame, the G-buffer's
+bytes per pixel, and start-up (first frame with the kernel build).
+
+Each measurement runs in a fresh Python process (sys.executable), so that
+peak RSS and first-build times are those of a new program:
+memory:   render one frame (Phong, float) and report ru_maxrss, and the RSS
+          after `import clshade` and Renderer() for scale;
+start-up: with an empty PoCL cache (POCL_CACHE_DIR in a new temporary
+          folder): import, Renderer(), first Phong frame (its build time
+          reported by the frame), then a first Gouraud frame (another
+          variant); then a second process on the now filled PoCL cache (what
+          every later program start sees); and in-process, the build time of
+          a variant already built (0 by the cache)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+NAME = "resources"
+REPO = Path(__file__).resolve().parents[2]
+
+MEMORY_SCRIPT = r"""
+import json, resource, sys, time
+def rss_mb():
+    with open('/proc/self/status') as fh:
+        for line in fh:
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1]) / 1024
+    return None
+import clshade
+from clshade import shapes
+from bench import common
+w, h, theta, phi, device = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
+r = clshade.Renderer(device or None)
+base = rss_mb()
+mesh = shapes.sphere(1.0, theta, phi)
+scene = common.object_scene(mesh, kind="sphere")
+t0 = time.perf_counter()
+frame = r.render(scene, w, h, shading="phong")
+total = time.perf_counter() - t0
+gb = frame.gbuffer
+gb_bytes = sum(getattr(gb, f).nbytes for f in ("face_id", "material_id", "depth", "position_planes",
+                                                "normal_planes", "bary_planes"))
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"width": w, "height": h, "triangles": int(mesh.n_faces), "rss_after_setup_mb": base,
+                  "peak_rss_mb": peak, "frame_s": total, "timings": frame.timings,
+                  "gbuffer_bytes": int(gb_bytes), "gbuffer_bytes_per_pixel": gb_bytes / (w * h),
+                  "color_bytes_per_pixel": frame.color.nbytes / (w * h)}))
+"""
+
+STARTUP_SCRIPT = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import clshade
+from clshade import shapes
+from bench import common
+t_import = time.perf_counter() - t0
+device = sys.argv[1]
+t1 = time.perf_counter()
+r = clshade.Renderer(device or None)
+t_renderer = time.perf_counter() - t1
+scene = common.object_scene(shapes.sphere(1.0, 64, 32), kind="sphere")
+t2 = time.perf_counter()
+first = r.render(scene, 640, 360, shading="phong")
+t_first = time.perf_counter() - t2
+again = r.render(scene, 640, 360, shading="phong")
+t3 = time.perf_counter()
+other = r.render(scene, 640, 360, shading="gouraud")
+t_other = time.perf_counter() - t3
+print(json.dumps({"import_s": t_import, "renderer_s": t_renderer, "first_frame_s": t_first,
+                  "first_frame_build_s": first.timings["build"], "second_frame_s": again.timings["total"],
+                  "second_frame_build_s": again.timings["build"],
+                  "other_variant_frame_s": t_other, "other_variant_build_s": other.timings["build"],
+                  "process_start_to_first_frame_s": t_import + t_renderer + t_first}))
+"""
+
+
+def _python(script, args, env_extra=None, timeout=900):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    env.update(env_extra or {})
+    proc = subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True,
+                          text=True, env=env, timeout=timeout, cwd=str(REPO))
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr.strip()[-2000:])
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _device_arg(ctx) -> str:
+    return ctx.device.name.strip()
+
+
+def run(ctx) -> dict:
+    bar = ctx.bar(4, NAME)
+    device = _device_arg(ctx)
+    if ctx.quick:
+        mem_args = (1920, 1080, 708, 354)       # about 500k triangles
+    else:
+        mem_args = (3840, 2160, 1416, 708)      # about 2M triangles
+    out = {}
+    try:
+        out["memory"] = _python(MEMORY_SCRIPT, [*mem_args, device])
+    except Exception as exc:
+        out["memory"] = {"error": str(exc)[-500:]}
+    bar.advance("memory")
+    with tempfile.TemporaryDirectory(prefix="clshade-pocl-cache-") as cache:
+        env = {"POCL_CACHE_DIR": cache, "POCL_KERNEL_CACHE": "1"}
+        try:
+            out["startup_cold"] = _python(STARTUP_SCRIPT, [device], env)
+        except Exception as exc:
+            out["startup_cold"] = {"error": str(exc)[-500:]}
+        bar.advance("start-up, empty PoCL cache")
+        try:
+            out["startup_warm_cache"] = _python(STARTUP_SCRIPT, [device], env)
+        except Exception as exc:
+            out["startup_warm_cache"] = {"error": str(exc)[-500:]}
+        bar.advance("start-up, PoCL cache filled")
+    # in-process: a variant already built
+    from clshade import shapes
+    from .. import common
+    scene = common.object_scene(shapes.sphere(1.0, 32, 16), kind="sphere")
+    ctx.renderer.render(scene, 320, 180, shading="phong")
+    again = [ctx.renderer.render(scene, 320, 180, shading="phong").timings["build"] for _ in range(3)]
+    out["cached_variant_build_s"] = float(np.median(again))
+    bar.advance("cached variant")
+    bar.close()
+    out["notes"] = ["start-up applies to PoCL's cache only where the platform is PoCL; other platforms "
+                    "have their own binary caches"]
+    if ctx.quick:
+        out["size_note"] = ("quick run: memory measured on a 1920x1080 frame of a 500k-triangle sphere "
+                            "instead of 3840x2160 and 2M")
+    return out

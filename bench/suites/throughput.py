@@ -1,0 +1,134 @@
+"""Suite 2, throughput: the per-pixel kernel on a fully covered G-buffer with
+1, 8 and 64 point lights, and its peers in the same run.
+
+Kernel time: OpenCL profiling events of shade_pixels re-enqueued on the
+frame's own G-buffer (bench.common.KernelTimer), median of the repeats after
+a warm-up.  Peers: numpy float32 (bench/peers/numpy_shade.py), C/OpenMP
+(bench/peers/shade.c, two builds), and the copy roofline
+(bench/peers/roofline.py).  Every peer's image is checked against the
+kernel's (max abs difference recorded)."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from clshade import packing
+
+from .. import common
+from ..peers import numpy_shade, roofline
+from ..peers import c_shade
+
+NAME = "throughput"
+LIGHTS = (1, 8, 64)
+
+
+def _packed(scene):
+    materials = tuple(o.material for o in scene.objects)
+    view = scene.camera.view
+    return (packing.pack_lights(scene.lights, view).astype(np.float32),
+            packing.pack_products(materials, scene.lights).astype(np.float32),
+            packing.pack_materials(materials).astype(np.float32))
+
+
+def _time_peer(fn, repeats, warmup=1):
+    times, out = common.timed(fn, repeats, warmup)
+    return common.median(times), out
+
+
+def run(ctx) -> dict:
+    width, height = (640, 360) if ctx.quick else (1920, 1080)
+    n = width * height
+    repeats = 2 if ctx.quick else 5
+    notes = []
+    c_builds = {}
+    cc = c_shade.compiler()
+    if cc is None:
+        notes.append("C/OpenMP peer skipped: no C compiler found (set CC or install gcc/clang)")
+    elif ctx.renderer.device.type & 2:       # CL_DEVICE_TYPE_CPU: the same machine, a fair limit
+        for build in c_shade.BUILDS:
+            try:
+                c_builds[build] = c_shade.CShade(build)
+            except RuntimeError as exc:
+                notes.append(f"C peer {build} skipped: {exc}")
+    else:
+        # The C code runs on the host CPU, not this device: still measured, as the host's limit.
+        notes.append("device is not a CPU: the C/OpenMP peer runs on the host CPU, for scale only")
+        for build in c_shade.BUILDS:
+            try:
+                c_builds[build] = c_shade.CShade(build)
+            except RuntimeError as exc:
+                notes.append(f"C peer {build} skipped: {exc}")
+    precisions = ("float", "fast")
+    bar = ctx.bar(len(LIGHTS) * (len(precisions) + 1 + len(c_builds)) + 1, NAME)
+    rows = []
+    with common.memo_raster():
+        for n_lights in LIGHTS:
+            scene = common.screen_filling_scene(n_lights)
+            lights, products, materials = _packed(scene)
+            row = {"lights": n_lights, "width": width, "height": height, "pixels": n}
+            for precision in precisions:
+                t, per_kernel, frame, method = ctx.renderer.kernel_seconds(
+                    scene, width, height, repeats, shading="phong", precision=precision)
+                key = "kernel" if precision == "float" else "kernel_fast"
+                row[f"{key}_s"] = t
+                row[f"{key}_frame_s"] = frame.timings["total"]
+                row["kernel_timing"] = method
+                if precision == "float":
+                    kernel_color = frame.color.reshape(-1, 4)
+                    gb = frame.gbuffer
+                    row["covered_fraction"] = float(np.mean(gb.face_id >= 0))
+                bar.advance(f"{n_lights} lights, kernel {precision}")
+            pos = np.ascontiguousarray(gb.position_planes, np.float32).reshape(3, -1)
+            nrm = np.ascontiguousarray(gb.normal_planes, np.float32).reshape(3, -1)
+            mat = np.ascontiguousarray(gb.material_id, np.int32).reshape(-1)
+            bg = scene.background
+            # numpy: on all pixels while that stays a few seconds a run, else on a
+            # leading slice of them (time scaled by pixels; recorded).
+            n_np = n if n * n_lights <= 16_000_000 else max(16_000_000 // n_lights, 1)
+            t_np, out_np = _time_peer(lambda: numpy_shade.shade(pos[:, :n_np], nrm[:, :n_np], mat[:n_np],
+                                                                 lights, products, materials, bg),
+                                      repeats=2 if n_np < n else max(repeats - 2, 1))
+            row["numpy_s"] = t_np * n / n_np
+            row["numpy_pixels_measured"] = n_np
+            row["numpy_max_abs_diff"] = float(np.max(np.abs(out_np - kernel_color[:n_np])))
+            bar.advance(f"{n_lights} lights, numpy")
+            for build, cfn in c_builds.items():
+                out = np.empty((n, 4), np.float32)
+                t_c, _ = _time_peer(lambda: cfn(pos, nrm, mat, lights, products, materials, bg, out),
+                                    repeats=repeats, warmup=1)
+                row[f"{build}_s"] = t_c
+                row[f"{build}_max_abs_diff"] = float(np.max(np.abs(out - kernel_color)))
+                bar.advance(f"{n_lights} lights, {build}")
+            rows.append(row)
+    roof = roofline.measure(ctx.renderer.context, ctx.renderer.queue, n, repeats=repeats + 2)
+    host_bw = roofline.host_copy_bandwidth(roofline.shading_bytes(n) // 2)
+    bar.advance("copy roofline")
+    bar.close()
+    moved = roofline.shading_bytes(n)
+    for row in rows:
+        t = row["kernel_s"]
+        L = row["lights"]
+        row["mpix_per_s"] = n / t / 1e6
+        row["mpix_light_per_s"] = n * L / t / 1e6
+        row["fast_mpix_light_per_s"] = n * L / row["kernel_fast_s"] / 1e6
+        row["bytes_moved"] = moved
+        row["achieved_bytes_per_s"] = moved / t
+        row["vs_roofline"] = moved / t / roof["roofline_bytes_per_s"]
+        row["vs_numpy"] = row["numpy_s"] / t
+        for build in c_builds:
+            row[f"vs_{build}"] = row[f"{build}_s"] / t
+            row[f"fast_vs_{build}"] = row[f"{build}_s"] / row["kernel_fast_s"]
+    return {
+        "size": [width, height],
+        "size_note": "quick run: 640x360 G-buffer instead of 1920x1080" if ctx.quick else "",
+        "repeats": repeats, "warmup": 1,
+        "scene": "UV sphere 256x128 (64k triangles) seen from 0.3 above its surface: every pixel covered; "
+                 "point lights with attenuation spread in front; Blinn-Phong, shininess 80",
+        "rows": rows,
+        "roofline": roof,
+        "host_copy_bytes_per_s": host_bw,
+        "c_peer": {b: {"flags": c.flags, "compiler": c.compiler, "threads": c.threads}
+                   for b, c in c_builds.items()},
+        "notes": notes,
+    }
