@@ -33,7 +33,9 @@ def f(x, digits=3):
 
 
 def ratio(x):
-    return "–" if x is None else f"{x:.2f}×"
+    if x is None:
+        return "–"
+    return f"{x:.2f}×" if abs(x) >= 0.1 else f"{x:.2g}×"
 
 
 def table(header, rows):
@@ -312,7 +314,7 @@ def device_section(data) -> str:
         has_c = "c_s" in tp["rows"][0]
         if has_c:
             hdr += ["C ms", "vs C", "C fast-math ms", "vs C fast-math", "fast vs C fast-math"]
-        hdr += ["max |peer − kernel|"]
+        hdr += ["max abs(peer − kernel)"]
         rows = []
         for r in tp["rows"]:
             row = [r["lights"], f(r["kernel_s"] * 1e3), f(r["mpix_per_s"]), f(r["mpix_light_per_s"]),

@@ -127,5 +127,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(HERE.parent))
+    if not __package__:                    # run as a file: python bench/run.py
+        sys.path.insert(0, str(HERE.parent))
+        from bench.run import main as package_main
+        raise SystemExit(package_main())
     raise SystemExit(main())
