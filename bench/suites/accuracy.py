@@ -62,7 +62,8 @@ def run(ctx) -> dict:
     width, height = cfg["size"]
     repeats = cfg["repeats"]
     meshes = _meshes(cfg)
-    supports_double = ctx.renderer.programs.supports_double()
+    check = getattr(getattr(ctx.renderer, "programs", None), "supports_double", None)
+    supports_double = check() if check else bool(ctx.renderer.device.double_fp_config)
     precisions = [p for p in PRECISIONS if p != "double" or supports_double]
     notes = [] if supports_double else ["device has no cl_khr_fp64: precision 'double' skipped"]
     n_refs = len({id(r) for *_, r in meshes})
