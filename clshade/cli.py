@@ -177,7 +177,7 @@ def _compare(args) -> int:
     written = [f"{s}.png" for s in SHADINGS] + ["gouraud_minus_phong.png", "timings.json"]
     if not args.no_montage:
         panels = list(frames.values()) + [diff]
-        titles = list(SHADINGS) + ["|gouraud - phong|"]
+        titles = list(SHADINGS) + ["error: gouraud - phong"]
         try:
             view.compare(panels, titles, screenshot=out / "compare.png")
         except Exception as exc:   # no OpenGL for pyvista: the other files are written already

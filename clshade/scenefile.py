@@ -57,7 +57,8 @@ and says what was expected.  Example::
 
 Colours are RGB or RGBA lists (alpha 1 when left out); each light also takes
 ambient, diffuse and specular colours, and point and spot lights attenuation
-[kc, kl, kq].  Lights are in world space.
+[kc, kl, kq] and, where the library has it, range (the distance beyond which
+the light contributes nothing).  Lights are in world space.
 """
 from __future__ import annotations
 
@@ -91,10 +92,15 @@ _MATERIAL_KEYS = ("ambient", "diffuse", "specular", "shininess")
 _OBJECT_KEYS = ("mesh", "args", "keep_normals", "material", "model", "translate", "rotate", "scale")
 _COLOUR_KEYS = ("ambient", "diffuse", "specular")
 _LIGHT_KEYS = {
-    "point": ("type", "position", *_COLOUR_KEYS, "attenuation"),
+    "point": ("type", "position", *_COLOUR_KEYS, "attenuation", "range"),
     "directional": ("type", "direction", *_COLOUR_KEYS),
-    "spot": ("type", "position", "direction", "cutoff", "exponent", *_COLOUR_KEYS, "attenuation"),
+    "spot": ("type", "position", "direction", "cutoff", "exponent", *_COLOUR_KEYS, "attenuation", "range"),
 }
+
+
+def _has_field(cls, name: str) -> bool:
+    import dataclasses
+    return any(f.name == name for f in dataclasses.fields(cls))
 
 
 @dataclass(frozen=True)
@@ -408,6 +414,10 @@ def _light(where: str, t) -> PointLight | SpotLight:
     kwargs = {k: _numbers(f"{where}.{k}", t[k], (3, 4)) for k in _COLOUR_KEYS if k in t}
     if "attenuation" in t:
         kwargs["attenuation"] = _numbers(f"{where}.attenuation", t["attenuation"], (3,))
+    if "range" in t:
+        if not _has_field(PointLight, "range"):
+            _fail(f"{where}.range", "this version of clshade has no light range")
+        kwargs["range"] = _number(f"{where}.range", t["range"])
     if kind == "directional":
         d = _numbers(f"{where}.direction", _required(where, t, "direction", "an array of 3 numbers"), (3,))
         if not np.linalg.norm(d) > 0:
@@ -524,6 +534,8 @@ def _light_table(light) -> dict:
         t[k] = list(getattr(light, k))
     if not light.directional:
         t["attenuation"] = list(light.attenuation)
+        if getattr(light, "range", None) is not None:
+            t["range"] = float(light.range)
     return t
 
 

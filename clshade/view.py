@@ -61,7 +61,8 @@ def _image_data(image: np.ndarray):
     """A pyvista.ImageData with one cell per pixel, row 0 at the top (VTK's y points up)."""
     import pyvista as pv
     h, w = image.shape[:2]
-    grid = pv.ImageData(dimensions=(w + 1, h + 1, 1), spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0))
+    image_data = getattr(pv, "ImageData", None) or pv.UniformGrid     # renamed in pyvista 0.43
+    grid = image_data(dimensions=(w + 1, h + 1, 1), spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0))
     flipped = image[::-1]
     if image.ndim == 3:
         grid.cell_data["rgb"] = flipped.reshape(-1, 3)
@@ -100,7 +101,7 @@ def _add_image(plotter, image: np.ndarray, title: str | None, *, cmap: str = "in
                                               label_font_size=text_size, title_font_size=text_size))
     if title:
         # a plain text actor at a fixed size (corner annotations scale with the text's length)
-        top = 1.0 - 1.7 * text_size / (panel_height or image.shape[0])
+        top = 1.0 - 2.2 * text_size / (panel_height or image.shape[0])
         plotter.add_text(title, position=(0.02, max(top, 0.0)), viewport=True, font_size=text_size,
                          color="white", shadow=True)
 

@@ -197,3 +197,13 @@ def test_file_errors(tmp_path):
     with pytest.raises(clshade.ValidationError, match="mesh was made in code"):
         scene = clshade.Scene([clshade.Object(shapes.cube())], [], clshade.Camera.look_at((0, 0, 3), (0, 0, 0), (0, 1, 0)))
         scenefile.dumps(scenefile.SceneFile(scene))
+
+
+def test_light_range_round_trips_where_the_library_has_it():
+    if not scenefile._has_field(clshade.PointLight, "range"):
+        pytest.skip("this clshade has no light range")
+    sf = scenefile.loads(MINIMAL + "range = 5.5\n")
+    assert sf.scene.lights[0].range == 5.5
+    assert scenefile.loads(scenefile.dumps(sf)).scene.lights == sf.scene.lights
+    with pytest.raises(clshade.ValidationError, match=r"lights\[0\].range"):
+        scenefile.loads(MINIMAL + "range = -1\n")

@@ -37,7 +37,7 @@ def test_show_draws_the_frame_pixel_for_pixel(frames, tmp_path):
 
 def test_compare_puts_the_panels_side_by_side(frames):
     panels = list(frames.values()) + [view.error_map(frames["gouraud"], frames["phong"])]
-    img = view.compare(panels, list(frames) + ["|gouraud - phong|"], off_screen=True)
+    img = view.compare(panels, list(frames) + ["error: gouraud - phong"], off_screen=True)
     assert img.shape == (H, 5 * W, 3)
     body = slice(H // 3, H)                                  # below the titles
     for i, frame in enumerate(frames.values()):
