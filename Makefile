@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench clean offscreen-gl
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -15,11 +15,27 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(PY) -m clshade.demo --out out/demo
 
-test: $(STAMP)
+test: $(STAMP) offscreen-gl
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
 	$(PY) -m bench
+
+# pyvista draws off screen (tests, `clshade compare`) through VTK's EGL or OSMesa
+# back end, which needs Mesa's libraries at run time; a bare machine may lack them.
+# If pyvista cannot take an off-screen screenshot and we are root with apt-get,
+# install them; otherwise say what is missing and go on.
+GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 libosmesa6
+GL_PROBE := import pyvista as pv; p = pv.Plotter(off_screen=True, window_size=(8, 8)); p.screenshot(); p.close()
+
+offscreen-gl: $(STAMP)
+	@if $(PY) -c "$(GL_PROBE)" >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing Mesa for off-screen pyvista: $(GL_PACKAGES)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(GL_PACKAGES); \
+	else \
+	  echo "warning: pyvista cannot draw off screen here; install Mesa ($(GL_PACKAGES) on Debian)" >&2; \
+	fi
 
 clean:
 	rm -rf $(VENV) out build dist *.egg-info
