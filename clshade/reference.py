@@ -64,8 +64,8 @@ def shade_points(positions, normals, material, lights, *, specular="blinn", toon
     ka, kd, ks = (np.asarray(c[:3]) for c in (material.ambient, material.diffuse, material.specular))
     rgb = np.zeros((p.shape[0], 3))
     for light in lights:
-        rgb += ka * np.asarray(light.ambient[:3])
         pos = np.asarray(light.position, dtype=np.float64)
+        window = np.ones(p.shape[0])
         if pos[3] == 0:
             L, _ = _unit(np.broadcast_to(pos[:3], p.shape))
             att = np.ones(p.shape[0])
@@ -74,6 +74,10 @@ def shade_points(positions, normals, material, lights, *, specular="blinn", toon
             L = np.where((d > 0)[:, None], L, N)       # light at the point: L = N
             kc, kl, kq = light.attenuation
             att = 1.0 / np.maximum(kc + kl * d + kq * d * d, ATT_MIN_DENOM)
+            if light.range is not None:
+                # the range window, which takes the whole light (ambient too) to 0 at d = range
+                window = np.clip(1.0 - (d / light.range) ** 4, 0.0, 1.0) ** 2
+        rgb += window[:, None] * ka * np.asarray(light.ambient[:3])
         if isinstance(light, SpotLight) and light.cutoff != 180.0:
             cos_phi = -_dot(L, np.asarray(light.direction))
             inside = cos_phi >= light.cos_cutoff - SPOT_EDGE_EPS
@@ -95,7 +99,7 @@ def shade_points(positions, normals, material, lights, *, specular="blinn", toon
             spec = _pow01(np.clip(_dot(N, H), 0.0, 1.0), material.shininess)
             spec = np.where(np.max(np.abs(h), axis=1) > HALF_EPS, spec, 0.0)
         spec = np.where(ldotn > 0, spec, 0.0)
-        s = np.where(has_normal, att * spot, 0.0)[:, None]
+        s = np.where(has_normal, att * spot * window, 0.0)[:, None]
         rgb += s * (diffuse[:, None] * kd * np.asarray(light.diffuse[:3])
                     + spec[:, None] * ks * np.asarray(light.specular[:3]))
     alpha = np.full((p.shape[0], 1), material.diffuse[3])

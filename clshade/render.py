@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pyopencl as cl
@@ -11,7 +11,9 @@ from . import packing
 from . import validate as v
 from .device import describe, find_device
 from .errors import ValidationError
+from .culling import TILE_SIZE, tile_light_lists
 from .geometry import eye_space_geometry
+from .plan import Plan, make_plan
 from .programs import PRECISIONS, SPECULAR_MODELS, ProgramCache, build_options
 from .raster import GBuffer, rasterize
 from .scene import Scene
@@ -39,10 +41,11 @@ class Frame:
     color: (H, W, 4) RGBA, float32 (float64 for precision='double'), linear and
     unclamped (several lights can sum above 1; to_uint8 and save clamp).
     gbuffer: the GBuffer it was shaded from.  timings: seconds per stage
-    (build: kernel compilation, 0 once cached; raster; upload; shade;
-    download; total; kernel: device time of the lighting kernels from OpenCL
-    profiling events, part of shade).  shading, specular, precision:
-    how it was made."""
+    (plan: feature analysis and light culling; build: kernel compilation, 0
+    once cached; raster; tiles: per-tile light lists (tiled plans); upload;
+    shade; download; total; kernel: device time of the lighting kernels from
+    OpenCL profiling events, part of shade).  shading, specular, precision:
+    how it was made; plan: what was simulated and why (Plan.explain())."""
     color: np.ndarray
     gbuffer: GBuffer
     timings: dict
@@ -50,7 +53,7 @@ class Frame:
     specular: str
     precision: str
     device: str = ""
-    extra: dict = field(default_factory=dict)
+    plan: Plan | None = None
 
     def to_uint8(self) -> np.ndarray:
         """(H, W, 4) uint8: colour clamped to [0, 1] and rounded."""
@@ -89,15 +92,18 @@ class Renderer:
     def _out(self, nbytes: int) -> cl.Buffer:
         return cl.Buffer(self.context, _MF.WRITE_ONLY, size=max(int(nbytes), 1))
 
-    def _lighting_args(self, materials, lights, view, bands, real) -> list:
-        n_lights = len(lights)
+    def _lighting_args(self, plan: Plan, materials, view, bands, real) -> list:
+        """The LIGHTING_PARAMS of lighting.h for a plan (lights moved to eye space by view)."""
         band_array = np.zeros(1) if bands is None else bands
-        return [np.int32(n_lights),
-                self._in(packing.pack_lights(lights, view).astype(real)),
-                self._in(packing.pack_products(materials, lights).astype(real)),
-                self._in(packing.pack_materials(materials).astype(real)),
+        return [np.int32(len(plan.lights)),
+                self._in(packing.pack_lights(plan.lights, view).astype(real)),
+                self._in(packing.pack_products(materials, plan.lights, plan.fold_attenuation).astype(real)),
+                self._in(packing.pack_materials(materials, plan.all_lights).astype(real)),
                 np.int32(0 if bands is None else bands.size),
-                self._in(band_array.astype(real))]
+                self._in(band_array.astype(real)),
+                np.int32(len(plan.tile_lights)),
+                self._in(packing.pack_lights(plan.tile_lights, view).astype(real)),
+                self._in(packing.pack_products(materials, plan.tile_lights, plan.fold_attenuation).astype(real))]
 
     def _run(self, kernel, n: int, args: list, events: list | None = None) -> cl.Event:
         kernel.set_args(*args)
@@ -134,19 +140,20 @@ class Renderer:
             raise ValidationError(f"width, height: a {width}x{height} {precision} frame needs "
                                   + " and ".join(problems) + "; render a smaller image")
 
-    def _variant(self, source: str, precision: str, specular: str, toon: bool) -> dict:
-        return self.programs.kernels(source, build_options(precision, specular, toon))
+    def _variant(self, source: str, precision: str, specular: str, toon: bool, defines: tuple = ()) -> dict:
+        return self.programs.kernels(source, build_options(precision, specular, toon, defines))
 
     # -- public API --------------------------------------------------------
     def shade_points(self, positions, normals, material, lights, *, specular="blinn",
-                     toon=None, precision="float") -> np.ndarray:
+                     toon=None, precision="float", specialize=True) -> np.ndarray:
         """The lighting kernel at arbitrary eye-space points.
 
         positions, normals: (N, 3) float (any length normals; zero = no
         normal, ambient only); material: a Material; lights: PointLight /
         SpotLight or a sequence of them, taken to be in eye space already;
         specular: 'blinn' or 'phong'; toon: None, True (the lecture's bands)
-        or a sequence of band lower edges; precision: float, double or fast.
+        or a sequence of band lower edges; precision: float, double or fast;
+        specialize: build for these lights' features (False: the uber kernel).
         Returns (N, 4) RGBA, float32 (float64 for precision='double')."""
         p = v.bounded_coordinates("positions", v.finite_array("positions", positions, (None, 3)))
         n = v.finite_array("normals", normals, (p.shape[0], 3))
@@ -156,12 +163,15 @@ class Renderer:
         v.choice("precision", precision, PRECISIONS)
         bands = packing.toon_bands(toon)
         real = real_dtype(precision)
-        kern = self._variant("shade_vertices.cl", precision, specular, bands is not None)["shade_vertices"]
+        plan = make_plan(lights, (material,), shading="toon" if bands is not None else "phong",
+                         specular=specular, precision=precision, specialize=specialize, tiled=False)
+        kern = self._variant("shade_vertices.cl", precision, specular, bands is not None,
+                             plan.defines)["shade_vertices"]
         count = p.shape[0]
         out = self._out(count * 4 * np.dtype(real).itemsize)
         args = [np.int32(count), self._in(p.T.astype(real)), self._in(n.T.astype(real)),
                 self._in(np.zeros(count, np.int32))]
-        args += self._lighting_args((material,), lights, np.eye(4), bands, real)
+        args += self._lighting_args(plan, (material,), np.eye(4), bands, real)
         self._run(kern, count, args + [out])
         result = np.empty((count, 4), dtype=real)
         if count:
@@ -198,31 +208,50 @@ class Renderer:
             cl.enqueue_copy(self.queue, result, out)
         return result
 
-    def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
-               specular: str = "blinn", precision: str = "float", toon=True) -> Frame:
-        """Render scene into a width x height Frame.
-
-        shading: flat (lighting once per face, Newell normal at the centroid),
-        gouraud (lighting per vertex, colours interpolated), phong (lighting per
-        pixel) or toon (per pixel with L.N quantised to the bands given by toon:
-        True for the lecture's table, or a sequence of band edges)."""
+    def plan(self, scene: Scene, width: int = 1, height: int = 1, *, shading: str = "phong",
+             specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None) -> Plan:
+        """What a render of scene would simulate, and why (see clshade.plan)."""
         if not isinstance(scene, Scene):
             raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
         width, height = v.image_size(width, height)
         v.choice("shading", shading, SHADINGS)
         v.choice("specular", specular, SPECULAR_MODELS)
         v.choice("precision", precision, PRECISIONS)
+        if tiled not in (None, True, False):
+            raise ValidationError(f"tiled: expected None (decide), True or False, got {tiled!r}")
+        return make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=shading,
+                         specular=specular, precision=precision, specialize=bool(specialize), tiled=tiled,
+                         scene=scene, aspect=width / height)
+
+    def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
+               specular: str = "blinn", precision: str = "float", toon=True, *,
+               specialize: bool = True, tiled=None) -> Frame:
+        """Render scene into a width x height Frame.
+
+        shading: flat (lighting once per face, Newell normal at the centroid),
+        gouraud (lighting per vertex, colours interpolated), phong (lighting per
+        pixel) or toon (per pixel with L.N quantised to the bands given by toon:
+        True for the lecture's table, or a sequence of band edges).
+        specialize: build a kernel for this scene's features and drop lights
+        that light nothing visible (False: the uber kernel, every light).
+        tiled: None (the plan decides), True or False: cull range-limited
+        lights per 16x16 tile for per-pixel shading."""
+        t0 = time.perf_counter()
+        plan = self.plan(scene, width, height, shading=shading, specular=specular, precision=precision,
+                         specialize=specialize, tiled=tiled)
         bands = packing.toon_bands(toon if shading == "toon" else None)
         if shading == "toon" and bands is None:
             raise ValidationError("toon: shading='toon' needs bands (True or a sequence), got None")
         self.check_frame_fits(width, height, precision)
         real = real_dtype(precision)
-        t0 = time.perf_counter()
+        t_plan = time.perf_counter()
         # Kernels first, so that a first frame's build time is reported on its own.
-        if shading in ("phong", "toon"):
-            kern = self._variant("shade_pixels.cl", precision, specular, bands is not None)["shade_pixels"]
+        per_pixel = shading in ("phong", "toon")
+        if per_pixel:
+            kern = self._variant("shade_pixels.cl", precision, specular, bands is not None,
+                                 plan.defines)["shade_pixels"]
         else:
-            kerns = self._variant("shade_vertices.cl", precision, specular, False)
+            kerns = self._variant("shade_vertices.cl", precision, specular, False, plan.defines)
         t_build = time.perf_counter()
 
         geom = eye_space_geometry(scene)
@@ -231,16 +260,25 @@ class Renderer:
 
         n_pix = width * height
         bg = [real(c) for c in scene.background]
-        light_args = self._lighting_args(geom.materials, scene.lights, scene.camera.view, bands, real)
+        view = scene.camera.view
+        light_args = self._lighting_args(plan, geom.materials, view, bands, real)
+        tiles_x, offsets, ids = 1, np.zeros(2, np.int32), np.zeros(1, np.int32)
+        if plan.tiled:
+            no_ambient = [not any(light.ambient[:3]) for light in plan.tile_lights]
+            tiles_x, offsets, ids = tile_light_lists(gb.position_planes, gb.covered,
+                                                     packing.pack_lights(plan.tile_lights, view), TILE_SIZE,
+                                                     cone_only=no_ambient)
+        t_tiles = time.perf_counter()
         out = self._out(n_pix * 4 * np.dtype(real).itemsize)
         events: list = []
         flat_face = gb.face_id.reshape(-1)
-        if shading in ("phong", "toon"):
+        if per_pixel:
             bufs = [self._in(gb.position_planes), self._in(gb.normal_planes),
                     self._in(gb.material_id.reshape(-1))]
+            tile_args = [np.int32(width), np.int32(tiles_x), self._in(offsets), self._in(ids)]
             self.queue.finish()
             t_upload = time.perf_counter()
-            self._run(kern, n_pix, [np.int32(n_pix), *bufs, *bg, *light_args, out], events)
+            self._run(kern, n_pix, [np.int32(n_pix), *bufs, *bg, *light_args, *tile_args, out], events)
         else:
             if shading == "gouraud":
                 pts, nrm, mats = geom.vertices, geom.vertex_normals, geom.vertex_material
@@ -267,10 +305,10 @@ class Renderer:
         color = np.empty((height, width, 4), dtype=real)
         cl.enqueue_copy(self.queue, color, out)
         t_end = time.perf_counter()
-        timings = {"build": t_build - t0, "raster": t_raster - t_build, "upload": t_upload - t_raster, "shade": t_shade - t_upload,
+        timings = {"plan": t_plan - t0, "build": t_build - t_plan, "raster": t_raster - t_build,
+                   "tiles": t_tiles - t_raster, "upload": t_upload - t_tiles, "shade": t_shade - t_upload,
                    "download": t_end - t_shade, "total": t_end - t0,
                    # device time of the lighting kernels, from OpenCL profiling events
                    "kernel": sum((e.profile.end - e.profile.start) * 1e-9 for e in events)}
         return Frame(color=color, gbuffer=gb, timings=timings, shading=shading, specular=specular,
-                     precision=precision, device=describe(self.device))
-
+                     precision=precision, device=describe(self.device), plan=plan)

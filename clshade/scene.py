@@ -103,6 +103,8 @@ class Material:
 
 def _attenuation(value) -> tuple:
     att = v.vector("attenuation", value, 3)
+    if np.any(att > 1e30):
+        raise ValidationError(f"attenuation: coefficients must be <= 1e30 (float32 must hold them), got {tuple(att.tolist())}")
     if np.any(att < 0):
         raise ValidationError(f"attenuation: (kc, kl, kq) must be >= 0, got {tuple(att.tolist())}")
     if not np.any(att > 0):
@@ -126,24 +128,38 @@ def _homogeneous(name: str, value) -> np.ndarray:
     return p
 
 
+def _range(value, directional: bool):
+    if value is None:
+        return None
+    r = v.scalar("range", value, minimum=0.0, exclusive_minimum=True, maximum=1e18)
+    if directional:
+        raise ValidationError("range: a directional light (w = 0) has no position to measure a range from")
+    return r
+
+
 @dataclass(frozen=True)
 class PointLight:
     """A point light (w = 1) or directional light (w = 0) in homogeneous world coordinates.
 
     position: 3 or 4 numbers; 3 means w = 1.  A directional light's xyz points
     towards the light.  attenuation: (kc, kl, kq) of 1 / (kc + kl d + kq d^2),
-    ignored for directional lights."""
+    ignored for directional lights.  range: None (the light reaches
+    everywhere) or a distance r > 0 beyond which the light, ambient included,
+    contributes nothing; inside, it is weighted by the smooth window
+    clamp(1 - (d/r)^4, 0, 1)^2.  Range-limited lights can be culled per tile."""
     position: tuple
     ambient: tuple = (0.2, 0.2, 0.2, 1.0)
     diffuse: tuple = (1.0, 1.0, 1.0, 1.0)
     specular: tuple = (1.0, 1.0, 1.0, 1.0)
     attenuation: tuple = (1.0, 0.0, 0.0)
+    range: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "position", tuple(_homogeneous("position", self.position).tolist()))
         for name in ("ambient", "diffuse", "specular"):
             object.__setattr__(self, name, tuple(v.rgba(name, getattr(self, name)).tolist()))
         object.__setattr__(self, "attenuation", _attenuation(self.attenuation))
+        object.__setattr__(self, "range", _range(self.range, self.position[3] == 0.0))
 
     @property
     def directional(self) -> bool:
@@ -157,7 +173,7 @@ class SpotLight:
     position: 3 or 4 numbers (w must not be 0).  direction: the cone's axis
     (non-zero, normalised here).  cutoff: half-angle in degrees, in [0, 90], or
     180 for no cone (a plain point light).  exponent: alpha >= 0 of the
-    cos(phi)^alpha falloff inside the cone."""
+    cos(phi)^alpha falloff inside the cone.  range: as for PointLight."""
     position: tuple
     direction: tuple
     cutoff: float
@@ -166,8 +182,10 @@ class SpotLight:
     diffuse: tuple = (1.0, 1.0, 1.0, 1.0)
     specular: tuple = (1.0, 1.0, 1.0, 1.0)
     attenuation: tuple = (1.0, 0.0, 0.0)
+    range: float | None = None
 
     def __post_init__(self):
+        object.__setattr__(self, "range", _range(self.range, False))
         pos = _homogeneous("position", self.position)
         if pos[3] == 0:
             raise ValidationError("position: a SpotLight needs a finite position (w != 0); use PointLight for w = 0")

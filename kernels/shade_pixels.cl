@@ -4,8 +4,16 @@
  * are 3 * n_pixels reals (x plane, then y, then z), eye space; material holds
  * the material index per pixel, -1 where no surface covers the pixel.  Output
  * is RGBA interleaved, n_pixels * 4 reals: the frame's colour image.
+ *
+ * With TILED, the range-limited lights (extra_lights) are culled per screen
+ * tile of TILE_SIZE x TILE_SIZE pixels on the host: tile t's lights are
+ * tile_lights[tile_offsets[t] .. tile_offsets[t + 1]).
  */
 #include "lighting.h"
+
+#ifndef TILE_SIZE
+#define TILE_SIZE 16
+#endif
 
 __kernel void shade_pixels(const int n_pixels,
                            __global const real *position,
@@ -14,6 +22,10 @@ __kernel void shade_pixels(const int n_pixels,
                            const real bg_r, const real bg_g,
                            const real bg_b, const real bg_a,
                            LIGHTING_PARAMS,
+                           const int image_width,        /* pixels per row (TILED) */
+                           const int tiles_x,            /* tiles per row (TILED) */
+                           __global const int *tile_offsets,
+                           __global const int *tile_lights,
                            __global real *color)
 {
     const size_t i = get_global_id(0);
@@ -22,9 +34,16 @@ __kernel void shade_pixels(const int n_pixels,
     const int mat = material[i];
     real c[4] = {bg_r, bg_g, bg_b, bg_a};
     if (mat >= 0) {    /* background pixels are not lit */
+        int begin = 0, end = 0;
+#ifdef TILED
+        const int x = (int)(i % (size_t)image_width), y = (int)(i / (size_t)image_width);
+        const int tile = (y / TILE_SIZE) * tiles_x + x / TILE_SIZE;
+        begin = tile_offsets[tile];
+        end = tile_offsets[tile + 1];
+#endif
         clshade_light(position[i], position[n + i], position[2 * n + i],
                       normal[i], normal[n + i], normal[2 * n + i],
-                      mat, LIGHTING_ARGS, c);
+                      mat, LIGHTING_ARGS, tile_lights, begin, end, c);
     }
     color[4 * i + 0] = c[0];
     color[4 * i + 1] = c[1];

@@ -24,7 +24,7 @@ __kernel void shade_vertices(const int n_points,
     real c[4];
     clshade_light(position[i], position[n + i], position[2 * n + i],
                   normal[i], normal[n + i], normal[2 * n + i],
-                  material[i], LIGHTING_ARGS, c);
+                  material[i], LIGHTING_ARGS, (__global const int *)0, 0, 0, c);
     color[4 * i + 0] = c[0];
     color[4 * i + 1] = c[1];
     color[4 * i + 2] = c[2];

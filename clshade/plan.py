@@ -1,0 +1,221 @@
+"""The plan: which features a frame needs, why, and the kernel variant that follows.
+
+``make_plan`` looks at the lights, materials and (for whole scenes) the
+objects' bounds and the view frustum.  Its Plan lists each feature as on or
+off with a reason, the lights kept (in the order the kernel wants them:
+directional, point, spot), the lights dropped and why, whether per-pixel
+shading goes tiled, and the ``-D`` defines that specialise the kernel.
+``specialize=False`` gives the uber plan: every light, every feature behind
+run-time branches, one kernel for all scenes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import culling
+from .scene import SpotLight
+
+#: Per-pixel shading goes tiled from this many range-limited lights on (tiles
+#: cost a host pass over the G-buffer; below this brute force is cheaper).
+TILED_MIN_LIGHTS = 32
+
+
+@dataclass(frozen=True)
+class Feature:
+    name: str
+    on: bool
+    reason: str
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What one frame simulates.
+
+    lights: the lights the kernel loops over for every point, kernel order.
+    tile_lights: range-limited lights culled per screen tile (tiled only).
+    light_ids, tile_light_ids: their indices in the scene's light list.
+    dropped: (scene light index, reason) of lights that provably light nothing
+    visible.  all_lights: every light of the scene (their ambient sum is kept
+    even when dropped).  defines: the -D build options of the variant."""
+    shading: str
+    specular_model: str
+    precision: str
+    specialize: bool
+    tiled: bool
+    lights: tuple
+    light_ids: tuple
+    tile_lights: tuple
+    tile_light_ids: tuple
+    dropped: tuple
+    all_lights: tuple
+    features: tuple
+    defines: tuple
+    fold_attenuation: bool
+
+    def feature(self, name: str) -> Feature:
+        for f in self.features:
+            if f.name == name:
+                return f
+        raise KeyError(name)
+
+    def explain(self) -> str:
+        """One line per feature: 'name: on|off (reason)', then the lights dropped."""
+        lines = [f"{f.name}: {'on' if f.on else 'off'} ({f.reason})" for f in self.features]
+        lines += [f"light {i}: dropped ({why})" for i, why in self.dropped]
+        lines.append("variant: " + (" ".join(f"-D{d}" for d in self.defines) or "(uber kernel, no defines)"))
+        return "\n".join(lines)
+
+
+def _kind(light) -> str:
+    if light.directional:
+        return "directional"
+    if isinstance(light, SpotLight) and light.cutoff != 180.0:
+        return "spot"
+    return "point"
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def _drop_reason(index, light, scene, visible_spheres, frustum, view) -> str | None:
+    """Why light can be proven to light nothing visible, or None."""
+    if not any(light.diffuse[:3]) and not any(light.specular[:3]):
+        if light.range is None:
+            return "diffuse and specular are zero; its ambient is kept"
+        if not any(light.ambient[:3]):
+            return "all its colours are zero"
+    if scene is None or light.directional:
+        return None
+    pos = (view @ np.asarray(light.position))[:3]
+    spheres = visible_spheres
+    if light.range is not None:
+        if not culling.spheres_in_frustum(np.array([[*pos, light.range]]), frustum)[0]:
+            return f"its range {light.range:g} lies outside the view frustum"
+        dist = np.linalg.norm(spheres[:, :3] - pos, axis=1) - spheres[:, 3]
+        spheres = spheres[dist <= light.range]
+        if len(spheres) == 0:
+            return f"its range {light.range:g} reaches no visible object"
+    if isinstance(light, SpotLight) and light.cutoff != 180.0:
+        axis = view[:3, :3] @ np.asarray(light.direction)
+        axis = axis / np.linalg.norm(axis)
+        # a range-limited light's ambient is windowed but not coned: it must stay if it has any
+        coned = light.range is None or not any(light.ambient[:3])
+        if coned and not culling.cone_reaches_spheres(pos, axis, light.cutoff, spheres).any():
+            return "its cone reaches no visible object" + ("; its ambient is kept" if light.range is None else "")
+    return None
+
+
+def make_plan(lights, materials, *, shading: str = "phong", specular: str = "blinn", precision: str = "float",
+              specialize: bool = True, tiled=None, scene=None, aspect: float = 1.0) -> Plan:
+    """Plan a frame (scene given) or a point set (scene None: no culling).
+
+    lights: the scene's lights; materials: every material in use; tiled: None
+    (decide), True or False (only per-pixel shading can tile)."""
+    lights = tuple(lights)
+    per_pixel = shading in ("phong", "toon")
+    features = []
+    if not specialize:
+        defines = ("TILE_SIZE=%d" % culling.TILE_SIZE,)
+        features = [
+            Feature("specialize", False, "specialize=False: one uber kernel, every feature tested at run time"),
+            Feature("lights", bool(lights), f"{_plural(len(lights), 'light')}, none dropped"),
+            Feature("toon", shading == "toon", f"shading is {shading}"),
+            Feature("specular model", True, specular),
+            Feature("precision", True, precision),
+            Feature("path", True, "brute force: every pixel loops over every light"),
+        ]
+        return Plan(shading, specular, precision, False, False, lights, tuple(range(len(lights))), (), (), (),
+                    lights, tuple(features), defines, False)
+
+    view = scene.camera.view if scene is not None else np.eye(4)
+    visible = frustum = None
+    if scene is not None:
+        frustum = culling.frustum_planes(scene.camera.projection_matrix(aspect))
+        spheres = culling.object_spheres(scene)
+        visible = spheres[culling.spheres_in_frustum(spheres, frustum)]
+    kept, dropped = [], []
+    for i, light in enumerate(lights):
+        why = _drop_reason(i, light, scene, visible, frustum, view)
+        if why is None:
+            kept.append(i)
+        else:
+            dropped.append((i, why))
+
+    ranged = [i for i in kept if lights[i].range is not None]
+    if tiled is None:
+        use_tiles = per_pixel and len(ranged) >= TILED_MIN_LIGHTS
+        tile_reason = (f"{_plural(len(ranged), 'range-limited light')} "
+                       f"{'>=' if use_tiles else '<'} {TILED_MIN_LIGHTS}" if per_pixel
+                       else f"{shading} shading lights vertices or faces, not pixels")
+    else:
+        use_tiles = bool(tiled) and per_pixel and bool(ranged)
+        tile_reason = "tiled=%s requested" % tiled + ("" if use_tiles or not tiled else
+                                                      " but nothing to tile (no per-pixel range-limited light)")
+    order = {"directional": 0, "point": 1, "spot": 2}
+    main = [i for i in kept if not (use_tiles and lights[i].range is not None)]
+    main.sort(key=lambda i: order[_kind(lights[i])])
+    # the same order as brute force would use, so that both sum the same terms in the same order
+    extra = sorted((i for i in kept if use_tiles and lights[i].range is not None),
+                   key=lambda i: order[_kind(lights[i])])
+    counts = {k: sum(_kind(lights[i]) == k for i in main) for k in order}
+    main_lights = tuple(lights[i] for i in main)
+    used = tuple(lights[i] for i in kept)
+    positional = [lt for lt in used if not lt.directional]
+
+    attenuation = any(lt.attenuation[1] > 0 or lt.attenuation[2] > 0 for lt in positional)
+    if attenuation:
+        att_reason = "a positional light has kl or kq > 0"
+    elif positional:
+        att_reason = "every positional light has kl = kq = 0 (1/kc folded into its colours)"
+    else:
+        att_reason = "no point light or spotlight"
+    any_mat_spec = any(any(m.specular[:3]) for m in materials)
+    any_light_spec = any(any(lt.specular[:3]) for lt in used)
+    spec_on = any_mat_spec and any_light_spec
+    spec_reason = (f"{specular} model" if spec_on else
+                   "every material's specular is zero" if not any_mat_spec else
+                   "every light's specular is zero" if used else "no light to reflect")
+    ambient_sum = any(any(np.multiply(m.ambient[:3], lt.ambient[:3])) for m in materials for lt in lights
+                      if lt.range is None)
+    range_main = any(lights[i].range is not None for i in main)
+
+    features = [
+        Feature("specialize", True, "kernel built for this scene's features"),
+        Feature("directional", counts["directional"] > 0,
+                f"{_plural(counts['directional'], 'light')}" if counts["directional"] else "no directional light (w = 0)"),
+        Feature("point", counts["point"] > 0,
+                f"{_plural(counts['point'], 'light')}" if counts["point"] else "no point light (w = 1)"),
+        Feature("spot", counts["spot"] > 0,
+                f"{_plural(counts['spot'], 'light')}, cone test per point" if counts["spot"]
+                else "no SpotLight in the scene" if not any(_kind(lt) == "spot" for lt in lights)
+                else "every SpotLight was dropped or is tiled"),
+        Feature("attenuation", attenuation, att_reason),
+        Feature("specular", spec_on, spec_reason),
+        Feature("ambient", ambient_sum, "sum of ka*Ia over lights without range, precomputed per material"
+                if ambient_sum else "every ka*Ia is zero"),
+        Feature("range window", range_main or bool(extra),
+                f"{_plural(len(ranged), 'range-limited light')}" if ranged else "no light has a range"),
+        Feature("toon", shading == "toon", f"shading is {shading}"),
+        Feature("specular model", True, specular),
+        Feature("precision", True, precision),
+        Feature("tiled", use_tiles, (f"{culling.TILE_SIZE}x{culling.TILE_SIZE} tiles, lights culled per tile; "
+                                     if use_tiles else "brute force; ") + tile_reason),
+    ]
+    defines = [f"N_DIR={counts['directional']}", f"N_POINT={counts['point']}", f"N_SPOT={counts['spot']}",
+               f"TILE_SIZE={culling.TILE_SIZE}"]
+    if not attenuation:
+        defines.append("NO_ATTENUATION")
+    if not spec_on:
+        defines.append("NO_SPECULAR")
+    if not range_main:
+        defines.append("NO_RANGE")
+    if not ambient_sum:
+        defines.append("NO_AMBIENT")
+    if use_tiles:
+        defines.append("TILED")
+    return Plan(shading, specular, precision, True, use_tiles, main_lights, tuple(main),
+                tuple(lights[i] for i in extra), tuple(extra), tuple(dropped), lights, tuple(features),
+                tuple(defines), not attenuation)
