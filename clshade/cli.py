@@ -327,7 +327,7 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValidationError, DeviceError, OSError) as exc:
+    except (ValidationError, DeviceError, OSError, ImportError) as exc:
         print(f"clshade: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

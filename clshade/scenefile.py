@@ -68,7 +68,6 @@ import math
 import numbers
 import os
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -166,6 +165,19 @@ class SceneFile:
 
 
 # -- reading ---------------------------------------------------------------------
+
+def _tomllib():
+    """The standard library's TOML reader (Python 3.11+), or tomli, its backport."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:   # Python 3.10
+        try:
+            import tomli as tomllib
+        except ModuleNotFoundError:
+            raise ImportError("reading scene files needs Python 3.11 (tomllib) or, on 3.10, "
+                              "`pip install tomli`") from None
+    return tomllib
+
 
 def _fail(where: str, message: str):
     raise ValidationError(f"{where}: {message}")
@@ -462,9 +474,10 @@ def loads(text: str, base_dir=".") -> SceneFile:
     """Parse a scene from TOML text; mesh paths are relative to base_dir."""
     if not isinstance(text, str):
         raise ValidationError(f"text: expected TOML text (str), got {type(text).__name__}")
+    toml = _tomllib()
     try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+        doc = toml.loads(text)
+    except toml.TOMLDecodeError as exc:
         raise ValidationError(f"scene file: invalid TOML: {exc}") from None
     return from_dict(doc, base_dir)
 
@@ -476,11 +489,12 @@ def load(path) -> SceneFile:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"path: no such scene file: {str(p)!r}")
+    toml = _tomllib()
     try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+        doc = toml.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
         raise ValidationError(f"path: {p.name} is not UTF-8 text ({exc.reason})") from None
-    except tomllib.TOMLDecodeError as exc:
+    except toml.TOMLDecodeError as exc:
         raise ValidationError(f"{p.name}: invalid TOML: {exc}") from None
     sf = from_dict(doc, p.parent, p.resolve())
     return sf

@@ -374,6 +374,7 @@ class Viewer:
         ren.SetBackgroundTexture(self._texture)
         ren.TexturedBackgroundOn()
         p.camera.AddObserver("ModifiedEvent", self._on_camera_modified)
+        p.render_window.AddObserver("WindowResizeEvent", self._on_camera_modified)   # new size, new aspect
         ren.AddObserver("StartEvent", self._on_render_start)
         if p.iren is not None:
             style = p.iren.interactor.GetInteractorStyle()

@@ -125,3 +125,15 @@ def test_view_and_bad_input(renderer, scene, tmp_path):
         view.Viewer("scene.toml", renderer, off_screen=True)
     with pytest.raises(clshade.ValidationError, match="window_size"):
         view.show(np.zeros((4, 4, 3)), window_size=(0, 3), off_screen=True)
+
+
+def test_viewer_re_renders_at_a_new_window_size(renderer, scene):
+    viewer = view.Viewer(scene, renderer, window_size=(W, H), off_screen=True)
+    try:
+        viewer.screenshot()
+        viewer.plotter.window_size = (2 * W, H)
+        img = viewer.screenshot()
+        assert img.shape == (H, 2 * W, 3)
+        assert viewer.last_frame.color.shape[:2] == (H, 2 * W)
+    finally:
+        viewer.close()
