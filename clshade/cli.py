@@ -197,6 +197,8 @@ def _view(args) -> int:
     width, height = _size_of(sf, args)
     renderer = _renderer(args)
     off_screen = True if args.screenshot else None
+    if args.screenshot:
+        Path(args.screenshot).parent.mkdir(parents=True, exist_ok=True)
     viewer = view.Viewer(sf.scene, renderer, window_size=(width, height), off_screen=off_screen, **kwargs)
     viewer.show(screenshot=args.screenshot)
     if args.screenshot:
