@@ -29,6 +29,12 @@ _BYTES_PER_PIXEL_FIXED = 3 * 4 * 2
 _RASTER_BYTES_PER_PIXEL = 200
 
 
+def _launch_size(n: int) -> int:
+    """Global work size for n items: a multiple of 64, so the device can pick
+    full work-groups (kernels clamp or guard the excess)."""
+    return ((max(n, 1) + 63) // 64) * 64
+
+
 def real_dtype(precision: str):
     """numpy dtype of the kernel's real type for a precision name."""
     return np.float64 if precision == "double" else np.float32
@@ -107,8 +113,7 @@ class Renderer:
 
     def _run(self, kernel, n: int, args: list, events: list | None = None) -> cl.Event:
         kernel.set_args(*args)
-        global_size = ((max(n, 1) + 63) // 64) * 64
-        event = cl.enqueue_nd_range_kernel(self.queue, kernel, (global_size,), None)
+        event = cl.enqueue_nd_range_kernel(self.queue, kernel, (_launch_size(n),), None)
         if events is not None:
             events.append(event)
         return event
@@ -269,7 +274,9 @@ class Renderer:
                                                      packing.pack_lights(plan.tile_lights, view), TILE_SIZE,
                                                      cone_only=no_ambient)
         t_tiles = time.perf_counter()
-        out = self._out(n_pix * 4 * np.dtype(real).itemsize)
+        # shade_pixels writes a colour for every work-item of the launch (it is
+        # branch-free, see shade_pixels.cl): room for the padded global size
+        out = self._out(_launch_size(n_pix) * 4 * np.dtype(real).itemsize)
         events: list = []
         flat_face = gb.face_id.reshape(-1)
         if per_pixel:

@@ -18,7 +18,7 @@
  *
  * Build options (set by clshade.programs / clshade.plan):
  *   CLSHADE_DOUBLE     real = double (needs cl_khr_fp64)
- *   CLSHADE_FAST       built with -cl-fast-relaxed-math: use exp2/log2 for powers
+ *   CLSHADE_FAST       built with -cl-fast-relaxed-math
  *   SPECULAR_PHONG     reflect-vector specular instead of Blinn's half vector
  *   TOON               quantise L.N to the lower edge of its band
  * Specialisation (absent = the uber kernel: every feature behind run-time tests):
@@ -51,6 +51,33 @@
 typedef double real;
 #else
 typedef float real;
+#endif
+
+/* Everything is forced inline: PoCL vectorises the loop over work-items only
+ * when it contains no call and no inner loop (light loops have compile-time
+ * counts in specialised builds and are unrolled). */
+#define CLSHADE_INLINE inline __attribute__((always_inline))
+
+/* Maths on clang's builtins where there is clang (PoCL, most GPU drivers):
+ * they become LLVM intrinsics, which vectorise, whereas PoCL 3.0's library
+ * fabs/fmax/sqrt are opaque calls that stop its vectoriser.  Same IEEE results. */
+#if defined(__clang__) && !defined(CLSHADE_NO_BUILTINS)
+#ifdef CLSHADE_DOUBLE
+#define R_SQRT(x) __builtin_sqrt(x)
+#define R_FABS(x) __builtin_fabs(x)
+#define R_FMAX(a, b) __builtin_fmax(a, b)
+#define R_FMIN(a, b) __builtin_fmin(a, b)
+#else
+#define R_SQRT(x) __builtin_sqrtf(x)
+#define R_FABS(x) __builtin_fabsf(x)
+#define R_FMAX(a, b) __builtin_fmaxf(a, b)
+#define R_FMIN(a, b) __builtin_fminf(a, b)
+#endif
+#else
+#define R_SQRT(x) sqrt(x)
+#define R_FABS(x) fabs(x)
+#define R_FMAX(a, b) fmax(a, b)
+#define R_FMIN(a, b) fmin(a, b)
 #endif
 
 #define GEOM_EPS ((real)1e-30)
@@ -89,35 +116,77 @@ typedef float real;
  * the largest component first (a hand-written v * rsqrt(dot(v, v)) overflows
  * at 1e19 and loses denormals).  Returns the length, or 0 (and a zero vector)
  * when the vector is too short to have a direction. */
-inline real clshade_unit3(real x, real y, real z, real *ux, real *uy, real *uz)
+CLSHADE_INLINE real clshade_unit3(real x, real y, real z, real *ux, real *uy, real *uz)
 {
-    const real m = fmax(fabs(x), fmax(fabs(y), fabs(z)));
+    const real m = R_FMAX(R_FABS(x), R_FMAX(R_FABS(y), R_FABS(z)));
     const int ok = m > GEOM_EPS;
     const real inv_m = ok ? (real)1 / m : (real)0;
     x *= inv_m; y *= inv_m; z *= inv_m;          /* components in [-1, 1] */
-    const real l = sqrt(x * x + y * y + z * z);
+    const real l = R_SQRT(x * x + y * y + z * z);
     const real inv_l = ok ? (real)1 / l : (real)0;
     *ux = x * inv_l; *uy = y * inv_l; *uz = z * inv_l;
     return ok ? m * l : (real)0;
 }
 
-/* x^y for x in [0, 1], y >= 0, with x^0 = 1 and 0^y = 0 for y > 0. */
-inline real clshade_pow01(real x, real y)
+#ifndef CLSHADE_DOUBLE
+/* log2(x) for x > 0 (float): exponent from the bits, and for the mantissa m
+ * in [R_SQRT(1/2), R_SQRT(2)) the series log(m) = 2 atanh(s), s = (m-1)/(m+1),
+ * |s| <= 0.172, to s^11 (relative error below 1e-8).  PoCL's pow() is a
+ * scalar library call that costs ~40x this and blocks vectorisation. */
+CLSHADE_INLINE float clshade_log2f(float x)
 {
-#ifdef CLSHADE_FAST
-    const real p = exp2(y * log2(fmax(x, (real)1e-30)));
-#else
+    int bits = as_int(x);
+    int e = ((bits >> 23) & 0xff) - 127;
+    float m = as_float((bits & 0x007fffff) | 0x3f800000);      /* [1, 2) */
+    const int big = m > 1.41421356f;
+    m = big ? m * 0.5f : m;
+    e = big ? e + 1 : e;
+    const float s = (m - 1.0f) / (m + 1.0f);
+    const float s2 = s * s;
+    const float series = s * (2.0f + s2 * (0.666666667f + s2 * (0.4f + s2 * (0.285714286f
+                         + s2 * (0.222222222f + s2 * 0.181818182f)))));
+    return (float)e + series * 1.44269504f;
+}
+
+/* 2^y for y <= 0 (float): 2^n from the bits, 2^f for f in [-1/2, 1/2] by its
+ * Taylor series to degree 7 (relative error below 1e-8); results below the
+ * normal range (y < -126) are 0, which is what the contract asks of huge
+ * exponents. */
+CLSHADE_INLINE float clshade_exp2f(float y)
+{
+    const float n = (float)(int)(y - 0.5f);     /* y <= 0: an integer within 1/2 (rint() is a call) */
+    const float f = (y - n) * 0.693147181f;                     /* e^f, |f| <= 0.347 */
+    const float p = 1.0f + f * (1.0f + f * (0.5f + f * (0.166666667f + f * (0.0416666667f
+                    + f * (0.00833333333f + f * (0.00138888889f + f * 0.000198412698f))))));
+    const int ni = (int)(n > -127.0f ? n : -127.0f);
+    const float scale = as_float((ni + 127) << 23);
+    return (n < -126.0f) ? 0.0f : p * scale;
+}
+#endif
+
+/* x^y for x in [0, 1], y >= 0, with x^0 = 1 and 0^y = 0 for y > 0. */
+CLSHADE_INLINE real clshade_pow01(real x, real y)
+{
+#ifdef CLSHADE_DOUBLE
     const real p = pow(x, y);
+#else
+#ifdef CLSHADE_FAST
+    /* the fast build's reciprocals are approximate (about 1e-7 relative), so
+     * a dot product of two unit vectors that should be 1 can come out just
+     * below it; snap those to 1, or 1^1e4 would lose 0.1% */
+    x = (x >= 1.0f - 2e-7f) ? 1.0f : x;
+#endif
+    const real p = clshade_exp2f(y * clshade_log2f(R_FMAX(x, 1e-30f)));
 #endif
     return (y == (real)0) ? (real)1 : ((x > (real)0) ? p : (real)0);
 }
 
-inline real clshade_clamp01(real x) { return fmin(fmax(x, (real)0), (real)1); }
+CLSHADE_INLINE real clshade_clamp01(real x) { return R_FMIN(R_FMAX(x, (real)0), (real)1); }
 
 /* One light's contribution at a point.  kind and with_range are
  * compile-time constants at every call site, so each specialised loop keeps
  * only its own code. */
-inline void clshade_light_term(const int kind, const int with_range,
+CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
                                real px, real py, real pz,
                                real Nx, real Ny, real Nz, int has_normal,
                                real Ex, real Ey, real Ez, real shininess,
@@ -135,7 +204,7 @@ inline void clshade_light_term(const int kind, const int with_range,
     real att = (real)1;
 #ifndef NO_ATTENUATION
     if (kind != KIND_DIRECTIONAL) {
-        const real a = (real)1 / fmax(lt[9] + d * lt[10] + d * d * lt[11], ATT_MIN_DENOM);
+        const real a = (real)1 / R_FMAX(lt[9] + d * lt[10] + d * d * lt[11], ATT_MIN_DENOM);
         att = (w != (real)0) ? a : (real)1;
     }
 #endif
@@ -151,7 +220,7 @@ inline void clshade_light_term(const int kind, const int with_range,
     real win = (real)1;
     if (with_range && kind != KIND_DIRECTIONAL) {
         const real range = lt[13];
-        const real q = d / fmax(range, GEOM_EPS);
+        const real q = d / R_FMAX(range, GEOM_EPS);
         const real q2 = q * q;
         const real t = clshade_clamp01((real)1 - q2 * q2);
         win = (range > (real)0) ? t * t : (real)1;
@@ -178,7 +247,7 @@ inline void clshade_light_term(const int kind, const int with_range,
 #else
     {
         const real hx = Lx + Ex, hy = Ly + Ey, hz = Lz + Ez;
-        const real hm = fmax(fabs(hx), fmax(fabs(hy), fabs(hz)));
+        const real hm = R_FMAX(R_FABS(hx), R_FMAX(R_FABS(hy), R_FABS(hz)));
         real Hx, Hy, Hz;
         clshade_unit3(hx, hy, hz, &Hx, &Hy, &Hz);
         const real k = clshade_pow01(clshade_clamp01(Nx * Hx + Ny * Hy + Nz * Hz), shininess);
@@ -200,7 +269,7 @@ inline void clshade_light_term(const int kind, const int with_range,
 /* The lighting of one eye-space point (px, py, pz) with normal (nx, ny, nz)
  * (any length) and material index mat, by every light of `lights` and by the
  * extra lights extra_ids[extra_begin .. extra_end).  Writes RGBA to out[0..3]. */
-inline void clshade_light(real px, real py, real pz,
+CLSHADE_INLINE void clshade_light(real px, real py, real pz,
                           real nx, real ny, real nz,
                           int mat, LIGHTING_PARAMS,
                           __global const int *extra_ids, int extra_begin, int extra_end,
@@ -229,14 +298,17 @@ inline void clshade_light(real px, real py, real pz,
 #define MAIN_RANGE 1
 #endif
 #if defined(N_DIR) && defined(N_POINT) && defined(N_SPOT)
+#pragma unroll
     for (int k = 0; k < N_DIR; ++k)
         clshade_light_term(KIND_DIRECTIONAL, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
                            lights + k * LIGHT_STRIDE, pr + k * PRODUCT_STRIDE,
                            n_toon_bands, toon_bands, &r, &g, &b);
+#pragma unroll
     for (int k = N_DIR; k < N_DIR + N_POINT; ++k)
         clshade_light_term(KIND_POINT, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
                            lights + k * LIGHT_STRIDE, pr + k * PRODUCT_STRIDE,
                            n_toon_bands, toon_bands, &r, &g, &b);
+#pragma unroll
     for (int k = N_DIR + N_POINT; k < N_DIR + N_POINT + N_SPOT; ++k)
         clshade_light_term(KIND_SPOT, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
                            lights + k * LIGHT_STRIDE, pr + k * PRODUCT_STRIDE,
