@@ -118,12 +118,10 @@ def _render(args) -> int:
                  "phong": "lighting once per covered pixel on the interpolated normal",
                  "toon": "lighting per covered pixel with L.N quantised to bands"}[frame.shading]
         table.add_row("where", where)
-        toon = kwargs.get("toon") if frame.shading == "toon" else None
-        options = build_options(frame.precision, frame.specular, bool(toon))
+        plan = frame.plan
+        options = build_options(frame.precision, frame.specular, frame.shading == "toon", plan.defines)
         table.add_row("build options", " ".join(options) or "(none)")
-        plan = getattr(frame, "plan", None) or frame.extra.get("plan")
-        if plan is not None:
-            table.add_row("plan", str(plan))
+        table.add_row("plan", plan.explain())
         covered = int((frame.gbuffer.face_id >= 0).sum())
         table.add_row("pixels", f"{covered} of {width * height} covered")
         table.add_row("device", frame.device)

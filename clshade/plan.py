@@ -24,8 +24,9 @@ TILED_MIN_LIGHTS = 32
 
 @dataclass(frozen=True)
 class Feature:
+    """One line of the plan: a feature switched on or off (on = None: a setting, not a switch)."""
     name: str
-    on: bool
+    on: bool | None
     reason: str
 
 
@@ -62,7 +63,8 @@ class Plan:
 
     def explain(self) -> str:
         """One line per feature: 'name: on|off (reason)', then the lights dropped."""
-        lines = [f"{f.name}: {'on' if f.on else 'off'} ({f.reason})" for f in self.features]
+        lines = [f"{f.name}: {f.reason}" if f.on is None else f"{f.name}: {'on' if f.on else 'off'} ({f.reason})"
+                 for f in self.features]
         lines += [f"light {i}: dropped ({why})" for i, why in self.dropped]
         lines.append("variant: " + (" ".join(f"-D{d}" for d in self.defines) or "(uber kernel, no defines)"))
         return "\n".join(lines)
@@ -123,9 +125,9 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
             Feature("specialize", False, "specialize=False: one uber kernel, every feature tested at run time"),
             Feature("lights", bool(lights), f"{_plural(len(lights), 'light')}, none dropped"),
             Feature("toon", shading == "toon", f"shading is {shading}"),
-            Feature("specular model", True, specular),
-            Feature("precision", True, precision),
-            Feature("path", True, "brute force: every pixel loops over every light"),
+            Feature("specular model", None, specular),
+            Feature("precision", None, precision),
+            Feature("tiled", False, "brute force: every pixel loops over every light"),
         ]
         return Plan(shading, specular, precision, False, False, lights, tuple(range(len(lights))), (), (), (),
                     lights, tuple(features), defines, False)
@@ -199,8 +201,8 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
         Feature("range window", range_main or bool(extra),
                 f"{_plural(len(ranged), 'range-limited light')}" if ranged else "no light has a range"),
         Feature("toon", shading == "toon", f"shading is {shading}"),
-        Feature("specular model", True, specular),
-        Feature("precision", True, precision),
+        Feature("specular model", None, specular),
+        Feature("precision", None, precision),
         Feature("tiled", use_tiles, (f"{culling.TILE_SIZE}x{culling.TILE_SIZE} tiles, lights culled per tile; "
                                      if use_tiles else "brute force; ") + tile_reason),
     ]

@@ -50,7 +50,8 @@ def bundled(name: str) -> Mesh:
     mesh = Mesh.from_pyvista(loaders[name]())
     centre = (mesh.vertices.max(axis=0) + mesh.vertices.min(axis=0)) / 2
     radius = np.max(np.linalg.norm(mesh.vertices - centre, axis=1))
-    return Mesh((mesh.vertices - centre) / radius, mesh.faces)
+    # a uniform scale and a shift leave normals as they are: keep the polygons' normals
+    return Mesh((mesh.vertices - centre) / radius, mesh.faces, face_normals=mesh.face_normals)
 
 
 BUILTIN = {"sphere": sphere, "torus": torus, "plane": plane, "cube": cube,
