@@ -1,7 +1,7 @@
 """Lights, materials and toon bands packed into the flat arrays the kernels read.
 
 The record layouts are the ones lighting.h declares (LIGHT_STRIDE,
-PRODUCT_STRIDE, MATERIAL_STRIDE).  Everything here is float64; the renderer
+MATERIAL_STRIDE).  Everything here is float64; the renderer
 casts to the kernel's real type.
 """
 from __future__ import annotations
@@ -12,9 +12,8 @@ from . import validate as v
 from .errors import ValidationError
 from .scene import Material, PointLight, SpotLight
 
-LIGHT_STRIDE = 16
-PRODUCT_STRIDE = 9
-MATERIAL_STRIDE = 8
+LIGHT_STRIDE = 24
+MATERIAL_STRIDE = 12
 ATT_MIN_DENOM = 1e-6                           # lighting.h's floor of the attenuation denominator
 DEFAULT_TOON_BANDS = (0.75, 0.5, 0.25, 0.0)   # the lecture's table
 
@@ -45,8 +44,13 @@ def toon_bands(toon) -> np.ndarray | None:
     return np.sort(bands)
 
 
-def pack_lights(lights, view: np.ndarray) -> np.ndarray:
-    """(max(n, 1), LIGHT_STRIDE) float64: lights moved to eye space by view (4, 4)."""
+def pack_lights(lights, view: np.ndarray, fold_attenuation: bool = False) -> np.ndarray:
+    """(max(n, 1), LIGHT_STRIDE) float64: lights moved to eye space by view (4, 4).
+
+    Colours ride along: Ia (kept only for range-limited lights: the others
+    are in ambient_sum), Id, Is.  fold_attenuation: the lights have
+    kl = kq = 0, so their constant 1/kc goes into Id and Is here and the
+    kernel skips attenuation."""
     out = np.zeros((max(len(lights), 1), LIGHT_STRIDE))
     rot = view[:3, :3]
     for i, light in enumerate(lights):
@@ -60,41 +64,35 @@ def pack_lights(lights, view: np.ndarray) -> np.ndarray:
             out[i, 8] = light.exponent
             out[i, 12] = 1.0
         out[i, 13] = light.range or 0.0
+        if light.range is not None:
+            out[i, 14:17] = light.ambient[:3]
+        scale = 1.0
+        if fold_attenuation and not light.directional:
+            scale = 1.0 / max(light.attenuation[0], ATT_MIN_DENOM)
+        out[i, 17:20] = np.multiply(light.diffuse[:3], scale)
+        out[i, 20:23] = np.multiply(light.specular[:3], scale)
     return out
 
 
-def pack_materials(materials, all_lights) -> np.ndarray:
-    """(n, MATERIAL_STRIDE) float64: shininess, output alpha and the ambient
-    sum of ka * Ia over every light without a range (also lights the plan
-    dropped: a light that lights nothing still adds its ambient)."""
+def ambient_sum(lights) -> np.ndarray:
+    """(3,) float64: the sum of Ia over every light without a range (also
+    lights the plan dropped: a light that lights nothing still adds its ambient)."""
+    out = np.zeros(3)
+    for light in lights:
+        if light.range is None:
+            out += light.ambient[:3]
+    return out
+
+
+def pack_materials(materials) -> np.ndarray:
+    """(n, MATERIAL_STRIDE) float64: shininess, output alpha, ka, kd, ks (RGB)."""
     out = np.zeros((len(materials), MATERIAL_STRIDE))
     for i, m in enumerate(materials):
         out[i, 0] = m.shininess
         out[i, 1] = m.diffuse[3]
-        for light in all_lights:
-            if light.range is None:
-                out[i, 2:5] += np.multiply(m.ambient[:3], light.ambient[:3])
-    return out
-
-
-def pack_products(materials, lights, fold_attenuation: bool = False) -> np.ndarray:
-    """(n_materials, max(n_lights, 1), PRODUCT_STRIDE) float64: the lecture's
-    AmbientProduct, DiffuseProduct, SpecularProduct (RGB) per material and light.
-
-    The ambient product is kept only for range-limited lights (the others are
-    in the material's ambient sum).  fold_attenuation: the lights have
-    kl = kq = 0, so their constant 1/kc goes into the products here and the
-    kernel skips attenuation."""
-    out = np.zeros((len(materials), max(len(lights), 1), PRODUCT_STRIDE))
-    for i, m in enumerate(materials):
-        for k, light in enumerate(lights):
-            if light.range is not None:
-                out[i, k, 0:3] = np.multiply(m.ambient[:3], light.ambient[:3])
-            scale = 1.0
-            if fold_attenuation and not light.directional:
-                scale = 1.0 / max(light.attenuation[0], ATT_MIN_DENOM)
-            out[i, k, 3:6] = np.multiply(m.diffuse[:3], light.diffuse[:3]) * scale
-            out[i, k, 6:9] = np.multiply(m.specular[:3], light.specular[:3]) * scale
+        out[i, 2:5] = m.ambient[:3]
+        out[i, 5:8] = m.diffuse[:3]
+        out[i, 8:11] = m.specular[:3]
     return out
 
 

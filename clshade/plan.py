@@ -180,8 +180,8 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
     spec_reason = (f"{specular} model" if spec_on else
                    "every material's specular is zero" if not any_mat_spec else
                    "every light's specular is zero" if used else "no light to reflect")
-    ambient_sum = any(any(np.multiply(m.ambient[:3], lt.ambient[:3])) for m in materials for lt in lights
-                      if lt.range is None)
+    ambient_sum = any(any(np.multiply(m.ambient[:3], lt.ambient[:3])) for m in materials
+                      for lt in lights if lt.range is None or lt in used)
     range_main = any(lights[i].range is not None for i in main)
 
     features = [
@@ -196,7 +196,7 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
                 else "every SpotLight was dropped or is tiled"),
         Feature("attenuation", attenuation, att_reason),
         Feature("specular", spec_on, spec_reason),
-        Feature("ambient", ambient_sum, "sum of ka*Ia over lights without range, precomputed per material"
+        Feature("ambient", ambient_sum, "sum of Ia over lights without range precomputed, times ka"
                 if ambient_sum else "every ka*Ia is zero"),
         Feature("range window", range_main or bool(extra),
                 f"{_plural(len(ranged), 'range-limited light')}" if ranged else "no light has a range"),

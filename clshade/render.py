@@ -102,14 +102,13 @@ class Renderer:
         """The LIGHTING_PARAMS of lighting.h for a plan (lights moved to eye space by view)."""
         band_array = np.zeros(1) if bands is None else bands
         return [np.int32(len(plan.lights)),
-                self._in(packing.pack_lights(plan.lights, view).astype(real)),
-                self._in(packing.pack_products(materials, plan.lights, plan.fold_attenuation).astype(real)),
-                self._in(packing.pack_materials(materials, plan.all_lights).astype(real)),
+                self._in(packing.pack_lights(plan.lights, view, plan.fold_attenuation).astype(real)),
+                self._in(packing.pack_materials(materials).astype(real)),
+                self._in(packing.ambient_sum(plan.all_lights).astype(real)),
                 np.int32(0 if bands is None else bands.size),
                 self._in(band_array.astype(real)),
                 np.int32(len(plan.tile_lights)),
-                self._in(packing.pack_lights(plan.tile_lights, view).astype(real)),
-                self._in(packing.pack_products(materials, plan.tile_lights, plan.fold_attenuation).astype(real))]
+                self._in(packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation).astype(real))]
 
     def _run(self, kernel, n: int, args: list, events: list | None = None) -> cl.Event:
         kernel.set_args(*args)
@@ -145,6 +144,18 @@ class Renderer:
             raise ValidationError(f"width, height: a {width}x{height} {precision} frame needs "
                                   + " and ".join(problems) + "; render a smaller image")
 
+    def _vector_width(self, n: int, precision: str, row: int | None = None) -> int:
+        """Points per work-item (lighting.h's VW): 8, explicit SIMD, on CPU
+        devices, whose OpenCL vectorisers give up on the lighting loop; 1 on
+        GPUs, which spread work-items over their lanes themselves.  1 also for
+        fewer than 8 points, for tiled shading when rows (of length row)
+        would split a work-item's pixels between tiles, and for double
+        precision (PoCL 3.0's double8 pow() returns Inf and NaN)."""
+        if (not self.device.type & cl.device_type.CPU or n < 8 or (row is not None and row % 8)
+                or precision == "double"):
+            return 1
+        return 8
+
     def _variant(self, source: str, precision: str, specular: str, toon: bool, defines: tuple = ()) -> dict:
         return self.programs.kernels(source, build_options(precision, specular, toon, defines))
 
@@ -170,14 +181,15 @@ class Renderer:
         real = real_dtype(precision)
         plan = make_plan(lights, (material,), shading="toon" if bands is not None else "phong",
                          specular=specular, precision=precision, specialize=specialize, tiled=False)
-        kern = self._variant("shade_vertices.cl", precision, specular, bands is not None,
-                             plan.defines)["shade_vertices"]
         count = p.shape[0]
+        vw = self._vector_width(count, precision)
+        kern = self._variant("shade_vertices.cl", precision, specular, bands is not None,
+                             plan.defines + (f"VW={vw}",))["shade_vertices"]
         out = self._out(count * 4 * np.dtype(real).itemsize)
         args = [np.int32(count), self._in(p.T.astype(real)), self._in(n.T.astype(real)),
                 self._in(np.zeros(count, np.int32))]
         args += self._lighting_args(plan, (material,), np.eye(4), bands, real)
-        self._run(kern, count, args + [out])
+        self._run(kern, -(-count // vw), args + [out])
         result = np.empty((count, 4), dtype=real)
         if count:
             cl.enqueue_copy(self.queue, result, out)
@@ -253,10 +265,13 @@ class Renderer:
         # Kernels first, so that a first frame's build time is reported on its own.
         per_pixel = shading in ("phong", "toon")
         if per_pixel:
+            vw = self._vector_width(width * height, precision, width if plan.tiled else None)
             kern = self._variant("shade_pixels.cl", precision, specular, bands is not None,
-                                 plan.defines)["shade_pixels"]
+                                 plan.defines + (f"VW={vw}",))["shade_pixels"]
         else:
-            kerns = self._variant("shade_vertices.cl", precision, specular, False, plan.defines)
+            n_points = sum(o.mesh.n_vertices if shading == "gouraud" else o.mesh.n_faces for o in scene.objects)
+            vw = self._vector_width(n_points, precision)
+            kerns = self._variant("shade_vertices.cl", precision, specular, False, plan.defines + (f"VW={vw}",))
         t_build = time.perf_counter()
 
         geom = eye_space_geometry(scene)
@@ -274,9 +289,7 @@ class Renderer:
                                                      packing.pack_lights(plan.tile_lights, view), TILE_SIZE,
                                                      cone_only=no_ambient)
         t_tiles = time.perf_counter()
-        # shade_pixels writes a colour for every work-item of the launch (it is
-        # branch-free, see shade_pixels.cl): room for the padded global size
-        out = self._out(_launch_size(n_pix) * 4 * np.dtype(real).itemsize)
+        out = self._out(n_pix * 4 * np.dtype(real).itemsize)
         events: list = []
         flat_face = gb.face_id.reshape(-1)
         if per_pixel:
@@ -285,7 +298,7 @@ class Renderer:
             tile_args = [np.int32(width), np.int32(tiles_x), self._in(offsets), self._in(ids)]
             self.queue.finish()
             t_upload = time.perf_counter()
-            self._run(kern, n_pix, [np.int32(n_pix), *bufs, *bg, *light_args, *tile_args, out], events)
+            self._run(kern, -(-n_pix // vw), [np.int32(n_pix), *bufs, *bg, *light_args, *tile_args, out], events)
         else:
             if shading == "gouraud":
                 pts, nrm, mats = geom.vertices, geom.vertex_normals, geom.vertex_material
@@ -299,7 +312,7 @@ class Renderer:
                 resolve_bufs = [self._in(gb.bary_planes), self._in(geom.faces.reshape(-1))]
             self.queue.finish()
             t_upload = time.perf_counter()
-            self._run(kerns["shade_vertices"], count,
+            self._run(kerns["shade_vertices"], -(-count // vw),
                       [np.int32(count), *point_bufs, *light_args, point_colors], events)
             if shading == "gouraud":
                 self._run(kerns["gouraud_resolve"], n_pix,

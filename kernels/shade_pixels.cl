@@ -3,17 +3,30 @@
  * The G-buffer arrives as planes (structure of arrays): position and normal
  * are 3 * n_pixels reals (x plane, then y, then z), eye space; material holds
  * the material index per pixel, -1 where no surface covers the pixel.  Output
- * is RGBA interleaved, n_pixels * 4 reals: the frame's colour image (the
- * buffer holds 4 reals for every work-item of the launch, which may be more).
+ * is RGBA interleaved, n_pixels * 4 reals: the frame's colour image.
+ *
+ * Each work-item shades VW consecutive pixels (lighting.h); launch
+ * ceil(n_pixels / VW) work-items or more: the last ones shift back to end at
+ * the last pixel (rewriting a few pixels with identical values), so nothing
+ * is read or written out of bounds and no branch is needed.  Needs
+ * n_pixels >= VW.
  *
  * With TILED, the range-limited lights (extra_lights) are culled per screen
  * tile of TILE_SIZE x TILE_SIZE pixels on the host: tile t's lights are
- * tile_lights[tile_offsets[t] .. tile_offsets[t + 1]).
+ * tile_lights[tile_offsets[t] .. tile_offsets[t + 1]).  A work-item's VW
+ * pixels must then lie in one tile (the host uses VW = 1 unless the image
+ * width is a multiple of VW).
  */
 #include "lighting.h"
 
 #ifndef TILE_SIZE
 #define TILE_SIZE 16
+#endif
+
+#if VW == 1
+#define LOADV(p, off) ((p)[off])
+#else
+#define LOADV(p, off) vload8(0, (p) + (off))
 #endif
 
 __kernel void shade_pixels(const int n_pixels,
@@ -29,28 +42,38 @@ __kernel void shade_pixels(const int n_pixels,
                            __global const int *tile_lights,
                            __global real *color)
 {
-    /* Branch-free on purpose (PoCL vectorises only if-convertible code): the
-     * global size may exceed n_pixels, reads are clamped and color has room
-     * for every work-item; background pixels are lit as material 0 and then
-     * replaced by the background colour. */
-    const size_t gid = get_global_id(0);
     const size_t n = (size_t)n_pixels;
-    const size_t i = gid < n ? gid : n - 1;
-    const int mat = material[i];
+    size_t base = get_global_id(0) * VW;
+    base = base + VW <= n ? base : n - VW;
+    int mat[VW], lit[VW];
+    for (int j = 0; j < VW; ++j) {
+        const int m = material[base + j];
+        lit[j] = m >= 0;
+        mat[j] = m > 0 ? m : 0;     /* background pixels are lit as material 0, then replaced */
+    }
     int begin = 0, end = 0;
 #ifdef TILED
-    const int x = (int)(i % (size_t)image_width), y = (int)(i / (size_t)image_width);
+    const int x = (int)(base % (size_t)image_width), y = (int)(base / (size_t)image_width);
     const int tile = (y / TILE_SIZE) * tiles_x + x / TILE_SIZE;
     begin = tile_offsets[tile];
     end = tile_offsets[tile + 1];
 #endif
-    real c[4];
-    clshade_light(position[i], position[n + i], position[2 * n + i],
-                  normal[i], normal[n + i], normal[2 * n + i],
-                  mat > 0 ? mat : 0, LIGHTING_ARGS, tile_lights, begin, end, c);
-    const int bg = mat < 0;
-    color[4 * gid + 0] = bg ? bg_r : c[0];
-    color[4 * gid + 1] = bg ? bg_g : c[1];
-    color[4 * gid + 2] = bg ? bg_b : c[2];
-    color[4 * gid + 3] = bg ? bg_a : c[3];
+    const clshade_material m = clshade_load_material(materials, mat);
+    realv c[4];
+    clshade_light(LOADV(position, base), LOADV(position, n + base), LOADV(position, 2 * n + base),
+                  LOADV(normal, base), LOADV(normal, n + base), LOADV(normal, 2 * n + base),
+                  &m, LIGHTING_ARGS, tile_lights, begin, end, c);
+    const real bg[4] = {bg_r, bg_g, bg_b, bg_a};
+    real px[4][VW];
+    for (int k = 0; k < 4; ++k) {
+#if VW == 1
+        px[k][0] = c[k];
+#else
+        vstore8(c[k], 0, px[k]);
+#endif
+    }
+    __global real *out = color + 4 * base;
+    for (int j = 0; j < VW; ++j)
+        for (int k = 0; k < 4; ++k)
+            out[4 * j + k] = lit[j] ? px[k][j] : bg[k];
 }

@@ -3,13 +3,21 @@
  *   shade_vertices   lighting at n points (mesh vertices for Gouraud, face
  *                    centroids with Newell normals for flat, or arbitrary
  *                    points for Renderer.shade_points); planes as in
- *                    shade_pixels.cl, output RGBA interleaved n * 4.
+ *                    shade_pixels.cl, output RGBA interleaved n * 4.  VW
+ *                    points per work-item, the last work-items shifted back
+ *                    as in shade_pixels.cl (needs n >= VW).
  *   gouraud_resolve  per pixel: the face's three vertex colours blended by the
  *                    G-buffer's perspective-correct barycentrics.
  *   flat_resolve     per pixel: the colour of the pixel's face.
  * In both resolves face_id < 0 marks an empty pixel, which gets the background.
  */
 #include "lighting.h"
+
+#if VW == 1
+#define LOADV(p, off) ((p)[off])
+#else
+#define LOADV(p, off) vload8(0, (p) + (off))
+#endif
 
 __kernel void shade_vertices(const int n_points,
                              __global const real *position,
@@ -18,17 +26,28 @@ __kernel void shade_vertices(const int n_points,
                              LIGHTING_PARAMS,
                              __global real *color)
 {
-    const size_t i = get_global_id(0);
-    if (i >= (size_t)n_points) return;
     const size_t n = (size_t)n_points;
-    real c[4];
-    clshade_light(position[i], position[n + i], position[2 * n + i],
-                  normal[i], normal[n + i], normal[2 * n + i],
-                  material[i], LIGHTING_ARGS, (__global const int *)0, 0, 0, c);
-    color[4 * i + 0] = c[0];
-    color[4 * i + 1] = c[1];
-    color[4 * i + 2] = c[2];
-    color[4 * i + 3] = c[3];
+    size_t base = get_global_id(0) * VW;
+    base = base + VW <= n ? base : n - VW;
+    int mat[VW];
+    for (int j = 0; j < VW; ++j) mat[j] = material[base + j];
+    const clshade_material m = clshade_load_material(materials, mat);
+    realv c[4];
+    clshade_light(LOADV(position, base), LOADV(position, n + base), LOADV(position, 2 * n + base),
+                  LOADV(normal, base), LOADV(normal, n + base), LOADV(normal, 2 * n + base),
+                  &m, LIGHTING_ARGS, (__global const int *)0, 0, 0, c);
+    real px[4][VW];
+    for (int k = 0; k < 4; ++k) {
+#if VW == 1
+        px[k][0] = c[k];
+#else
+        vstore8(c[k], 0, px[k]);
+#endif
+    }
+    __global real *out = color + 4 * base;
+    for (int j = 0; j < VW; ++j)
+        for (int k = 0; k < 4; ++k)
+            out[4 * j + k] = px[k][j];
 }
 
 __kernel void gouraud_resolve(const int n_pixels,
