@@ -1,6 +1,6 @@
 """The per-pixel lighting of kernels/lighting.h, vectorised numpy, float32.
 
-Reads the same packed arrays the kernel reads (clshade.packing: lights
+Reads the bench's packed arrays (bench/peers/packing.py: lights
 (n_lights, 16) eye space, products (n_materials, n_lights, 9), materials
 (n_materials, 4)) and the G-buffer planes, and returns (n_pixels, 4) RGBA
 float32.  Point, directional and spot lights, attenuation, Blinn specular;

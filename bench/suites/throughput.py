@@ -13,22 +13,17 @@ import time
 
 import numpy as np
 
-from clshade import packing
-
 from .. import common
 from ..peers import numpy_shade, roofline
 from ..peers import c_shade
+from ..peers import packing as peer_packing
 
 NAME = "throughput"
 LIGHTS = (1, 8, 64)
 
 
 def _packed(scene):
-    materials = tuple(o.material for o in scene.objects)
-    view = scene.camera.view
-    return (packing.pack_lights(scene.lights, view).astype(np.float32),
-            packing.pack_products(materials, scene.lights).astype(np.float32),
-            packing.pack_materials(materials).astype(np.float32))
+    return peer_packing.pack(scene)
 
 
 def _time_peer(fn, repeats, warmup=1):
