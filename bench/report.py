@@ -81,6 +81,19 @@ def targets(data) -> list:
         out.append(("3. Gouraud vs Phong, whole frame (pixels ≫ vertices)", ratio(gp.get("frame_ratio")), "≥ 3×",
                     None if gp.get("frame_ratio") is None else gp["frame_ratio"] >= 3))
         out.append(("3. Gouraud vs Phong, shading stage only", ratio(gp.get("shade_ratio")), "(for scale)", None))
+    sp = _suite(data, "specialize")
+    if sp:
+        one = next((r for r in sp["rows"] if r["scene"].startswith("1 point, diffuse only")), None)
+        if one:
+            out.append(("issue 5: specialised vs uber, 1 point light diffuse only (frame)",
+                        ratio(one["frame_speedup"]), "≥ 1.3×", one["frame_speedup"] >= 1.3))
+            out.append(("issue 5: the same, relighting a G-buffer", ratio(one["relight_speedup"]), "(for scale)",
+                        None))
+            out.append(("issue 5: the same, kernel only", ratio(one["kernel_speedup"]), "(for scale)", None))
+        last = sp["light_rows"][-1] if sp.get("light_rows") else None
+        if last and "tiled_vs_8" in last:
+            out.append((f"issue 5: tiled, {last['lights']} lights vs 8 lights (frame)", ratio(last["tiled_vs_8"]),
+                        "≤ 4×", last["tiled_vs_8"] <= 4))
     rs = _suite(data, "resources")
     if rs:
         mem = rs.get("memory", {})
@@ -249,6 +262,24 @@ def stages_plot(st, path):
 
 
 # -- report ---------------------------------------------------------------------------
+def lights_plot(sp, path):
+    plt = _plt()
+    rows = sp["light_rows"]
+    n = [r["lights"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.loglog(n, [r["brute_frame_s"] * 1e3 for r in rows], "o-", label="brute force, frame")
+    ax.loglog(n, [r["tiled_frame_s"] * 1e3 for r in rows], "s-", label="tiled, frame")
+    ax.loglog(n, [r["tiled_kernel_s"] * 1e3 for r in rows], "s--", label="tiled, kernel only")
+    ax.set_xlabel("range-limited point lights")
+    ax.set_ylabel("ms")
+    ax.set_title(f"{sp['size'][0]}x{sp['size'][1]}: frame time against light count")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def device_section(data) -> str:
     slug = data.get("slug", "device")
     img = HERE / "images" / slug
@@ -435,6 +466,37 @@ def device_section(data) -> str:
         if rs.get("cached_variant_build_s") is not None:
             md.append(f"- a variant built earlier in the process: build {rs['cached_variant_build_s'] * 1e3:.3f} ms")
         md.append("")
+    sp = _suite(data, "specialize")
+    if sp:
+        md += ["### 7. Specialised kernels and tiled shading (issue 5)", ""]
+        if sp.get("size_note"):
+            md += [f"*{sp['size_note']}.*", ""]
+        md += [f"{sp['size'][0]}x{sp['size'][1]}, median of {sp['repeats']} frames after a warm-up. "
+               f"{sp.get('scene_note', '')}", ""]
+        md.append(table(["scene", "uber frame ms", "specialised frame ms", "frame speed-up",
+                         "uber relight ms", "specialised relight ms", "relight speed-up",
+                         "uber kernel ms", "specialised kernel ms", "kernel speed-up", "variant"],
+                        [[r["scene"], f(r["uber_frame_s"] * 1e3), f(r["specialized_frame_s"] * 1e3),
+                          ratio(r["frame_speedup"]), f(r["uber_relight_s"] * 1e3),
+                          f(r["specialized_relight_s"] * 1e3), ratio(r["relight_speedup"]),
+                          f(r["uber_kernel_s"] * 1e3),
+                          f(r["specialized_kernel_s"] * 1e3), ratio(r["kernel_speedup"]), f"`{r['defines']}`"]
+                         for r in sp["rows"]]))
+        md += ["", "Relight: the frame again on its own G-buffer (`render(..., gbuffer=frame.gbuffer)`), "
+               "everything but rasterization.", ""]
+        md.append("")
+        md.append(table(["lights", "brute frame ms", "tiled frame ms", "tiles (host) ms", "brute kernel ms",
+                         "tiled kernel ms", "tiled relight ms", "tiled ÷ tiled(8), frame", "relight"],
+                        [[r["lights"], f(r["brute_frame_s"] * 1e3), f(r["tiled_frame_s"] * 1e3),
+                          f(r["tiles_s"] * 1e3), f(r["brute_kernel_s"] * 1e3), f(r["tiled_kernel_s"] * 1e3),
+                          f(r["tiled_relight_s"] * 1e3), ratio(r.get("tiled_vs_8")),
+                          ratio(r.get("tiled_relight_vs_8"))] for r in sp["light_rows"]]))
+        md.append("")
+        try:
+            lights_plot(sp, img / "lights.png")
+            md += [f"![frame time against light count]({rel}/lights.png)", ""]
+        except Exception as exc:
+            md += [f"(plot failed: {exc})", ""]
     failed = [n for n, s in data.get("suites", {}).items() if isinstance(s, dict) and "error" in s]
     for n in failed:
         md += [f"Suite {n} failed: `{data['suites'][n]['error']}`", ""]

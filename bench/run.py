@@ -24,7 +24,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
-SUITES = ("accuracy", "throughput", "endtoend", "scaling", "stages", "resources")
+SUITES = ("accuracy", "throughput", "endtoend", "scaling", "stages", "resources", "specialize")
 
 
 @dataclass

@@ -20,6 +20,9 @@ from .scene import SpotLight
 #: Per-pixel shading goes tiled from this many range-limited lights on (tiles
 #: cost a host pass over the G-buffer; below this brute force is cheaper).
 TILED_MIN_LIGHTS = 32
+#: Up to this many lights the kernel's light loops have compile-time counts
+#: and unroll; beyond, one run-time loop keeps build times short.
+MAX_UNROLLED_LIGHTS = 64
 
 
 @dataclass(frozen=True)
@@ -206,8 +209,13 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
         Feature("tiled", use_tiles, (f"{culling.TILE_SIZE}x{culling.TILE_SIZE} tiles, lights culled per tile; "
                                      if use_tiles else "brute force; ") + tile_reason),
     ]
-    defines = [f"N_DIR={counts['directional']}", f"N_POINT={counts['point']}", f"N_SPOT={counts['spot']}",
-               f"TILE_SIZE={culling.TILE_SIZE}"]
+    unrolled = len(main) <= MAX_UNROLLED_LIGHTS
+    features.insert(1, Feature("light loop", unrolled, f"{_plural(len(main), 'light')} unrolled, one loop per kind"
+                               if unrolled else f"{len(main)} lights > {MAX_UNROLLED_LIGHTS}: one run-time loop "
+                               "(unrolling more costs compile time, not frame time)"))
+    defines = [f"N_DIR={counts['directional']}", f"N_POINT={counts['point']}", f"N_SPOT={counts['spot']}"] \
+        if unrolled else []
+    defines.append(f"TILE_SIZE={culling.TILE_SIZE}")
     if not attenuation:
         defines.append("NO_ATTENUATION")
     if not spec_on:

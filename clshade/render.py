@@ -242,7 +242,7 @@ class Renderer:
 
     def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
                specular: str = "blinn", precision: str = "float", toon=True, *,
-               specialize: bool = True, tiled=None) -> Frame:
+               specialize: bool = True, tiled=None, gbuffer: GBuffer | None = None) -> Frame:
         """Render scene into a width x height Frame.
 
         shading: flat (lighting once per face, Newell normal at the centroid),
@@ -252,7 +252,10 @@ class Renderer:
         specialize: build a kernel for this scene's features and drop lights
         that light nothing visible (False: the uber kernel, every light).
         tiled: None (the plan decides), True or False: cull range-limited
-        lights per 16x16 tile for per-pixel shading."""
+        lights per 16x16 tile for per-pixel shading.
+        gbuffer: relight an earlier frame's G-buffer (frame.gbuffer) instead
+        of rasterizing again; valid when the scene's geometry, camera and
+        image size are unchanged (lights and materials may change)."""
         t0 = time.perf_counter()
         plan = self.plan(scene, width, height, shading=shading, specular=specular, precision=precision,
                          specialize=specialize, tiled=tiled)
@@ -274,14 +277,23 @@ class Renderer:
             kerns = self._variant("shade_vertices.cl", precision, specular, False, plan.defines + (f"VW={vw}",))
         t_build = time.perf_counter()
 
-        geom = eye_space_geometry(scene)
-        gb = rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=real)
+        if gbuffer is not None:
+            if not isinstance(gbuffer, GBuffer):
+                raise ValidationError(f"gbuffer: expected a clshade.GBuffer, got {type(gbuffer).__name__}")
+            if gbuffer.face_id.shape != (height, width) or gbuffer.position_planes.dtype != real:
+                raise ValidationError(f"gbuffer: expected a {width}x{height} {np.dtype(real).name} G-buffer, got "
+                                      f"{gbuffer.width}x{gbuffer.height} {gbuffer.position_planes.dtype}")
+            if gbuffer.material_id.max(initial=-1) >= len(scene.objects):
+                raise ValidationError("gbuffer: its material ids do not fit this scene's objects")
+        geom = eye_space_geometry(scene) if gbuffer is None or not per_pixel else None
+        gb = gbuffer if gbuffer is not None else \
+            rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=real)
         t_raster = time.perf_counter()
 
         n_pix = width * height
         bg = [real(c) for c in scene.background]
         view = scene.camera.view
-        light_args = self._lighting_args(plan, geom.materials, view, bands, real)
+        light_args = self._lighting_args(plan, tuple(o.material for o in scene.objects), view, bands, real)
         tiles_x, offsets, ids = 1, np.zeros(2, np.int32), np.zeros(1, np.int32)
         if plan.tiled:
             no_ambient = [not any(light.ambient[:3]) for light in plan.tile_lights]

@@ -155,3 +155,16 @@ def test_simd_and_scalar_kernels_agree(renderer, monkeypatch, shading):
     monkeypatch.setattr(renderer, "_vector_width", lambda *a, **k: 1)
     scalar = renderer.render(scene, 72, 40, shading=shading)
     assert np.max(np.abs(simd.color - scalar.color)) <= 2e-6
+
+
+def test_relighting_a_gbuffer_equals_a_full_render(renderer):
+    scene = golden_scene()
+    first = renderer.render(scene, 64, 48)
+    moved = clshade.Scene(scene.objects, [clshade.PointLight((-2, 1, 3), diffuse=(0.3, 0.9, 0.3))], scene.camera,
+                          scene.background)
+    relit = renderer.render(moved, 64, 48, gbuffer=first.gbuffer)
+    full = renderer.render(moved, 64, 48)
+    assert relit.gbuffer is first.gbuffer and relit.timings["raster"] < full.timings["raster"]
+    assert np.array_equal(relit.color, full.color)
+    with pytest.raises(clshade.ValidationError, match="gbuffer"):
+        renderer.render(moved, 32, 48, gbuffer=first.gbuffer)

@@ -1,0 +1,122 @@
+"""Suite 7, specialize: what per-scene kernels and tiled shading buy.
+
+Part A: uber kernel (specialize=False: every feature behind run-time
+branches) against the specialised kernel, per-pixel Phong at full size, for a
+matrix of scenes from "one point light, diffuse only" up; frame time (wall
+clock), relight time (the same frame on its own G-buffer: plan, upload,
+shade, download, no rasterization) and kernel time (profiling events),
+medians after a warm-up.
+Target (issue 5): at least 1.3x faster for one point light, diffuse only.
+
+Part B: 1 ... 1024 range-limited point lights over a floor with objects,
+brute force (every pixel loops over every light) against tiled (16x16 tiles,
+lights culled per tile on the host).  Target: 1024 lights in at most 4x the
+frame time of 8 lights (tiled)."""
+from __future__ import annotations
+
+import numpy as np
+
+import clshade
+from clshade import shapes
+from clshade.transforms import translation
+
+from .. import common
+
+NAME = "specialize"
+SHINY = dict(specular=(0.8, 0.8, 0.8), shininess=40)
+MATTE = dict(specular=(0.0, 0.0, 0.0), shininess=40)
+
+# (label, lights factory, material keywords)
+SCENES = (
+    ("1 point, diffuse only", lambda: [clshade.PointLight((2, 3, 4))], MATTE),
+    ("1 point + specular", lambda: [clshade.PointLight((2, 3, 4))], SHINY),
+    ("1 point + specular + attenuation", lambda: [clshade.PointLight((2, 3, 4), attenuation=(1, 0.05, 0.01))], SHINY),
+    ("1 directional + specular", lambda: [clshade.PointLight((0.3, 1, 1, 0))], SHINY),
+    ("1 spot + specular + attenuation", lambda: [clshade.SpotLight((0, 3, 2), (0, -1, -0.5), 30, 8,
+                                                                   attenuation=(1, 0.05, 0.01))], SHINY),
+    ("point + directional + spot, all features", lambda: [
+        clshade.PointLight((2, 3, 4), attenuation=(1, 0.05, 0.01)), clshade.PointLight((0.3, 1, 1, 0)),
+        clshade.SpotLight((0, 3, 2), (0, -1, -0.5), 30, 8)], SHINY),
+    ("8 points, all features", lambda: [clshade.PointLight((3 * np.cos(a), 2, 3 * np.sin(a) + 2),
+                                                           attenuation=(1, 0.05, 0.01))
+                                        for a in np.linspace(0, np.pi, 8)], SHINY),
+)
+LIGHT_COUNTS = (1, 8, 64, 256, 1024)
+
+
+def _object_scene(lights, material):
+    mesh = shapes.sphere(1.0, 256, 128)
+    cam = clshade.Camera.look_at((0, 0, 1.3), (0, 0, 0), (0, 1, 0), fov_y=60)   # the sphere fills the frame
+    return clshade.Scene([clshade.Object(mesh, clshade.Material(**material))], lights, cam)
+
+
+def many_lights_scene(n, seed=7):
+    """A 20 x 20 floor with a grid of boxes; n range-limited point lights just above it."""
+    rng = np.random.default_rng(seed)
+    objs = [clshade.Object(shapes.plane(20.0, 8), clshade.Material(diffuse=(0.7, 0.7, 0.7), shininess=30))]
+    for x in (-6, -2, 2, 6):
+        for z in (-8, -4, 0):
+            objs.append(clshade.Object(shapes.cube(1.2), clshade.Material(diffuse=(0.3, 0.5, 0.9), shininess=50),
+                                       translation((x, 0.6, z))))
+    lights = [clshade.PointLight((rng.uniform(-10, 10), rng.uniform(0.2, 1.5), rng.uniform(-10, 4)),
+                                 ambient=(0, 0, 0), diffuse=tuple(rng.uniform(0.2, 1.0, 3)),
+                                 specular=(0.5, 0.5, 0.5), attenuation=(1, 0.5, 1.0), range=1.5)
+              for _ in range(n)]
+    cam = clshade.Camera.look_at((0, 7, 9), (0, 0, -2), (0, 1, 0), fov_y=55)
+    return clshade.Scene(objs, lights, cam)
+
+
+def _time(renderer, scene, w, h, repeats, **kw):
+    """Medians of (frame s, kernel s, tile lists s, relight s: the frame again
+    on its own G-buffer, no rasterization) and the last frame."""
+    first = renderer.render(scene, w, h, **kw)              # warm-up: build, caches
+    frames = [renderer.render(scene, w, h, **kw) for _ in range(repeats)]
+    relit = [renderer.render(scene, w, h, gbuffer=first.gbuffer, **kw) for _ in range(repeats)]
+    return (common.median([fr.timings["total"] for fr in frames]),
+            common.median([fr.timings["kernel"] for fr in frames]),
+            common.median([fr.timings.get("tiles", 0.0) for fr in frames]),
+            common.median([fr.timings["total"] for fr in relit]), frames[-1])
+
+
+def run(ctx) -> dict:
+    (w, h), repeats = ((640, 360), 2) if ctx.quick else ((1920, 1080), 3)
+    counts = LIGHT_COUNTS[:4] if ctx.quick else LIGHT_COUNTS
+    bar = ctx.bar(len(SCENES) * 2 + len(counts) * 2, NAME)
+    rows = []
+    for label, make_lights, material in SCENES:
+        scene = _object_scene(make_lights(), material)
+        out = {"scene": label}
+        for spec in (False, True):
+            frame_s, kernel_s, _, relight_s, fr = _time(ctx.renderer, scene, w, h, repeats, specialize=spec)
+            key = "specialized" if spec else "uber"
+            out[f"{key}_frame_s"], out[f"{key}_kernel_s"], out[f"{key}_relight_s"] = frame_s, kernel_s, relight_s
+            if spec:
+                out["defines"] = " ".join(fr.plan.defines)
+            bar.advance(f"{label}, {key}")
+        out["kernel_speedup"] = out["uber_kernel_s"] / out["specialized_kernel_s"]
+        out["frame_speedup"] = out["uber_frame_s"] / out["specialized_frame_s"]
+        out["relight_speedup"] = out["uber_relight_s"] / out["specialized_relight_s"]
+        rows.append(out)
+    light_rows = []
+    for n in counts:
+        scene = many_lights_scene(n)
+        out = {"lights": n}
+        for tiled in (False, True):
+            frame_s, kernel_s, tiles_s, relight_s, fr = _time(ctx.renderer, scene, w, h, repeats, tiled=tiled)
+            key = "tiled" if tiled else "brute"
+            out[f"{key}_frame_s"], out[f"{key}_kernel_s"], out[f"{key}_relight_s"] = frame_s, kernel_s, relight_s
+            if tiled:
+                out["tiles_s"] = tiles_s
+            out[f"{key}_kept_lights"] = len(fr.plan.lights) + len(fr.plan.tile_lights)
+            bar.advance(f"{n} lights, {key}")
+        light_rows.append(out)
+    bar.close()
+    t8 = next((r for r in light_rows if r["lights"] == 8), None)
+    for r in light_rows:
+        if t8:
+            r["tiled_vs_8"] = r["tiled_frame_s"] / t8["tiled_frame_s"]
+            r["tiled_relight_vs_8"] = r["tiled_relight_s"] / t8["tiled_relight_s"]
+    return {"size": [w, h], "repeats": repeats, "warmup": 1, "rows": rows, "light_rows": light_rows,
+            "size_note": f"quick run: {w}x{h}, up to {counts[-1]} lights" if ctx.quick else "",
+            "scene_note": "Part A: 65k-triangle sphere filling the frame, per-pixel Phong (Blinn). "
+                          "Part B: floor with 12 boxes, point lights of range 1.5 just above it."}
