@@ -322,9 +322,20 @@ CLSHADE_INLINE clshade_material clshade_load_material(__global const real *mater
     clshade_material m;
     int same = 1;
     for (int j = 1; j < VW; ++j) same &= mat[j] == mat[0];
+    if (same) {                 /* the common case: 11 loads, broadcast */
+        __global const real *rec = materials + mat[0] * MATERIAL_STRIDE;
+        m.shininess = RV(rec[0]);
+        m.alpha = RV(rec[1]);
+        for (int c = 0; c < 3; ++c) {
+            m.ka[c] = RV(rec[2 + c]);
+            m.kd[c] = RV(rec[5 + c]);
+            m.ks[c] = RV(rec[8 + c]);
+        }
+        return m;
+    }
     real v[VW][11];
     for (int j = 0; j < VW; ++j) {
-        __global const real *rec = materials + (same ? mat[0] : mat[j]) * MATERIAL_STRIDE;
+        __global const real *rec = materials + mat[j] * MATERIAL_STRIDE;
         for (int c = 0; c < 11; ++c) v[j][c] = rec[c];
     }
 #if VW == 1
