@@ -138,7 +138,6 @@ def from_pyvista(cls, polydata, *, keep_normals: bool = False):
             cell_normals = np.asarray(cells, dtype=np.float64)
 
     offsets, connectivity = _cell_array(surf.GetPolys())
-    poly_normals = polygon_newell_normals(points, offsets, connectivity)
     has_polygons = bool(np.any(np.diff(offsets) > 3))
 
     # Triangulate a copy that carries each cell's id, so every triangle knows its polygon.
@@ -164,6 +163,8 @@ def from_pyvista(cls, polydata, *, keep_normals: bool = False):
         # polys are numbered after verts and lines; strips after polys (VTK's order)
         poly_index = source - n_verts - n_lines
         from_poly = (poly_index >= 0) & (poly_index < n_polys)
+        # only needed (and only paid for: it holds every corner several times) with real polygons
+        poly_normals = polygon_newell_normals(points, offsets, connectivity)
         own = _normals.newell_face_normals(points, faces)
         face_normals = own.copy()
         taken = poly_normals[np.where(from_poly, poly_index, 0)]

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+_CHUNK = 1 << 18        # faces per batch of the vectorised Newell sums
+
 
 def newell_face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Newell normals of triangles, unit length, (M, 3) float64.
@@ -14,16 +16,16 @@ def newell_face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     offset from the origin and cancel it inexactly.  Zero-area faces get a
     zero normal (they must not poison vertex normals).
     """
-    p = vertices[faces]                       # (M, 3, 3)
-    p = p - p[:, :1, :]
-    q = np.roll(p, -1, axis=1)                # next vertex of each corner
-    d = p - q
-    s = p + q
-    n = np.stack([
-        np.sum(d[..., 1] * s[..., 2], axis=1),
-        np.sum(d[..., 2] * s[..., 0], axis=1),
-        np.sum(d[..., 0] * s[..., 1], axis=1),
-    ], axis=1)
+    n = np.empty((faces.shape[0], 3))
+    for start in range(0, faces.shape[0], _CHUNK):    # in chunks: the temporaries hold every corner
+        p = vertices[faces[start:start + _CHUNK]]     # (m, 3, 3)
+        p = p - p[:, :1, :]
+        q = np.roll(p, -1, axis=1)                    # next vertex of each corner
+        d = p - q
+        s = p + q
+        n[start:start + _CHUNK, 0] = np.sum(d[..., 1] * s[..., 2], axis=1)
+        n[start:start + _CHUNK, 1] = np.sum(d[..., 2] * s[..., 0], axis=1)
+        n[start:start + _CHUNK, 2] = np.sum(d[..., 0] * s[..., 1], axis=1)
     return unit_rows(n)
 
 

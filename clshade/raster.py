@@ -26,7 +26,7 @@ from .geometry import SceneGeometry
 
 SUBPIXEL = 256          # fixed-point steps per pixel (8 sub-pixel bits, as GPUs use)
 GUARD_BAND = 8.0        # NDC extent kept unclipped; beyond it triangles are clipped
-CHUNK_CANDIDATES = 1 << 22   # candidate pixels tested per vectorised batch
+CHUNK_CANDIDATES = 1 << 21   # candidate pixels (and winners) per vectorised batch: bounds the temporaries
 EMPTY = -1              # face id / material id of a pixel no triangle covers
 
 
@@ -212,12 +212,12 @@ def _fragments(t: _RasterTriangles, width: int):
         # Positive float32 bit patterns sort like the floats: the key orders by
         # depth first, then by face id, so ties resolve deterministically.
         key = (depth.view(np.uint32).astype(np.uint64) << np.uint64(32)) | t.face[tri].astype(np.uint64)
-        pix_parts.append(iy * width + ix)
+        pix_parts.append((iy * width + ix).astype(np.int32))      # int32: images stay below 2**31 pixels
         key_parts.append(key)
-        tri_parts.append(tri)
+        tri_parts.append(tri.astype(np.int32))
         start_tri = stop_tri
     if not pix_parts:
-        return np.zeros(0, np.int64), np.zeros(0, np.uint64), np.zeros(0, np.int64)
+        return np.zeros(0, np.int32), np.zeros(0, np.uint64), np.zeros(0, np.int32)
     return np.concatenate(pix_parts), np.concatenate(key_parts), np.concatenate(tri_parts)
 
 
@@ -228,7 +228,9 @@ def _scan(geometry: SceneGeometry, projection: np.ndarray, width: int, height: i
     simple, piece_clip, piece_bary, piece_face = _clip_stage(tri_clip)
     all_clip = np.concatenate([tri_clip[simple], piece_clip])
     all_face = np.concatenate([simple, piece_face]).astype(np.int32)
+    del tri_clip, verts_clip
     t = _setup(all_clip, all_face, piece_bary, simple.size, width, height)
+    del all_clip
     return (t, *_fragments(t, width))
 
 
@@ -253,32 +255,32 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     won = key == zbuf[pix]
     pix, tri = pix[won], tri[won]
 
-    # Perspective-correct barycentrics of the winners, then mapped to the original face.
-    px = (pix % width) * SUBPIXEL + SUBPIXEL // 2
-    py = (pix // width) * SUBPIXEL + SUBPIXEL // 2
-    lam = (_edge_values(t, tri, px, py) / t.area[tri]).T         # (n, 3) screen-space
-    q = lam * t.inv_w[tri]
-    bary = q / q.sum(axis=1, keepdims=True)
-    clipped = tri >= t.n_simple
-    if np.any(clipped):
-        bary[clipped] = np.einsum("ni,nij->nj", bary[clipped], t.bary_map[tri[clipped] - t.n_simple])
-    face = t.face[tri]
-
-    corners = geometry.faces[face]                               # (n, 3)
-    position = np.einsum("ni,nij->nj", bary, geometry.vertices[corners])
-    normal = np.einsum("ni,nij->nj", bary, geometry.vertex_normals[corners])
-
     face_id = np.full(n_pix, EMPTY, dtype=np.int32)
-    face_id[pix] = face
     material_id = np.full(n_pix, EMPTY, dtype=np.int32)
-    material_id[pix] = geometry.face_material[face]
     depth = np.ones(n_pix, dtype=np.float32)
     depth[pix] = (zbuf[pix] >> np.uint64(32)).astype(np.uint32).view(np.float32)
-    planes = []
-    for values in (position, normal, bary):
-        plane = np.zeros((3, n_pix), dtype=dtype)
-        plane[:, pix] = values.T
-        planes.append(plane.reshape(3, height, width))
+    del zbuf, key
+    planes = [np.zeros((3, n_pix), dtype=dtype) for _ in range(3)]    # position, normal, barycentric
+    # Winners in batches: the float64 temporaries hold 9 values per pixel.
+    for start in range(0, pix.size, CHUNK_CANDIDATES):
+        p_w, t_w = pix[start:start + CHUNK_CANDIDATES], tri[start:start + CHUNK_CANDIDATES]
+        # perspective-correct barycentrics, then mapped to the original face
+        px = (p_w % width) * SUBPIXEL + SUBPIXEL // 2
+        py = (p_w // width) * SUBPIXEL + SUBPIXEL // 2
+        lam = (_edge_values(t, t_w, px, py) / t.area[t_w]).T         # (n, 3) screen-space
+        q = lam * t.inv_w[t_w]
+        bary = q / q.sum(axis=1, keepdims=True)
+        clipped = t_w >= t.n_simple
+        if np.any(clipped):
+            bary[clipped] = np.einsum("ni,nij->nj", bary[clipped], t.bary_map[t_w[clipped] - t.n_simple])
+        face = t.face[t_w]
+        face_id[p_w] = face
+        material_id[p_w] = geometry.face_material[face]
+        corners = geometry.faces[face]                               # (n, 3)
+        planes[0][:, p_w] = np.einsum("ni,nij->jn", bary, geometry.vertices[corners])
+        planes[1][:, p_w] = np.einsum("ni,nij->jn", bary, geometry.vertex_normals[corners])
+        planes[2][:, p_w] = bary.T
+    planes = [plane.reshape(3, height, width) for plane in planes]
     return GBuffer(face_id=face_id.reshape(height, width), material_id=material_id.reshape(height, width),
                    depth=depth.reshape(height, width), position_planes=planes[0],
                    normal_planes=planes[1], bary_planes=planes[2])

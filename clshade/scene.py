@@ -68,8 +68,9 @@ class Mesh:
         """(N, 3) float64 unit vertex normals (given, or the average of adjacent face normals)."""
         if self._given_vertex_normals is not None:
             return _normals.unit_rows(self._given_vertex_normals)
-        return _normals.vertex_normals(self.n_vertices, self.faces,
-                                       _normals.newell_face_normals(self.vertices, self.faces))
+        own = self.face_normals if self._given_face_normals is None else \
+            _normals.newell_face_normals(self.vertices, self.faces)
+        return _normals.vertex_normals(self.n_vertices, self.faces, own)
 
     def __repr__(self) -> str:
         return f"Mesh(n_vertices={self.n_vertices}, n_faces={self.n_faces})"
