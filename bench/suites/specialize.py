@@ -46,7 +46,7 @@ LIGHT_COUNTS = (1, 8, 64, 256, 1024)
 
 def _object_scene(lights, material):
     mesh = shapes.sphere(1.0, 256, 128)
-    cam = clshade.Camera.look_at((0, 0, 1.3), (0, 0, 0), (0, 1, 0), fov_y=60)   # the sphere fills the frame
+    cam = clshade.Camera.look_at((0, 0, 2.0), (0, 0, 0), (0, 1, 0), fov_y=60)   # the sphere fills most of the frame
     return clshade.Scene([clshade.Object(mesh, clshade.Material(**material))], lights, cam)
 
 
