@@ -183,38 +183,58 @@ def _edge_values(t: _RasterTriangles, tri: np.ndarray, px: np.ndarray, py: np.nd
 
 
 def _fragments(t: _RasterTriangles, width: int):
-    """Covered pixels of every triangle: (pixel index, depth-and-face key, triangle)."""
+    """Covered pixels of every triangle: (pixel index, depth-and-face key, triangle).
+
+    Candidates are the pixels of each triangle's bounding box, batched; a
+    batch holds whole triangles, contiguous, so per-triangle values reach
+    their candidates by np.repeat (sequential) rather than by fancy indexing.
+    The edge functions and the depth are affine in the pixel: each is its
+    value at the box's first pixel centre plus integer steps per column and
+    row (exact in int64 for the edge functions)."""
     counts = t.bw * t.bh
     ends = np.cumsum(counts)
+    half = SUBPIXEL // 2
+    # per triangle: edge functions (minus the fill-rule bias) at the box origin, steps per pixel
+    ox = t.x0 * SUBPIXEL + half
+    oy = t.y0 * SUBPIXEL + half
+    e0 = t.edge_c + t.edge_dx * oy[:, None] - t.edge_dy * ox[:, None] - t.bias       # (T, 3) int64
+    step_x = -t.edge_dy * SUBPIXEL
+    step_y = t.edge_dx * SUBPIXEL
+    # window-space depth plane: z = sum_i E_i z_i / A
+    inv_area = 1.0 / t.area
+    z0 = np.einsum("ti,ti->t", (e0 + t.bias).astype(np.float64), t.z_ndc) * inv_area
+    zx = np.einsum("ti,ti->t", step_x.astype(np.float64), t.z_ndc) * inv_area
+    zy = np.einsum("ti,ti->t", step_y.astype(np.float64), t.z_ndc) * inv_area
     pix_parts, key_parts, tri_parts = [], [], []
     start_tri = 0
     n = counts.size
     while start_tri < n:
         base = ends[start_tri] - counts[start_tri]
         stop_tri = max(int(np.searchsorted(ends, base + CHUNK_CANDIDATES, side="right")), start_tri + 1)
-        cnt = counts[start_tri:stop_tri]
-        tri = np.repeat(np.arange(start_tri, stop_tri), cnt)
-        local = np.arange(tri.size, dtype=np.int64) - np.repeat(ends[start_tri:stop_tri] - cnt - base, cnt)
-        bw = t.bw[tri]
+        sl = slice(start_tri, stop_tri)
+        cnt = counts[sl]
+        rep = lambda values: np.repeat(values[sl], cnt, axis=0)       # noqa: E731 - per-triangle to per-candidate
+        local = np.arange(int(cnt.sum()), dtype=np.int64) - rep(ends - counts - base)
+        bw = rep(t.bw)
         ly = local // bw
-        ix = t.x0[tri] + (local - ly * bw)
-        iy = t.y0[tri] + ly
-        px = ix * SUBPIXEL + SUBPIXEL // 2
-        py = iy * SUBPIXEL + SUBPIXEL // 2
-        e = _edge_values(t, tri, px, py)
-        inside = np.all(e >= t.bias[tri].T, axis=0)
-        tri, ix, iy, e = tri[inside], ix[inside], iy[inside], e[:, inside]
-        lam = e / t.area[tri]
-        z = np.einsum("ij,ij->j", lam, t.z_ndc[tri].T) if tri.size else np.zeros(0)
+        lx = local - ly * bw
+        inside = None
+        for i in range(3):
+            e = np.repeat(e0[sl, i], cnt) + np.repeat(step_x[sl, i], cnt) * lx + np.repeat(step_y[sl, i], cnt) * ly
+            inside = e >= 0 if inside is None else inside & (e >= 0)
+        tri = np.repeat(np.arange(start_tri, stop_tri, dtype=np.int32), cnt)[inside]
+        lx, ly = lx[inside], ly[inside]
+        z = z0[tri] + zx[tri] * lx + zy[tri] * ly
         in_depth = (z >= -1.0) & (z <= 1.0)
         depth = ((z[in_depth] + 1.0) * 0.5).astype(np.float32)
-        tri, ix, iy = tri[in_depth], ix[in_depth], iy[in_depth]
+        tri, lx, ly = tri[in_depth], lx[in_depth], ly[in_depth]
         # Positive float32 bit patterns sort like the floats: the key orders by
         # depth first, then by face id, so ties resolve deterministically.
         key = (depth.view(np.uint32).astype(np.uint64) << np.uint64(32)) | t.face[tri].astype(np.uint64)
-        pix_parts.append((iy * width + ix).astype(np.int32))      # int32: images stay below 2**31 pixels
+        pix = (t.y0[tri] + ly) * width + (t.x0[tri] + lx)
+        pix_parts.append(pix.astype(np.int32))      # int32: images stay below 2**31 pixels
         key_parts.append(key)
-        tri_parts.append(tri.astype(np.int32))
+        tri_parts.append(tri)
         start_tri = stop_tri
     if not pix_parts:
         return np.zeros(0, np.int32), np.zeros(0, np.uint64), np.zeros(0, np.int32)
