@@ -77,57 +77,80 @@ def tile_boxes(position_planes: np.ndarray, covered: np.ndarray, tile: int = TIL
     return tx, ty, lo, hi, cov.any(axis=(1, 3)).reshape(-1)
 
 
+def _sphere_hits_box(centre, radius, lo, hi):
+    """Elementwise: sphere (centre (..., 3), radius (...)) reaches box [lo, hi] (..., 3)."""
+    gap = np.maximum(lo - centre, 0.0) + np.maximum(centre - hi, 0.0)
+    return np.sum(gap * gap, axis=-1) <= (radius * (1 + 1e-6)) ** 2
+
+
+def _cone_hits_spheres(apex, axis, cos_cut, centre, radius):
+    """Elementwise cone_reaches_spheres for pairs: apex, axis, centre (n, 3); cos_cut, radius (n,)."""
+    v = centre - apex
+    dist = np.linalg.norm(v, axis=1)
+    safe = np.where(dist > 0, dist, 1.0)
+    angle = np.arccos(np.clip(np.sum(v * axis, axis=1) / safe, -1.0, 1.0))
+    half = np.arcsin(np.clip(radius / safe, 0.0, 1.0))
+    reach = np.arccos(np.clip(cos_cut - 2e-6, -1.0, 1.0)) + 1e-6     # the kernel's SPOT_EDGE_EPS, widened
+    half_space = cos_cut <= 0                                       # 90 degrees: the apex plane decides
+    in_half = np.sum(v * axis, axis=1) >= -radius - 1e-9
+    return (dist <= radius) | np.where(half_space, in_half, angle - half <= reach)
+
+
+SUPER = 8               # tiles per side of a super-tile: lights are tested against these first
+
+
 def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: np.ndarray,
                      tile: int = TILE_SIZE, cone_only=None):
     """Per screen tile, the range-limited lights that can reach a covered pixel of it.
 
-    lights: (n, 16) packed eye-space light records (lighting.h layout) that all
-    have a range.  cone_only: (n,) bool, spotlights whose whole contribution
-    lies inside their cone (no ambient), which may also be culled by the cone;
-    None means none may.  Returns (tiles_x, offsets (T + 1,) int32, ids (M,) int32):
-    tile t's lights are ids[offsets[t]:offsets[t + 1]], in ascending order."""
+    lights: (n, LIGHT_STRIDE) packed eye-space light records (lighting.h
+    layout) that all have a range.  cone_only: (n,) bool, spotlights whose
+    whole contribution lies inside their cone (no ambient), which may also be
+    culled by the cone; None means none may.  Two levels: each light is tested
+    against super-tiles of SUPER x SUPER tiles, then against the tiles of the
+    super-tiles it reaches.  Returns (tiles_x, offsets (T + 1,) int32, ids (M,)
+    int32): tile t's lights are ids[offsets[t]:offsets[t + 1]], ascending."""
     tx, ty, lo, hi, used = tile_boxes(position_planes, covered, tile)
     n_tiles = tx * ty
-    counts = np.zeros(n_tiles, np.int64)
-    id_parts = []
-    if lights.shape[0] and used.any():
-        tiles = np.flatnonzero(used)
-        centre = lights[:, 0:3]
-        radius = lights[:, 13]
-        box_lo, box_hi = lo[tiles], hi[tiles]
-        box_c = (box_lo + box_hi) / 2
-        box_r = np.linalg.norm(box_hi - box_lo, axis=1) / 2
-        keep_rows, keep_cols = [], []
-        step = max(1, (1 << 22) // max(1, len(tiles)))
-        for start in range(0, lights.shape[0], step):
-            sl = slice(start, start + step)
-            # sphere (light range) against the tile's box: distance from the centre to the box
-            gap = np.maximum(box_lo[:, None, :] - centre[None, sl, :], 0.0) + \
-                np.maximum(centre[None, sl, :] - box_hi[:, None, :], 0.0)
-            hit = np.sum(gap * gap, axis=2) <= (radius[None, sl] * (1 + 1e-6)) ** 2
-            # spot cones against the box's bounding sphere
-            spot = lights[sl, 12] != 0
-            if cone_only is None:
-                spot[:] = False
-            else:
-                spot &= np.asarray(cone_only, bool)[sl]
-            if spot.any():
-                for j in np.flatnonzero(spot):
-                    k = start + j
-                    cos_cut = lights[k, 7]
-                    cutoff = 90.0 if cos_cut <= 0 else float(np.degrees(np.arccos(min(cos_cut, 1.0))))
-                    spheres = np.column_stack([box_c, box_r])
-                    hit[:, j] &= cone_reaches_spheres(centre[k], lights[k, 4:7], cutoff, spheres)
-            r, c = np.nonzero(hit)
-            keep_rows.append(tiles[r])
-            keep_cols.append(c + start)
-        rows = np.concatenate(keep_rows)
-        cols = np.concatenate(keep_cols)
-        order = np.lexsort((cols, rows))
-        rows, cols = rows[order], cols[order]
-        counts = np.bincount(rows, minlength=n_tiles)
-        id_parts = [cols]
     offsets = np.zeros(n_tiles + 1, np.int32)
-    np.cumsum(counts, out=offsets[1:])
-    ids = np.concatenate(id_parts).astype(np.int32) if id_parts else np.zeros(0, np.int32)
-    return tx, offsets, ids
+    if not lights.shape[0] or not used.any():
+        return tx, offsets, np.zeros(0, np.int32)
+    centre, radius = lights[:, 0:3], lights[:, 13]
+    coned = (lights[:, 12] != 0) & (np.zeros(len(lights), bool) if cone_only is None
+                                    else np.asarray(cone_only, bool))
+    # super-tile boxes: the union of their tiles' boxes (empty tiles hold +inf / -inf)
+    sx, sy = -(-tx // SUPER), -(-ty // SUPER)
+    pad = ((0, sy * SUPER - ty), (0, sx * SUPER - tx), (0, 0))
+    lo_g = np.pad(lo.reshape(ty, tx, 3), pad, constant_values=np.inf).reshape(sy, SUPER, sx, SUPER, 3)
+    hi_g = np.pad(hi.reshape(ty, tx, 3), pad, constant_values=-np.inf).reshape(sy, SUPER, sx, SUPER, 3)
+    s_lo = lo_g.min(axis=(1, 3)).reshape(-1, 3)
+    s_hi = hi_g.max(axis=(1, 3)).reshape(-1, 3)
+    s_used = np.isfinite(s_lo[:, 0])
+    supers = np.flatnonzero(s_used)
+    hit = _sphere_hits_box(centre[None], radius[None], s_lo[supers, None], s_hi[supers, None])   # (S, n)
+    s_idx, l_idx = np.nonzero(hit)
+    # every (tile of a reached super-tile, light) pair
+    sy_i, sx_i = np.divmod(supers[s_idx], sx)
+    oy, ox = np.divmod(np.arange(SUPER * SUPER), SUPER)
+    ty_i = (sy_i[:, None] * SUPER + oy[None]).reshape(-1)
+    tx_i = (sx_i[:, None] * SUPER + ox[None]).reshape(-1)
+    light = np.repeat(l_idx, SUPER * SUPER)
+    inside = (ty_i < ty) & (tx_i < tx)
+    t_idx = np.where(inside, ty_i * tx + tx_i, 0)
+    keep = inside & used[t_idx]
+    t_idx, light = t_idx[keep], light[keep]
+    keep = _sphere_hits_box(centre[light], radius[light], lo[t_idx], hi[t_idx])
+    t_idx, light = t_idx[keep], light[keep]
+    spot = coned[light]
+    if spot.any():
+        # spot cones against the tile box's bounding sphere
+        k, t = light[spot], t_idx[spot]
+        box_c = (lo[t] + hi[t]) / 2
+        box_r = np.linalg.norm(hi[t] - lo[t], axis=1) / 2
+        ok = np.ones(len(light), bool)
+        ok[spot] = _cone_hits_spheres(centre[k], lights[k, 4:7], lights[k, 7], box_c, box_r)
+        t_idx, light = t_idx[ok], light[ok]
+    order = np.lexsort((light, t_idx))
+    t_idx, light = t_idx[order], light[order]
+    np.cumsum(np.bincount(t_idx, minlength=n_tiles), out=offsets[1:])
+    return tx, offsets, light.astype(np.int32)
