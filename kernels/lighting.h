@@ -78,6 +78,13 @@ typedef int8 intv;
 #error "VW must be 1 or 8"
 #endif
 
+/* VW consecutive reals from p + off (a realv). */
+#if VW == 1
+#define LOADV(p, off) ((p)[off])
+#else
+#define LOADV(p, off) vload8(0, (p) + (off))
+#endif
+
 /* Everything is forced inline: no call may stay in the loop PoCL builds
  * around the work-items. */
 #define CLSHADE_INLINE inline __attribute__((always_inline))

@@ -23,12 +23,6 @@
 #define TILE_SIZE 16
 #endif
 
-#if VW == 1
-#define LOADV(p, off) ((p)[off])
-#else
-#define LOADV(p, off) vload8(0, (p) + (off))
-#endif
-
 __kernel void shade_pixels(const int n_pixels,
                            __global const real *position,
                            __global const real *normal,

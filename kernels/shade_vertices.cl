@@ -13,12 +13,6 @@
  */
 #include "lighting.h"
 
-#if VW == 1
-#define LOADV(p, off) ((p)[off])
-#else
-#define LOADV(p, off) vload8(0, (p) + (off))
-#endif
-
 __kernel void shade_vertices(const int n_points,
                              __global const real *position,
                              __global const real *normal,
