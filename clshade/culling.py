@@ -40,23 +40,15 @@ def spheres_in_frustum(spheres: np.ndarray, planes: np.ndarray) -> np.ndarray:
     return np.all(dist >= -spheres[:, 3:4], axis=1)
 
 
-def cone_reaches_spheres(apex, axis, cutoff_deg: float, spheres: np.ndarray) -> np.ndarray:
-    """(n,) bool: a spot cone (apex (3,), unit axis (3,), half-angle) can touch each sphere."""
-    if cutoff_deg >= 90.0:
-        # a cone of 90 degrees or more is a half-space (or everything): keep it
-        # unless the sphere lies wholly behind the apex plane
-        if cutoff_deg == 180.0:
-            return np.ones(len(spheres), bool)
-        return (spheres[:, :3] - apex) @ axis >= -spheres[:, 3] - 1e-9
-    v = spheres[:, :3] - apex
-    dist = np.linalg.norm(v, axis=1)
-    inside = dist <= spheres[:, 3]
-    cos_a = np.clip((v @ axis) / np.where(dist > 0, dist, 1.0), -1.0, 1.0)
-    angle = np.arccos(cos_a)
-    half = np.arcsin(np.clip(spheres[:, 3] / np.where(dist > 0, dist, 1.0), 0.0, 1.0))
-    # the kernel counts cos(phi) >= cos(cutoff) - 1e-6 as inside: widen the cone to match, plus rounding
-    reach = np.arccos(np.clip(np.cos(np.radians(cutoff_deg)) - 2e-6, -1.0, 1.0)) + 1e-6
-    return inside | (angle - half <= reach)
+def cone_reaches_spheres(apex, axis, cos_cutoff: float, spheres: np.ndarray) -> np.ndarray:
+    """(n,) bool: a spot cone (apex (3,), unit axis (3,), cos of its half-angle as
+    SpotLight.cos_cutoff gives it: 0 for 90 degrees, -2 for no cone) can touch
+    each sphere (cx, cy, cz, r) of spheres (n, 4)."""
+    n = len(spheres)
+    if cos_cutoff < -1.0:
+        return np.ones(n, bool)
+    return _cone_hits_spheres(np.broadcast_to(apex, (n, 3)), np.broadcast_to(axis, (n, 3)),
+                              np.full(n, cos_cutoff), spheres[:, :3], spheres[:, 3])
 
 
 def tile_boxes(position_planes: np.ndarray, covered: np.ndarray, tile: int = TILE_SIZE):
@@ -84,7 +76,11 @@ def _sphere_hits_box(centre, radius, lo, hi):
 
 
 def _cone_hits_spheres(apex, axis, cos_cut, centre, radius):
-    """Elementwise cone_reaches_spheres for pairs: apex, axis, centre (n, 3); cos_cut, radius (n,)."""
+    """Whether each cone reaches each sphere, pairwise: apex, axis, centre (n, 3); cos_cut, radius (n,).
+
+    A cone of 90 degrees or more (cos_cut <= 0) is a half-space: the apex plane
+    decides.  Otherwise the sphere must come within the half-angle (widened to
+    match the kernel's SPOT_EDGE_EPS) of the axis."""
     v = centre - apex
     dist = np.linalg.norm(v, axis=1)
     safe = np.where(dist > 0, dist, 1.0)

@@ -10,20 +10,12 @@ import numpy as np
 
 from . import validate as v
 from .errors import ValidationError
-from .scene import Material, PointLight, SpotLight
+from .scene import Material, SpotLight, check_lights  # noqa: F401 - check_lights is re-exported
 
 LIGHT_STRIDE = 24
 MATERIAL_STRIDE = 12
 ATT_MIN_DENOM = 1e-6                           # lighting.h's floor of the attenuation denominator
 DEFAULT_TOON_BANDS = (0.75, 0.5, 0.25, 0.0)   # the lecture's table
-
-
-def check_lights(lights) -> tuple:
-    lights = (lights,) if isinstance(lights, (PointLight, SpotLight)) else tuple(lights)
-    for i, light in enumerate(lights):
-        if not isinstance(light, (PointLight, SpotLight)):
-            raise ValidationError(f"lights[{i}]: expected a PointLight or SpotLight, got {type(light).__name__}")
-    return lights
 
 
 def toon_bands(toon) -> np.ndarray | None:

@@ -85,7 +85,7 @@ def _plural(n: int, word: str) -> str:
     return f"{n} {word}" + ("" if n == 1 else "s")
 
 
-def _drop_reason(index, light, scene, visible_spheres, frustum, view) -> str | None:
+def _drop_reason(light, scene, visible_spheres, frustum, view) -> str | None:
     """Why light can be proven to light nothing visible, or None."""
     if not any(light.diffuse[:3]) and not any(light.specular[:3]):
         if light.range is None:
@@ -108,7 +108,7 @@ def _drop_reason(index, light, scene, visible_spheres, frustum, view) -> str | N
         axis = axis / np.linalg.norm(axis)
         # a range-limited light's ambient is windowed but not coned: it must stay if it has any
         coned = light.range is None or not any(light.ambient[:3])
-        if coned and not culling.cone_reaches_spheres(pos, axis, light.cutoff, spheres).any():
+        if coned and not culling.cone_reaches_spheres(pos, axis, light.cos_cutoff, spheres).any():
             return "its cone reaches no visible object" + ("; its ambient is kept" if light.range is None else "")
     return None
 
@@ -143,7 +143,7 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
         visible = spheres[culling.spheres_in_frustum(spheres, frustum)]
     kept, dropped = [], []
     for i, light in enumerate(lights):
-        why = _drop_reason(i, light, scene, visible, frustum, view)
+        why = _drop_reason(light, scene, visible, frustum, view)
         if why is None:
             kept.append(i)
         else:

@@ -98,9 +98,13 @@ class Renderer:
     def _out(self, nbytes: int) -> cl.Buffer:
         return cl.Buffer(self.context, _MF.WRITE_ONLY, size=max(int(nbytes), 1))
 
-    def _lighting_args(self, plan: Plan, materials, view, bands, real) -> list:
-        """The LIGHTING_PARAMS of lighting.h for a plan (lights moved to eye space by view)."""
+    def _lighting_args(self, plan: Plan, materials, view, bands, real, tile_records=None) -> list:
+        """The LIGHTING_PARAMS of lighting.h for a plan (lights moved to eye space by view).
+
+        tile_records: plan.tile_lights already packed, when the caller has them."""
         band_array = np.zeros(1) if bands is None else bands
+        if tile_records is None:
+            tile_records = packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation)
         return [np.int32(len(plan.lights)),
                 self._in(packing.pack_lights(plan.lights, view, plan.fold_attenuation).astype(real)),
                 self._in(packing.pack_materials(materials).astype(real)),
@@ -108,7 +112,7 @@ class Renderer:
                 np.int32(0 if bands is None else bands.size),
                 self._in(band_array.astype(real)),
                 np.int32(len(plan.tile_lights)),
-                self._in(packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation).astype(real))]
+                self._in(tile_records.astype(real))]
 
     def _run(self, kernel, n: int, args: list, events: list | None = None) -> cl.Event:
         kernel.set_args(*args)
@@ -293,12 +297,13 @@ class Renderer:
         n_pix = width * height
         bg = [real(c) for c in scene.background]
         view = scene.camera.view
-        light_args = self._lighting_args(plan, tuple(o.material for o in scene.objects), view, bands, real)
+        tile_records = packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation)
+        light_args = self._lighting_args(plan, tuple(o.material for o in scene.objects), view, bands, real,
+                                         tile_records)
         tiles_x, offsets, ids = 1, np.zeros(2, np.int32), np.zeros(1, np.int32)
         if plan.tiled:
             no_ambient = [not any(light.ambient[:3]) for light in plan.tile_lights]
-            tiles_x, offsets, ids = tile_light_lists(gb.position_planes, gb.covered,
-                                                     packing.pack_lights(plan.tile_lights, view), TILE_SIZE,
+            tiles_x, offsets, ids = tile_light_lists(gb.position_planes, gb.covered, tile_records, TILE_SIZE,
                                                      cone_only=no_ambient)
         t_tiles = time.perf_counter()
         out = self._out(n_pix * 4 * np.dtype(real).itemsize)

@@ -307,6 +307,15 @@ class Object:
         return f"Object({self.mesh!r}, {self.material!r})"
 
 
+def check_lights(lights) -> tuple:
+    """A light or a sequence of them, as a tuple of PointLight / SpotLight."""
+    lights = (lights,) if isinstance(lights, (PointLight, SpotLight)) else tuple(lights)
+    for i, light in enumerate(lights):
+        if not isinstance(light, (PointLight, SpotLight)):
+            raise ValidationError(f"lights[{i}]: expected a PointLight or SpotLight, got {type(light).__name__}")
+    return lights
+
+
 @dataclass(frozen=True)
 class Scene:
     """Objects, lights and a camera; background is the RGBA of empty pixels."""
@@ -322,10 +331,7 @@ class Scene:
         for i, o in enumerate(objs):
             if not isinstance(o, Object):
                 raise ValidationError(f"objects[{i}]: expected a clshade.Object, got {type(o).__name__}")
-        lights = (self.lights,) if isinstance(self.lights, (PointLight, SpotLight)) else tuple(self.lights)
-        for i, light in enumerate(lights):
-            if not isinstance(light, (PointLight, SpotLight)):
-                raise ValidationError(f"lights[{i}]: expected a PointLight or SpotLight, got {type(light).__name__}")
+        lights = check_lights(self.lights)
         if not isinstance(self.camera, Camera):
             raise ValidationError(f"camera: expected a clshade.Camera, got {type(self.camera).__name__}")
         object.__setattr__(self, "objects", objs)
