@@ -421,4 +421,22 @@ CLSHADE_INLINE void clshade_light(realv px, realv py, realv pz,
     out[3] = m->alpha;
 }
 
+/* Store VW points' colours as RGBA interleaved (4 * VW reals from out). */
+CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, realv b, realv a)
+{
+#if VW == 1
+    out[0] = r; out[1] = g; out[2] = b; out[3] = a;
+#else
+    /* interleave the four channel vectors into RGBA RGBA ... by shuffles and
+     * store them as two 16-wide vectors */
+    const realv rg_lo = shuffle2(r, g, (uint8)(0, 8, 1, 9, 2, 10, 3, 11));
+    const realv rg_hi = shuffle2(r, g, (uint8)(4, 12, 5, 13, 6, 14, 7, 15));
+    const realv ba_lo = shuffle2(b, a, (uint8)(0, 8, 1, 9, 2, 10, 3, 11));
+    const realv ba_hi = shuffle2(b, a, (uint8)(4, 12, 5, 13, 6, 14, 7, 15));
+    const uint16 mix = (uint16)(0, 1, 8, 9, 2, 3, 10, 11, 4, 5, 12, 13, 6, 7, 14, 15);
+    vstore16(shuffle2(rg_lo, ba_lo, mix), 0, out);
+    vstore16(shuffle2(rg_hi, ba_hi, mix), 0, out + 16);
+#endif
+}
+
 #endif /* CLSHADE_LIGHTING_H */

@@ -57,22 +57,12 @@ __kernel void shade_pixels(const int n_pixels,
     clshade_light(LOADV(position, base), LOADV(position, n + base), LOADV(position, 2 * n + base),
                   LOADV(normal, base), LOADV(normal, n + base), LOADV(normal, 2 * n + base),
                   &m, LIGHTING_ARGS, tile_lights, begin, end, c);
-    __global real *out = color + 4 * base;
 #if VW == 1
-    const real bg[4] = {bg_r, bg_g, bg_b, bg_a};
-    for (int k = 0; k < 4; ++k) out[k] = lit[0] ? c[k] : bg[k];
+    const int lit_v = lit[0];
 #else
-    /* background lanes take the background colour; then interleave the four
-     * channel vectors into RGBA RGBA ... and store them as two 16-wide vectors */
     const intv lit_v = (intv)(lit[0], lit[1], lit[2], lit[3], lit[4], lit[5], lit[6], lit[7]) != 0;
-    const realv r = lit_v ? c[0] : RV(bg_r), g = lit_v ? c[1] : RV(bg_g);
-    const realv b = lit_v ? c[2] : RV(bg_b), a = lit_v ? c[3] : RV(bg_a);
-    const realv rg_lo = shuffle2(r, g, (uint8)(0, 8, 1, 9, 2, 10, 3, 11));
-    const realv rg_hi = shuffle2(r, g, (uint8)(4, 12, 5, 13, 6, 14, 7, 15));
-    const realv ba_lo = shuffle2(b, a, (uint8)(0, 8, 1, 9, 2, 10, 3, 11));
-    const realv ba_hi = shuffle2(b, a, (uint8)(4, 12, 5, 13, 6, 14, 7, 15));
-    const uint16 mix = (uint16)(0, 1, 8, 9, 2, 3, 10, 11, 4, 5, 12, 13, 6, 7, 14, 15);
-    vstore16(shuffle2(rg_lo, ba_lo, mix), 0, out);
-    vstore16(shuffle2(rg_hi, ba_hi, mix), 0, out + 16);
 #endif
+    /* background lanes take the background colour */
+    clshade_store_rgba(color + 4 * base, lit_v ? c[0] : RV(bg_r), lit_v ? c[1] : RV(bg_g),
+                       lit_v ? c[2] : RV(bg_b), lit_v ? c[3] : RV(bg_a));
 }

@@ -30,18 +30,7 @@ __kernel void shade_vertices(const int n_points,
     clshade_light(LOADV(position, base), LOADV(position, n + base), LOADV(position, 2 * n + base),
                   LOADV(normal, base), LOADV(normal, n + base), LOADV(normal, 2 * n + base),
                   &m, LIGHTING_ARGS, (__global const int *)0, 0, 0, c);
-    real px[4][VW];
-    for (int k = 0; k < 4; ++k) {
-#if VW == 1
-        px[k][0] = c[k];
-#else
-        vstore8(c[k], 0, px[k]);
-#endif
-    }
-    __global real *out = color + 4 * base;
-    for (int j = 0; j < VW; ++j)
-        for (int k = 0; k < 4; ++k)
-            out[4 * j + k] = px[k][j];
+    clshade_store_rgba(color + 4 * base, c[0], c[1], c[2], c[3]);
 }
 
 __kernel void gouraud_resolve(const int n_pixels,
