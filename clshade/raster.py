@@ -26,8 +26,14 @@ from .geometry import SceneGeometry
 
 SUBPIXEL = 256          # fixed-point steps per pixel (8 sub-pixel bits, as GPUs use)
 GUARD_BAND = 8.0        # NDC extent kept unclipped; beyond it triangles are clipped
-CHUNK_CANDIDATES = 1 << 21   # candidate pixels (and winners) per vectorised batch: bounds the temporaries
+CHUNK_ROWS = 1 << 18         # spans scanned per vectorised batch: bounds the temporaries
+CHUNK_FRAGMENTS = 1 << 20    # fragments (and winners) per vectorised batch
 EMPTY = -1              # face id / material id of a pixel no triangle covers
+
+# Outcodes of a clip-space point: outside one side of the view volume, or
+# beyond the guard band (the triangle is then clipped before projection).
+OUT_RIGHT, OUT_LEFT, OUT_TOP, OUT_BOTTOM, OUT_FAR, OUT_NEAR, OUT_GUARD = (1 << i for i in range(7))
+OUT_VOLUME = OUT_RIGHT | OUT_LEFT | OUT_TOP | OUT_BOTTOM | OUT_FAR | OUT_NEAR
 
 
 @dataclass(frozen=True)
@@ -79,30 +85,52 @@ class GBuffer:
         return np.moveaxis(self.bary_planes, 0, -1)
 
 
-def _frustum_reject(c: np.ndarray) -> np.ndarray:
-    """(T,) bool: all three corners outside the same side of the view volume."""
-    x, y, z, w = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
-    out = np.zeros(c.shape[0], dtype=bool)
-    for side in (x > w, x < -w, y > w, y < -w, z > w, z < -w):
-        out |= side.all(axis=1)
-    return out
-
-
-def _clip_stage(clip: np.ndarray):
-    """Split triangles into ones that can be projected as they are and clipped pieces.
-
-    clip: (F, 3, 4) float64 clip-space corners of every face.
-    Returns (simple_ids, pieces_clip, pieces_bary, pieces_face)."""
-    face = np.arange(clip.shape[0], dtype=np.int32)
-    keep = ~_frustum_reject(clip)
+def _frustum_codes(clip: np.ndarray) -> np.ndarray:
+    """(...,) uint8 outcode of clip-space points (..., 4): bits OUT_* below."""
     x, y, z, w = (clip[..., i] for i in range(4))
+    code = np.zeros(clip.shape[:-1], dtype=np.uint8)
     limit = GUARD_BAND * w
-    needs_clip = ((z < -w) | (np.abs(x) > limit) | (np.abs(y) > limit)).any(axis=1) & keep
-    simple = np.flatnonzero(keep & ~needs_clip).astype(np.int32)
-    sel = np.flatnonzero(needs_clip)
-    c = clip[sel]
-    b = np.broadcast_to(np.eye(3), (sel.size, 3, 3)).copy()
-    f = face[sel]
+    for bit, outside in ((OUT_RIGHT, x > w), (OUT_LEFT, x < -w), (OUT_TOP, y > w), (OUT_BOTTOM, y < -w),
+                         (OUT_FAR, z > w), (OUT_NEAR, z < -w),
+                         (OUT_GUARD, (np.abs(x) > limit) | (np.abs(y) > limit))):
+        code |= np.where(outside, bit, 0).astype(np.uint8)
+    return code
+
+
+def _project(clip: np.ndarray, width: int, height: int):
+    """Window coordinates of clip-space points (..., 4) float64.
+
+    Returns X, Y: fixed-point pixel coordinates (1/SUBPIXEL px) held as
+    integer-valued float64 (exact: |X|, |Y| < 2**23 inside the guard band);
+    inv_w: 1 / w; z: NDC depth.  Points with w <= 0 give non-finite values;
+    only triangles that are clipped first ever contain them."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_w = 1.0 / clip[..., 3]
+        X = np.rint((clip[..., 0] * inv_w + 1.0) * (0.5 * width) * SUBPIXEL)
+        Y = np.rint((1.0 - clip[..., 1] * inv_w) * (0.5 * height) * SUBPIXEL)
+        z = clip[..., 2] * inv_w
+    return X, Y, inv_w, z
+
+
+def _classify(codes: np.ndarray):
+    """Per face from its corners' outcodes (F, 3) uint8: (simple, needs_clip) bool (F,).
+
+    Rejected: all three corners outside one side of the view volume.  Needs
+    clipping: a corner in front of the near plane or beyond the guard band."""
+    every = codes[:, 0] & codes[:, 1] & codes[:, 2]
+    some = codes[:, 0] | codes[:, 1] | codes[:, 2]
+    keep = (every & OUT_VOLUME) == 0
+    needs_clip = keep & ((some & (OUT_NEAR | OUT_GUARD)) != 0)
+    return keep & ~needs_clip, needs_clip
+
+
+def _clip_pieces(tri_clip: np.ndarray, face: np.ndarray):
+    """Clip triangles (P, 3, 4) against the near plane and the guard band.
+
+    Returns (pieces_clip (Q, 3, 4), pieces_bary (Q, 3, 3), pieces_face (Q,))."""
+    c = tri_clip
+    b = np.broadcast_to(np.eye(3), (c.shape[0], 3, 3)).copy()
+    f = face
     planes = ((0, 0, 1, 1),                      # near: z >= -w
               (-1, 0, 0, GUARD_BAND), (1, 0, 0, GUARD_BAND),
               (0, -1, 0, GUARD_BAND), (0, 1, 0, GUARD_BAND))
@@ -110,147 +138,229 @@ def _clip_stage(clip: np.ndarray):
         if c.shape[0] == 0:
             break
         c, b, f = clip_triangles(c, b, f, np.asarray(plane, dtype=np.float64))
-    return simple, c, b, f
+    return c, b, f
 
 
 @dataclass
 class _RasterTriangles:
-    """Screen-space setup of the triangles to scan, after clipping."""
+    """Screen-space setup of the triangles to scan, after clipping.
+
+    Per-edge and per-corner quantities are tuples of three (T,) arrays (edge
+    i is opposite corner i).  Fixed-point quantities are integer-valued
+    float64, every one below 2**53, so their sums and products are exact."""
     face: np.ndarray        # (T,) int32 original face id
     bary_map: np.ndarray    # (T - n_simple, 3, 3) corner barycentrics of clipped pieces
     n_simple: int           # triangles [0, n_simple) map corners to face corners directly
-    inv_w: np.ndarray       # (T, 3) float64 1 / w per corner (perspective correction)
-    z_ndc: np.ndarray       # (T, 3) float64
-    area: np.ndarray        # (T,) int64 twice the signed area, made positive
-    edge_c: np.ndarray      # (T, 3) int64: E_i(p) = edge_c + edge_dx * py - edge_dy * px
-    edge_dx: np.ndarray     # (T, 3) int64
-    edge_dy: np.ndarray     # (T, 3) int64
-    bias: np.ndarray        # (T, 3) int64: covered iff E_i >= bias_i (top-left rule)
-    x0: np.ndarray          # (T,) int64 pixel bounding box, inclusive
+    inv_w: tuple            # 1 / w per corner (perspective correction)
+    area: np.ndarray        # (T,) twice the area, positive (fixed point)
+    e0: tuple               # edge functions E_i at the box's first pixel centre, minus the fill-rule bias
+    bias: tuple             # 0 or 1: a pixel is covered iff E_i >= bias_i for all i (top-left rule)
+    step_x: tuple           # change of E_i per pixel to the right
+    step_y: tuple           # change of E_i per pixel down
+    z0: np.ndarray          # (T,) float64 NDC depth at the box's first pixel centre
+    zx: np.ndarray          # (T,) its change per pixel right
+    zy: np.ndarray          # (T,) and down
+    x0: np.ndarray          # (T,) int64 pixel bounding box, first column and row
     y0: np.ndarray
-    bw: np.ndarray          # (T,) int64 box width and height in pixels
+    bw: np.ndarray          # (T,) int64 box width and height in pixels (height 0: covers nothing)
     bh: np.ndarray
 
 
-def _setup(clip: np.ndarray, face: np.ndarray, bary_map: np.ndarray, n_simple: int,
-           width: int, height: int) -> _RasterTriangles:
-    w = clip[..., 3]
-    inv_w = 1.0 / w
-    ndc = clip[..., :3] * inv_w[..., None]
-    sx = (ndc[..., 0] + 1.0) * (0.5 * width)
-    sy = (1.0 - ndc[..., 1]) * (0.5 * height)
-    X = np.rint(sx * SUBPIXEL).astype(np.int64)
-    Y = np.rint(sy * SUBPIXEL).astype(np.int64)
-
-    # Edge i is opposite corner i: edge 0 = 1->2, edge 1 = 2->0, edge 2 = 0->1.
-    a = np.array([1, 2, 0])
-    b = np.array([2, 0, 1])
-    dx = X[:, b] - X[:, a]
-    dy = Y[:, b] - Y[:, a]
-    area = dx[:, 2] * (Y[:, 2] - Y[:, 0]) - dy[:, 2] * (X[:, 2] - X[:, 0])
-    # Zero-area triangles cover no pixel centre: reject them explicitly.
-    ok = area != 0
-    sign = np.where(area > 0, 1, -1)[:, None]
-    dx, dy = dx * sign, dy * sign           # orient every triangle so its inside is E > 0
-    edge_c = dy * X[:, a] - dx * Y[:, a]
-    # Top-left rule (y down): a top edge is horizontal going +x, a left edge goes up (-y).
-    top_left = (dy < 0) | ((dy == 0) & (dx > 0))
-    bias = np.where(top_left, 0, 1).astype(np.int64)
-
+def _setup(X, Y, inv_w, z, face, bary_map, n_simple: int, width: int, height: int) -> _RasterTriangles:
+    """Edge functions, boxes and depth planes of triangles given by their
+    corners' window coordinates (tuples of three (T,) arrays, see _project)."""
+    area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
+    sign = np.where(area > 0, 1.0, -1.0)     # orient every triangle so that its inside is E > 0
     half = SUBPIXEL // 2
-    x0 = np.maximum(-((half - X.min(axis=1)) // SUBPIXEL), 0)
-    x1 = np.minimum((X.max(axis=1) - half) // SUBPIXEL, width - 1)
-    y0 = np.maximum(-((half - Y.min(axis=1)) // SUBPIXEL), 0)
-    y1 = np.minimum((Y.max(axis=1) - half) // SUBPIXEL, height - 1)
-    bw = np.maximum(x1 - x0 + 1, 0)
-    bh = np.maximum(y1 - y0 + 1, 0)
-    # A triangle whose box holds no pixel centre is too small to cover one.
-    ok &= (bw > 0) & (bh > 0)
-
-    idx = np.flatnonzero(ok)
-    n_simple_kept = int(np.searchsorted(idx, n_simple))
-    clipped_idx = idx[n_simple_kept:] - n_simple
+    x0 = np.maximum(np.ceil((np.minimum(np.minimum(X[0], X[1]), X[2]) - half) / SUBPIXEL), 0)
+    x1 = np.minimum(np.floor((np.maximum(np.maximum(X[0], X[1]), X[2]) - half) / SUBPIXEL), width - 1)
+    y0 = np.maximum(np.ceil((np.minimum(np.minimum(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), 0)
+    y1 = np.minimum(np.floor((np.maximum(np.maximum(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), height - 1)
+    # Zero-area triangles cover no pixel centre, and neither does one whose
+    # box holds none: they get no rows (and are never looked at again).
+    empty = (area == 0) | (x1 < x0) | (y1 < y0)
+    ox = x0 * SUBPIXEL + half
+    oy = y0 * SUBPIXEL + half
+    e0, bias, step_x, step_y = [], [], [], []
+    for i in range(3):
+        a, b = (i + 1) % 3, (i + 2) % 3
+        dx = (X[b] - X[a]) * sign
+        dy = (Y[b] - Y[a]) * sign
+        # Top-left rule (y down): a top edge is horizontal going +x, a left edge goes up (-y).
+        bias.append(np.where((dy < 0) | ((dy == 0) & (dx > 0)), 0.0, 1.0))
+        # E_i(p) = dy_i (X_a - px) - dx_i (Y_a - py), at the box's first pixel centre
+        e0.append(dy * (X[a] - ox) - dx * (Y[a] - oy) - bias[i])
+        step_x.append(-dy * SUBPIXEL)
+        step_y.append(dx * SUBPIXEL)
+    area = np.abs(area)
+    with np.errstate(divide="ignore", invalid="ignore"):    # empty triangles: never used
+        inv_area = 1.0 / area
+        # window-space depth plane: z = sum_i E_i z_i / A
+        z0 = ((e0[0] + bias[0]) * z[0] + (e0[1] + bias[1]) * z[1] + (e0[2] + bias[2]) * z[2]) * inv_area
+        zx = (step_x[0] * z[0] + step_x[1] * z[1] + step_x[2] * z[2]) * inv_area
+        zy = (step_y[0] * z[0] + step_y[1] * z[1] + step_y[2] * z[2]) * inv_area
     return _RasterTriangles(
-        face=face[idx], bary_map=bary_map[clipped_idx], n_simple=n_simple_kept,
-        inv_w=inv_w[idx], z_ndc=ndc[idx, :, 2], area=np.abs(area[idx]),
-        edge_c=edge_c[idx], edge_dx=dx[idx], edge_dy=dy[idx], bias=bias[idx],
-        x0=x0[idx], y0=y0[idx], bw=bw[idx], bh=bh[idx])
+        face=face, bary_map=bary_map, n_simple=n_simple, inv_w=tuple(inv_w), area=area,
+        e0=tuple(e0), bias=tuple(bias), step_x=tuple(step_x), step_y=tuple(step_y), z0=z0, zx=zx, zy=zy,
+        x0=x0.astype(np.int64), y0=y0.astype(np.int64),
+        bw=np.where(empty, 0, x1 - x0 + 1).astype(np.int64), bh=np.where(empty, 0, y1 - y0 + 1).astype(np.int64))
 
 
-def _edge_values(t: _RasterTriangles, tri: np.ndarray, px: np.ndarray, py: np.ndarray):
-    """(3, n) int64 edge functions of pixel centres (px, py) (fixed point) in triangles tri."""
-    return (t.edge_c[tri] + t.edge_dx[tri] * py[:, None] - t.edge_dy[tri] * px[:, None]).T
+_NO_BOUND = 2.0 ** 60     # added to a span bound that does not apply
+
+
+@dataclass
+class _SpanBounds:
+    """Per triangle, how each edge bounds the covered span of a row.
+
+    On local row r, edge i is E_i(c) = e0_i + step_y_i r + step_x_i c >= 0 in
+    the local column c.  An edge with step_x > 0 gives c >= -floor(.. / |step_x|)
+    (a left bound), one with step_x < 0 gives c <= floor(.. / |step_x|) (a right
+    bound); `no_left`/`no_right` are _NO_BOUND where an edge gives no such bound.
+    A horizontal edge (step_x = 0) bounds whole rows instead: [first_row, last_row]."""
+    div: tuple              # |step_x_i|, 1 where 0
+    no_left: tuple
+    no_right: tuple
+    first_row: np.ndarray   # (T,) float64
+    n_rows: np.ndarray      # (T,) int64 rows from first_row that can hold pixels
+
+
+def _span_bounds(t: _RasterTriangles) -> _SpanBounds:
+    div, no_left, no_right = [], [], []
+    first = np.zeros(t.bh.shape)
+    last = t.bh - 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):     # degenerate triangles have no rows anyway
+        for e, sx, sy in zip(t.e0, t.step_x, t.step_y):
+            horizontal = sx == 0
+            div.append(np.where(horizontal, 1.0, np.abs(sx)))
+            no_left.append(np.where(sx > 0, 0.0, _NO_BOUND))
+            no_right.append(np.where(sx < 0, 0.0, _NO_BOUND))
+            if horizontal.any():
+                # E = e + sy r >= 0 (sy != 0): r >= -e / sy or r <= e / -sy; exact floors as in _spans
+                safe = np.where(horizontal, sy, 1.0)
+                first = np.maximum(first, np.where(horizontal & (sy > 0), -np.floor(e / safe), 0.0))
+                last = np.minimum(last, np.where(horizontal & (sy < 0), np.floor(e / -safe), np.inf))
+    n_rows = np.maximum(last - first + 1, 0).astype(np.int64)
+    return _SpanBounds(div=tuple(div), no_left=tuple(no_left), no_right=tuple(no_right),
+                       first_row=first, n_rows=n_rows)
+
+
+def _spans(t: _RasterTriangles, s: _SpanBounds, pick, row):
+    """First and last covered local column (float64) of the local rows `row`
+    of the triangles pick(array) selects (broadcastable to row's shape).
+
+    With integer-valued operands below 2**44 and |step_x| a multiple of
+    SUBPIXEL, the correctly rounded quotient never crosses an integer, so
+    floor() of it is the exact integer bound."""
+    lo = np.zeros(row.shape)
+    hi = pick(t.bw) - 1.0
+    for i in range(3):
+        f = np.floor((pick(t.e0[i]) + pick(t.step_y[i]) * row) / pick(s.div[i]))
+        lo = np.maximum(lo, -f - pick(s.no_left[i]))
+        hi = np.minimum(hi, f + pick(s.no_right[i]))
+    return lo, hi
+
+
+FIRST_PASS_ROWS = 4     # rows of every triangle scanned by the first pass (dense meshes: most)
+
+
+def _rows(t: _RasterTriangles):
+    """Covered spans of every triangle, row by row.
+
+    Returns (tri, row, first, count) int64 arrays, one entry per non-empty
+    span: triangle, local row, first local column, pixels.  Rows are scanned
+    in passes over blocks (triangles, rows): the first pass takes the first
+    FIRST_PASS_ROWS rows of every triangle, each later pass the next rows
+    (doubling) of the triangles that have them."""
+    s = _span_bounds(t)
+    out = []
+    n = t.face.size
+    start_row, k = 0, FIRST_PASS_ROWS
+    todo = None                                  # None: all triangles, as slices (no gather)
+    while True:
+        if todo is None:
+            chunks = [slice(i, min(i + max(1, CHUNK_ROWS // k), n)) for i in range(0, n, max(1, CHUNK_ROWS // k))]
+        else:
+            todo = todo[s.n_rows[todo] > start_row]
+            chunks = np.array_split(todo, -(-todo.size * k // CHUNK_ROWS)) if todo.size else []
+        for chunk in chunks:
+            pick = lambda a: a[chunk][:, None]      # noqa: E731 - per triangle, broadcast over the block's rows
+            local = start_row + np.arange(k, dtype=np.float64)
+            row = pick(s.first_row) + local
+            lo, hi = _spans(t, s, pick, row)
+            keep = np.flatnonzero((local < pick(s.n_rows)) & (lo <= hi))
+            tri = keep // k + chunk.start if isinstance(chunk, slice) else chunk[keep // k]
+            lo, hi = lo.reshape(-1)[keep], hi.reshape(-1)[keep]
+            out.append((tri, row.reshape(-1)[keep], lo, hi - lo + 1))
+        if todo is None:
+            todo = np.flatnonzero(s.n_rows > k)
+        start_row += k
+        k = start_row
+        if todo.size == 0:
+            break
+    if not out:
+        z = np.zeros(0, np.int64)
+        return z, z, z, z
+    return tuple(np.concatenate(parts).astype(np.int64) for parts in zip(*out))
 
 
 def _fragments(t: _RasterTriangles, width: int):
     """Covered pixels of every triangle: (pixel index, depth-and-face key, triangle).
 
-    Candidates are the pixels of each triangle's bounding box, batched; a
-    batch holds whole triangles, contiguous, so per-triangle values reach
-    their candidates by np.repeat (sequential) rather than by fancy indexing.
-    The edge functions and the depth are affine in the pixel: each is its
-    value at the box's first pixel centre plus integer steps per column and
-    row (exact in int64 for the edge functions)."""
-    counts = t.bw * t.bh
-    ends = np.cumsum(counts)
-    half = SUBPIXEL // 2
-    # per triangle: edge functions (minus the fill-rule bias) at the box origin, steps per pixel
-    ox = t.x0 * SUBPIXEL + half
-    oy = t.y0 * SUBPIXEL + half
-    e0 = t.edge_c + t.edge_dx * oy[:, None] - t.edge_dy * ox[:, None] - t.bias       # (T, 3) int64
-    step_x = -t.edge_dy * SUBPIXEL
-    step_y = t.edge_dx * SUBPIXEL
-    # window-space depth plane: z = sum_i E_i z_i / A
-    inv_area = 1.0 / t.area
-    z0 = np.einsum("ti,ti->t", (e0 + t.bias).astype(np.float64), t.z_ndc) * inv_area
-    zx = np.einsum("ti,ti->t", step_x.astype(np.float64), t.z_ndc) * inv_area
-    zy = np.einsum("ti,ti->t", step_y.astype(np.float64), t.z_ndc) * inv_area
+    Spans are expanded to pixels in batches of about CHUNK_FRAGMENTS; depth
+    is the triangle's depth plane at the pixel centre (fragments outside
+    the depth range [-1, 1] are dropped)."""
+    tri, row, first, count = _rows(t)
+    ends = np.cumsum(count)
     pix_parts, key_parts, tri_parts = [], [], []
-    start_tri = 0
-    n = counts.size
-    while start_tri < n:
-        base = ends[start_tri] - counts[start_tri]
-        stop_tri = max(int(np.searchsorted(ends, base + CHUNK_CANDIDATES, side="right")), start_tri + 1)
-        sl = slice(start_tri, stop_tri)
-        cnt = counts[sl]
-        rep = lambda values: np.repeat(values[sl], cnt, axis=0)       # noqa: E731 - per-triangle to per-candidate
-        local = np.arange(int(cnt.sum()), dtype=np.int64) - rep(ends - counts - base)
-        bw = rep(t.bw)
-        ly = local // bw
-        lx = local - ly * bw
-        inside = None
-        for i in range(3):
-            e = np.repeat(e0[sl, i], cnt) + np.repeat(step_x[sl, i], cnt) * lx + np.repeat(step_y[sl, i], cnt) * ly
-            inside = e >= 0 if inside is None else inside & (e >= 0)
-        tri = np.repeat(np.arange(start_tri, stop_tri, dtype=np.int32), cnt)[inside]
-        lx, ly = lx[inside], ly[inside]
-        z = z0[tri] + zx[tri] * lx + zy[tri] * ly
+    begin = 0
+    while begin < tri.size:
+        base = ends[begin] - count[begin]
+        stop = max(int(np.searchsorted(ends, base + CHUNK_FRAGMENTS, side="right")), begin + 1)
+        sl = slice(begin, stop)
+        cnt = count[sl]
+        tr = tri[sl]
+        # per span: its first pixel, the depth there and the face; then per pixel: offset along the span
+        pix0 = (t.y0[tr] + row[sl]) * width + t.x0[tr] + first[sl]
+        z_first = t.z0[tr] + t.zy[tr] * row[sl] + t.zx[tr] * first[sl]
+        offset = np.arange(int(cnt.sum()), dtype=np.int64) - np.repeat(ends[sl] - cnt - base, cnt)
+        z = np.repeat(z_first, cnt) + np.repeat(t.zx[tr], cnt) * offset
+        pix = np.repeat(pix0, cnt) + offset
+        frag_tri = np.repeat(tr.astype(np.int32), cnt)
+        frag_face = np.repeat(t.face[tr], cnt)
         in_depth = (z >= -1.0) & (z <= 1.0)
-        depth = ((z[in_depth] + 1.0) * 0.5).astype(np.float32)
-        tri, lx, ly = tri[in_depth], lx[in_depth], ly[in_depth]
+        if not in_depth.all():
+            z, pix, frag_tri, frag_face = z[in_depth], pix[in_depth], frag_tri[in_depth], frag_face[in_depth]
+        depth = ((z + 1.0) * 0.5).astype(np.float32)
         # Positive float32 bit patterns sort like the floats: the key orders by
         # depth first, then by face id, so ties resolve deterministically.
-        key = (depth.view(np.uint32).astype(np.uint64) << np.uint64(32)) | t.face[tri].astype(np.uint64)
-        pix = (t.y0[tri] + ly) * width + (t.x0[tri] + lx)
+        key = (depth.view(np.uint32).astype(np.uint64) << np.uint64(32)) | frag_face.astype(np.uint64)
         pix_parts.append(pix.astype(np.int32))      # int32: images stay below 2**31 pixels
         key_parts.append(key)
-        tri_parts.append(tri)
-        start_tri = stop_tri
+        tri_parts.append(frag_tri)
+        begin = stop
     if not pix_parts:
         return np.zeros(0, np.int32), np.zeros(0, np.uint64), np.zeros(0, np.int32)
     return np.concatenate(pix_parts), np.concatenate(key_parts), np.concatenate(tri_parts)
 
 
 def _scan(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int):
-    """Clip, set up and scan all faces: (setup, pixel index, key, triangle) of every fragment."""
+    """Clip, set up and scan all faces: (setup, pixel index, key, triangle) of every fragment.
+
+    Vertices are projected once; only faces that need clipping are handled
+    per corner."""
     verts_clip = np.concatenate([geometry.vertices, np.ones((geometry.n_vertices, 1))], axis=1) @ projection.T
-    tri_clip = verts_clip[geometry.faces]                    # (F, 3, 4)
-    simple, piece_clip, piece_bary, piece_face = _clip_stage(tri_clip)
-    all_clip = np.concatenate([tri_clip[simple], piece_clip])
-    all_face = np.concatenate([simple, piece_face]).astype(np.int32)
-    del tri_clip, verts_clip
-    t = _setup(all_clip, all_face, piece_bary, simple.size, width, height)
-    del all_clip
+    simple, needs_clip = _classify(_frustum_codes(verts_clip)[geometry.faces])
+    simple = np.flatnonzero(simple).astype(np.int32)
+    clipped = np.flatnonzero(needs_clip).astype(np.int32)
+    X, Y, inv_w, z = _project(verts_clip, width, height)
+    corners = [geometry.faces[simple, i] for i in range(3)]
+    pieces_clip, pieces_bary, pieces_face = _clip_pieces(verts_clip[geometry.faces[clipped]], clipped)
+    piece_win = _project(pieces_clip, width, height)           # (Q, 3) each
+    X, Y, inv_w, z = (tuple(np.concatenate([v[corners[i]], p[:, i]]) for i in range(3))
+                      for v, p in zip((X, Y, inv_w, z), piece_win))
+    face = np.concatenate([simple, pieces_face]).astype(np.int32)
+    t = _setup(X, Y, inv_w, z, face, pieces_bary, simple.size, width, height)
     return (t, *_fragments(t, width))
 
 
@@ -281,25 +391,46 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     depth[pix] = (zbuf[pix] >> np.uint64(32)).astype(np.uint32).view(np.float32)
     del zbuf, key
     planes = [np.zeros((3, n_pix), dtype=dtype) for _ in range(3)]    # position, normal, barycentric
-    # Winners in batches: the float64 temporaries hold 9 values per pixel.
-    for start in range(0, pix.size, CHUNK_CANDIDATES):
-        p_w, t_w = pix[start:start + CHUNK_CANDIDATES], tri[start:start + CHUNK_CANDIDATES]
-        # perspective-correct barycentrics, then mapped to the original face
-        px = (p_w % width) * SUBPIXEL + SUBPIXEL // 2
-        py = (p_w // width) * SUBPIXEL + SUBPIXEL // 2
-        lam = (_edge_values(t, t_w, px, py) / t.area[t_w]).T         # (n, 3) screen-space
-        q = lam * t.inv_w[t_w]
-        bary = q / q.sum(axis=1, keepdims=True)
-        clipped = t_w >= t.n_simple
-        if np.any(clipped):
-            bary[clipped] = np.einsum("ni,nij->nj", bary[clipped], t.bary_map[t_w[clipped] - t.n_simple])
+    # Winners in pixel order: the planes are then written front to back, and
+    # neighbouring pixels read neighbouring triangles.
+    owner = np.full(n_pix, -1, dtype=np.int32)
+    owner[pix] = tri
+    pix = np.flatnonzero(owner >= 0)
+    tri = owner[pix]
+    # per triangle and corner: E_i at the box origin, and 1 / (w_i A), so that q_i = E_i / (w_i A)
+    e_origin = [e + b for e, b in zip(t.e0, t.bias)]
+    with np.errstate(divide="ignore"):
+        q_scale = [w / t.area for w in t.inv_w]
+    faces = [np.ascontiguousarray(geometry.faces[:, i]) for i in range(3)]
+    attributes = [[np.ascontiguousarray(values[:, c]) for c in range(3)]      # (V,) per component
+                  for values in (geometry.vertices, geometry.vertex_normals)]
+    # Winners in batches: the float64 temporaries hold about 20 values per pixel.
+    for start in range(0, pix.size, CHUNK_FRAGMENTS):
+        p_w, t_w = pix[start:start + CHUNK_FRAGMENTS], tri[start:start + CHUNK_FRAGMENTS]
+        # perspective-correct barycentrics (exact edge functions), then mapped to the original face
+        py, px = np.divmod(p_w, width)
+        lx = (px - t.x0[t_w]).astype(np.float64)
+        ly = (py - t.y0[t_w]).astype(np.float64)
+        q = [(e_origin[i][t_w] + t.step_x[i][t_w] * lx + t.step_y[i][t_w] * ly) * q_scale[i][t_w] for i in range(3)]
+        total = q[0] + q[1] + q[2]
+        bary = [qi / total for qi in q]
+        clipped = np.flatnonzero(t_w >= t.n_simple)
+        if clipped.size:
+            mapped = np.einsum("ni,nij->nj", np.stack([b[clipped] for b in bary], axis=1),
+                               t.bary_map[t_w[clipped] - t.n_simple])
+            for i in range(3):
+                bary[i][clipped] = mapped[:, i]
         face = t.face[t_w]
         face_id[p_w] = face
         material_id[p_w] = geometry.face_material[face]
-        corners = geometry.faces[face]                               # (n, 3)
-        planes[0][:, p_w] = np.einsum("ni,nij->jn", bary, geometry.vertices[corners])
-        planes[1][:, p_w] = np.einsum("ni,nij->jn", bary, geometry.vertex_normals[corners])
-        planes[2][:, p_w] = bary.T
+        corners = [f[face] for f in faces]
+        for plane, values in zip(planes, attributes):
+            for c in range(3):
+                v = values[c]
+                value = v[corners[0]] * bary[0] + v[corners[1]] * bary[1] + v[corners[2]] * bary[2]
+                plane[c, p_w] = value.astype(dtype, copy=False)     # cast first: casting scatters are slow
+        for i in range(3):
+            planes[2][i, p_w] = bary[i].astype(dtype, copy=False)
     planes = [plane.reshape(3, height, width) for plane in planes]
     return GBuffer(face_id=face_id.reshape(height, width), material_id=material_id.reshape(height, width),
                    depth=depth.reshape(height, width), position_planes=planes[0],

@@ -186,7 +186,8 @@ def test_many_triangles_across_chunks(monkeypatch):
     from clshade import raster
     scene = simple_scene(mesh=shapes.sphere(1.0, 48, 24))
     a = gbuffer_of(scene, 64, 64)
-    monkeypatch.setattr(raster, "CHUNK_CANDIDATES", 97)
+    monkeypatch.setattr(raster, "CHUNK_FRAGMENTS", 97)
+    monkeypatch.setattr(raster, "CHUNK_ROWS", 53)
     b = gbuffer_of(scene, 64, 64)
     assert np.array_equal(a.face_id, b.face_id)
     assert np.array_equal(a.position_planes, b.position_planes)
