@@ -3,9 +3,9 @@
 Conventions (OpenGL's):
 - pixel (x, y) has its centre at (x + 0.5, y + 0.5); row 0 is the top row;
 - screen positions are snapped to 1/256 pixel and edge functions are
-  evaluated exactly in int64, with the top-left fill rule, so two triangles
-  sharing an edge cover each pixel along it exactly once (no cracks, no double
-  coverage);
+  evaluated exactly (integers held in float64, all below 2**53), with the
+  top-left fill rule, so two triangles sharing an edge cover each pixel along
+  it exactly once (no cracks, no double coverage);
 - triangles are clipped against the near plane (and, only when they reach far
   outside the screen, against a guard band) before projection; the far plane
   and the depth range are applied per fragment;
@@ -14,9 +14,19 @@ Conventions (OpenGL's):
 - depth is window depth in [0, 1] (float32); ties are broken towards the lower
   face id, so equal input gives a bitwise identical G-buffer.
 There is no back-face culling: both sides of a triangle are rasterized.
+
+How (each step vectorised): vertices are projected once and classified by
+outcodes; faces are set up in blocks (edge functions at the box origin,
+depth plane); each row of a triangle gets its covered span exactly from the
+three edge functions (no per-pixel inside tests); spans become fragments
+with (depth, face) keys; np.minimum.at resolves depth; the winners' planes
+are interpolated.  Blocks run on a thread pool (numpy releases the GIL in
+these array operations); the result does not depend on the thread count.
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,8 +36,10 @@ from .geometry import SceneGeometry
 
 SUBPIXEL = 256          # fixed-point steps per pixel (8 sub-pixel bits, as GPUs use)
 GUARD_BAND = 8.0        # NDC extent kept unclipped; beyond it triangles are clipped
-CHUNK_ROWS = 1 << 18         # spans scanned per vectorised batch: bounds the temporaries
-CHUNK_FRAGMENTS = 1 << 20    # fragments (and winners) per vectorised batch
+CHUNK_ROWS = 1 << 16         # spans scanned per vectorised batch: temporaries stay in cache
+CHUNK_FRAGMENTS = 1 << 17    # fragments (and winners) per vectorised batch
+BLOCK_FACES = 1 << 15   # faces set up and scanned together (one task of the thread pool) ...
+MIN_BLOCK_FACES = 256   # ... or fewer, down to this, so that every thread has a block
 EMPTY = -1              # face id / material id of a pixel no triangle covers
 
 # Outcodes of a clip-space point: outside one side of the view volume, or
@@ -304,6 +316,14 @@ def _rows(t: _RasterTriangles):
     return tuple(np.concatenate(parts).astype(np.int64) for parts in zip(*out))
 
 
+def _run_index(counts: np.ndarray) -> np.ndarray:
+    """np.repeat(np.arange(n), counts) for counts >= 1, by a scatter and a
+    cumulative sum: those release the GIL, np.repeat does not."""
+    marks = np.zeros(int(counts.sum()), dtype=np.int64)
+    marks[np.cumsum(counts[:-1])] = 1
+    return np.cumsum(marks)
+
+
 def _fragments(t: _RasterTriangles, width: int):
     """Covered pixels of every triangle: (pixel index, depth-and-face key, triangle).
 
@@ -323,11 +343,12 @@ def _fragments(t: _RasterTriangles, width: int):
         # per span: its first pixel, the depth there and the face; then per pixel: offset along the span
         pix0 = (t.y0[tr] + row[sl]) * width + t.x0[tr] + first[sl]
         z_first = t.z0[tr] + t.zy[tr] * row[sl] + t.zx[tr] * first[sl]
-        offset = np.arange(int(cnt.sum()), dtype=np.int64) - np.repeat(ends[sl] - cnt - base, cnt)
-        z = np.repeat(z_first, cnt) + np.repeat(t.zx[tr], cnt) * offset
-        pix = np.repeat(pix0, cnt) + offset
-        frag_tri = np.repeat(tr.astype(np.int32), cnt)
-        frag_face = np.repeat(t.face[tr], cnt)
+        span = _run_index(cnt)
+        offset = np.arange(span.size, dtype=np.int64) - (ends[sl] - cnt - base)[span]
+        z = z_first[span] + t.zx[tr][span] * offset
+        pix = pix0[span] + offset
+        frag_tri = tr.astype(np.int32)[span]
+        frag_face = t.face[tr][span]
         in_depth = (z >= -1.0) & (z <= 1.0)
         if not in_depth.all():
             z, pix, frag_tri, frag_face = z[in_depth], pix[in_depth], frag_tri[in_depth], frag_face[in_depth]
@@ -344,67 +365,96 @@ def _fragments(t: _RasterTriangles, width: int):
     return np.concatenate(pix_parts), np.concatenate(key_parts), np.concatenate(tri_parts)
 
 
-def _scan(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int):
-    """Clip, set up and scan all faces: (setup, pixel index, key, triangle) of every fragment.
+@dataclass
+class _Projected:
+    """Vertices in clip space and window coordinates, faces sorted by how
+    they reach the screen."""
+    clip: np.ndarray        # (V, 4) float64
+    window: tuple           # X, Y, inv_w, z: (V,) each (see _project)
+    simple: np.ndarray      # (S,) int32 faces projected as they are, ascending
+    clipped: np.ndarray     # (C,) int32 faces clipped first, ascending
 
-    Vertices are projected once; only faces that need clipping are handled
-    per corner."""
-    verts_clip = np.concatenate([geometry.vertices, np.ones((geometry.n_vertices, 1))], axis=1) @ projection.T
-    simple, needs_clip = _classify(_frustum_codes(verts_clip)[geometry.faces])
-    simple = np.flatnonzero(simple).astype(np.int32)
-    clipped = np.flatnonzero(needs_clip).astype(np.int32)
-    X, Y, inv_w, z = _project(verts_clip, width, height)
+
+def _project_vertices(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int) -> _Projected:
+    clip = np.concatenate([geometry.vertices, np.ones((geometry.n_vertices, 1))], axis=1) @ projection.T
+    simple, needs_clip = _classify(_frustum_codes(clip)[geometry.faces])
+    return _Projected(clip=clip, window=_project(clip, width, height),
+                      simple=np.flatnonzero(simple).astype(np.int32),
+                      clipped=np.flatnonzero(needs_clip).astype(np.int32))
+
+
+def _scan(geometry: SceneGeometry, v: _Projected, faces: slice, width: int, height: int):
+    """Set up and scan the faces in the index range `faces` (clipping those
+    that need it): (setup, pixel index, key, triangle) of every fragment."""
+    lo, hi = faces.start, faces.stop
+    simple = v.simple[np.searchsorted(v.simple, lo):np.searchsorted(v.simple, hi)]
+    clipped = v.clipped[np.searchsorted(v.clipped, lo):np.searchsorted(v.clipped, hi)]
     corners = [geometry.faces[simple, i] for i in range(3)]
-    pieces_clip, pieces_bary, pieces_face = _clip_pieces(verts_clip[geometry.faces[clipped]], clipped)
+    pieces_clip, pieces_bary, pieces_face = _clip_pieces(v.clip[geometry.faces[clipped]], clipped)
     piece_win = _project(pieces_clip, width, height)           # (Q, 3) each
-    X, Y, inv_w, z = (tuple(np.concatenate([v[corners[i]], p[:, i]]) for i in range(3))
-                      for v, p in zip((X, Y, inv_w, z), piece_win))
+    X, Y, inv_w, z = (tuple(np.concatenate([w[corners[i]], p[:, i]]) for i in range(3))
+                      for w, p in zip(v.window, piece_win))
     face = np.concatenate([simple, pieces_face]).astype(np.int32)
     t = _setup(X, Y, inv_w, z, face, pieces_bary, simple.size, width, height)
     return (t, *_fragments(t, width))
 
 
+def raster_threads() -> int:
+    """Threads the rasterizer uses by default: the CPUs this process may run
+    on (CLSHADE_RASTER_THREADS overrides), at most 8."""
+    env = os.environ.get("CLSHADE_RASTER_THREADS", "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise ValueError(f"CLSHADE_RASTER_THREADS: expected a positive integer, got {env!r}") from None
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:              # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(n, 8))
+
+
+def _face_blocks(n_faces: int, threads: int) -> list:
+    """Contiguous face ranges: BLOCK_FACES each, smaller when that would leave threads idle."""
+    size = max(MIN_BLOCK_FACES, min(BLOCK_FACES, -(-n_faces // threads)))
+    return [slice(k, min(k + size, n_faces)) for k in range(0, max(n_faces, 1), size)]
+
+
+def _scan_blocks(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int, blocks, pool):
+    """Scan the faces in blocks (in parallel when there is a pool: numpy
+    releases the GIL in the array operations used here, and block-sized
+    temporaries stay in cache).  Returns a list of (setup, pixel index, key,
+    triangle) per block."""
+    v = _project_vertices(geometry, projection, width, height)
+    scan = lambda faces: _scan(geometry, v, faces, width, height)     # noqa: E731
+    return list(pool.map(scan, blocks)) if pool is not None else [scan(b) for b in blocks]
+
+
 def coverage_count(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int) -> np.ndarray:
     """(H, W) int32: how many triangles cover each pixel centre, before the depth
     test (a diagnostic: a closed mesh seen from outside gives an even count)."""
-    _, pix, _, _ = _scan(geometry, projection, width, height)
-    return np.bincount(pix, minlength=width * height).astype(np.int32).reshape(height, width)
+    count = np.zeros(width * height, dtype=np.int64)
+    for _, pix, _, _ in _scan_blocks(geometry, projection, width, height,
+                                     _face_blocks(geometry.n_faces, 1), None):
+        count += np.bincount(pix, minlength=width * height)
+    return count.astype(np.int32).reshape(height, width)
 
 
-def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
-              dtype=np.float32) -> GBuffer:
-    """Rasterize eye-space geometry into a G-buffer.
+def _write_winners(t: _RasterTriangles, geometry: SceneGeometry, pix: np.ndarray, tri: np.ndarray,
+                   width: int, out: dict) -> None:
+    """Fill the G-buffer at pixels pix, won by triangles tri of t.
 
-    geometry: the scene in eye space; projection: (4, 4) float64 eye-to-clip;
-    width, height: image size in pixels; dtype: float type of the G-buffer planes.
-    """
-    n_pix = width * height
-    t, pix, key, tri = _scan(geometry, projection, width, height)
-    zbuf = np.full(n_pix, np.iinfo(np.uint64).max, dtype=np.uint64)
-    np.minimum.at(zbuf, pix, key)
-    won = key == zbuf[pix]
-    pix, tri = pix[won], tri[won]
-
-    face_id = np.full(n_pix, EMPTY, dtype=np.int32)
-    material_id = np.full(n_pix, EMPTY, dtype=np.int32)
-    depth = np.ones(n_pix, dtype=np.float32)
-    depth[pix] = (zbuf[pix] >> np.uint64(32)).astype(np.uint32).view(np.float32)
-    del zbuf, key
-    planes = [np.zeros((3, n_pix), dtype=dtype) for _ in range(3)]    # position, normal, barycentric
-    # Winners in pixel order: the planes are then written front to back, and
-    # neighbouring pixels read neighbouring triangles.
-    owner = np.full(n_pix, -1, dtype=np.int32)
-    owner[pix] = tri
-    pix = np.flatnonzero(owner >= 0)
-    tri = owner[pix]
+    out: the flat G-buffer arrays (face_id, material_id: (H*W,) int32;
+    planes: three (3, H*W) arrays: position, normal, barycentric) and the
+    geometry's face corners and vertex attributes as (N,) columns."""
+    planes = out["planes"]
+    dtype = planes[0].dtype
+    faces = out["face_columns"]
     # per triangle and corner: E_i at the box origin, and 1 / (w_i A), so that q_i = E_i / (w_i A)
     e_origin = [e + b for e, b in zip(t.e0, t.bias)]
     with np.errstate(divide="ignore"):
         q_scale = [w / t.area for w in t.inv_w]
-    faces = [np.ascontiguousarray(geometry.faces[:, i]) for i in range(3)]
-    attributes = [[np.ascontiguousarray(values[:, c]) for c in range(3)]      # (V,) per component
-                  for values in (geometry.vertices, geometry.vertex_normals)]
-    # Winners in batches: the float64 temporaries hold about 20 values per pixel.
     for start in range(0, pix.size, CHUNK_FRAGMENTS):
         p_w, t_w = pix[start:start + CHUNK_FRAGMENTS], tri[start:start + CHUNK_FRAGMENTS]
         # perspective-correct barycentrics (exact edge functions), then mapped to the original face
@@ -421,17 +471,59 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
             for i in range(3):
                 bary[i][clipped] = mapped[:, i]
         face = t.face[t_w]
-        face_id[p_w] = face
-        material_id[p_w] = geometry.face_material[face]
+        out["face_id"][p_w] = face
+        out["material_id"][p_w] = geometry.face_material[face]
         corners = [f[face] for f in faces]
-        for plane, values in zip(planes, attributes):
+        for plane, values in zip(planes, out["vertex_columns"]):
             for c in range(3):
                 v = values[c]
                 value = v[corners[0]] * bary[0] + v[corners[1]] * bary[1] + v[corners[2]] * bary[2]
                 plane[c, p_w] = value.astype(dtype, copy=False)     # cast first: casting scatters are slow
         for i in range(3):
             planes[2][i, p_w] = bary[i].astype(dtype, copy=False)
-    planes = [plane.reshape(3, height, width) for plane in planes]
-    return GBuffer(face_id=face_id.reshape(height, width), material_id=material_id.reshape(height, width),
+
+
+def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
+              dtype=np.float32, threads: int | None = None) -> GBuffer:
+    """Rasterize eye-space geometry into a G-buffer.
+
+    geometry: the scene in eye space; projection: (4, 4) float64 eye-to-clip;
+    width, height: image size in pixels; dtype: float type of the G-buffer planes;
+    threads: worker threads (None: raster_threads()).  The G-buffer does not
+    depend on the number of threads.
+    """
+    n_pix = width * height
+    threads = raster_threads() if threads is None else max(1, int(threads))
+    face_blocks = _face_blocks(geometry.n_faces, threads)
+    pool = ThreadPoolExecutor(min(threads, len(face_blocks))) if threads > 1 and len(face_blocks) > 1 else None
+    run = (lambda fn, items: list(pool.map(fn, items))) if pool is not None else \
+        (lambda fn, items: [fn(i) for i in items])      # noqa: E731
+    try:
+        blocks = _scan_blocks(geometry, projection, width, height, face_blocks, pool)
+        # Depth test: the smallest (depth, face) key per pixel wins.  Equal keys
+        # mean the same face, so every pixel has one winner, in one block.
+        zbuf = np.full(n_pix, np.iinfo(np.uint64).max, dtype=np.uint64)
+        for _, pix, key, _ in blocks:
+            np.minimum.at(zbuf, pix, key)
+        out = {"face_id": np.full(n_pix, EMPTY, dtype=np.int32),
+               "material_id": np.full(n_pix, EMPTY, dtype=np.int32),
+               "planes": [np.zeros((3, n_pix), dtype=dtype) for _ in range(3)],   # position, normal, barycentric
+               "face_columns": [np.ascontiguousarray(geometry.faces[:, i]) for i in range(3)],
+               "vertex_columns": [[np.ascontiguousarray(values[:, c]) for c in range(3)]
+                                  for values in (geometry.vertices, geometry.vertex_normals)]}
+
+        def fill(block):
+            t, pix, key, tri = block
+            won = key == zbuf[pix]
+            _write_winners(t, geometry, pix[won], tri[won], width, out)
+        run(fill, blocks)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    covered = out["face_id"] >= 0
+    depth = np.where(covered, (zbuf >> np.uint64(32)).astype(np.uint32).view(np.float32), np.float32(1))
+    planes = [plane.reshape(3, height, width) for plane in out["planes"]]
+    return GBuffer(face_id=out["face_id"].reshape(height, width),
+                   material_id=out["material_id"].reshape(height, width),
                    depth=depth.reshape(height, width), position_planes=planes[0],
                    normal_planes=planes[1], bary_planes=planes[2])

@@ -181,6 +181,36 @@ def test_same_input_gives_bitwise_identical_gbuffer():
         assert np.array_equal(getattr(a, field), getattr(b, field)), field
 
 
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_gbuffer_does_not_depend_on_blocks_or_threads(monkeypatch, threads):
+    # Small blocks: several per thread, and a mesh with faces the near plane
+    # cuts (the camera sits in the torus's hole, the near plane in the ring)
+    # spread over several blocks.
+    from clshade import raster
+    scene = simple_scene(mesh=shapes.torus())
+    scene = clshade.Scene(scene.objects, scene.lights,
+                          clshade.Camera.look_at((0.0, 0.0, 0.05), (0, 1, 0), (0, 0, 1), fov_y=70, near=0.7))
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(1.0)
+    assert raster._project_vertices(geom, proj, 72, 72).clipped.size > 50
+    whole = rasterize(geom, proj, 72, 72, threads=1)
+    monkeypatch.setattr(raster, "BLOCK_FACES", 97)
+    monkeypatch.setattr(raster, "MIN_BLOCK_FACES", 31)
+    split = rasterize(geom, proj, 72, 72, threads=threads)
+    assert whole.covered.sum() > 2000
+    for field in ("face_id", "material_id", "depth", "position_planes", "normal_planes", "bary_planes"):
+        assert np.array_equal(getattr(whole, field), getattr(split, field)), field
+
+
+def test_raster_threads_from_the_environment(monkeypatch):
+    from clshade import raster
+    monkeypatch.setenv("CLSHADE_RASTER_THREADS", "3")
+    assert raster.raster_threads() == 3
+    monkeypatch.setenv("CLSHADE_RASTER_THREADS", "many")
+    with pytest.raises(ValueError, match="CLSHADE_RASTER_THREADS"):
+        raster.raster_threads()
+
+
 def test_many_triangles_across_chunks(monkeypatch):
     # Force tiny batches so the chunked fragment loop is exercised; the result must not change.
     from clshade import raster
