@@ -3,6 +3,7 @@ model-view, concatenated into one vertex and one face list."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -18,16 +19,27 @@ class SceneGeometry:
     where undefined); faces: (F, 3) int32 indices into vertices;
     face_material: (F,) int32 index into materials (one material per object);
     vertex_material: (V,) int32 the same per vertex (objects share no vertices);
-    face_normals: (F, 3) unit Newell normals; face_centroids: (F, 3);
+    face_normals: (F, 3) unit Newell normals; face_centroids: (F, 3)
+    (both computed on first use: only flat shading needs them);
     materials: tuple of Material, one per object."""
     vertices: np.ndarray
     vertex_normals: np.ndarray
     faces: np.ndarray
     face_material: np.ndarray
     vertex_material: np.ndarray
-    face_normals: np.ndarray
-    face_centroids: np.ndarray
     materials: tuple
+    # per object: (its mesh's model-space face normals (F_k, 3), its eye-space normal matrix (3, 3))
+    face_normal_sources: tuple = ()
+
+    @cached_property
+    def face_normals(self) -> np.ndarray:
+        parts = [normals.unit_rows(n @ nm.T) for n, nm in self.face_normal_sources]
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    @cached_property
+    def face_centroids(self) -> np.ndarray:
+        v, f = self.vertices, self.faces
+        return (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
 
     @property
     def n_vertices(self) -> int:
@@ -42,7 +54,7 @@ def eye_space_geometry(scene) -> SceneGeometry:
     """Transform every object of scene into eye space (positions by model-view,
     normals by its inverse-transpose) and concatenate them."""
     view = scene.camera.view
-    parts = []
+    parts, sources = [], []
     offset = 0
     for index, obj in enumerate(scene.objects):
         mv = view @ obj.model
@@ -55,12 +67,11 @@ def eye_space_geometry(scene) -> SceneGeometry:
             obj.mesh.faces + offset,
             np.full(obj.mesh.n_faces, index, dtype=np.int32),
             np.full(obj.mesh.n_vertices, index, dtype=np.int32),
-            normals.unit_rows(obj.mesh.face_normals @ nm.T),
-            verts[obj.mesh.faces].mean(axis=1),
         ))
+        sources.append((obj.mesh.face_normals, nm))
         offset += obj.mesh.n_vertices
     cat = [np.concatenate(column) for column in zip(*parts)]
     return SceneGeometry(
         vertices=cat[0], vertex_normals=cat[1], faces=cat[2].astype(np.int32),
-        face_material=cat[3], vertex_material=cat[4], face_normals=cat[5], face_centroids=cat[6],
-        materials=tuple(o.material for o in scene.objects))
+        face_material=cat[3], vertex_material=cat[4],
+        materials=tuple(o.material for o in scene.objects), face_normal_sources=tuple(sources))
