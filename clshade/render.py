@@ -84,6 +84,9 @@ class Renderer:
         self.queue = cl.CommandQueue(self.context,
                                      properties=cl.command_queue_properties.PROFILING_ENABLE)
         self.programs = ProgramCache(self.context)
+        # A CPU device works on host memory: buffers then wrap the numpy arrays
+        # (CL_MEM_USE_HOST_PTR) instead of copying them in and out.
+        self._zero_copy = bool(self.device.type & cl.device_type.CPU)
 
     def __repr__(self) -> str:
         return f"Renderer({describe(self.device)})"
@@ -93,10 +96,33 @@ class Renderer:
         array = np.ascontiguousarray(array)
         if array.nbytes == 0:                  # OpenCL has no empty buffers
             array = np.zeros(1, dtype=array.dtype)
+        if self._zero_copy:                    # the buffer keeps a reference to the array
+            return cl.Buffer(self.context, _MF.READ_ONLY | _MF.USE_HOST_PTR, hostbuf=array)
         return cl.Buffer(self.context, _MF.READ_ONLY | _MF.COPY_HOST_PTR, hostbuf=array)
 
     def _out(self, nbytes: int) -> cl.Buffer:
         return cl.Buffer(self.context, _MF.WRITE_ONLY, size=max(int(nbytes), 1))
+
+    def _result(self, shape, dtype) -> tuple[np.ndarray, cl.Buffer]:
+        """A host array and the buffer a kernel writes it through (on a CPU
+        device the same memory; read it with _fetch)."""
+        array = np.empty(shape, dtype=dtype)
+        if self._zero_copy and array.nbytes:
+            return array, cl.Buffer(self.context, _MF.WRITE_ONLY | _MF.USE_HOST_PTR, hostbuf=array)
+        return array, self._out(array.nbytes)
+
+    def _fetch(self, array: np.ndarray, buffer: cl.Buffer) -> np.ndarray:
+        """array, holding what the queued kernels wrote to buffer (from _result)."""
+        if array.nbytes == 0:
+            return array
+        if self._zero_copy:
+            # mapping a USE_HOST_PTR buffer synchronises the host array itself
+            mapped, _ = cl.enqueue_map_buffer(self.queue, buffer, cl.map_flags.READ, 0, array.shape, array.dtype)
+            mapped.base.release(self.queue)
+            self.queue.finish()
+        else:
+            cl.enqueue_copy(self.queue, array, buffer)
+        return array
 
     def _lighting_args(self, plan: Plan, materials, view, bands, real, tile_records=None) -> list:
         """The LIGHTING_PARAMS of lighting.h for a plan (lights moved to eye space by view).
@@ -189,15 +215,12 @@ class Renderer:
         vw = self._vector_width(count, precision)
         kern = self._variant("shade_vertices.cl", precision, specular, bands is not None,
                              plan.defines + (f"VW={vw}",))["shade_vertices"]
-        out = self._out(count * 4 * np.dtype(real).itemsize)
+        result, out = self._result((count, 4), real)
         args = [np.int32(count), self._in(p.T.astype(real)), self._in(n.T.astype(real)),
                 self._in(np.zeros(count, np.int32))]
         args += self._lighting_args(plan, (material,), np.eye(4), bands, real)
         self._run(kern, -(-count // vw), args + [out])
-        result = np.empty((count, 4), dtype=real)
-        if count:
-            cl.enqueue_copy(self.queue, result, out)
-        return result
+        return self._fetch(result, out)
 
     def interpolate_colors(self, face_id, barycentric, faces, vertex_colors, background=(0, 0, 0, 1),
                            precision="float") -> np.ndarray:
@@ -220,14 +243,11 @@ class Renderer:
             raise ValidationError(f"face_id: ids must be < {f.shape[0]} (the number of faces)")
         bg = [real(c) for c in v.rgba("background", background)]
         kern = self._variant("shade_vertices.cl", precision, "blinn", False)["gouraud_resolve"]
-        out = self._out(fid.size * 4 * np.dtype(real).itemsize)
+        result, out = self._result((fid.size, 4), real)
         self._run(kern, fid.size, [np.int32(fid.size), self._in(fid), self._in(bary.T.astype(real)),
                                    self._in(f.astype(np.int32).reshape(-1)), self._in(colors.astype(real)),
                                    *bg, out])
-        result = np.empty((fid.size, 4), dtype=real)
-        if fid.size:
-            cl.enqueue_copy(self.queue, result, out)
-        return result
+        return self._fetch(result, out)
 
     def plan(self, scene: Scene, width: int = 1, height: int = 1, *, shading: str = "phong",
              specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None) -> Plan:
@@ -306,7 +326,7 @@ class Renderer:
             tiles_x, offsets, ids = tile_light_lists(gb.position_planes, gb.covered, tile_records, TILE_SIZE,
                                                      cone_only=no_ambient)
         t_tiles = time.perf_counter()
-        out = self._out(n_pix * 4 * np.dtype(real).itemsize)
+        color, out = self._result((height, width, 4), real)
         events: list = []
         flat_face = gb.face_id.reshape(-1)
         if per_pixel:
@@ -339,8 +359,7 @@ class Renderer:
                           [np.int32(n_pix), face_buf, point_colors, *bg, out], events)
         self.queue.finish()
         t_shade = time.perf_counter()
-        color = np.empty((height, width, 4), dtype=real)
-        cl.enqueue_copy(self.queue, color, out)
+        self._fetch(color, out)
         t_end = time.perf_counter()
         timings = {"plan": t_plan - t0, "build": t_build - t_plan, "raster": t_raster - t_build,
                    "tiles": t_tiles - t_raster, "upload": t_upload - t_tiles, "shade": t_shade - t_upload,
