@@ -17,7 +17,7 @@ def object_spheres(scene) -> np.ndarray:
     view = scene.camera.view
     out = np.zeros((len(scene.objects), 4))
     for i, obj in enumerate(scene.objects):
-        lo, hi = obj.mesh.vertices.min(axis=0), obj.mesh.vertices.max(axis=0)
+        lo, hi = obj.mesh.bounds
         corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         eye = corners @ (view @ obj.model).T
         centre = eye[:, :3].mean(axis=0)

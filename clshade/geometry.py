@@ -64,14 +64,15 @@ def eye_space_geometry(scene) -> SceneGeometry:
         parts.append((
             verts,
             normals.unit_rows(obj.mesh.vertex_normals @ nm.T),
-            obj.mesh.faces + offset,
+            obj.mesh.faces + offset if offset else obj.mesh.faces,
             np.full(obj.mesh.n_faces, index, dtype=np.int32),
             np.full(obj.mesh.n_vertices, index, dtype=np.int32),
         ))
         sources.append((obj.mesh.face_normals, nm))
         offset += obj.mesh.n_vertices
-    cat = [np.concatenate(column) for column in zip(*parts)]
+    # one object (the common case): its arrays as they are, no copies
+    cat = [column[0] if len(column) == 1 else np.concatenate(column) for column in zip(*parts)]
     return SceneGeometry(
-        vertices=cat[0], vertex_normals=cat[1], faces=cat[2].astype(np.int32),
+        vertices=cat[0], vertex_normals=cat[1], faces=cat[2].astype(np.int32, copy=False),
         face_material=cat[3], vertex_material=cat[4],
         materials=tuple(o.material for o in scene.objects), face_normal_sources=tuple(sources))

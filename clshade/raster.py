@@ -280,7 +280,7 @@ def _rows(t: _RasterTriangles):
     """Covered spans of every triangle, row by row.
 
     Returns (tri, row, first, count) int64 arrays, one entry per non-empty
-    span: triangle, local row, first local column, pixels.  Rows are scanned
+    span: triangle, local row, first local column, pixels (in no particular order).  Rows are scanned
     in passes over blocks (triangles, rows): the first pass takes the first
     FIRST_PASS_ROWS rows of every triangle, each later pass the next rows
     (doubling) of the triangles that have them."""
@@ -296,12 +296,14 @@ def _rows(t: _RasterTriangles):
             todo = todo[s.n_rows[todo] > start_row]
             chunks = np.array_split(todo, -(-todo.size * k // CHUNK_ROWS)) if todo.size else []
         for chunk in chunks:
-            pick = lambda a: a[chunk][:, None]      # noqa: E731 - per triangle, broadcast over the block's rows
-            local = start_row + np.arange(k, dtype=np.float64)
+            # blocks are (rows, triangles): numpy's inner loops then run along the triangles
+            pick = lambda a: a[chunk][None, :]      # noqa: E731 - per triangle, broadcast over the block's rows
+            local = (start_row + np.arange(k, dtype=np.float64))[:, None]
             row = pick(s.first_row) + local
             lo, hi = _spans(t, s, pick, row)
             keep = np.flatnonzero((local < pick(s.n_rows)) & (lo <= hi))
-            tri = keep // k + chunk.start if isinstance(chunk, slice) else chunk[keep // k]
+            n_tri = row.shape[1]
+            tri = keep % n_tri + chunk.start if isinstance(chunk, slice) else chunk[keep % n_tri]
             lo, hi = lo.reshape(-1)[keep], hi.reshape(-1)[keep]
             out.append((tri, row.reshape(-1)[keep], lo, hi - lo + 1))
         if todo is None:

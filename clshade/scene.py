@@ -72,6 +72,11 @@ class Mesh:
             _normals.newell_face_normals(self.vertices, self.faces)
         return _normals.vertex_normals(self.n_vertices, self.faces, own)
 
+    @cached_property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): (3,) float64 corners of the axis-aligned bounding box of the vertices."""
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
     def __repr__(self) -> str:
         return f"Mesh(n_vertices={self.n_vertices}, n_faces={self.n_faces})"
 
