@@ -391,7 +391,7 @@ def _scan(geometry: SceneGeometry, v: _Projected, faces: slice, width: int, heig
     lo, hi = faces.start, faces.stop
     simple = v.simple[np.searchsorted(v.simple, lo):np.searchsorted(v.simple, hi)]
     clipped = v.clipped[np.searchsorted(v.clipped, lo):np.searchsorted(v.clipped, hi)]
-    corners = [geometry.faces[simple, i] for i in range(3)]
+    corners = [geometry.faces[simple, i].astype(np.intp) for i in range(3)]      # intp: no index conversions
     pieces_clip, pieces_bary, pieces_face = _clip_pieces(v.clip[geometry.faces[clipped]], clipped)
     piece_win = _project(pieces_clip, width, height)           # (Q, 3) each
     X, Y, inv_w, z = (tuple(np.concatenate([w[corners[i]], p[:, i]]) for i in range(3))
@@ -458,7 +458,9 @@ def _write_winners(t: _RasterTriangles, geometry: SceneGeometry, pix: np.ndarray
     with np.errstate(divide="ignore"):
         q_scale = [w / t.area for w in t.inv_w]
     for start in range(0, pix.size, CHUNK_FRAGMENTS):
-        p_w, t_w = pix[start:start + CHUNK_FRAGMENTS], tri[start:start + CHUNK_FRAGMENTS]
+        # indices as intp once: numpy converts any other index type on every use
+        p_w = pix[start:start + CHUNK_FRAGMENTS].astype(np.intp)
+        t_w = tri[start:start + CHUNK_FRAGMENTS].astype(np.intp)
         # perspective-correct barycentrics (exact edge functions), then mapped to the original face
         py, px = np.divmod(p_w, width)
         lx = (px - t.x0[t_w]).astype(np.float64)
@@ -474,6 +476,7 @@ def _write_winners(t: _RasterTriangles, geometry: SceneGeometry, pix: np.ndarray
                 bary[i][clipped] = mapped[:, i]
         face = t.face[t_w]
         out["face_id"][p_w] = face
+        face = face.astype(np.intp)
         out["material_id"][p_w] = geometry.face_material[face]
         corners = [f[face] for f in faces]
         for plane, values in zip(planes, out["vertex_columns"]):
@@ -510,7 +513,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         out = {"face_id": np.full(n_pix, EMPTY, dtype=np.int32),
                "material_id": np.full(n_pix, EMPTY, dtype=np.int32),
                "planes": [np.zeros((3, n_pix), dtype=dtype) for _ in range(3)],   # position, normal, barycentric
-               "face_columns": [np.ascontiguousarray(geometry.faces[:, i]) for i in range(3)],
+               "face_columns": [geometry.faces[:, i].astype(np.intp) for i in range(3)],
                "vertex_columns": [[np.ascontiguousarray(values[:, c]) for c in range(3)]
                                   for values in (geometry.vertices, geometry.vertex_normals)]}
 
