@@ -183,8 +183,10 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
     spec_reason = (f"{specular} model" if spec_on else
                    "every material's specular is zero" if not any_mat_spec else
                    "every light's specular is zero" if used else "no light to reflect")
-    ambient_sum = any(any(np.multiply(m.ambient[:3], lt.ambient[:3])) for m in materials
-                      for lt in lights if lt.range is None or lt in used)
+    kept_set = set(kept)
+    ambient_lights = [lt.ambient[:3] for i, lt in enumerate(lights) if lt.range is None or i in kept_set]
+    ambient_sum = bool(ambient_lights and materials) and bool(np.any(
+        np.array([m.ambient[:3] for m in materials])[:, None, :] * np.array(ambient_lights)[None, :, :]))
     range_main = any(lights[i].range is not None for i in main)
 
     features = [
