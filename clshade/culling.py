@@ -59,14 +59,19 @@ def tile_boxes(position_planes: np.ndarray, covered: np.ndarray, tile: int = TIL
     row-major tile order; empty tiles have any = False."""
     _, h, w = position_planes.shape
     tx, ty = -(-w // tile), -(-h // tile)
-    pad = ((0, 0), (0, ty * tile - h), (0, tx * tile - w))
-    pos = np.pad(position_planes.astype(np.float64, copy=False), pad)
-    cov = np.pad(covered, pad[1:])
-    pos = pos.reshape(3, ty, tile, tx, tile)
-    cov = cov.reshape(ty, tile, tx, tile)
-    lo = np.where(cov, pos, np.inf).min(axis=(2, 4)).reshape(3, -1).T
-    hi = np.where(cov, pos, -np.inf).max(axis=(2, 4)).reshape(3, -1).T
-    return tx, ty, lo, hi, cov.any(axis=(1, 3)).reshape(-1)
+    row_starts, col_starts = np.arange(0, h, tile), np.arange(0, w, tile)
+    # reduceat over tile rows first (whole image rows at once, contiguous),
+    # then over tile columns; the last tiles may be partial (no padding)
+    cov_rows = np.logical_or.reduceat(covered, row_starts, axis=0)
+    any_covered = np.logical_or.reduceat(cov_rows, col_starts, axis=1).reshape(-1)
+    lo = np.empty((3, ty * tx))
+    hi = np.empty((3, ty * tx))
+    for c in range(3):
+        for out, reduce, empty in ((lo, np.minimum, np.inf), (hi, np.maximum, -np.inf)):
+            values = np.where(covered, position_planes[c], empty)
+            rows = reduce.reduceat(values, row_starts, axis=0)
+            out[c] = reduce.reduceat(rows, col_starts, axis=1).reshape(-1)
+    return tx, ty, lo.T, hi.T, any_covered
 
 
 def _sphere_hits_box(centre, radius, lo, hi):
