@@ -39,7 +39,7 @@ GUARD_BAND = 8.0        # NDC extent kept unclipped; beyond it triangles are cli
 CHUNK_ROWS = 1 << 16         # spans scanned per vectorised batch: temporaries stay in cache
 CHUNK_FRAGMENTS = 1 << 17    # fragments (and winners) per vectorised batch
 BLOCK_FACES = 1 << 15   # faces set up and scanned together (one task of the thread pool) ...
-MIN_BLOCK_FACES = 256   # ... or fewer, down to this, so that every thread has a block
+MIN_BLOCK_FACES = 32    # ... or fewer, down to this, so that every thread gets several blocks
 EMPTY = -1              # face id / material id of a pixel no triangle covers
 
 # Outcodes of a clip-space point: outside one side of the view volume, or
@@ -418,8 +418,9 @@ def raster_threads() -> int:
 
 
 def _face_blocks(n_faces: int, threads: int) -> list:
-    """Contiguous face ranges: BLOCK_FACES each, smaller when that would leave threads idle."""
-    size = max(MIN_BLOCK_FACES, min(BLOCK_FACES, -(-n_faces // threads)))
+    """Contiguous face ranges: BLOCK_FACES each, smaller when that would
+    leave threads idle (four per thread: blocks differ in work)."""
+    size = max(MIN_BLOCK_FACES, min(BLOCK_FACES, -(-n_faces // (4 * threads)))) if threads > 1 else BLOCK_FACES
     return [slice(k, min(k + size, n_faces)) for k in range(0, max(n_faces, 1), size)]
 
 
@@ -443,7 +444,7 @@ def coverage_count(geometry: SceneGeometry, projection: np.ndarray, width: int, 
     return count.astype(np.int32).reshape(height, width)
 
 
-def _write_winners(t: _RasterTriangles, geometry: SceneGeometry, pix: np.ndarray, tri: np.ndarray,
+def _write_winners(t: _RasterTriangles, pix: np.ndarray, tri: np.ndarray, geometry: SceneGeometry,
                    width: int, out: dict) -> None:
     """Fill the G-buffer at pixels pix, won by triangles tri of t.
 
@@ -500,7 +501,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     n_pix = width * height
     threads = raster_threads() if threads is None else max(1, int(threads))
     face_blocks = _face_blocks(geometry.n_faces, threads)
-    pool = ThreadPoolExecutor(min(threads, len(face_blocks))) if threads > 1 and len(face_blocks) > 1 else None
+    pool = ThreadPoolExecutor(threads) if threads > 1 else None
     run = (lambda fn, items: list(pool.map(fn, items))) if pool is not None else \
         (lambda fn, items: [fn(i) for i in items])      # noqa: E731
     try:
@@ -517,11 +518,16 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
                "vertex_columns": [[np.ascontiguousarray(values[:, c]) for c in range(3)]
                                   for values in (geometry.vertices, geometry.vertex_normals)]}
 
-        def fill(block):
+        def claim(block):
             t, pix, key, tri = block
             won = key == zbuf[pix]
-            _write_winners(t, geometry, pix[won], tri[won], width, out)
-        run(fill, blocks)
+            return t, pix[won], tri[won]
+
+        # The winners' planes in chunks, whichever blocks they come from: a
+        # few large triangles (one block) still keep every thread busy.
+        chunks = [(t, pix[k:k + CHUNK_FRAGMENTS], tri[k:k + CHUNK_FRAGMENTS])
+                  for t, pix, tri in run(claim, blocks) for k in range(0, pix.size, CHUNK_FRAGMENTS)]
+        run(lambda chunk: _write_winners(*chunk, geometry, width, out), chunks)
     finally:
         if pool is not None:
             pool.shutdown()
