@@ -59,19 +59,33 @@ def tile_boxes(position_planes: np.ndarray, covered: np.ndarray, tile: int = TIL
     row-major tile order; empty tiles have any = False."""
     _, h, w = position_planes.shape
     tx, ty = -(-w // tile), -(-h // tile)
-    row_starts, col_starts = np.arange(0, h, tile), np.arange(0, w, tile)
-    # reduceat over tile rows first (whole image rows at once, contiguous),
-    # then over tile columns; the last tiles may be partial (no padding)
-    cov_rows = np.logical_or.reduceat(covered, row_starts, axis=0)
-    any_covered = np.logical_or.reduceat(cov_rows, col_starts, axis=1).reshape(-1)
+    any_covered = _tile_reduce(covered, np.logical_or, tile).reshape(-1)
+    # uncovered pixels must not count: +inf for the minimum, -inf for the maximum
+    # (adding 0 leaves a covered pixel's value exact)
+    hide = np.full((h, w), np.inf, dtype=position_planes.dtype)
+    hide[covered] = 0
     lo = np.empty((3, ty * tx))
     hi = np.empty((3, ty * tx))
     for c in range(3):
-        for out, reduce, empty in ((lo, np.minimum, np.inf), (hi, np.maximum, -np.inf)):
-            values = np.where(covered, position_planes[c], empty)
-            rows = reduce.reduceat(values, row_starts, axis=0)
-            out[c] = reduce.reduceat(rows, col_starts, axis=1).reshape(-1)
+        lo[c] = _tile_reduce(position_planes[c] + hide, np.minimum, tile).reshape(-1)
+        hi[c] = _tile_reduce(position_planes[c] - hide, np.maximum, tile).reshape(-1)
     return tx, ty, lo.T, hi.T, any_covered
+
+
+def _tile_reduce(values: np.ndarray, ufunc, tile: int) -> np.ndarray:
+    """(ceil(H / tile), ceil(W / tile)) reduction by ufunc of each tile of an
+    (H, W) image; the last row and column of tiles may be partial."""
+    def along(a, axis):
+        n = a.shape[axis]
+        full = n // tile
+        head = np.take(a, np.arange(full * tile), axis=axis) if axis else a[:full * tile]
+        shape = a.shape[:axis] + (full, tile) + a.shape[axis + 1:]
+        parts = [ufunc.reduce(head.reshape(shape), axis=axis + 1)]
+        if n % tile:
+            tail = a[..., full * tile:] if axis else a[full * tile:]
+            parts.append(ufunc.reduce(tail, axis=axis, keepdims=True))
+        return np.concatenate(parts, axis=axis)
+    return along(along(values, 0), 1)
 
 
 def _sphere_hits_box(centre, radius, lo, hi):
@@ -129,19 +143,24 @@ def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: n
     s_used = np.isfinite(s_lo[:, 0])
     supers = np.flatnonzero(s_used)
     hit = _sphere_hits_box(centre[None], radius[None], s_lo[supers, None], s_hi[supers, None])   # (S, n)
-    s_idx, l_idx = np.nonzero(hit)
-    # every (tile of a reached super-tile, light) pair
-    sy_i, sx_i = np.divmod(supers[s_idx], sx)
+    s_idx, l_idx = np.nonzero(hit)                  # grouped by super-tile
+    bounds = np.searchsorted(s_idx, np.arange(supers.size + 1))
     oy, ox = np.divmod(np.arange(SUPER * SUPER), SUPER)
-    ty_i = (sy_i[:, None] * SUPER + oy[None]).reshape(-1)
-    tx_i = (sx_i[:, None] * SUPER + ox[None]).reshape(-1)
-    light = np.repeat(l_idx, SUPER * SUPER)
-    inside = (ty_i < ty) & (tx_i < tx)
-    t_idx = np.where(inside, ty_i * tx + tx_i, 0)
-    keep = inside & used[t_idx]
-    t_idx, light = t_idx[keep], light[keep]
-    keep = _sphere_hits_box(centre[light], radius[light], lo[t_idx], hi[t_idx])
-    t_idx, light = t_idx[keep], light[keep]
+    tile_parts, light_parts = [np.zeros(0, np.intp)], [np.zeros(0, np.intp)]
+    for j, sup in enumerate(supers):
+        reached = l_idx[bounds[j]:bounds[j + 1]]
+        if not reached.size:
+            continue
+        # the used tiles of this super-tile against the lights that reach it, (tiles, lights) at once
+        sy_i, sx_i = divmod(int(sup), sx)
+        ty_i, tx_i = sy_i * SUPER + oy, sx_i * SUPER + ox
+        tiles = (ty_i * tx + tx_i)[(ty_i < ty) & (tx_i < tx)]
+        tiles = tiles[used[tiles]]
+        hits = _sphere_hits_box(centre[reached][None], radius[reached][None], lo[tiles][:, None], hi[tiles][:, None])
+        ti, li = np.nonzero(hits)
+        tile_parts.append(tiles[ti])
+        light_parts.append(reached[li])
+    t_idx, light = np.concatenate(tile_parts), np.concatenate(light_parts)
     spot = coned[light]
     if spot.any():
         # spot cones against the tile box's bounding sphere

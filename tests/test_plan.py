@@ -199,3 +199,22 @@ def test_tile_lists_cover_every_light_that_reaches_a_pixel():
         spots = {j for j in needed if recs[j, 12] != 0}
         # spot lights outside their cone may be culled; point lights never
         assert needed - spots <= listed
+
+
+def test_tile_boxes_match_a_loop_over_tiles():
+    # Partial tiles on the right and at the bottom; empty tiles have no box.
+    from clshade.culling import tile_boxes
+    rng = np.random.default_rng(5)
+    h, w, tile = 37, 50, 16
+    pos = rng.normal(size=(3, h, w)).astype(np.float32)
+    covered = rng.random((h, w)) < 0.3
+    covered[16:32, 16:32] = False
+    tx, ty, lo, hi, used = tile_boxes(pos, covered, tile)
+    assert (tx, ty) == (4, 3)
+    for t in range(tx * ty):
+        y, x = divmod(t, tx)
+        cov = covered[y * tile:(y + 1) * tile, x * tile:(x + 1) * tile]
+        assert used[t] == cov.any()
+        if cov.any():
+            block = pos[:, y * tile:(y + 1) * tile, x * tile:(x + 1) * tile][:, cov]
+            assert np.array_equal(lo[t], block.min(axis=1)) and np.array_equal(hi[t], block.max(axis=1))
