@@ -427,15 +427,19 @@ CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, rea
 #if VW == 1
     out[0] = r; out[1] = g; out[2] = b; out[3] = a;
 #else
-    /* interleave the four channel vectors into RGBA RGBA ... by shuffles and
-     * store them as two 16-wide vectors */
-    const realv rg_lo = shuffle2(r, g, (uint8)(0, 8, 1, 9, 2, 10, 3, 11));
-    const realv rg_hi = shuffle2(r, g, (uint8)(4, 12, 5, 13, 6, 14, 7, 15));
-    const realv ba_lo = shuffle2(b, a, (uint8)(0, 8, 1, 9, 2, 10, 3, 11));
-    const realv ba_hi = shuffle2(b, a, (uint8)(4, 12, 5, 13, 6, 14, 7, 15));
-    const uint16 mix = (uint16)(0, 1, 8, 9, 2, 3, 10, 11, 4, 5, 12, 13, 6, 7, 14, 15);
-    vstore16(shuffle2(rg_lo, ba_lo, mix), 0, out);
-    vstore16(shuffle2(rg_hi, ba_hi, mix), 0, out + 16);
+    /* one 4-vector per point, from the lanes of the channel vectors: PoCL
+     * compiles these into a few permutes, where general shuffle2() calls
+     * cost about as much as the rest of a one-light kernel */
+#ifdef CLSHADE_DOUBLE
+    __global double4 *o = (__global double4 *)out;
+#define RGBA4(j) ((double4)(r.s##j, g.s##j, b.s##j, a.s##j))
+#else
+    __global float4 *o = (__global float4 *)out;
+#define RGBA4(j) ((float4)(r.s##j, g.s##j, b.s##j, a.s##j))
+#endif
+    o[0] = RGBA4(0); o[1] = RGBA4(1); o[2] = RGBA4(2); o[3] = RGBA4(3);
+    o[4] = RGBA4(4); o[5] = RGBA4(5); o[6] = RGBA4(6); o[7] = RGBA4(7);
+#undef RGBA4
 #endif
 }
 
