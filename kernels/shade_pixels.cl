@@ -8,8 +8,8 @@
  * Each work-item shades VW consecutive pixels (lighting.h); launch
  * ceil(n_pixels / VW) work-items or more: the last ones shift back to end at
  * the last pixel (rewriting a few pixels with identical values), so nothing
- * is read or written out of bounds and no branch is needed.  Needs
- * n_pixels >= VW.
+ * is read or written out of bounds.  Needs n_pixels >= VW.  A work-item
+ * whose pixels are all background stores the background colour and stops.
  *
  * With TILED, the range-limited lights (extra_lights) are culled per screen
  * tile of TILE_SIZE x TILE_SIZE pixels on the host: tile t's lights are
@@ -44,6 +44,12 @@ __kernel void shade_pixels(const int n_pixels,
         const int m = material[base + j];
         lit[j] = m >= 0;
         mat[j] = m > 0 ? m : 0;     /* background pixels are lit as material 0, then replaced */
+    }
+    int any_lit = 0;
+    for (int j = 0; j < VW; ++j) any_lit |= lit[j];
+    if (!any_lit) {                 /* only background: not shaded (a uniform branch per work-item) */
+        clshade_store_rgba(color + 4 * base, RV(bg_r), RV(bg_g), RV(bg_b), RV(bg_a));
+        return;
     }
     int begin = 0, end = 0;
 #ifdef TILED
