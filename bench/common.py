@@ -60,6 +60,7 @@ def environment(device, argv=None, quick=False) -> dict:
         "os": platform.platform(),
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "numpy_madvise_hugepage": os.environ.get("NUMPY_MADVISE_HUGEPAGE"),
         "pyopencl": cl.VERSION_TEXT,
         "pyvista": pyvista.__version__,
         "vtk": vtk_version,

@@ -561,8 +561,8 @@ def _write_readme(all_data) -> None:
         body += ["These numbers come from a `--quick` run on a shared 2-core machine; rerun on a quiet machine "
                  "for final figures.", ""]
     block = START + "\n" + "\n".join(body).rstrip() + "\n" + END
-    # The section stays the last one of README.md: an earlier copy is taken out first.
-    if START in text and END in text:
+    # The section stays the last one of README.md: earlier copies (every one) are taken out first.
+    while START in text and END in text.split(START, 1)[1]:
         pre, rest = text.split(START, 1)
         post = rest.split(END, 1)[1]
         pre = pre.rstrip()
