@@ -51,8 +51,10 @@
 #ifdef CLSHADE_DOUBLE
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 typedef double real;
+typedef double4 real4;     /* one RGBA colour */
 #else
 typedef float real;
+typedef float4 real4;
 #endif
 
 #ifndef VW

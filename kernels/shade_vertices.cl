@@ -46,16 +46,15 @@ __kernel void gouraud_resolve(const int n_pixels,
     if (i >= (size_t)n_pixels) return;
     const size_t n = (size_t)n_pixels;
     const int f = face_id[i];
-    real c[4] = {bg_r, bg_g, bg_b, bg_a};
+    /* RGBA as one 4-vector: three vector loads and multiply-adds per pixel */
+    real4 c = (real4)(bg_r, bg_g, bg_b, bg_a);
     if (f >= 0) {
         const real b0 = bary[i], b1 = bary[n + i], b2 = bary[2 * n + i];
-        __global const real *c0 = vertex_color + 4 * (size_t)faces[3 * (size_t)f + 0];
-        __global const real *c1 = vertex_color + 4 * (size_t)faces[3 * (size_t)f + 1];
-        __global const real *c2 = vertex_color + 4 * (size_t)faces[3 * (size_t)f + 2];
-        for (int j = 0; j < 4; ++j)
-            c[j] = b0 * c0[j] + b1 * c1[j] + b2 * c2[j];
+        __global const int *corner = faces + 3 * (size_t)f;
+        c = b0 * vload4(corner[0], vertex_color) + b1 * vload4(corner[1], vertex_color)
+            + b2 * vload4(corner[2], vertex_color);
     }
-    for (int j = 0; j < 4; ++j) color[4 * i + j] = c[j];
+    vstore4(c, i, color);
 }
 
 __kernel void flat_resolve(const int n_pixels,
@@ -68,10 +67,5 @@ __kernel void flat_resolve(const int n_pixels,
     const size_t i = get_global_id(0);
     if (i >= (size_t)n_pixels) return;
     const int f = face_id[i];
-    real c[4] = {bg_r, bg_g, bg_b, bg_a};
-    if (f >= 0) {
-        __global const real *fc = face_color + 4 * (size_t)f;
-        for (int j = 0; j < 4; ++j) c[j] = fc[j];
-    }
-    for (int j = 0; j < 4; ++j) color[4 * i + j] = c[j];
+    vstore4(f >= 0 ? vload4(f, face_color) : (real4)(bg_r, bg_g, bg_b, bg_a), i, color);
 }
