@@ -3,7 +3,8 @@ bytes per pixel, and start-up (first frame with the kernel build).
 
 Each measurement runs in a fresh Python process (sys.executable), so that
 peak RSS and first-build times are those of a new program:
-memory:   render one frame (Phong, float) and report ru_maxrss, and the RSS
+memory:   render one frame (Phong, float) and report the peak resident set
+          (VmHWM of /proc/self/status), and the RSS
           after `import clshade` and Renderer() for scale;
 start-up: with an empty PoCL cache (POCL_CACHE_DIR in a new temporary
           folder): import, Renderer(), first Phong frame (its build time
@@ -27,12 +28,14 @@ REPO = Path(__file__).resolve().parents[2]
 
 MEMORY_SCRIPT = r"""
 import json, resource, sys, time
-def rss_mb():
+def status_mb(field):
     with open('/proc/self/status') as fh:
         for line in fh:
-            if line.startswith('VmRSS:'):
+            if line.startswith(field + ':'):
                 return int(line.split()[1]) / 1024
     return None
+def rss_mb():
+    return status_mb('VmRSS')
 import clshade
 from clshade import shapes
 from bench import common
@@ -47,7 +50,9 @@ total = time.perf_counter() - t0
 gb = frame.gbuffer
 gb_bytes = sum(getattr(gb, f).nbytes for f in ("face_id", "material_id", "depth", "position_planes",
                                                 "normal_planes", "bary_planes"))
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+# VmHWM is this program's own peak; ru_maxrss would also count the parent's
+# resident set at the fork that started it (Linux carries it over the exec)
+peak = status_mb('VmHWM') or resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(json.dumps({"width": w, "height": h, "triangles": int(mesh.n_faces), "rss_after_setup_mb": base,
                   "peak_rss_mb": peak, "frame_s": total, "timings": frame.timings,
                   "gbuffer_bytes": int(gb_bytes), "gbuffer_bytes_per_pixel": gb_bytes / (w * h),
