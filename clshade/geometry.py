@@ -30,6 +30,8 @@ class SceneGeometry:
     materials: tuple
     # per object: (its mesh's model-space face normals (F_k, 3), its eye-space normal matrix (3, 3))
     face_normal_sources: tuple = ()
+    # (F,) bool: back faces that cannot be seen (hidden_back_faces), or None
+    hidden_faces: np.ndarray | None = None
 
     @cached_property
     def face_normals(self) -> np.ndarray:
@@ -50,11 +52,40 @@ class SceneGeometry:
         return self.faces.shape[0]
 
 
-def eye_space_geometry(scene) -> SceneGeometry:
+def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, camera) -> np.ndarray | None:
+    """(F,) bool: the faces of one object that cannot be seen, or None when
+    that cannot be proven.
+
+    A face is hidden when its mesh bounds a solid (Mesh.closed_orientation),
+    the whole mesh lies beyond the near plane (so the viewer is outside the
+    solid and nothing of it is clipped away) and the face turns away from
+    the viewer: every ray then enters the solid through a front face of the
+    same mesh before it can reach such a face.  The image can only differ
+    where a back face would have won the depth test by an exact tie.
+
+    eye_vertices: (N, 3) float64 the mesh's vertices in eye space."""
+    orientation = mesh.closed_orientation
+    if not orientation or eye_vertices[:, 2].max() > -camera.near * (1 + 1e-6):
+        return None
+    # outward normal in eye space: the corner cross product, turned by the
+    # mesh's winding and by a mirroring model-view
+    outward = orientation * np.sign(np.linalg.det(model_view[:3, :3]))
+    f = mesh.faces
+    v0 = eye_vertices[f[:, 0]]
+    n = np.cross(eye_vertices[f[:, 1]] - v0, eye_vertices[f[:, 2]] - v0)
+    if camera.projection == "perspective":
+        towards_view = np.einsum("ij,ij->i", n, v0)     # rays from the eye at the origin
+    else:
+        towards_view = -n[:, 2]                        # rays along -z
+    return outward * towards_view > 0
+
+
+def eye_space_geometry(scene, cull_hidden: bool = True) -> SceneGeometry:
     """Transform every object of scene into eye space (positions by model-view,
-    normals by its inverse-transpose) and concatenate them."""
+    normals by its inverse-transpose) and concatenate them.  cull_hidden:
+    mark the back faces that cannot be seen (hidden_back_faces)."""
     view = scene.camera.view
-    parts, sources = [], []
+    parts, sources, hidden = [], [], []
     offset = 0
     for index, obj in enumerate(scene.objects):
         mv = view @ obj.model
@@ -69,10 +100,16 @@ def eye_space_geometry(scene) -> SceneGeometry:
             np.full(obj.mesh.n_vertices, index, dtype=np.int32),
         ))
         sources.append((obj.mesh.face_normals, nm))
+        hidden.append(hidden_back_faces(obj.mesh, verts, mv, scene.camera) if cull_hidden else None)
         offset += obj.mesh.n_vertices
     # one object (the common case): its arrays as they are, no copies
     cat = [column[0] if len(column) == 1 else np.concatenate(column) for column in zip(*parts)]
+    hidden_faces = None
+    if any(h is not None for h in hidden):
+        hidden_faces = np.concatenate([h if h is not None else np.zeros(o.mesh.n_faces, bool)
+                                       for h, o in zip(hidden, scene.objects)])
     return SceneGeometry(
         vertices=cat[0], vertex_normals=cat[1], faces=cat[2].astype(np.int32, copy=False),
         face_material=cat[3], vertex_material=cat[4],
-        materials=tuple(o.material for o in scene.objects), face_normal_sources=tuple(sources))
+        materials=tuple(o.material for o in scene.objects), face_normal_sources=tuple(sources),
+        hidden_faces=hidden_faces)

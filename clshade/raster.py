@@ -13,7 +13,9 @@ Conventions (OpenGL's):
   mesh face, also for clipped pieces;
 - depth is window depth in [0, 1] (float32); ties are broken towards the lower
   face id, so equal input gives a bitwise identical G-buffer.
-There is no back-face culling: both sides of a triangle are rasterized.
+Both sides of a triangle are rasterized, except back faces that provably
+cannot be seen: those of a closed mesh lying wholly beyond the near plane
+(SceneGeometry.hidden_faces; see clshade.geometry.hidden_back_faces).
 
 How (each step vectorised): vertices are projected once and classified by
 outcodes; faces are set up in blocks (edge functions at the box origin,
@@ -377,9 +379,14 @@ class _Projected:
     clipped: np.ndarray     # (C,) int32 faces clipped first, ascending
 
 
-def _project_vertices(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int) -> _Projected:
+def _project_vertices(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
+                      skip_hidden: bool = True) -> _Projected:
     clip = np.concatenate([geometry.vertices, np.ones((geometry.n_vertices, 1))], axis=1) @ projection.T
     simple, needs_clip = _classify(_frustum_codes(clip)[geometry.faces])
+    if skip_hidden and geometry.hidden_faces is not None:
+        # back faces that cannot be seen (geometry.hidden_back_faces) are not scanned
+        simple &= ~geometry.hidden_faces
+        needs_clip &= ~geometry.hidden_faces
     return _Projected(clip=clip, window=_project(clip, width, height),
                       simple=np.flatnonzero(simple).astype(np.int32),
                       clipped=np.flatnonzero(needs_clip).astype(np.int32))
@@ -424,12 +431,13 @@ def _face_blocks(n_faces: int, threads: int) -> list:
     return [slice(k, min(k + size, n_faces)) for k in range(0, max(n_faces, 1), size)]
 
 
-def _scan_blocks(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int, blocks, pool):
+def _scan_blocks(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int, blocks, pool,
+                 skip_hidden: bool = True):
     """Scan the faces in blocks (in parallel when there is a pool: numpy
     releases the GIL in the array operations used here, and block-sized
     temporaries stay in cache).  Returns a list of (setup, pixel index, key,
     triangle) per block."""
-    v = _project_vertices(geometry, projection, width, height)
+    v = _project_vertices(geometry, projection, width, height, skip_hidden)
     scan = lambda faces: _scan(geometry, v, faces, width, height)     # noqa: E731
     return list(pool.map(scan, blocks)) if pool is not None else [scan(b) for b in blocks]
 
@@ -439,7 +447,7 @@ def coverage_count(geometry: SceneGeometry, projection: np.ndarray, width: int, 
     test (a diagnostic: a closed mesh seen from outside gives an even count)."""
     count = np.zeros(width * height, dtype=np.int64)
     for _, pix, _, _ in _scan_blocks(geometry, projection, width, height,
-                                     _face_blocks(geometry.n_faces, 1), None):
+                                     _face_blocks(geometry.n_faces, 1), None, skip_hidden=False):
         count += np.bincount(pix, minlength=width * height)
     return count.astype(np.int32).reshape(height, width)
 

@@ -12,6 +12,7 @@ from functools import cached_property
 import numpy as np
 
 from . import normals as _normals
+from . import topology as _topology
 from . import transforms
 from . import validate as v
 from .errors import ValidationError
@@ -71,6 +72,13 @@ class Mesh:
         own = self.face_normals if self._given_face_normals is None else \
             _normals.newell_face_normals(self.vertices, self.faces)
         return _normals.vertex_normals(self.n_vertices, self.faces, own)
+
+    @cached_property
+    def closed_orientation(self) -> int:
+        """+1 / -1: a closed, consistently oriented surface whose faces wind
+        counter-clockwise / clockwise seen from outside; 0: not closed (see
+        clshade.topology).  Lets the rasterizer skip back faces it cannot see."""
+        return _topology.closed_orientation(self.vertices, self.faces)
 
     @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,76 @@
+"""Closed meshes and the back faces the rasterizer may skip.
+
+The claim checked here: skipping the back faces of a closed mesh that lies
+beyond the near plane never changes the G-buffer (the same winners, bit for
+bit), for perspective and orthographic cameras and for mirroring models."""
+import numpy as np
+import pytest
+
+import clshade
+from clshade import shapes, topology
+from clshade.geometry import eye_space_geometry
+from clshade.raster import rasterize
+from clshade.transforms import scaling, translation
+
+from conftest import simple_scene
+
+
+def test_closed_orientation_of_known_meshes():
+    sphere = shapes.sphere(1.0, 24, 12)
+    assert topology.closed_orientation(sphere.vertices, sphere.faces) == 1
+    assert topology.closed_orientation(sphere.vertices, sphere.faces[:, ::-1]) == -1
+    assert shapes.torus().closed_orientation in (1, -1)
+    # open surfaces: a plane, and a cube whose faces do not share vertices
+    assert shapes.plane(2.0, 3).closed_orientation == 0
+    assert shapes.cube().closed_orientation == 0
+
+
+def test_closed_orientation_rejects_holes_flips_and_repeated_vertices():
+    sphere = shapes.sphere(1.0, 24, 12)
+    v, f = sphere.vertices, sphere.faces.copy()
+    assert topology.closed_orientation(v, f[1:]) == 0                 # a hole
+    flipped = f.copy()
+    flipped[5] = flipped[5, ::-1]                                      # one face against the others
+    assert topology.closed_orientation(v, flipped) == 0
+    repeated = f.copy()
+    repeated[7, 1] = repeated[7, 0]
+    assert topology.closed_orientation(v, repeated) == 0
+
+
+def _both(scene, w, h):
+    proj = scene.camera.projection_matrix(w / h)
+    culled = eye_space_geometry(scene)
+    full = eye_space_geometry(scene, cull_hidden=False)
+    return culled, rasterize(culled, proj, w, h), rasterize(full, proj, w, h)
+
+
+@pytest.mark.parametrize("model", [None, scaling((-1.0, 1.0, 1.0)), scaling((1.0, 0.4, 2.0)) @ translation((0.2, 0, 0))],
+                         ids=["identity", "mirrored", "non-uniform"])
+@pytest.mark.parametrize("mesh", ["sphere", "torus"])
+@pytest.mark.parametrize("camera", [
+    clshade.Camera.look_at((0.3, 0.5, 3.0), (0, 0, 0), (0, 1, 0), fov_y=50),
+    clshade.Camera.orthographic((0.3, 2.0, 3.0), (0, 0, 0), (0, 1, 0), height=3.0, near=0.5)],
+    ids=["perspective", "orthographic"])
+def test_skipping_hidden_back_faces_leaves_the_gbuffer_unchanged(mesh, model, camera):
+    m = shapes.sphere(1.0, 40, 20) if mesh == "sphere" else shapes.torus(u=48, v=24)
+    scene = simple_scene(mesh=m, camera=camera, model=model)
+    geom, culled, full = _both(scene, 120, 90)
+    assert geom.hidden_faces is not None and 0.3 < geom.hidden_faces.mean() < 0.8
+    # nothing the culled faces drew survives the depth test
+    assert not np.any(geom.hidden_faces[full.face_id[full.covered]])
+    for field in ("face_id", "material_id", "depth", "position_planes", "normal_planes", "bary_planes"):
+        assert np.array_equal(getattr(culled, field), getattr(full, field)), field
+
+
+def test_no_faces_skipped_when_the_near_plane_cuts_the_mesh_or_the_camera_is_inside():
+    inside = simple_scene(camera=clshade.Camera.look_at((0, 0, 0.2), (0, 0, -1), (0, 1, 0), near=0.05))
+    assert eye_space_geometry(inside).hidden_faces is None
+    cut = simple_scene(camera=clshade.Camera.look_at((0, 0, 1.5), (0, 0, 0), (0, 1, 0), near=0.8))
+    assert eye_space_geometry(cut).hidden_faces is None
+    # an open mesh next to a closed one: only the closed one's faces may be skipped
+    scene = clshade.Scene([clshade.Object(shapes.sphere(1.0, 16, 8)),
+                           clshade.Object(shapes.plane(3.0, 2), model=translation((0, -1.5, 0)))],
+                          [clshade.PointLight((2, 3, 4))], clshade.Camera.look_at((0, 1, 5), (0, 0, 0), (0, 1, 0)))
+    hidden = eye_space_geometry(scene).hidden_faces
+    n_sphere = scene.objects[0].mesh.n_faces
+    assert hidden[:n_sphere].any() and not hidden[n_sphere:].any()
