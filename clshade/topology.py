@@ -24,10 +24,12 @@ def closed_orientation(vertices: np.ndarray, faces: np.ndarray) -> int:
     n = int(f.max()) + 1
     a = f.reshape(-1)
     b = np.roll(f, -1, axis=1).reshape(-1)          # edges 0->1, 1->2, 2->0 of every face
-    edges = np.sort(a * n + b)
-    if np.any(edges[1:] == edges[:-1]):              # a directed edge twice: faces disagree in orientation
-        return 0
-    if not np.array_equal(edges, np.sort(b * n + a)):   # an edge without its reverse: a boundary
+    # One sort: the undirected edge, then its direction in the lowest bit.
+    # Closed and consistent iff every undirected edge occurs exactly twice,
+    # once each way: sorted keys then pair up as (2k, 2k + 1).
+    keys = np.sort((np.minimum(a, b) * n + np.maximum(a, b)) * 2 + (a < b))
+    # (an edge of four faces sorts as 2k, 2k, 2k + 1, 2k + 1 and fails too)
+    if keys.size % 2 or np.any(keys[0::2] + 1 != keys[1::2]) or np.any(keys[0::2] & 1):
         return 0
     v = np.asarray(vertices, dtype=np.float64)
     v0, v1, v2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]

@@ -74,3 +74,14 @@ def test_no_faces_skipped_when_the_near_plane_cuts_the_mesh_or_the_camera_is_ins
     hidden = eye_space_geometry(scene).hidden_faces
     n_sphere = scene.objects[0].mesh.n_faces
     assert hidden[:n_sphere].any() and not hidden[n_sphere:].any()
+
+
+def test_closed_orientation_rejects_an_edge_of_four_faces():
+    # two tetrahedra glued along one edge only: every edge has its reverse,
+    # but edge (0, 1) belongs to four faces (not a manifold surface)
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, -1, 0], [0, 0, -1]], float)
+    tet_a = [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]]
+    tet_b = [[0, 1, 4], [0, 5, 1], [1, 5, 4], [0, 4, 5]]
+    assert topology.closed_orientation(v, np.array(tet_a)) != 0
+    assert topology.closed_orientation(v, np.array(tet_b)) != 0
+    assert topology.closed_orientation(v, np.array(tet_a + tet_b)) == 0
