@@ -56,7 +56,7 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     """(F,) bool: the faces of one object that cannot be seen, or None when
     that cannot be proven.
 
-    A face is hidden when its mesh bounds a solid (Mesh.closed_orientation),
+    A face is hidden when its mesh bounds a solid (Mesh.outward_signs),
     the whole mesh lies beyond the near plane (so the viewer is outside the
     solid and nothing of it is clipped away) and the face turns away from
     the viewer: every ray then enters the solid through a front face of the
@@ -64,12 +64,12 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     where a back face would have won the depth test by an exact tie.
 
     eye_vertices: (N, 3) float64 the mesh's vertices in eye space."""
-    orientation = mesh.closed_orientation
-    if not orientation or eye_vertices[:, 2].max() > -camera.near * (1 + 1e-6):
+    signs = mesh.outward_signs
+    if signs is None or eye_vertices[:, 2].max() > -camera.near * (1 + 1e-6):
         return None
     # outward normal in eye space: the corner cross product, turned by the
-    # mesh's winding and by a mirroring model-view
-    outward = orientation * np.sign(np.linalg.det(model_view[:3, :3]))
+    # face's winding and by a mirroring model-view
+    outward = signs * np.sign(np.linalg.det(model_view[:3, :3]))
     f = mesh.faces
     v0 = eye_vertices[f[:, 0]]
     n = np.cross(eye_vertices[f[:, 1]] - v0, eye_vertices[f[:, 2]] - v0)

@@ -74,11 +74,12 @@ class Mesh:
         return _normals.vertex_normals(self.n_vertices, self.faces, own)
 
     @cached_property
-    def closed_orientation(self) -> int:
-        """+1 / -1: a closed, consistently oriented surface whose faces wind
-        counter-clockwise / clockwise seen from outside; 0: not closed (see
-        clshade.topology).  Lets the rasterizer skip back faces it cannot see."""
-        return _topology.closed_orientation(self.vertices, self.faces)
+    def outward_signs(self) -> np.ndarray | None:
+        """(M,) int8: +1 where a face's counter-clockwise normal points out of
+        the solid the mesh bounds, -1 where it points in; None unless the mesh
+        is a closed, consistently oriented surface (see clshade.topology).
+        Lets the rasterizer skip back faces it cannot see."""
+        return _topology.outward_signs(self.vertices, self.faces)
 
     @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

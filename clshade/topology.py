@@ -11,31 +11,58 @@ from __future__ import annotations
 import numpy as np
 
 
-def closed_orientation(vertices: np.ndarray, faces: np.ndarray) -> int:
-    """+1 if the mesh is a closed, consistently oriented surface whose faces
-    wind counter-clockwise seen from outside (positive enclosed volume), -1
-    if they wind the other way, 0 if it is not closed, not consistently
-    oriented, or has a face that repeats a vertex.
+def components(n_vertices: int, faces: np.ndarray) -> np.ndarray:
+    """(N,) int64 label per vertex: vertices joined by edges share a label
+    (the smallest vertex id of their component).  Vectorised hooking and
+    pointer jumping: a few dozen passes over the edges for any mesh."""
+    f = np.asarray(faces, dtype=np.int64)
+    a = f.reshape(-1)
+    b = np.roll(f, -1, axis=1).reshape(-1)
+    parent = np.arange(n_vertices, dtype=np.int64)
+    while True:
+        pa, pb = parent[a], parent[b]
+        lo, hi = np.minimum(pa, pb), np.maximum(pa, pb)
+        join = lo != hi
+        if not join.any():
+            return parent
+        np.minimum.at(parent, hi[join], lo[join])     # hook the larger root under the smaller
+        while True:                                   # then point every vertex at its root
+            grand = parent[parent]
+            if np.array_equal(grand, parent):
+                break
+            parent = grand
+
+
+def outward_signs(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray | None:
+    """(M,) int8 per face: +1 if its counter-clockwise normal points out of the
+    solid its connected piece of surface bounds, -1 if it points in; None if
+    the mesh is not a closed, consistently oriented surface (or has a face
+    that repeats a vertex, or a piece that encloses no volume).
 
     vertices: (N, 3) float64; faces: (M, 3) integer vertex ids."""
     f = np.asarray(faces, dtype=np.int64)
     if f.shape[0] < 4 or np.any((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])):
-        return 0
+        return None
     n = int(f.max()) + 1
     a = f.reshape(-1)
     b = np.roll(f, -1, axis=1).reshape(-1)          # edges 0->1, 1->2, 2->0 of every face
     # One sort: the undirected edge, then its direction in the lowest bit.
     # Closed and consistent iff every undirected edge occurs exactly twice,
-    # once each way: sorted keys then pair up as (2k, 2k + 1).
+    # once each way: sorted keys then pair up as (2k, 2k + 1)
+    # (an edge of four faces sorts as 2k, 2k, 2k + 1, 2k + 1 and fails too).
     keys = np.sort((np.minimum(a, b) * n + np.maximum(a, b)) * 2 + (a < b))
-    # (an edge of four faces sorts as 2k, 2k, 2k + 1, 2k + 1 and fails too)
     if keys.size % 2 or np.any(keys[0::2] + 1 != keys[1::2]) or np.any(keys[0::2] & 1):
-        return 0
+        return None
+    # Each connected piece is its own closed surface; its enclosed volume
+    # (divergence theorem, relative to the piece's first vertex for
+    # accuracy) says which way its faces turn.  Pieces are oriented
+    # separately: one modelled inside-out must not flip the others.
     v = np.asarray(vertices, dtype=np.float64)
-    v0, v1, v2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    # six times the enclosed volume (divergence theorem), relative to the centroid for accuracy
-    c = v.mean(axis=0)
-    volume6 = np.einsum("ij,ij->", v0 - c, np.cross(v1 - c, v2 - c))
-    if volume6 == 0:
-        return 0
-    return 1 if volume6 > 0 else -1
+    label = components(n, f)[f[:, 0]]
+    origin = v[label]
+    v0, v1, v2 = v[f[:, 0]] - origin, v[f[:, 1]] - origin, v[f[:, 2]] - origin
+    volume6 = np.bincount(label, weights=np.einsum("ij,ij->i", v0, np.cross(v1, v2)), minlength=n)
+    piece = volume6[label]
+    if np.any(piece == 0):
+        return None
+    return np.where(piece > 0, 1, -1).astype(np.int8)

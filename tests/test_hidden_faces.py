@@ -15,26 +15,51 @@ from clshade.transforms import scaling, translation
 from conftest import simple_scene
 
 
-def test_closed_orientation_of_known_meshes():
+def _sign(vertices, faces):
+    """The one orientation of a single-piece mesh (+1 / -1), or None."""
+    signs = topology.outward_signs(vertices, faces)
+    if signs is None:
+        return None
+    assert np.all(signs == signs[0])
+    return int(signs[0])
+
+
+def test_outward_signs_of_known_meshes():
     sphere = shapes.sphere(1.0, 24, 12)
-    assert topology.closed_orientation(sphere.vertices, sphere.faces) == 1
-    assert topology.closed_orientation(sphere.vertices, sphere.faces[:, ::-1]) == -1
-    assert shapes.torus().closed_orientation in (1, -1)
+    assert _sign(sphere.vertices, sphere.faces) == 1
+    assert _sign(sphere.vertices, sphere.faces[:, ::-1]) == -1
+    assert _sign(shapes.torus().vertices, shapes.torus().faces) in (1, -1)
     # open surfaces: a plane, and a cube whose faces do not share vertices
-    assert shapes.plane(2.0, 3).closed_orientation == 0
-    assert shapes.cube().closed_orientation == 0
+    assert shapes.plane(2.0, 3).outward_signs is None
+    assert shapes.cube().outward_signs is None
 
 
-def test_closed_orientation_rejects_holes_flips_and_repeated_vertices():
+def test_outward_signs_reject_holes_flips_and_repeated_vertices():
     sphere = shapes.sphere(1.0, 24, 12)
     v, f = sphere.vertices, sphere.faces.copy()
-    assert topology.closed_orientation(v, f[1:]) == 0                 # a hole
+    assert topology.outward_signs(v, f[1:]) is None                   # a hole
     flipped = f.copy()
     flipped[5] = flipped[5, ::-1]                                      # one face against the others
-    assert topology.closed_orientation(v, flipped) == 0
+    assert topology.outward_signs(v, flipped) is None
     repeated = f.copy()
     repeated[7, 1] = repeated[7, 0]
-    assert topology.closed_orientation(v, repeated) == 0
+    assert topology.outward_signs(v, repeated) is None
+
+
+def _two_spheres(second_inside_out: bool) -> clshade.Mesh:
+    """Two separate spheres in one mesh; the second may be modelled inside out."""
+    a, b = shapes.sphere(0.6, 24, 12), shapes.sphere(0.5, 20, 10)
+    fb = b.faces[:, ::-1] if second_inside_out else b.faces
+    return clshade.Mesh(np.concatenate([a.vertices - (0.7, 0, 0), b.vertices + (0.7, 0, 0)]),
+                        np.concatenate([a.faces, fb + a.n_vertices]))
+
+
+def test_each_piece_of_a_mesh_is_oriented_on_its_own():
+    mesh = _two_spheres(second_inside_out=True)
+    signs = mesh.outward_signs
+    n_a = shapes.sphere(0.6, 24, 12).n_faces
+    assert np.all(signs[:n_a] == 1) and np.all(signs[n_a:] == -1)
+    assert np.all(_two_spheres(second_inside_out=False).outward_signs == 1)
 
 
 def _both(scene, w, h):
@@ -46,13 +71,14 @@ def _both(scene, w, h):
 
 @pytest.mark.parametrize("model", [None, scaling((-1.0, 1.0, 1.0)), scaling((1.0, 0.4, 2.0)) @ translation((0.2, 0, 0))],
                          ids=["identity", "mirrored", "non-uniform"])
-@pytest.mark.parametrize("mesh", ["sphere", "torus"])
+@pytest.mark.parametrize("mesh", ["sphere", "torus", "two spheres, one inside out"])
 @pytest.mark.parametrize("camera", [
     clshade.Camera.look_at((0.3, 0.5, 3.0), (0, 0, 0), (0, 1, 0), fov_y=50),
     clshade.Camera.orthographic((0.3, 2.0, 3.0), (0, 0, 0), (0, 1, 0), height=3.0, near=0.5)],
     ids=["perspective", "orthographic"])
 def test_skipping_hidden_back_faces_leaves_the_gbuffer_unchanged(mesh, model, camera):
-    m = shapes.sphere(1.0, 40, 20) if mesh == "sphere" else shapes.torus(u=48, v=24)
+    m = {"sphere": lambda: shapes.sphere(1.0, 40, 20), "torus": lambda: shapes.torus(u=48, v=24),
+         "two spheres, one inside out": lambda: _two_spheres(second_inside_out=True)}[mesh]()
     scene = simple_scene(mesh=m, camera=camera, model=model)
     geom, culled, full = _both(scene, 120, 90)
     assert geom.hidden_faces is not None and 0.3 < geom.hidden_faces.mean() < 0.8
@@ -76,12 +102,12 @@ def test_no_faces_skipped_when_the_near_plane_cuts_the_mesh_or_the_camera_is_ins
     assert hidden[:n_sphere].any() and not hidden[n_sphere:].any()
 
 
-def test_closed_orientation_rejects_an_edge_of_four_faces():
+def test_outward_signs_reject_an_edge_of_four_faces():
     # two tetrahedra glued along one edge only: every edge has its reverse,
     # but edge (0, 1) belongs to four faces (not a manifold surface)
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, -1, 0], [0, 0, -1]], float)
     tet_a = [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]]
     tet_b = [[0, 1, 4], [0, 5, 1], [1, 5, 4], [0, 4, 5]]
-    assert topology.closed_orientation(v, np.array(tet_a)) != 0
-    assert topology.closed_orientation(v, np.array(tet_b)) != 0
-    assert topology.closed_orientation(v, np.array(tet_a + tet_b)) == 0
+    assert topology.outward_signs(v, np.array(tet_a)) is not None
+    assert topology.outward_signs(v, np.array(tet_b)) is not None
+    assert topology.outward_signs(v, np.array(tet_a + tet_b)) is None
