@@ -28,6 +28,7 @@ these array operations); the result does not depend on the thread count.
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -50,7 +51,6 @@ OUT_RIGHT, OUT_LEFT, OUT_TOP, OUT_BOTTOM, OUT_FAR, OUT_NEAR, OUT_GUARD = (1 << i
 OUT_VOLUME = OUT_RIGHT | OUT_LEFT | OUT_TOP | OUT_BOTTOM | OUT_FAR | OUT_NEAR
 
 
-@dataclass(frozen=True)
 class GBuffer:
     """Per-pixel surface data of one frame.
 
@@ -62,13 +62,39 @@ class GBuffer:
     eye-space normal, perspective-correct barycentrics of the original face.
     Zero where empty.  The same data as (H, W, 3) views: position, normal,
     barycentric.
-    """
-    face_id: np.ndarray
-    material_id: np.ndarray
-    depth: np.ndarray
-    position_planes: np.ndarray
-    normal_planes: np.ndarray
-    bary_planes: np.ndarray
+
+    Position and normal planes may be left to `interpolate` (a callable
+    returning both), which runs on first use: Gouraud and flat shading do not
+    read them, so their frames skip that work."""
+
+    def __init__(self, face_id, material_id, depth, position_planes=None, normal_planes=None,
+                 bary_planes=None, *, interpolate=None):
+        if bary_planes is None:
+            raise TypeError("GBuffer: bary_planes is required")
+        if (position_planes is None) != (normal_planes is None) or (position_planes is None and interpolate is None):
+            raise TypeError("GBuffer: give position_planes and normal_planes, or interpolate")
+        self.face_id = face_id
+        self.material_id = material_id
+        self.depth = depth
+        self.bary_planes = bary_planes
+        self._attributes = None if position_planes is None else (position_planes, normal_planes)
+        self._interpolate = interpolate
+        self._lock = threading.Lock()
+
+    def _attribute_planes(self) -> tuple:
+        with self._lock:
+            if self._attributes is None:
+                self._attributes = tuple(self._interpolate())
+                self._interpolate = None            # let the geometry go
+            return self._attributes
+
+    @property
+    def position_planes(self) -> np.ndarray:
+        return self._attribute_planes()[0]
+
+    @property
+    def normal_planes(self) -> np.ndarray:
+        return self._attribute_planes()[1]
 
     @property
     def height(self) -> int:
@@ -457,11 +483,11 @@ def _write_winners(t: _RasterTriangles, pix: np.ndarray, tri: np.ndarray, geomet
     """Fill the G-buffer at pixels pix, won by triangles tri of t.
 
     out: the flat G-buffer arrays (face_id, material_id: (H*W,) int32;
-    planes: three (3, H*W) arrays: position, normal, barycentric) and the
-    geometry's face corners and vertex attributes as (N,) columns."""
+    planes: three (3, H*W) arrays: position, normal, barycentric) and, when
+    the position and normal planes are made now, the geometry's face corners
+    and vertex attributes as columns (see _interpolate_at)."""
     planes = out["planes"]
-    dtype = planes[0].dtype
-    faces = out["face_columns"]
+    dtype = planes[2].dtype
     # per triangle and corner: E_i at the box origin, and 1 / (w_i A), so that q_i = E_i / (w_i A)
     e_origin = [e + b for e, b in zip(t.e0, t.bias)]
     with np.errstate(divide="ignore"):
@@ -487,24 +513,70 @@ def _write_winners(t: _RasterTriangles, pix: np.ndarray, tri: np.ndarray, geomet
         out["face_id"][p_w] = face
         face = face.astype(np.intp)
         out["material_id"][p_w] = geometry.face_material[face]
-        corners = [f[face] for f in faces]
-        for plane, values in zip(planes, out["vertex_columns"]):
-            for c in range(3):
-                v = values[c]
-                value = v[corners[0]] * bary[0] + v[corners[1]] * bary[1] + v[corners[2]] * bary[2]
-                plane[c, p_w] = value.astype(dtype, copy=False)     # cast first: casting scatters are slow
+        if "vertex_columns" in out:
+            _interpolate_at(out, p_w, face, bary)
         for i in range(3):
             planes[2][i, p_w] = bary[i].astype(dtype, copy=False)
 
 
+def _interpolate_at(out: dict, pix: np.ndarray, face: np.ndarray, bary: list) -> None:
+    """Position and normal planes at pixels pix (intp) from their faces (intp)
+    and barycentrics (three (n,) float arrays): sum_i bary_i * vertex value_i.
+
+    out: "planes" (position, normal, ...: (3, H*W) each), "face_columns"
+    (three (F,) intp corner ids), "vertex_columns" (positions, normals: three
+    (V,) float64 components each)."""
+    dtype = out["planes"][0].dtype
+    corners = [f[face] for f in out["face_columns"]]
+    for plane, values in zip(out["planes"], out["vertex_columns"]):
+        for c in range(3):
+            v = values[c]
+            value = v[corners[0]] * bary[0] + v[corners[1]] * bary[1] + v[corners[2]] * bary[2]
+            plane[c, pix] = value.astype(dtype, copy=False)     # cast first: casting scatters are slow
+
+
+def _attribute_columns(geometry: SceneGeometry) -> dict:
+    return {"face_columns": [geometry.faces[:, i].astype(np.intp) for i in range(3)],
+            "vertex_columns": [[np.ascontiguousarray(values[:, c]) for c in range(3)]
+                               for values in (geometry.vertices, geometry.vertex_normals)]}
+
+
+def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_planes: np.ndarray,
+                           threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Position and normal planes ((3, H, W) each, bary_planes' dtype) of a
+    G-buffer from its face ids (H, W) and barycentric planes (3, H, W): what
+    rasterize(..., attributes=False) leaves for later."""
+    h, w = face_id.shape
+    n_pix = h * w
+    dtype = bary_planes.dtype
+    out = {"planes": [np.zeros((3, n_pix), dtype=dtype) for _ in range(2)], **_attribute_columns(geometry)}
+    pix = np.flatnonzero(face_id.reshape(-1) >= 0)
+    flat_face, flat_bary = face_id.reshape(-1), bary_planes.reshape(3, -1)
+
+    def chunk(start):
+        p = pix[start:start + CHUNK_FRAGMENTS]
+        _interpolate_at(out, p, flat_face[p].astype(np.intp), [flat_bary[i, p].astype(np.float64) for i in range(3)])
+    starts = range(0, pix.size, CHUNK_FRAGMENTS)
+    threads = raster_threads() if threads is None else max(1, int(threads))
+    if threads > 1 and len(starts) > 1:
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(chunk, starts))
+    else:
+        for start in starts:
+            chunk(start)
+    return tuple(plane.reshape(3, h, w) for plane in out["planes"])
+
+
 def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
-              dtype=np.float32, threads: int | None = None) -> GBuffer:
+              dtype=np.float32, threads: int | None = None, attributes: bool = True) -> GBuffer:
     """Rasterize eye-space geometry into a G-buffer.
 
     geometry: the scene in eye space; projection: (4, 4) float64 eye-to-clip;
     width, height: image size in pixels; dtype: float type of the G-buffer planes;
     threads: worker threads (None: raster_threads()).  The G-buffer does not
-    depend on the number of threads.
+    depend on the number of threads.  attributes: interpolate the position and
+    normal planes now (from the exact barycentrics); False leaves them to the
+    first use (interpolate_attributes, from the stored barycentric planes).
     """
     n_pix = width * height
     threads = raster_threads() if threads is None else max(1, int(threads))
@@ -521,10 +593,9 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
             np.minimum.at(zbuf, pix, key)
         out = {"face_id": np.full(n_pix, EMPTY, dtype=np.int32),
                "material_id": np.full(n_pix, EMPTY, dtype=np.int32),
-               "planes": [np.zeros((3, n_pix), dtype=dtype) for _ in range(3)],   # position, normal, barycentric
-               "face_columns": [geometry.faces[:, i].astype(np.intp) for i in range(3)],
-               "vertex_columns": [[np.ascontiguousarray(values[:, c]) for c in range(3)]
-                                  for values in (geometry.vertices, geometry.vertex_normals)]}
+               # position, normal, barycentric (the first two only when made now)
+               "planes": [np.zeros((3, n_pix), dtype=dtype) if attributes or k == 2 else None for k in range(3)],
+               **(_attribute_columns(geometry) if attributes else {})}
 
         def claim(block):
             t, pix, key, tri = block
@@ -541,8 +612,9 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
             pool.shutdown()
     covered = out["face_id"] >= 0
     depth = np.where(covered, (zbuf >> np.uint64(32)).astype(np.uint32).view(np.float32), np.float32(1))
-    planes = [plane.reshape(3, height, width) for plane in out["planes"]]
-    return GBuffer(face_id=out["face_id"].reshape(height, width),
-                   material_id=out["material_id"].reshape(height, width),
+    planes = [None if plane is None else plane.reshape(3, height, width) for plane in out["planes"]]
+    face_id = out["face_id"].reshape(height, width)
+    later = None if attributes else (lambda: interpolate_attributes(geometry, face_id, planes[2], threads))
+    return GBuffer(face_id=face_id, material_id=out["material_id"].reshape(height, width),
                    depth=depth.reshape(height, width), position_planes=planes[0],
-                   normal_planes=planes[1], bary_planes=planes[2])
+                   normal_planes=planes[1], bary_planes=planes[2], interpolate=later)

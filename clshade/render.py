@@ -304,14 +304,15 @@ class Renderer:
         if gbuffer is not None:
             if not isinstance(gbuffer, GBuffer):
                 raise ValidationError(f"gbuffer: expected a clshade.GBuffer, got {type(gbuffer).__name__}")
-            if gbuffer.face_id.shape != (height, width) or gbuffer.position_planes.dtype != real:
+            if gbuffer.face_id.shape != (height, width) or gbuffer.bary_planes.dtype != real:
                 raise ValidationError(f"gbuffer: expected a {width}x{height} {np.dtype(real).name} G-buffer, got "
-                                      f"{gbuffer.width}x{gbuffer.height} {gbuffer.position_planes.dtype}")
+                                      f"{gbuffer.width}x{gbuffer.height} {gbuffer.bary_planes.dtype}")
             if gbuffer.material_id.max(initial=-1) >= len(scene.objects):
                 raise ValidationError("gbuffer: its material ids do not fit this scene's objects")
         geom = eye_space_geometry(scene) if gbuffer is None or not per_pixel else None
         gb = gbuffer if gbuffer is not None else \
-            rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=real)
+            rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=real,
+                      attributes=per_pixel)      # Gouraud and flat read no position or normal planes
         t_raster = time.perf_counter()
 
         n_pix = width * height

@@ -221,3 +221,40 @@ def test_many_triangles_across_chunks(monkeypatch):
     b = gbuffer_of(scene, 64, 64)
     assert np.array_equal(a.face_id, b.face_id)
     assert np.array_equal(a.position_planes, b.position_planes)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_attribute_planes_made_later_match_those_made_now(dtype):
+    # Gouraud and flat frames leave position and normal planes to their first
+    # use; made then from the stored barycentrics they agree with the planes
+    # made from the exact ones (bit for bit in float64, to float32's rounding).
+    scene = simple_scene(mesh=shapes.torus())
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(1.0)
+    now = rasterize(geom, proj, 64, 64, dtype=dtype)
+    later = rasterize(geom, proj, 64, 64, dtype=dtype, attributes=False)
+    assert later._attributes is None                      # nothing interpolated yet
+    assert np.array_equal(now.bary_planes, later.bary_planes) and np.array_equal(now.face_id, later.face_id)
+    for field in ("position_planes", "normal_planes"):
+        a, b = getattr(now, field), getattr(later, field)
+        assert b.dtype == dtype and b.shape == a.shape
+        if dtype == np.float64:
+            assert np.array_equal(a, b), field
+        else:
+            np.testing.assert_allclose(b, a, rtol=0, atol=4e-7 * np.abs(a).max(), err_msg=field)
+        assert np.all(b[:, ~later.covered] == 0)
+
+
+def test_gouraud_frames_still_offer_positions_and_normals(renderer):
+    scene = simple_scene()
+    phong = renderer.render(scene, 48, 40, shading="phong")
+    gouraud = renderer.render(scene, 48, 40, shading="gouraud")
+    np.testing.assert_allclose(gouraud.gbuffer.position, phong.gbuffer.position, atol=1e-6)
+    np.testing.assert_allclose(gouraud.gbuffer.normal, phong.gbuffer.normal, atol=1e-6)
+
+
+def test_gbuffer_needs_its_planes_or_a_way_to_make_them():
+    from clshade.raster import GBuffer
+    z = np.zeros((2, 2))
+    with pytest.raises(TypeError, match="interpolate"):
+        GBuffer(z, z, z, bary_planes=np.zeros((3, 2, 2)))
