@@ -11,14 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 
-def components(n_vertices: int, faces: np.ndarray) -> np.ndarray:
-    """(N,) int64 label per vertex: vertices joined by edges share a label
-    (the smallest vertex id of their component).  Vectorised hooking and
-    pointer jumping: a few dozen passes over the edges for any mesh."""
-    f = np.asarray(faces, dtype=np.int64)
-    a = f.reshape(-1)
-    b = np.roll(f, -1, axis=1).reshape(-1)
-    parent = np.arange(n_vertices, dtype=np.int64)
+def components(n_vertices: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) label per vertex: vertices joined by the edges (a[k], b[k]) share
+    a label (the smallest vertex id of their component).  Vectorised hooking
+    and pointer jumping: a few passes over the edges for any mesh."""
+    parent = np.arange(n_vertices, dtype=np.intp)
+    a, b = a.astype(np.intp), b.astype(np.intp)
     while True:
         pa, pb = parent[a], parent[b]
         lo, hi = np.minimum(pa, pb), np.maximum(pa, pb)
@@ -58,7 +56,8 @@ def outward_signs(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray | None:
     # accuracy) says which way its faces turn.  Pieces are oriented
     # separately: one modelled inside-out must not flip the others.
     v = np.asarray(vertices, dtype=np.float64)
-    label = components(n, f)[f[:, 0]]
+    one_way = a < b                                  # each undirected edge once
+    label = components(n, a[one_way], b[one_way])[f[:, 0]]
     origin = v[label]
     v0, v1, v2 = v[f[:, 0]] - origin, v[f[:, 1]] - origin, v[f[:, 2]] - origin
     volume6 = np.bincount(label, weights=np.einsum("ij,ij->i", v0, np.cross(v1, v2)), minlength=n)
