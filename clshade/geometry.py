@@ -61,7 +61,9 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     solid and nothing of it is clipped away) and the face turns away from
     the viewer: every ray then enters the solid through a front face of the
     same mesh before it can reach such a face.  The image can only differ
-    where a back face would have won the depth test by an exact tie.
+    where a back face would have won the depth test by an exact tie, or for
+    a mesh that passes through itself with a part turned inside out (not
+    checked: Renderer(skip_hidden_faces=False) for such meshes).
 
     eye_vertices: (N, 3) float64 the mesh's vertices in eye space."""
     signs = mesh.outward_signs

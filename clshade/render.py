@@ -76,9 +76,15 @@ class Renderer:
 
     device: None (CLSHADE_DEVICE, PYOPENCL_CTX, else PoCL's CPU device), a
     pyopencl.Device, or a substring of a platform or device name.  Program
-    variants are built on first use and reused for the renderer's lifetime."""
+    variants are built on first use and reused for the renderer's lifetime.
 
-    def __init__(self, device=None):
+    skip_hidden_faces: skip the back faces of closed meshes seen from outside
+    (clshade.geometry.hidden_back_faces).  That assumes a closed mesh does not
+    pass through itself; set it False for one that does (an everted part
+    would otherwise lose its first-hit faces)."""
+
+    def __init__(self, device=None, *, skip_hidden_faces: bool = True):
+        self.skip_hidden_faces = bool(skip_hidden_faces)
         self.device = find_device(device)
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context,
@@ -309,7 +315,8 @@ class Renderer:
                                       f"{gbuffer.width}x{gbuffer.height} {gbuffer.bary_planes.dtype}")
             if gbuffer.material_id.max(initial=-1) >= len(scene.objects):
                 raise ValidationError("gbuffer: its material ids do not fit this scene's objects")
-        geom = eye_space_geometry(scene) if gbuffer is None or not per_pixel else None
+        geom = eye_space_geometry(scene, cull_hidden=self.skip_hidden_faces) \
+            if gbuffer is None or not per_pixel else None
         gb = gbuffer if gbuffer is not None else \
             rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=real,
                       attributes=per_pixel)      # Gouraud and flat read no position or normal planes

@@ -111,3 +111,23 @@ def test_outward_signs_reject_an_edge_of_four_faces():
     assert topology.outward_signs(v, np.array(tet_a)) is not None
     assert topology.outward_signs(v, np.array(tet_b)) is not None
     assert topology.outward_signs(v, np.array(tet_a + tet_b)) is None
+
+
+def test_renderer_can_draw_every_face(monkeypatch):
+    # skip_hidden_faces=False reaches the geometry (no face marked hidden),
+    # and a closed sphere seen from outside gives the same image either way.
+    import clshade.render as render_module
+    seen = []
+    original = render_module.eye_space_geometry
+
+    def spy(scene, cull_hidden=True):
+        geom = original(scene, cull_hidden)
+        seen.append(geom.hidden_faces is not None)
+        return geom
+    monkeypatch.setattr(render_module, "eye_space_geometry", spy)
+    scene = simple_scene()
+    skipping = clshade.Renderer().render(scene, 40, 30)
+    drawing = clshade.Renderer(skip_hidden_faces=False).render(scene, 40, 30)
+    assert seen == [True, False]
+    assert np.array_equal(skipping.gbuffer.face_id, drawing.gbuffer.face_id)
+    assert np.array_equal(skipping.color, drawing.color)
