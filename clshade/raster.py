@@ -88,6 +88,16 @@ class GBuffer:
                 self._interpolate = None            # let the geometry go
             return self._attributes
 
+    def __getstate__(self):
+        # pickled with every plane made (no lock, no closure over the geometry)
+        state = dict(self.__dict__, _attributes=self._attribute_planes(), _interpolate=None)
+        del state["_lock"]
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
+
     @property
     def position_planes(self) -> np.ndarray:
         return self._attribute_planes()[0]

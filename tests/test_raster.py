@@ -258,3 +258,14 @@ def test_gbuffer_needs_its_planes_or_a_way_to_make_them():
     z = np.zeros((2, 2))
     with pytest.raises(TypeError, match="interpolate"):
         GBuffer(z, z, z, bary_planes=np.zeros((3, 2, 2)))
+
+
+def test_gbuffer_pickles_with_its_planes():
+    import pickle
+    scene = simple_scene()
+    geom = eye_space_geometry(scene)
+    gb = rasterize(geom, scene.camera.projection_matrix(1.0), 32, 32, attributes=False)
+    back = pickle.loads(pickle.dumps(gb))
+    now = rasterize(geom, scene.camera.projection_matrix(1.0), 32, 32)
+    for field in ("face_id", "depth", "position_planes", "normal_planes", "bary_planes"):
+        np.testing.assert_allclose(getattr(back, field), getattr(now, field), atol=1e-6, err_msg=field)
