@@ -65,21 +65,26 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     a mesh that passes through itself with a part turned inside out (not
     checked: Renderer(skip_hidden_faces=False) for such meshes).
 
-    eye_vertices: (N, 3) float64 the mesh's vertices in eye space."""
-    signs = mesh.outward_signs
-    if signs is None or eye_vertices[:, 2].max() > -camera.near * (1 + 1e-6):
+    eye_vertices: (N, 3) float64 the mesh's vertices in eye space; model_view:
+    (4, 4) the object's model-view matrix."""
+    planes = mesh.outward_planes
+    if planes is None or eye_vertices[:, 2].max() > -camera.near * (1 + 1e-6):
         return None
-    # outward normal in eye space: the corner cross product, turned by the
-    # face's winding and by a mirroring model-view
-    outward = signs * np.sign(np.linalg.det(model_view[:3, :3]))
-    f = mesh.faces
-    v0 = eye_vertices[f[:, 0]]
-    n = np.cross(eye_vertices[f[:, 1]] - v0, eye_vertices[f[:, 2]] - v0)
+    normal, offset, size = planes
+    # The viewpoint in model space (normals transform by the inverse
+    # transpose, so n_eye . v_eye = n . v_model): the eye for a perspective
+    # camera, a point at infinity along the view direction for an orthographic one.
+    to_model = np.linalg.inv(model_view)
     if camera.projection == "perspective":
-        towards_view = np.einsum("ij,ij->i", n, v0)     # rays from the eye at the origin
+        eye = to_model[:3, 3]                            # eye-space origin
+        towards_view = offset - normal @ eye
+        slack = size * (1.0 + np.linalg.norm(eye))
     else:
-        towards_view = -n[:, 2]                        # rays along -z
-    return outward * towards_view > 0
+        direction = to_model[:3, :3] @ np.array([0.0, 0.0, -1.0])     # rays along -z in eye space
+        towards_view = normal @ direction
+        slack = size * np.linalg.norm(direction)
+    # turned away from the viewer by more than rounding can explain
+    return towards_view > 1e-9 * slack
 
 
 def eye_space_geometry(scene, cull_hidden: bool = True) -> SceneGeometry:

@@ -82,6 +82,14 @@ class Mesh:
         return _topology.outward_signs(self.vertices, self.faces)
 
     @cached_property
+    def outward_planes(self):
+        """The faces' planes with outward normals (clshade.topology.outward_planes),
+        or None where outward_signs is None: back faces then are a plane test
+        against the viewpoint in model space."""
+        signs = self.outward_signs
+        return None if signs is None else _topology.outward_planes(self.vertices, self.faces, signs)
+
+    @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi): (3,) float64 corners of the axis-aligned bounding box of the vertices."""
         return self.vertices.min(axis=0), self.vertices.max(axis=0)

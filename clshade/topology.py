@@ -65,3 +65,16 @@ def outward_signs(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray | None:
     if np.any(piece == 0):
         return None
     return np.where(piece > 0, 1, -1).astype(np.int8)
+
+
+def outward_planes(vertices: np.ndarray, faces: np.ndarray, signs: np.ndarray):
+    """The planes of the faces, with normals turned outwards (by signs, from
+    outward_signs): (normal (M, 3), offset (M,), size (M,)) float64 such
+    that a viewpoint e (model space) sees face k from outside iff
+    normal[k] . e > offset[k], within size[k] * (1 + |e|) of rounding."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    v0 = v[f[:, 0]]
+    normal = np.cross(v[f[:, 1]] - v0, v[f[:, 2]] - v0) * signs[:, None]
+    length = np.linalg.norm(normal, axis=1)
+    return normal, np.einsum("ij,ij->i", normal, v0), length * (1.0 + np.linalg.norm(v0, axis=1))
