@@ -267,7 +267,8 @@ class _SpanBounds:
     the local column c.  An edge with step_x > 0 gives c >= -floor(.. / |step_x|)
     (a left bound), one with step_x < 0 gives c <= floor(.. / |step_x|) (a right
     bound); `no_left`/`no_right` are _NO_BOUND where an edge gives no such bound.
-    A horizontal edge (step_x = 0) bounds whole rows instead: [first_row, last_row]."""
+    A horizontal edge (step_x = 0) bounds whole rows instead: the rows that
+    can hold pixels are first_row .. first_row + n_rows - 1."""
     div: tuple              # |step_x_i|, 1 where 0
     no_left: tuple
     no_right: tuple
@@ -318,10 +319,10 @@ def _rows(t: _RasterTriangles):
     """Covered spans of every triangle, row by row.
 
     Returns (tri, row, first, count) int64 arrays, one entry per non-empty
-    span: triangle, local row, first local column, pixels (in no particular order).  Rows are scanned
-    in passes over blocks (triangles, rows): the first pass takes the first
-    FIRST_PASS_ROWS rows of every triangle, each later pass the next rows
-    (doubling) of the triangles that have them."""
+    span, in no particular order: triangle, local row, first local column,
+    pixels.  Rows are scanned in passes over blocks (rows, triangles): the
+    first pass takes the first FIRST_PASS_ROWS rows of every triangle, each
+    later pass the next rows (doubling) of the triangles that have them."""
     s = _span_bounds(t)
     out = []
     n = t.face.size
@@ -329,7 +330,8 @@ def _rows(t: _RasterTriangles):
     todo = None                                  # None: all triangles, as slices (no gather)
     while True:
         if todo is None:
-            chunks = [slice(i, min(i + max(1, CHUNK_ROWS // k), n)) for i in range(0, n, max(1, CHUNK_ROWS // k))]
+            step = max(1, CHUNK_ROWS // k)
+            chunks = [slice(i, min(i + step, n)) for i in range(0, n, step)]
         else:
             todo = todo[s.n_rows[todo] > start_row]
             chunks = np.array_split(todo, -(-todo.size * k // CHUNK_ROWS)) if todo.size else []
@@ -460,6 +462,11 @@ def raster_threads() -> int:
     return max(1, min(n, 8))
 
 
+def _map(pool: ThreadPoolExecutor | None, fn, items) -> list:
+    """[fn(item) for item in items], on the pool's threads when there is one."""
+    return list(pool.map(fn, items)) if pool is not None else [fn(item) for item in items]
+
+
 def _face_blocks(n_faces: int, threads: int) -> list:
     """Contiguous face ranges: BLOCK_FACES each, smaller when that would
     leave threads idle (four per thread: blocks differ in work)."""
@@ -474,8 +481,7 @@ def _scan_blocks(geometry: SceneGeometry, projection: np.ndarray, width: int, he
     temporaries stay in cache).  Returns a list of (setup, pixel index, key,
     triangle) per block."""
     v = _project_vertices(geometry, projection, width, height, skip_hidden)
-    scan = lambda faces: _scan(geometry, v, faces, width, height)     # noqa: E731
-    return list(pool.map(scan, blocks)) if pool is not None else [scan(b) for b in blocks]
+    return _map(pool, lambda faces: _scan(geometry, v, faces, width, height), blocks)
 
 
 def coverage_count(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -488,45 +494,47 @@ def coverage_count(geometry: SceneGeometry, projection: np.ndarray, width: int, 
     return count.astype(np.int32).reshape(height, width)
 
 
-def _write_winners(t: _RasterTriangles, pix: np.ndarray, tri: np.ndarray, geometry: SceneGeometry,
-                   width: int, out: dict) -> None:
-    """Fill the G-buffer at pixels pix, won by triangles tri of t.
+def _barycentric_weights(t: _RasterTriangles) -> tuple:
+    """Per triangle and corner: E_i at the box origin (exact), and 1 / (w_i A),
+    so that the perspective-correct q_i = E_i / (w_i A) (see _write_winners)."""
+    with np.errstate(divide="ignore"):           # empty triangles win no pixel
+        return [e + b for e, b in zip(t.e0, t.bias)], [w / t.area for w in t.inv_w]
 
-    out: the flat G-buffer arrays (face_id, material_id: (H*W,) int32;
-    planes: three (3, H*W) arrays: position, normal, barycentric) and, when
-    the position and normal planes are made now, the geometry's face corners
-    and vertex attributes as columns (see _interpolate_at)."""
+
+def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np.ndarray,
+                   geometry: SceneGeometry, width: int, out: dict) -> None:
+    """Fill the G-buffer at pixels pix (one batch), won by triangles tri of t.
+
+    weights: _barycentric_weights(t).  out: the flat G-buffer arrays
+    (face_id, material_id: (H*W,) int32; planes: three (3, H*W) arrays:
+    position, normal, barycentric) and, when the position and normal planes
+    are made now, the geometry's face corners and vertex attributes as
+    columns (see _interpolate_at)."""
     planes = out["planes"]
-    dtype = planes[2].dtype
-    # per triangle and corner: E_i at the box origin, and 1 / (w_i A), so that q_i = E_i / (w_i A)
-    e_origin = [e + b for e, b in zip(t.e0, t.bias)]
-    with np.errstate(divide="ignore"):
-        q_scale = [w / t.area for w in t.inv_w]
-    for start in range(0, pix.size, CHUNK_FRAGMENTS):
-        # indices as intp once: numpy converts any other index type on every use
-        p_w = pix[start:start + CHUNK_FRAGMENTS].astype(np.intp)
-        t_w = tri[start:start + CHUNK_FRAGMENTS].astype(np.intp)
-        # perspective-correct barycentrics (exact edge functions), then mapped to the original face
-        py, px = np.divmod(p_w, width)
-        lx = (px - t.x0[t_w]).astype(np.float64)
-        ly = (py - t.y0[t_w]).astype(np.float64)
-        q = [(e_origin[i][t_w] + t.step_x[i][t_w] * lx + t.step_y[i][t_w] * ly) * q_scale[i][t_w] for i in range(3)]
-        total = q[0] + q[1] + q[2]
-        bary = [qi / total for qi in q]
-        clipped = np.flatnonzero(t_w >= t.n_simple)
-        if clipped.size:
-            mapped = np.einsum("ni,nij->nj", np.stack([b[clipped] for b in bary], axis=1),
-                               t.bary_map[t_w[clipped] - t.n_simple])
-            for i in range(3):
-                bary[i][clipped] = mapped[:, i]
-        face = t.face[t_w]
-        out["face_id"][p_w] = face
-        face = face.astype(np.intp)
-        out["material_id"][p_w] = geometry.face_material[face]
-        if "vertex_columns" in out:
-            _interpolate_at(out, p_w, face, bary)
+    e_origin, q_scale = weights
+    # indices as intp once: numpy converts any other index type on every use
+    p_w, t_w = pix.astype(np.intp), tri.astype(np.intp)
+    # perspective-correct barycentrics (exact edge functions), then mapped to the original face
+    py, px = np.divmod(p_w, width)
+    lx = (px - t.x0[t_w]).astype(np.float64)
+    ly = (py - t.y0[t_w]).astype(np.float64)
+    q = [(e_origin[i][t_w] + t.step_x[i][t_w] * lx + t.step_y[i][t_w] * ly) * q_scale[i][t_w] for i in range(3)]
+    total = q[0] + q[1] + q[2]
+    bary = [qi / total for qi in q]
+    clipped = np.flatnonzero(t_w >= t.n_simple)
+    if clipped.size:
+        mapped = np.einsum("ni,nij->nj", np.stack([b[clipped] for b in bary], axis=1),
+                           t.bary_map[t_w[clipped] - t.n_simple])
         for i in range(3):
-            planes[2][i, p_w] = bary[i].astype(dtype, copy=False)
+            bary[i][clipped] = mapped[:, i]
+    face = t.face[t_w]
+    out["face_id"][p_w] = face
+    face = face.astype(np.intp)
+    out["material_id"][p_w] = geometry.face_material[face]
+    if "vertex_columns" in out:
+        _interpolate_at(out, p_w, face, bary)
+    for i in range(3):
+        planes[2][i, p_w] = bary[i].astype(planes[2].dtype, copy=False)
 
 
 def _interpolate_at(out: dict, pix: np.ndarray, face: np.ndarray, bary: list) -> None:
@@ -563,17 +571,16 @@ def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_pl
     pix = np.flatnonzero(face_id.reshape(-1) >= 0)
     flat_face, flat_bary = face_id.reshape(-1), bary_planes.reshape(3, -1)
 
-    def chunk(start):
+    def batch(start):
         p = pix[start:start + CHUNK_FRAGMENTS]
         _interpolate_at(out, p, flat_face[p].astype(np.intp), [flat_bary[i, p].astype(np.float64) for i in range(3)])
     starts = range(0, pix.size, CHUNK_FRAGMENTS)
     threads = raster_threads() if threads is None else max(1, int(threads))
     if threads > 1 and len(starts) > 1:
         with ThreadPoolExecutor(threads) as pool:
-            list(pool.map(chunk, starts))
+            _map(pool, batch, starts)
     else:
-        for start in starts:
-            chunk(start)
+        _map(None, batch, starts)
     return tuple(plane.reshape(3, h, w) for plane in out["planes"])
 
 
@@ -592,8 +599,6 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     threads = raster_threads() if threads is None else max(1, int(threads))
     face_blocks = _face_blocks(geometry.n_faces, threads)
     pool = ThreadPoolExecutor(threads) if threads > 1 else None
-    run = (lambda fn, items: list(pool.map(fn, items))) if pool is not None else \
-        (lambda fn, items: [fn(i) for i in items])      # noqa: E731
     try:
         blocks = _scan_blocks(geometry, projection, width, height, face_blocks, pool)
         # Depth test: the smallest (depth, face) key per pixel wins.  Equal keys
@@ -610,13 +615,14 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         def claim(block):
             t, pix, key, tri = block
             won = key == zbuf[pix]
-            return t, pix[won], tri[won]
+            return t, _barycentric_weights(t), pix[won], tri[won]
 
-        # The winners' planes in chunks, whichever blocks they come from: a
+        # The winners' planes in batches, whichever blocks they come from: a
         # few large triangles (one block) still keep every thread busy.
-        chunks = [(t, pix[k:k + CHUNK_FRAGMENTS], tri[k:k + CHUNK_FRAGMENTS])
-                  for t, pix, tri in run(claim, blocks) for k in range(0, pix.size, CHUNK_FRAGMENTS)]
-        run(lambda chunk: _write_winners(*chunk, geometry, width, out), chunks)
+        batches = [(t, weights, pix[k:k + CHUNK_FRAGMENTS], tri[k:k + CHUNK_FRAGMENTS])
+                   for t, weights, pix, tri in _map(pool, claim, blocks)
+                   for k in range(0, pix.size, CHUNK_FRAGMENTS)]
+        _map(pool, lambda batch: _write_winners(*batch, geometry, width, out), batches)
     finally:
         if pool is not None:
             pool.shutdown()
