@@ -39,14 +39,13 @@ __kernel void shade_pixels(const int n_pixels,
     const size_t n = (size_t)n_pixels;
     size_t base = get_global_id(0) * VW;
     base = base + VW <= n ? base : n - VW;
-    int mat[VW], lit[VW];
+    int mat[VW], lit[VW], any_lit = 0;
     for (int j = 0; j < VW; ++j) {
         const int m = material[base + j];
         lit[j] = m >= 0;
+        any_lit |= lit[j];
         mat[j] = m > 0 ? m : 0;     /* background pixels are lit as material 0, then replaced */
     }
-    int any_lit = 0;
-    for (int j = 0; j < VW; ++j) any_lit |= lit[j];
     if (!any_lit) {                 /* only background: not shaded (a uniform branch per work-item) */
         clshade_store_rgba(color + 4 * base, RV(bg_r), RV(bg_g), RV(bg_b), RV(bg_a));
         return;
