@@ -280,6 +280,21 @@ def lights_plot(sp, path):
     plt.close(fig)
 
 
+def _size_note(md: list, suite: dict) -> None:
+    """The suite's note on a reduced (quick) size, in italics, if it has one."""
+    if suite.get("size_note"):
+        md += [f"*{suite['size_note']}.*", ""]
+
+
+def _plot(md: list, draw, suite: dict, img, rel: str, name: str, alt: str) -> None:
+    """Draw a plot into img/name and link it, or say why it failed."""
+    try:
+        draw(suite, img / name)
+        md += [f"![{alt}]({rel}/{name})", ""]
+    except Exception as exc:
+        md += [f"(plot failed: {exc})", ""]
+
+
 def device_section(data) -> str:
     slug = data.get("slug", "device")
     img = HERE / "images" / slug
@@ -302,17 +317,12 @@ def device_section(data) -> str:
     acc = _suite(data, "accuracy")
     if acc:
         md += ["### 1. Accuracy vs time", ""]
-        if acc.get("size_note"):
-            md += [f"*{acc['size_note']}.*", ""]
+        _size_note(md, acc)
         md += [f"{acc['size'][0]}x{acc['size'][1]}, median of {acc['repeats']} frames after a warm-up. "
                f"Reference: {acc['reference']}. Errors on displayed RGB (clamped to [0, 1]); "
                "highlight lost = 1 − specular energy / reference specular energy (negative: more highlight "
                "than the reference); silhouette = pixels whose coverage differs from the reference.", ""]
-        try:
-            pareto_plot(acc, img / "pareto.png")
-            md += [f"![accuracy vs time]({rel}/pareto.png)", ""]
-        except Exception as exc:
-            md += [f"(plot failed: {exc})", ""]
+        _plot(md, pareto_plot, acc, img, rel, "pareto.png", "accuracy vs time")
         for name in acc.get("heatmaps", []):
             md += [f"![Gouraud minus Phong]({rel}/{name})", ""]
         rows = sorted(acc["rows"], key=lambda r: (r["shape"], r["triangles"], list(SHADE_COLORS).index(r["shading"]),
@@ -326,8 +336,7 @@ def device_section(data) -> str:
     tp = _suite(data, "throughput")
     if tp:
         md += ["### 2. Throughput: the per-pixel kernel and its peers", ""]
-        if tp.get("size_note"):
-            md += [f"*{tp['size_note']}.*", ""]
+        _size_note(md, tp)
         roof = tp["roofline"]
         md += [f"{tp['scene']}. Kernel: {tp['rows'][0].get('kernel_timing', '')}; median of "
                f"{tp['repeats']} after a warm-up. Copy roofline {roof['roofline_bytes_per_s'] / 1e9:.1f} GB/s "
@@ -363,16 +372,11 @@ def device_section(data) -> str:
         if any(r["numpy_pixels_measured"] < r["pixels"] for r in tp["rows"]):
             md += ["numpy is timed on a leading slice of the pixels where a full run would take long "
                    "(`numpy_pixels_measured` in the JSON); its time is scaled to all pixels.", ""]
-        try:
-            throughput_plot(tp, img / "throughput.png")
-            md += [f"![throughput]({rel}/throughput.png)", ""]
-        except Exception as exc:
-            md += [f"(plot failed: {exc})", ""]
+        _plot(md, throughput_plot, tp, img, rel, "throughput.png", "throughput")
     ee = _suite(data, "endtoend")
     if ee:
         md += ["### 3. Whole frame vs VTK (pyvista off-screen)", ""]
-        if ee.get("size_note"):
-            md += [f"*{ee['size_note']}.*", ""]
+        _size_note(md, ee)
         rows = []
         for r in ee["rows"]:
             rows.append([r["mesh"], r["triangles"], f(r["clshade_phong_s"] * 1e3), f(r["clshade_gouraud_s"] * 1e3),
@@ -397,8 +401,7 @@ def device_section(data) -> str:
     sc = _suite(data, "scaling")
     if sc:
         md += ["### 4. Scaling", ""]
-        if sc.get("size_note"):
-            md += [f"*{sc['size_note']}.*", ""]
+        _size_note(md, sc)
         stages = ("raster", "upload", "shade", "download", "kernel", "total")
         if sc.get("pixels"):
             md.append(table(["pixels"] + [f"{s} ms" for s in stages],
@@ -422,16 +425,11 @@ def device_section(data) -> str:
             md.append(table(["lights", "kernel ms", "Mpix·light/s"],
                             [[r["lights"], f(r["kernel"] * 1e3), f(r["mpix_light_per_s"])] for r in t["rows"]]))
             md.append("")
-        try:
-            scaling_plot(sc, img / "scaling.png")
-            md += [f"![scaling]({rel}/scaling.png)", ""]
-        except Exception as exc:
-            md += [f"(plot failed: {exc})", ""]
+        _plot(md, scaling_plot, sc, img, rel, "scaling.png", "scaling")
     st = _suite(data, "stages")
     if st:
         md += ["### 5. Stages", ""]
-        if st.get("size_note"):
-            md += [f"*{st['size_note']}.*", ""]
+        _size_note(md, st)
         md.append(table(["shading", "frame ms", "raster", "upload", "shade", "download", "other",
                          "raster Mtri/s", "raster Mfrag/s"],
                         [[r["shading"], f(r["total_s"] * 1e3)] +
@@ -439,16 +437,11 @@ def device_section(data) -> str:
                          [f(r["raster_triangles_per_s"] / 1e6), f(r["raster_fragments_per_s"] / 1e6)]
                          for r in st["rows"]]))
         md += ["", "Fragments = covered pixels of the final G-buffer per raster second.", ""]
-        try:
-            stages_plot(st, img / "stages.png")
-            md += [f"![stages]({rel}/stages.png)", ""]
-        except Exception as exc:
-            md += [f"(plot failed: {exc})", ""]
+        _plot(md, stages_plot, st, img, rel, "stages.png", "stages")
     rs = _suite(data, "resources")
     if rs:
         md += ["### 6. Memory and start-up", ""]
-        if rs.get("size_note"):
-            md += [f"*{rs['size_note']}.*", ""]
+        _size_note(md, rs)
         mem = rs.get("memory", {})
         if "peak_rss_mb" in mem:
             md.append(f"- peak RSS of a fresh process rendering {mem['width']}x{mem['height']} Phong of a "
@@ -469,8 +462,7 @@ def device_section(data) -> str:
     sp = _suite(data, "specialize")
     if sp:
         md += ["### 7. Specialised kernels and tiled shading (issue 5)", ""]
-        if sp.get("size_note"):
-            md += [f"*{sp['size_note']}.*", ""]
+        _size_note(md, sp)
         md += [f"{sp['size'][0]}x{sp['size'][1]}, median of {sp['repeats']} frames after a warm-up. "
                f"{sp.get('scene_note', '')}", ""]
         md.append(table(["scene", "uber frame ms", "specialised frame ms", "frame speed-up",
@@ -492,11 +484,7 @@ def device_section(data) -> str:
                           f(r["tiled_relight_s"] * 1e3), ratio(r.get("tiled_vs_8")),
                           ratio(r.get("tiled_relight_vs_8"))] for r in sp["light_rows"]]))
         md.append("")
-        try:
-            lights_plot(sp, img / "lights.png")
-            md += [f"![frame time against light count]({rel}/lights.png)", ""]
-        except Exception as exc:
-            md += [f"(plot failed: {exc})", ""]
+        _plot(md, lights_plot, sp, img, rel, "lights.png", "frame time against light count")
     failed = [n for n, s in data.get("suites", {}).items() if isinstance(s, dict) and "error" in s]
     for n in failed:
         md += [f"Suite {n} failed: `{data['suites'][n]['error']}`", ""]
