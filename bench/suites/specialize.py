@@ -78,6 +78,14 @@ def _time(renderer, scene, w, h, repeats, **kw):
             common.median([fr.timings["total"] for fr in relit]), frames[-1])
 
 
+def _record(out: dict, key: str, timed: tuple):
+    """Store _time's frame, kernel and relight medians in out under key;
+    return (tile lists s, last frame)."""
+    frame_s, kernel_s, tiles_s, relight_s, frame = timed
+    out[f"{key}_frame_s"], out[f"{key}_kernel_s"], out[f"{key}_relight_s"] = frame_s, kernel_s, relight_s
+    return tiles_s, frame
+
+
 def run(ctx) -> dict:
     (w, h), repeats = ((640, 360), 2) if ctx.quick else ((1920, 1080), 3)
     counts = LIGHT_COUNTS[:4] if ctx.quick else LIGHT_COUNTS
@@ -87,9 +95,8 @@ def run(ctx) -> dict:
         scene = _object_scene(make_lights(), material)
         out = {"scene": label}
         for spec in (False, True):
-            frame_s, kernel_s, _, relight_s, fr = _time(ctx.renderer, scene, w, h, repeats, specialize=spec)
             key = "specialized" if spec else "uber"
-            out[f"{key}_frame_s"], out[f"{key}_kernel_s"], out[f"{key}_relight_s"] = frame_s, kernel_s, relight_s
+            _, fr = _record(out, key, _time(ctx.renderer, scene, w, h, repeats, specialize=spec))
             if spec:
                 out["defines"] = " ".join(fr.plan.defines)
             bar.advance(f"{label}, {key}")
@@ -102,9 +109,8 @@ def run(ctx) -> dict:
         scene = many_lights_scene(n)
         out = {"lights": n}
         for tiled in (False, True):
-            frame_s, kernel_s, tiles_s, relight_s, fr = _time(ctx.renderer, scene, w, h, repeats, tiled=tiled)
             key = "tiled" if tiled else "brute"
-            out[f"{key}_frame_s"], out[f"{key}_kernel_s"], out[f"{key}_relight_s"] = frame_s, kernel_s, relight_s
+            tiles_s, fr = _record(out, key, _time(ctx.renderer, scene, w, h, repeats, tiled=tiled))
             if tiled:
                 out["tiles_s"] = tiles_s
             out[f"{key}_kept_lights"] = len(fr.plan.lights) + len(fr.plan.tile_lights)
