@@ -36,6 +36,46 @@ static inline float pow01(float x, float y)
 
 static inline float clamp01(float x) { return fminf(fmaxf(x, 0.0f), 1.0f); }
 
+/* One light record, unpacked (layout in kernels/lighting.h). */
+typedef struct {
+    float w, x, y, z;           /* position (w = 1) or direction (w = 0) */
+    float kc, kl, kq;           /* attenuation */
+    float dx, dy, dz, cosc, sexp;   /* spot direction, cos(cutoff), exponent */
+    int is_spot;
+} light_t;
+
+/* One light's contribution at one point (eye-space position p, unit normal
+ * n, unit eye vector e), with pr the light x material products (ambient,
+ * diffuse, specular rgb), added to *r, *g, *b. */
+static inline void add_light(const light_t *L, const float *pr, float px, float py, float pz,
+                             float nx, float ny, float nz, float ex, float ey, float ez,
+                             float has_normal, float shininess, float *r, float *g, float *b)
+{
+    float Lx, Ly, Lz;
+    const float d = unit3(L->x - px * L->w, L->y - py * L->w, L->z - pz * L->w, &Lx, &Ly, &Lz);
+    const int far = d > 0.0f;
+    Lx = far ? Lx : nx; Ly = far ? Ly : ny; Lz = far ? Lz : nz;
+    const float att = (L->w != 0.0f) ? 1.0f / fmaxf(L->kc + d * L->kl + d * d * L->kq, 1e-6f) : 1.0f;
+    float spot = 1.0f;
+    if (L->is_spot) {
+        const float cos_phi = -(Lx * L->dx + Ly * L->dy + Lz * L->dz);
+        spot = (cos_phi >= L->cosc - 1e-6f) ? pow01(clamp01(cos_phi), L->sexp) : 0.0f;
+    }
+    const float ldotn = Lx * nx + Ly * ny + Lz * nz;
+    const float kd = clamp01(ldotn);
+    const float hx = Lx + ex, hy = Ly + ey, hz = Lz + ez;
+    const float hm = fmaxf(fabsf(hx), fmaxf(fabsf(hy), fabsf(hz)));
+    float Hx, Hy, Hz;
+    unit3(hx, hy, hz, &Hx, &Hy, &Hz);
+    const float ndoth = clamp01(nx * Hx + ny * Hy + nz * Hz);
+    const float pw = shininess == 0.0f ? 1.0f : (ndoth > 0.0f ? powf(ndoth, shininess) : 0.0f);
+    const float ks = (ldotn > 0.0f && hm > HALF_EPS) ? pw : 0.0f;
+    const float s = has_normal * att * spot;
+    *r += pr[0] + s * (pr[3] * kd + pr[6] * ks);
+    *g += pr[1] + s * (pr[4] * kd + pr[7] * ks);
+    *b += pr[2] + s * (pr[5] * kd + pr[8] * ks);
+}
+
 #define CHUNK 256
 
 /* Pixels in chunks of CHUNK, one chunk per OpenMP iteration; inside a chunk
@@ -77,69 +117,21 @@ void shade_pixels(int n_pixels, const float *restrict position, const float *res
         for (int j = 0; j < m; ++j) shin[j] = materials[(mat[j] < 0 ? 0 : mat[j]) * MATERIAL_STRIDE];
         for (int k = 0; k < n_lights; ++k) {
             const float *lt = lights + k * LIGHT_STRIDE;
-            const float w = lt[3], lx = lt[0], ly = lt[1], lz = lt[2];
-            const float kc = lt[9], kl = lt[10], kq = lt[11];
-            const float dx = lt[4], dy = lt[5], dz = lt[6], cosc = lt[7], sexp = lt[8];
-            const int is_spot = lt[12] != 0.0f;
+            const light_t L = {lt[3], lt[0], lt[1], lt[2], lt[9], lt[10], lt[11],
+                               lt[4], lt[5], lt[6], lt[7], lt[8], lt[12] != 0.0f};
             const float *pu = products + (first_mat * n_lights + k) * PRODUCT_STRIDE;
             float u[9];
             for (int q = 0; q < 9; ++q) u[q] = pu[q];
             if (uniform) {
 #pragma omp simd
-                for (int j = 0; j < m; ++j) {
-                    float Lx, Ly, Lz;
-                    const float d = unit3(lx - P[0][j] * w, ly - P[1][j] * w, lz - P[2][j] * w, &Lx, &Ly, &Lz);
-                    const int far = d > 0.0f;
-                    Lx = far ? Lx : Nx[j]; Ly = far ? Ly : Ny[j]; Lz = far ? Lz : Nz[j];
-                    const float att = (w != 0.0f) ? 1.0f / fmaxf(kc + d * kl + d * d * kq, 1e-6f) : 1.0f;
-                    float spot = 1.0f;
-                    if (is_spot) {
-                        const float cos_phi = -(Lx * dx + Ly * dy + Lz * dz);
-                        spot = (cos_phi >= cosc - 1e-6f) ? pow01(clamp01(cos_phi), sexp) : 0.0f;
-                    }
-                    const float ldotn = Lx * Nx[j] + Ly * Ny[j] + Lz * Nz[j];
-                    const float kd = clamp01(ldotn);
-                    const float hx = Lx + Ex[j], hy = Ly + Ey[j], hz = Lz + Ez[j];
-                    const float hm = fmaxf(fabsf(hx), fmaxf(fabsf(hy), fabsf(hz)));
-                    float Hx, Hy, Hz;
-                    unit3(hx, hy, hz, &Hx, &Hy, &Hz);
-                    const float ndoth = clamp01(Nx[j] * Hx + Ny[j] * Hy + Nz[j] * Hz);
-                    const float sh = shin[j];
-                    const float pw = sh == 0.0f ? 1.0f : (ndoth > 0.0f ? powf(ndoth, sh) : 0.0f);
-                    const float ks = (ldotn > 0.0f && hm > HALF_EPS) ? pw : 0.0f;
-                    const float s = hasn[j] * att * spot;
-                    R[j] += u[0] + s * (u[3] * kd + u[6] * ks);
-                    G[j] += u[1] + s * (u[4] * kd + u[7] * ks);
-                    B[j] += u[2] + s * (u[5] * kd + u[8] * ks);
-                }
+                for (int j = 0; j < m; ++j)
+                    add_light(&L, u, P[0][j], P[1][j], P[2][j], Nx[j], Ny[j], Nz[j], Ex[j], Ey[j], Ez[j],
+                              hasn[j], shin[j], R + j, G + j, B + j);
             } else {
                 for (int j = 0; j < m; ++j) {
-                    const int mj = uniform ? first_mat : (mat[j] < 0 ? 0 : mat[j]);
-                    const float *pr = products + (mj * n_lights + k) * PRODUCT_STRIDE;
-                    float Lx, Ly, Lz;
-                    const float d = unit3(lx - P[0][j] * w, ly - P[1][j] * w, lz - P[2][j] * w, &Lx, &Ly, &Lz);
-                    const int far = d > 0.0f;
-                    Lx = far ? Lx : Nx[j]; Ly = far ? Ly : Ny[j]; Lz = far ? Lz : Nz[j];
-                    const float att = (w != 0.0f) ? 1.0f / fmaxf(kc + d * kl + d * d * kq, 1e-6f) : 1.0f;
-                    float spot = 1.0f;
-                    if (is_spot) {
-                        const float cos_phi = -(Lx * dx + Ly * dy + Lz * dz);
-                        spot = (cos_phi >= cosc - 1e-6f) ? pow01(clamp01(cos_phi), sexp) : 0.0f;
-                    }
-                    const float ldotn = Lx * Nx[j] + Ly * Ny[j] + Lz * Nz[j];
-                    const float kd = clamp01(ldotn);
-                    const float hx = Lx + Ex[j], hy = Ly + Ey[j], hz = Lz + Ez[j];
-                    const float hm = fmaxf(fabsf(hx), fmaxf(fabsf(hy), fabsf(hz)));
-                    float Hx, Hy, Hz;
-                    unit3(hx, hy, hz, &Hx, &Hy, &Hz);
-                    const float ndoth = clamp01(Nx[j] * Hx + Ny[j] * Hy + Nz[j] * Hz);
-                    const float sh = shin[j];
-                    const float pw = sh == 0.0f ? 1.0f : (ndoth > 0.0f ? powf(ndoth, sh) : 0.0f);
-                    const float ks = (ldotn > 0.0f && hm > HALF_EPS) ? pw : 0.0f;
-                    const float s = hasn[j] * att * spot;
-                    R[j] += pr[0] + s * (pr[3] * kd + pr[6] * ks);
-                    G[j] += pr[1] + s * (pr[4] * kd + pr[7] * ks);
-                    B[j] += pr[2] + s * (pr[5] * kd + pr[8] * ks);
+                    const int mj = mat[j] < 0 ? 0 : mat[j];
+                    add_light(&L, products + (mj * n_lights + k) * PRODUCT_STRIDE, P[0][j], P[1][j], P[2][j],
+                              Nx[j], Ny[j], Nz[j], Ex[j], Ey[j], Ez[j], hasn[j], shin[j], R + j, G + j, B + j);
                 }
             }
         }
