@@ -80,28 +80,54 @@ typedef int8 intv;
 #error "VW must be 1 or 8"
 #endif
 
-/* VW consecutive reals from p + off (a realv). */
-#if VW == 1
-#define LOADV(p, off) ((p)[off])
-#else
-#define LOADV(p, off) vload8(0, (p) + (off))
-#endif
-
 /* Everything is forced inline: no call may stay in the loop PoCL builds
  * around the work-items. */
 #define CLSHADE_INLINE inline __attribute__((always_inline))
 
-/* Maths on clang's builtins in scalar code where there is clang (PoCL, most
- * GPU drivers): they become LLVM intrinsics, whereas PoCL 3.0's library
- * fabs/fmax/sqrt are opaque calls.  Same IEEE results.  Vector code uses the
- * OpenCL functions, which PoCL implements with vector instructions. */
-#if VW == 1 && defined(__clang__) && !defined(CLSHADE_NO_BUILTINS)
-#ifdef CLSHADE_DOUBLE
-#define R_SQRT(x) __builtin_sqrt(x)
-#define R_FABS(x) __builtin_fabs(x)
+/* Loops with a small fixed trip count are unrolled on request: PoCL 3.0
+ * leaves them as loops, and a private array indexed in a loop stays in
+ * memory, which PoCL then keeps once per work-item (a stack array as long
+ * as the work-group); unrolled, the arrays become registers. */
+#define CLSHADE_UNROLL _Pragma("unroll")
+
+/* VW consecutive reals from p + off (a realv), as VW element loads, which
+ * LLVM merges into one unaligned vector load: PoCL 3.0's vload8 is an
+ * out-of-line call, and every call in the work-item loop spills all vector
+ * registers around it. */
+#if VW == 1
+#define LOADV(p, off) ((p)[off])
 #else
-#define R_SQRT(x) __builtin_sqrtf(x)
-#define R_FABS(x) __builtin_fabsf(x)
+#define LOADV(p, off) clshade_loadv((p) + (off))
+CLSHADE_INLINE realv clshade_loadv(__global const real *p)
+{
+    return (realv)(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]);
+}
+#endif
+
+/* sqrt and fabs on clang's builtins where there is clang (PoCL, most GPU
+ * drivers): they become LLVM intrinsics (one vsqrtps, one vandps), whereas
+ * PoCL 3.0's library fabs/sqrt are out-of-line calls, for vectors too, and
+ * each call spills every live vector register.  Vector code applies the
+ * builtin per lane, which LLVM turns back into one vector instruction.
+ * Same IEEE results either way. */
+#if defined(__clang__) && !defined(CLSHADE_NO_BUILTINS)
+#ifdef CLSHADE_DOUBLE
+#define R_SQRT1(x) __builtin_sqrt(x)
+#define R_FABS1(x) __builtin_fabs(x)
+#else
+#define R_SQRT1(x) __builtin_sqrtf(x)
+#define R_FABS1(x) __builtin_fabsf(x)
+#endif
+#if VW == 1
+#define R_SQRT(x) R_SQRT1(x)
+#define R_FABS(x) R_FABS1(x)
+#else
+#define PER_LANE(f, v) ((realv)(f((v).s0), f((v).s1), f((v).s2), f((v).s3), \
+                                f((v).s4), f((v).s5), f((v).s6), f((v).s7)))
+CLSHADE_INLINE realv clshade_sqrtv(realv x) { return PER_LANE(R_SQRT1, x); }
+CLSHADE_INLINE realv clshade_fabsv(realv x) { return PER_LANE(R_FABS1, x); }
+#define R_SQRT(x) clshade_sqrtv(x)
+#define R_FABS(x) clshade_fabsv(x)
 #endif
 #else
 #define R_SQRT(x) sqrt(x)
@@ -330,11 +356,13 @@ CLSHADE_INLINE clshade_material clshade_load_material(__global const real *mater
 {
     clshade_material m;
     int same = 1;
+    CLSHADE_UNROLL
     for (int j = 1; j < VW; ++j) same &= mat[j] == mat[0];
     if (same) {                 /* the common case: 11 loads, broadcast */
         __global const real *rec = materials + mat[0] * MATERIAL_STRIDE;
         m.shininess = RV(rec[0]);
         m.alpha = RV(rec[1]);
+        CLSHADE_UNROLL
         for (int c = 0; c < 3; ++c) {
             m.ka[c] = RV(rec[2 + c]);
             m.kd[c] = RV(rec[5 + c]);
@@ -343,8 +371,10 @@ CLSHADE_INLINE clshade_material clshade_load_material(__global const real *mater
         return m;
     }
     real v[VW][11];
+    CLSHADE_UNROLL
     for (int j = 0; j < VW; ++j) {
         __global const real *rec = materials + mat[j] * MATERIAL_STRIDE;
+        CLSHADE_UNROLL
         for (int c = 0; c < 11; ++c) v[j][c] = rec[c];
     }
 #if VW == 1
@@ -354,6 +384,7 @@ CLSHADE_INLINE clshade_material clshade_load_material(__global const real *mater
 #endif
     m.shininess = LANES(0);
     m.alpha = LANES(1);
+    CLSHADE_UNROLL
     for (int c = 0; c < 3; ++c) {
         m.ka[c] = LANES(2 + c);
         m.kd[c] = LANES(5 + c);
@@ -381,6 +412,7 @@ CLSHADE_INLINE void clshade_light(realv px, realv py, realv pz,
 
     const realv shininess = m->shininess;
     realv acc[9];
+    CLSHADE_UNROLL
     for (int j = 0; j < 9; ++j) acc[j] = RV(0);
 
 #ifdef NO_RANGE
@@ -412,6 +444,7 @@ CLSHADE_INLINE void clshade_light(realv px, realv py, realv pz,
         clshade_light_term(KIND_ANY, 1, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
                            extra_lights + k * LIGHT_STRIDE, n_toon_bands, toon_bands, acc);
     }
+    CLSHADE_UNROLL
     for (int c = 0; c < 3; ++c) {
 #ifdef NO_AMBIENT
         const realv ambient_light = RV(0);

@@ -40,6 +40,7 @@ __kernel void shade_pixels(const int n_pixels,
     size_t base = get_global_id(0) * VW;
     base = base + VW <= n ? base : n - VW;
     int mat[VW], lit[VW], any_lit = 0;
+    CLSHADE_UNROLL
     for (int j = 0; j < VW; ++j) {
         const int m = material[base + j];
         lit[j] = m >= 0;

@@ -24,6 +24,7 @@ __kernel void shade_vertices(const int n_points,
     size_t base = get_global_id(0) * VW;
     base = base + VW <= n ? base : n - VW;
     int mat[VW];
+    CLSHADE_UNROLL
     for (int j = 0; j < VW; ++j) mat[j] = material[base + j];
     const clshade_material m = clshade_load_material(materials, mat);
     realv c[4];
