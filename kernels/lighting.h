@@ -456,6 +456,21 @@ CLSHADE_INLINE void clshade_light(realv px, realv py, realv pz,
     out[3] = m->alpha;
 }
 
+/* RGBA colour i of an interleaved array (4 reals each), read and written as
+ * element accesses, which LLVM merges into vector ones: PoCL 3.0's
+ * vload4/vstore4 are out-of-line calls. */
+CLSHADE_INLINE real4 clshade_load_rgba(__global const real *colors, size_t i)
+{
+    __global const real *p = colors + 4 * i;
+    return (real4)(p[0], p[1], p[2], p[3]);
+}
+
+CLSHADE_INLINE void clshade_put_rgba(__global real *colors, size_t i, real4 c)
+{
+    __global real *p = colors + 4 * i;
+    p[0] = c.x; p[1] = c.y; p[2] = c.z; p[3] = c.w;
+}
+
 /* Store VW points' colours as RGBA interleaved (4 * VW reals from out). */
 CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, realv b, realv a)
 {

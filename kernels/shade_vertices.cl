@@ -52,10 +52,10 @@ __kernel void gouraud_resolve(const int n_pixels,
     if (f >= 0) {
         const real b0 = bary[i], b1 = bary[n + i], b2 = bary[2 * n + i];
         __global const int *corner = faces + 3 * (size_t)f;
-        c = b0 * vload4(corner[0], vertex_color) + b1 * vload4(corner[1], vertex_color)
-            + b2 * vload4(corner[2], vertex_color);
+        c = b0 * clshade_load_rgba(vertex_color, corner[0]) + b1 * clshade_load_rgba(vertex_color, corner[1])
+            + b2 * clshade_load_rgba(vertex_color, corner[2]);
     }
-    vstore4(c, i, color);
+    clshade_put_rgba(color, i, c);
 }
 
 __kernel void flat_resolve(const int n_pixels,
@@ -68,5 +68,5 @@ __kernel void flat_resolve(const int n_pixels,
     const size_t i = get_global_id(0);
     if (i >= (size_t)n_pixels) return;
     const int f = face_id[i];
-    vstore4(f >= 0 ? vload4(f, face_color) : (real4)(bg_r, bg_g, bg_b, bg_a), i, color);
+    clshade_put_rgba(color, i, f >= 0 ? clshade_load_rgba(face_color, f) : (real4)(bg_r, bg_g, bg_b, bg_a));
 }
