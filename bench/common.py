@@ -124,7 +124,8 @@ class KernelTimer(clshade.Renderer):
 
     def _run(self, kernel, n, args, events=None):        # noqa: D401 - hook
         first = super()._run(kernel, n, args, events)
-        if self.repeats:
+        # lighting kernels only, as Frame.timings["kernel"]: not the G-buffer interpolation
+        if self.repeats and kernel.function_name != "interpolate_gbuffer":
             extra = []
             for _ in range(self.repeats):
                 super()._run(kernel, n, args, extra)

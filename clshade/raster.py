@@ -63,9 +63,13 @@ class GBuffer:
     Zero where empty.  The same data as (H, W, 3) views: position, normal,
     barycentric.
 
-    Position and normal planes may be left to `interpolate` (a callable
-    returning both), which runs on first use: Gouraud and flat shading do not
-    read them, so their frames skip that work."""
+    Position and normal planes are interpolated from the barycentric planes
+    and the face's vertex values in the planes' dtype, (b0 v0 + b1 v1) + b2 v2
+    with every operation rounded (no fused multiply-add), so the host and the
+    device (kernels/interpolate.cl) make them bit for bit the same.  They may
+    be left to `interpolate` (a callable returning both), which runs on first
+    use: Gouraud and flat shading do not read them, and per-pixel shading
+    interpolates on the device."""
 
     def __init__(self, face_id, material_id, depth, position_planes=None, normal_planes=None,
                  bary_planes=None, *, interpolate=None):
@@ -531,31 +535,34 @@ def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np
     out["face_id"][p_w] = face
     face = face.astype(np.intp)
     out["material_id"][p_w] = geometry.face_material[face]
+    # the stored barycentrics: rounded to the planes' dtype, the attributes interpolated from those
+    bary = [b.astype(planes[2].dtype, copy=False) for b in bary]
     if "vertex_columns" in out:
         _interpolate_at(out, p_w, face, bary)
     for i in range(3):
-        planes[2][i, p_w] = bary[i].astype(planes[2].dtype, copy=False)
+        planes[2][i, p_w] = bary[i]
 
 
 def _interpolate_at(out: dict, pix: np.ndarray, face: np.ndarray, bary: list) -> None:
     """Position and normal planes at pixels pix (intp) from their faces (intp)
-    and barycentrics (three (n,) float arrays): sum_i bary_i * vertex value_i.
+    and barycentrics (three (n,) arrays of the planes' dtype):
+    (b_0 v_0 + b_1 v_1) + b_2 v_2 per component, every operation rounded to
+    the planes' dtype.  That is the G-buffer's definition of these planes,
+    which the device kernel interpolate_gbuffer computes bit for bit the same.
 
     out: "planes" (position, normal, ...: (3, H*W) each), "face_columns"
     (three (F,) intp corner ids), "vertex_columns" (positions, normals: three
-    (V,) float64 components each)."""
-    dtype = out["planes"][0].dtype
+    (V,) components each, the planes' dtype)."""
     corners = [f[face] for f in out["face_columns"]]
     for plane, values in zip(out["planes"], out["vertex_columns"]):
         for c in range(3):
             v = values[c]
-            value = v[corners[0]] * bary[0] + v[corners[1]] * bary[1] + v[corners[2]] * bary[2]
-            plane[c, pix] = value.astype(dtype, copy=False)     # cast first: casting scatters are slow
+            plane[c, pix] = v[corners[0]] * bary[0] + v[corners[1]] * bary[1] + v[corners[2]] * bary[2]
 
 
-def _attribute_columns(geometry: SceneGeometry) -> dict:
+def _attribute_columns(geometry: SceneGeometry, dtype) -> dict:
     return {"face_columns": [geometry.faces[:, i].astype(np.intp) for i in range(3)],
-            "vertex_columns": [[np.ascontiguousarray(values[:, c]) for c in range(3)]
+            "vertex_columns": [[np.ascontiguousarray(values[:, c], dtype=dtype) for c in range(3)]
                                for values in (geometry.vertices, geometry.vertex_normals)]}
 
 
@@ -567,13 +574,13 @@ def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_pl
     h, w = face_id.shape
     n_pix = h * w
     dtype = bary_planes.dtype
-    out = {"planes": [np.zeros((3, n_pix), dtype=dtype) for _ in range(2)], **_attribute_columns(geometry)}
+    out = {"planes": [np.zeros((3, n_pix), dtype=dtype) for _ in range(2)], **_attribute_columns(geometry, dtype)}
     pix = np.flatnonzero(face_id.reshape(-1) >= 0)
     flat_face, flat_bary = face_id.reshape(-1), bary_planes.reshape(3, -1)
 
     def batch(start):
         p = pix[start:start + CHUNK_FRAGMENTS]
-        _interpolate_at(out, p, flat_face[p].astype(np.intp), [flat_bary[i, p].astype(np.float64) for i in range(3)])
+        _interpolate_at(out, p, flat_face[p].astype(np.intp), [flat_bary[i, p] for i in range(3)])
     starts = range(0, pix.size, CHUNK_FRAGMENTS)
     threads = raster_threads() if threads is None else max(1, int(threads))
     if threads > 1 and len(starts) > 1:
@@ -592,8 +599,9 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     width, height: image size in pixels; dtype: float type of the G-buffer planes;
     threads: worker threads (None: raster_threads()).  The G-buffer does not
     depend on the number of threads.  attributes: interpolate the position and
-    normal planes now (from the exact barycentrics); False leaves them to the
-    first use (interpolate_attributes, from the stored barycentric planes).
+    normal planes now; False leaves them to the first use
+    (interpolate_attributes).  Both give the same planes, bit for bit: made
+    from the stored (dtype) barycentric planes, in dtype arithmetic.
     """
     n_pix = width * height
     threads = raster_threads() if threads is None else max(1, int(threads))
@@ -610,7 +618,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
                "material_id": np.full(n_pix, EMPTY, dtype=np.int32),
                # position, normal, barycentric (the first two only when made now)
                "planes": [np.zeros((3, n_pix), dtype=dtype) if attributes or k == 2 else None for k in range(3)],
-               **(_attribute_columns(geometry) if attributes else {})}
+               **(_attribute_columns(geometry, dtype) if attributes else {})}
 
         def claim(block):
             t, pix, key, tri = block

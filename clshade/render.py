@@ -1,6 +1,7 @@
 """The renderer: host rasterizer + OpenCL lighting, and the Frame it returns."""
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 
@@ -50,7 +51,9 @@ class Frame:
     (plan: feature analysis and light culling; build: kernel compilation, 0
     once cached; raster; tiles: per-tile light lists (tiled plans); upload;
     shade; download; total; kernel: device time of the lighting kernels from
-    OpenCL profiling events, part of shade).  shading, specular, precision:
+    OpenCL profiling events, part of shade; interpolate: device time of the
+    G-buffer's position and normal planes, part of shade, 0 when the host
+    made them).  shading, specular, precision:
     how it was made; plan: what was simulated and why (Plan.explain())."""
     color: np.ndarray
     gbuffer: GBuffer
@@ -93,6 +96,11 @@ class Renderer:
         # A CPU device works on host memory: buffers then wrap the numpy arrays
         # (CL_MEM_USE_HOST_PTR) instead of copying them in and out.
         self._zero_copy = bool(self.device.type & cl.device_type.CPU)
+        # Device buffers for a frame's intermediate planes, kept for the next
+        # frame of the same size: on a CPU device a new buffer's first touch
+        # costs page faults, about as much as the kernel that fills it.
+        self._scratch: dict = {}
+        self._scratch_lock = threading.Lock()
 
     def __repr__(self) -> str:
         return f"Renderer({describe(self.device)})"
@@ -108,6 +116,20 @@ class Renderer:
 
     def _out(self, nbytes: int) -> cl.Buffer:
         return cl.Buffer(self.context, _MF.WRITE_ONLY, size=max(int(nbytes), 1))
+
+    def _take_scratch(self, nbytes: int, count: int) -> list:
+        """count device buffers of nbytes each, reused from an earlier frame where there are."""
+        with self._scratch_lock:
+            free = self._scratch.get(nbytes, [])
+            taken = [free.pop() for _ in range(min(count, len(free)))]
+        return taken + [self._out(nbytes) for _ in range(count - len(taken))]
+
+    def _give_scratch(self, nbytes: int, buffers: list) -> None:
+        """Keep buffers (from _take_scratch, no kernel using them any more) for
+        the next frame; only the latest size is kept (at most 2 buffers)."""
+        with self._scratch_lock:
+            free = self._scratch.get(nbytes, [])
+            self._scratch = {nbytes: (free + list(buffers))[:2]}
 
     def _result(self, shape, dtype) -> tuple[np.ndarray, cl.Buffer]:
         """A host array and the buffer a kernel writes it through (on a CPU
@@ -297,10 +319,20 @@ class Renderer:
         t_plan = time.perf_counter()
         # Kernels first, so that a first frame's build time is reported on its own.
         per_pixel = shading in ("phong", "toon")
+        # Per-pixel shading of a new G-buffer interpolates its position and
+        # normal planes on the device; tiled shading culls lights with them
+        # on the host first, and a given G-buffer brings its own.
+        n_faces = sum(o.mesh.n_faces for o in scene.objects)
+        n_vertices = sum(o.mesh.n_vertices for o in scene.objects)
+        device_attributes = (per_pixel and gbuffer is None and not plan.tiled
+                             and 0 < n_faces and 3 * max(n_faces, n_vertices) < 2 ** 31)   # int offsets
         if per_pixel:
             vw = self._vector_width(width * height, precision, width if plan.tiled else None)
             kern = self._variant("shade_pixels.cl", precision, specular, bands is not None,
                                  plan.defines + (f"VW={vw}",))["shade_pixels"]
+            if device_attributes:
+                interpolate = self.programs.kernels(
+                    "interpolate.cl", ("-DCLSHADE_DOUBLE",) if precision == "double" else ())["interpolate_gbuffer"]
         else:
             n_points = sum(o.mesh.n_vertices if shading == "gouraud" else o.mesh.n_faces for o in scene.objects)
             vw = self._vector_width(n_points, precision)
@@ -319,7 +351,7 @@ class Renderer:
             if gbuffer is None or not per_pixel else None
         gb = gbuffer if gbuffer is not None else \
             rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=real,
-                      attributes=per_pixel)      # Gouraud and flat read no position or normal planes
+                      attributes=per_pixel and not device_attributes)  # Gouraud and flat read none
         t_raster = time.perf_counter()
 
         n_pix = width * height
@@ -337,12 +369,23 @@ class Renderer:
         color, out = self._result((height, width, 4), real)
         events: list = []
         flat_face = gb.face_id.reshape(-1)
+        attribute_events: list = []
         if per_pixel:
-            bufs = [self._in(gb.position_planes), self._in(gb.normal_planes),
-                    self._in(gb.material_id.reshape(-1))]
+            if device_attributes:
+                # the same planes GBuffer.position_planes / normal_planes would give, made on the device
+                scratch = self._take_scratch(3 * n_pix * np.dtype(real).itemsize, 2)
+                planes = scratch
+                attribute_args = [np.int32(n_pix), self._in(flat_face), self._in(gb.bary_planes),
+                                  self._in(geom.faces.reshape(-1)), self._in(geom.vertices.astype(real)),
+                                  self._in(geom.vertex_normals.astype(real)), *planes]
+            else:
+                planes = [self._in(gb.position_planes), self._in(gb.normal_planes)]
+            bufs = [*planes, self._in(gb.material_id.reshape(-1))]
             tile_args = [np.int32(width), np.int32(tiles_x), self._in(offsets), self._in(ids)]
             self.queue.finish()
             t_upload = time.perf_counter()
+            if device_attributes:
+                self._run(interpolate, n_pix, attribute_args, attribute_events)
             self._run(kern, -(-n_pix // vw), [np.int32(n_pix), *bufs, *bg, *light_args, *tile_args, out], events)
         else:
             if shading == "gouraud":
@@ -367,12 +410,16 @@ class Renderer:
                           [np.int32(n_pix), face_buf, point_colors, *bg, out], events)
         self.queue.finish()
         t_shade = time.perf_counter()
+        if device_attributes:
+            self._give_scratch(3 * n_pix * np.dtype(real).itemsize, scratch)
         self._fetch(color, out)
         t_end = time.perf_counter()
         timings = {"plan": t_plan - t0, "build": t_build - t_plan, "raster": t_raster - t_build,
                    "tiles": t_tiles - t_raster, "upload": t_upload - t_tiles, "shade": t_shade - t_upload,
                    "download": t_end - t_shade, "total": t_end - t0,
                    # device time of the lighting kernels, from OpenCL profiling events
-                   "kernel": sum((e.profile.end - e.profile.start) * 1e-9 for e in events)}
+                   "kernel": sum((e.profile.end - e.profile.start) * 1e-9 for e in events),
+                   # and of the G-buffer interpolation on the device (0 when the host made the planes)
+                   "interpolate": sum((e.profile.end - e.profile.start) * 1e-9 for e in attribute_events)}
         return Frame(color=color, gbuffer=gb, timings=timings, shading=shading, specular=specular,
                      precision=precision, device=describe(self.device), plan=plan)

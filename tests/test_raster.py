@@ -226,8 +226,8 @@ def test_many_triangles_across_chunks(monkeypatch):
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_attribute_planes_made_later_match_those_made_now(dtype):
     # Gouraud and flat frames leave position and normal planes to their first
-    # use; made then from the stored barycentrics they agree with the planes
-    # made from the exact ones (bit for bit in float64, to float32's rounding).
+    # use; both are made from the stored barycentric planes in the planes'
+    # dtype, so they agree bit for bit.
     scene = simple_scene(mesh=shapes.torus())
     geom = eye_space_geometry(scene)
     proj = scene.camera.projection_matrix(1.0)
@@ -238,10 +238,7 @@ def test_attribute_planes_made_later_match_those_made_now(dtype):
     for field in ("position_planes", "normal_planes"):
         a, b = getattr(now, field), getattr(later, field)
         assert b.dtype == dtype and b.shape == a.shape
-        if dtype == np.float64:
-            assert np.array_equal(a, b), field
-        else:
-            np.testing.assert_allclose(b, a, rtol=0, atol=4e-7 * np.abs(a).max(), err_msg=field)
+        assert np.array_equal(a, b), field
         assert np.all(b[:, ~later.covered] == 0)
 
 
