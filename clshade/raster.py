@@ -499,10 +499,13 @@ def coverage_count(geometry: SceneGeometry, projection: np.ndarray, width: int, 
 
 
 def _barycentric_weights(t: _RasterTriangles) -> tuple:
-    """Per triangle and corner: E_i at the box origin (exact), and 1 / (w_i A),
-    so that the perspective-correct q_i = E_i / (w_i A) (see _write_winners)."""
+    """Per triangle and corner: E_i at pixel (0, 0) of the image (exact: every
+    term is integer-valued and below 2**53), and 1 / (w_i A), so that the
+    perspective-correct q_i = E_i / (w_i A) (see _write_winners)."""
     with np.errstate(divide="ignore"):           # empty triangles win no pixel
-        return [e + b for e, b in zip(t.e0, t.bias)], [w / t.area for w in t.inv_w]
+        x0, y0 = t.x0.astype(np.float64), t.y0.astype(np.float64)
+        return ([e + b - sx * x0 - sy * y0 for e, b, sx, sy in zip(t.e0, t.bias, t.step_x, t.step_y)],
+                [w / t.area for w in t.inv_w])
 
 
 def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np.ndarray,
@@ -515,14 +518,16 @@ def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np
     are made now, the geometry's face corners and vertex attributes as
     columns (see _interpolate_at)."""
     planes = out["planes"]
-    e_origin, q_scale = weights
+    e_image, q_scale = weights
     # indices as intp once: numpy converts any other index type on every use
     p_w, t_w = pix.astype(np.intp), tri.astype(np.intp)
+    # pixel column and row, exactly, in float64 (pixel indices are below 2**31:
+    # the correctly rounded quotient's floor is the integer quotient)
+    pix_f = p_w.astype(np.float64)
+    py = np.floor(pix_f / width)
+    px = pix_f - py * width
     # perspective-correct barycentrics (exact edge functions), then mapped to the original face
-    py, px = np.divmod(p_w, width)
-    lx = (px - t.x0[t_w]).astype(np.float64)
-    ly = (py - t.y0[t_w]).astype(np.float64)
-    q = [(e_origin[i][t_w] + t.step_x[i][t_w] * lx + t.step_y[i][t_w] * ly) * q_scale[i][t_w] for i in range(3)]
+    q = [(e_image[i][t_w] + t.step_x[i][t_w] * px + t.step_y[i][t_w] * py) * q_scale[i][t_w] for i in range(3)]
     total = q[0] + q[1] + q[2]
     bary = [qi / total for qi in q]
     clipped = np.flatnonzero(t_w >= t.n_simple)
