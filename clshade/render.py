@@ -370,11 +370,11 @@ class Renderer:
         events: list = []
         flat_face = gb.face_id.reshape(-1)
         attribute_events: list = []
+        plane_bytes = 3 * n_pix * np.dtype(real).itemsize       # one (3, H, W) plane set
         if per_pixel:
             if device_attributes:
                 # the same planes GBuffer.position_planes / normal_planes would give, made on the device
-                scratch = self._take_scratch(3 * n_pix * np.dtype(real).itemsize, 2)
-                planes = scratch
+                planes = self._take_scratch(plane_bytes, 2)
                 attribute_args = [np.int32(n_pix), self._in(flat_face), self._in(gb.bary_planes),
                                   self._in(geom.faces.reshape(-1)), self._in(geom.vertices.astype(real)),
                                   self._in(geom.vertex_normals.astype(real)), *planes]
@@ -411,7 +411,7 @@ class Renderer:
         self.queue.finish()
         t_shade = time.perf_counter()
         if device_attributes:
-            self._give_scratch(3 * n_pix * np.dtype(real).itemsize, scratch)
+            self._give_scratch(plane_bytes, planes)
         self._fetch(color, out)
         t_end = time.perf_counter()
         timings = {"plan": t_plan - t0, "build": t_build - t_plan, "raster": t_raster - t_build,
