@@ -122,7 +122,9 @@ class Renderer:
         with self._scratch_lock:
             free = self._scratch.get(nbytes, [])
             taken = [free.pop() for _ in range(min(count, len(free)))]
-        return taken + [self._out(nbytes) for _ in range(count - len(taken))]
+        # READ_WRITE: one kernel writes them, the next reads them
+        return taken + [cl.Buffer(self.context, _MF.READ_WRITE, size=max(int(nbytes), 1))
+                        for _ in range(count - len(taken))]
 
     def _give_scratch(self, nbytes: int, buffers: list) -> None:
         """Keep buffers (from _take_scratch, no kernel using them any more) for
