@@ -30,6 +30,8 @@ class SceneGeometry:
     materials: tuple
     # per object: (its mesh's model-space face normals (F_k, 3), its eye-space normal matrix (3, 3))
     face_normal_sources: tuple = ()
+    # per object: (its mesh's model-space face centroids (F_k, 3), its model-view matrix (4, 4))
+    face_centroid_sources: tuple = ()
     # (F,) bool: back faces that cannot be seen (hidden_back_faces), or None
     hidden_faces: np.ndarray | None = None
 
@@ -40,8 +42,10 @@ class SceneGeometry:
 
     @cached_property
     def face_centroids(self) -> np.ndarray:
-        v, f = self.vertices, self.faces
-        return (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
+        # the model-space centroids (cached on the mesh) moved by model-view:
+        # an affine map keeps centroids, and a frame then gathers no corners
+        parts = [transforms.transform_points(mv, c) for c, mv in self.face_centroid_sources]
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
 
     @property
     def n_vertices(self) -> int:
@@ -92,7 +96,7 @@ def eye_space_geometry(scene, cull_hidden: bool = True) -> SceneGeometry:
     normals by its inverse-transpose) and concatenate them.  cull_hidden:
     mark the back faces that cannot be seen (hidden_back_faces)."""
     view = scene.camera.view
-    parts, sources, hidden = [], [], []
+    parts, sources, centroid_sources, hidden = [], [], [], []
     offset = 0
     for index, obj in enumerate(scene.objects):
         mv = view @ obj.model
@@ -107,6 +111,7 @@ def eye_space_geometry(scene, cull_hidden: bool = True) -> SceneGeometry:
             np.full(obj.mesh.n_vertices, index, dtype=np.int32),
         ))
         sources.append((obj.mesh.face_normals, nm))
+        centroid_sources.append((obj.mesh.face_centroids, mv))
         hidden.append(hidden_back_faces(obj.mesh, verts, mv, scene.camera) if cull_hidden else None)
         offset += obj.mesh.n_vertices
     # one object (the common case): its arrays as they are, no copies
@@ -119,4 +124,4 @@ def eye_space_geometry(scene, cull_hidden: bool = True) -> SceneGeometry:
         vertices=cat[0], vertex_normals=cat[1], faces=cat[2].astype(np.int32, copy=False),
         face_material=cat[3], vertex_material=cat[4],
         materials=tuple(o.material for o in scene.objects), face_normal_sources=tuple(sources),
-        hidden_faces=hidden_faces)
+        face_centroid_sources=tuple(centroid_sources), hidden_faces=hidden_faces)

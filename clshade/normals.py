@@ -42,8 +42,14 @@ def vertex_normals(n_vertices: int, faces: np.ndarray, face_normals: np.ndarray)
 
 
 def unit_rows(v: np.ndarray, eps: float = 1e-300) -> np.ndarray:
-    """Rows of v scaled to unit length; rows shorter than eps become zero."""
-    length = np.linalg.norm(v, axis=1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(length > eps, v / np.where(length > eps, length, 1.0), 0.0)
+    """Rows of v ((N, 3) float64) scaled to unit length; rows shorter than eps
+    become zero.  The length is np.linalg.norm's, bit for bit
+    (sqrt((x x + y y) + z z)), from the columns: a few times faster than
+    norm(axis=1) on (N, 3)."""
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    length = np.sqrt(x * x + y * y + z * z)
+    ok = length > eps
+    out = v / np.where(ok, length, 1.0)[:, None]
+    if not ok.all():
+        out[~ok] = 0.0
     return out

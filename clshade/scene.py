@@ -74,6 +74,13 @@ class Mesh:
         return _normals.vertex_normals(self.n_vertices, self.faces, own)
 
     @cached_property
+    def face_centroids(self) -> np.ndarray:
+        """(M, 3) float64 centroids of the faces, model space (flat shading
+        lights each face there; cached: a frame only transforms them)."""
+        v, f = self.vertices, self.faces
+        return (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
+
+    @cached_property
     def outward_signs(self) -> np.ndarray | None:
         """(M,) int8: +1 where a face's counter-clockwise normal points out of
         the solid the mesh bounds, -1 where it points in; None unless the mesh
