@@ -1,0 +1,44 @@
+"""Eye-space geometry: what flat shading lights (face centroids and normals)
+and the unit-length helper every normal goes through."""
+import numpy as np
+
+import clshade
+from clshade import shapes, transforms
+from clshade.geometry import eye_space_geometry
+from clshade.normals import unit_rows
+
+from conftest import simple_scene
+
+
+def test_unit_rows_scales_rows_to_length_one_and_zeroes_short_ones():
+    rng = np.random.default_rng(7)
+    v = rng.normal(size=(1000, 3)) * 10.0 ** rng.uniform(-100, 100, size=(1000, 1))
+    v[::97] = 0.0
+    v[5] = (1e-310, 0.0, 0.0)                        # shorter than eps: no direction
+    u = unit_rows(v)
+    length = np.linalg.norm(v, axis=1)
+    ok = length > 1e-300
+    np.testing.assert_allclose(np.linalg.norm(u[ok], axis=1), 1.0, rtol=1e-15)
+    np.testing.assert_allclose(u[ok], v[ok] / length[ok, None], rtol=0, atol=0)   # the same division
+    assert np.all(u[~ok] == 0) and not np.any(np.signbit(u[~ok]))
+
+
+def test_face_centroids_and_normals_are_those_of_the_eye_space_triangles():
+    # a non-uniformly scaled, rotated and moved torus beside a second object:
+    # centroids are the mean of the eye-space corners, normals perpendicular
+    # to the eye-space triangles and facing as the model's do
+    model = (transforms.translation((0.5, -0.2, 0.3)) @ transforms.rotation(40, (1, 2, 3))
+             @ transforms.scaling((1.0, 0.4, 2.5)))
+    scene = simple_scene(mesh=shapes.torus())
+    scene = clshade.Scene([clshade.Object(shapes.torus(), model=model),
+                           clshade.Object(shapes.sphere(0.5, 12, 6), model=transforms.translation((2, 0, 0)))],
+                          scene.lights, scene.camera)
+    geom = eye_space_geometry(scene)
+    corners = geom.vertices[geom.faces]                          # (F, 3, 3) eye space
+    scale = np.abs(geom.vertices).max()
+    np.testing.assert_allclose(geom.face_centroids, corners.mean(axis=1), rtol=0, atol=1e-14 * scale)
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    big = np.linalg.norm(cross, axis=1) > 1e-12
+    cross = cross[big] / np.linalg.norm(cross[big], axis=1, keepdims=True)
+    cos = np.sum(cross * geom.face_normals[big], axis=1)
+    np.testing.assert_allclose(cos, 1.0, atol=1e-9)
