@@ -79,7 +79,9 @@ class Renderer:
 
     device: None (CLSHADE_DEVICE, PYOPENCL_CTX, else PoCL's CPU device), a
     pyopencl.Device, or a substring of a platform or device name.  Program
-    variants are built on first use and reused for the renderer's lifetime.
+    variants are built on first use and reused for the renderer's lifetime;
+    so are the device buffers of the last frame size's interpolated G-buffer
+    planes (24 bytes per pixel in float), which the next frame reuses.
 
     skip_hidden_faces: skip the back faces of closed meshes seen from outside
     (clshade.geometry.hidden_back_faces).  That assumes a closed mesh does not
