@@ -69,21 +69,35 @@ class GBuffer:
     device (kernels/interpolate.cl) make them bit for bit the same.  They may
     be left to `interpolate` (a callable returning both), which runs on first
     use: Gouraud and flat shading do not read them, and per-pixel shading
-    interpolates on the device."""
+    interpolates on the device.  The barycentric planes may be left to
+    `barycentrics` (a callable returning them) in the same way: flat shading
+    reads only face ids.  dtype: the planes' float type."""
 
     def __init__(self, face_id, material_id, depth, position_planes=None, normal_planes=None,
-                 bary_planes=None, *, interpolate=None):
-        if bary_planes is None:
-            raise TypeError("GBuffer: bary_planes is required")
+                 bary_planes=None, *, interpolate=None, barycentrics=None, dtype=None):
+        if bary_planes is None and barycentrics is None:
+            raise TypeError("GBuffer: give bary_planes, or barycentrics")
         if (position_planes is None) != (normal_planes is None) or (position_planes is None and interpolate is None):
             raise TypeError("GBuffer: give position_planes and normal_planes, or interpolate")
+        if bary_planes is None and dtype is None:
+            raise TypeError("GBuffer: give dtype with barycentrics")
         self.face_id = face_id
         self.material_id = material_id
         self.depth = depth
-        self.bary_planes = bary_planes
+        self.dtype = np.dtype(bary_planes.dtype if bary_planes is not None else dtype)
+        self._bary = bary_planes
+        self._barycentrics = barycentrics
         self._attributes = None if position_planes is None else (position_planes, normal_planes)
         self._interpolate = interpolate
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()          # the attributes' interpolation reads bary_planes
+
+    @property
+    def bary_planes(self) -> np.ndarray:
+        with self._lock:
+            if self._bary is None:
+                self._bary = self._barycentrics()
+                self._barycentrics = None           # let the geometry go
+            return self._bary
 
     def _attribute_planes(self) -> tuple:
         with self._lock:
@@ -94,13 +108,14 @@ class GBuffer:
 
     def __getstate__(self):
         # pickled with every plane made (no lock, no closure over the geometry)
-        state = dict(self.__dict__, _attributes=self._attribute_planes(), _interpolate=None)
+        state = dict(self.__dict__, _attributes=self._attribute_planes(), _interpolate=None,
+                     _bary=self.bary_planes, _barycentrics=None)
         del state["_lock"]
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
 
     @property
     def position_planes(self) -> np.ndarray:
@@ -518,9 +533,15 @@ def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np
     are made now, the geometry's face corners and vertex attributes as
     columns (see _interpolate_at)."""
     planes = out["planes"]
-    e_image, q_scale = weights
     # indices as intp once: numpy converts any other index type on every use
     p_w, t_w = pix.astype(np.intp), tri.astype(np.intp)
+    face = t.face[t_w]
+    out["face_id"][p_w] = face
+    face = face.astype(np.intp)
+    out["material_id"][p_w] = geometry.face_material[face]
+    if planes[2] is None:                   # no barycentrics asked for (flat shading)
+        return
+    e_image, q_scale = weights
     # pixel column and row, exactly, in float64 (pixel indices are below 2**31:
     # the correctly rounded quotient's floor is the integer quotient)
     pix_f = p_w.astype(np.float64)
@@ -536,10 +557,6 @@ def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np
                            t.bary_map[t_w[clipped] - t.n_simple])
         for i in range(3):
             bary[i][clipped] = mapped[:, i]
-    face = t.face[t_w]
-    out["face_id"][p_w] = face
-    face = face.astype(np.intp)
-    out["material_id"][p_w] = geometry.face_material[face]
     # the stored barycentrics: rounded to the planes' dtype, the attributes interpolated from those
     bary = [b.astype(planes[2].dtype, copy=False) for b in bary]
     if "vertex_columns" in out:
@@ -597,7 +614,8 @@ def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_pl
 
 
 def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
-              dtype=np.float32, threads: int | None = None, attributes: bool = True) -> GBuffer:
+              dtype=np.float32, threads: int | None = None, attributes: bool = True,
+              barycentrics: bool = True) -> GBuffer:
     """Rasterize eye-space geometry into a G-buffer.
 
     geometry: the scene in eye space; projection: (4, 4) float64 eye-to-clip;
@@ -607,7 +625,12 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     normal planes now; False leaves them to the first use
     (interpolate_attributes).  Both give the same planes, bit for bit: made
     from the stored (dtype) barycentric planes, in dtype arithmetic.
+    barycentrics: False leaves the barycentric planes (and with them the
+    attributes) to the first use too, which rasterizes again: the G-buffer
+    is deterministic, so they are the planes this call would have made.
     """
+    if not barycentrics and attributes:
+        raise ValueError("rasterize: attributes=True needs barycentrics=True")
     n_pix = width * height
     threads = raster_threads() if threads is None else max(1, int(threads))
     face_blocks = _face_blocks(geometry.n_faces, threads)
@@ -622,7 +645,8 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         out = {"face_id": np.full(n_pix, EMPTY, dtype=np.int32),
                "material_id": np.full(n_pix, EMPTY, dtype=np.int32),
                # position, normal, barycentric (the first two only when made now)
-               "planes": [np.zeros((3, n_pix), dtype=dtype) if attributes or k == 2 else None for k in range(3)],
+               "planes": [np.zeros((3, n_pix), dtype=dtype) if attributes or (k == 2 and barycentrics) else None
+                          for k in range(3)],
                **(_attribute_columns(geometry, dtype) if attributes else {})}
 
         def claim(block):
@@ -643,7 +667,11 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     depth = np.where(covered, (zbuf >> np.uint64(32)).astype(np.uint32).view(np.float32), np.float32(1))
     planes = [None if plane is None else plane.reshape(3, height, width) for plane in out["planes"]]
     face_id = out["face_id"].reshape(height, width)
-    later = None if attributes else (lambda: interpolate_attributes(geometry, face_id, planes[2], threads))
-    return GBuffer(face_id=face_id, material_id=out["material_id"].reshape(height, width),
-                   depth=depth.reshape(height, width), position_planes=planes[0],
-                   normal_planes=planes[1], bary_planes=planes[2], interpolate=later)
+    later_bary = None if barycentrics else \
+        (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False).bary_planes)
+    gb = GBuffer(face_id=face_id, material_id=out["material_id"].reshape(height, width),
+                 depth=depth.reshape(height, width), position_planes=planes[0],
+                 normal_planes=planes[1], bary_planes=planes[2], dtype=dtype, barycentrics=later_bary,
+                 interpolate=None if attributes else
+                 (lambda: interpolate_attributes(geometry, face_id, gb.bary_planes, threads)))
+    return gb

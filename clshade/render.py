@@ -346,16 +346,17 @@ class Renderer:
         if gbuffer is not None:
             if not isinstance(gbuffer, GBuffer):
                 raise ValidationError(f"gbuffer: expected a clshade.GBuffer, got {type(gbuffer).__name__}")
-            if gbuffer.face_id.shape != (height, width) or gbuffer.bary_planes.dtype != real:
+            if gbuffer.face_id.shape != (height, width) or gbuffer.dtype != real:
                 raise ValidationError(f"gbuffer: expected a {width}x{height} {np.dtype(real).name} G-buffer, got "
-                                      f"{gbuffer.width}x{gbuffer.height} {gbuffer.bary_planes.dtype}")
+                                      f"{gbuffer.width}x{gbuffer.height} {gbuffer.dtype}")
             if gbuffer.material_id.max(initial=-1) >= len(scene.objects):
                 raise ValidationError("gbuffer: its material ids do not fit this scene's objects")
         geom = eye_space_geometry(scene, cull_hidden=self.skip_hidden_faces) \
             if gbuffer is None or not per_pixel else None
         gb = gbuffer if gbuffer is not None else \
             rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=real,
-                      attributes=per_pixel and not device_attributes)  # Gouraud and flat read none
+                      attributes=per_pixel and not device_attributes,  # Gouraud and flat read none
+                      barycentrics=shading != "flat")                  # flat reads face ids only
         t_raster = time.perf_counter()
 
         n_pix = width * height

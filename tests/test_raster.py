@@ -255,6 +255,10 @@ def test_gbuffer_needs_its_planes_or_a_way_to_make_them():
     z = np.zeros((2, 2))
     with pytest.raises(TypeError, match="interpolate"):
         GBuffer(z, z, z, bary_planes=np.zeros((3, 2, 2)))
+    with pytest.raises(TypeError, match="barycentrics"):
+        GBuffer(z, z, z, z, z)
+    with pytest.raises(TypeError, match="dtype"):
+        GBuffer(z, z, z, z, z, barycentrics=lambda: z)
 
 
 def test_gbuffer_pickles_with_its_planes():
@@ -266,3 +270,41 @@ def test_gbuffer_pickles_with_its_planes():
     now = rasterize(geom, scene.camera.projection_matrix(1.0), 32, 32)
     for field in ("face_id", "depth", "position_planes", "normal_planes", "bary_planes"):
         np.testing.assert_allclose(getattr(back, field), getattr(now, field), atol=1e-6, err_msg=field)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_barycentrics_made_later_are_those_made_now(dtype):
+    # flat frames leave the barycentric planes (and the attributes) to their
+    # first use, which rasterizes again: the same planes, bit for bit
+    scene = simple_scene(mesh=shapes.torus())
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(1.0)
+    now = rasterize(geom, proj, 64, 64, dtype=dtype)
+    later = rasterize(geom, proj, 64, 64, dtype=dtype, attributes=False, barycentrics=False)
+    assert later._bary is None and later.dtype == dtype
+    for field in ("face_id", "material_id", "depth"):
+        assert np.array_equal(getattr(now, field), getattr(later, field)), field
+    for field in ("bary_planes", "position_planes", "normal_planes"):
+        assert np.array_equal(getattr(now, field), getattr(later, field)), field
+    with pytest.raises(ValueError, match="barycentrics"):
+        rasterize(geom, proj, 8, 8, attributes=True, barycentrics=False)
+
+
+def test_gbuffer_with_lazy_barycentrics_pickles_with_them():
+    import pickle
+    scene = simple_scene()
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(1.0)
+    gb = rasterize(geom, proj, 32, 32, attributes=False, barycentrics=False)
+    back = pickle.loads(pickle.dumps(gb))
+    now = rasterize(geom, proj, 32, 32)
+    for field in ("face_id", "depth", "position_planes", "normal_planes", "bary_planes"):
+        assert np.array_equal(getattr(back, field), getattr(now, field)), field
+
+
+def test_a_flat_frame_relit_per_pixel_equals_a_phong_render(renderer):
+    scene = simple_scene(mesh=shapes.torus())
+    flat = renderer.render(scene, 64, 48, shading="flat")
+    assert flat.gbuffer._bary is None                      # flat shading read face ids only
+    relit = renderer.render(scene, 64, 48, shading="phong", gbuffer=flat.gbuffer)
+    assert np.array_equal(relit.color, renderer.render(scene, 64, 48, shading="phong").color)
