@@ -476,17 +476,28 @@ CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, rea
 {
 #if VW == 1
     out[0] = r; out[1] = g; out[2] = b; out[3] = a;
+#elif !defined(CLSHADE_DOUBLE)
+    /* The 4 x 8 -> 8 x 4 transpose in two rounds of swizzles that stay within
+     * 128-bit halves, which LLVM emits as unpack and shuffle instructions:
+     * first (r, g) and (b, a) pairs, then whole pixels, two per 8-vector
+     * (points j and j + 4).  Written lane by lane, the same transpose took
+     * twice the shuffles (one-light kernel 13% slower); general shuffle2()
+     * calls cost about as much as the rest of that kernel. */
+    __global float4 *o = (__global float4 *)out;
+    const float8 rg_lo = (float8)(r.s0, g.s0, r.s1, g.s1, r.s4, g.s4, r.s5, g.s5);
+    const float8 rg_hi = (float8)(r.s2, g.s2, r.s3, g.s3, r.s6, g.s6, r.s7, g.s7);
+    const float8 ba_lo = (float8)(b.s0, a.s0, b.s1, a.s1, b.s4, a.s4, b.s5, a.s5);
+    const float8 ba_hi = (float8)(b.s2, a.s2, b.s3, a.s3, b.s6, a.s6, b.s7, a.s7);
+    const float8 p04 = (float8)(rg_lo.s01, ba_lo.s01, rg_lo.s45, ba_lo.s45);
+    const float8 p15 = (float8)(rg_lo.s23, ba_lo.s23, rg_lo.s67, ba_lo.s67);
+    const float8 p26 = (float8)(rg_hi.s01, ba_hi.s01, rg_hi.s45, ba_hi.s45);
+    const float8 p37 = (float8)(rg_hi.s23, ba_hi.s23, rg_hi.s67, ba_hi.s67);
+    o[0] = p04.lo; o[1] = p15.lo; o[2] = p26.lo; o[3] = p37.lo;
+    o[4] = p04.hi; o[5] = p15.hi; o[6] = p26.hi; o[7] = p37.hi;
 #else
-    /* one 4-vector per point, from the lanes of the channel vectors: PoCL
-     * compiles these into a few permutes, where general shuffle2() calls
-     * cost about as much as the rest of a one-light kernel */
-#ifdef CLSHADE_DOUBLE
+    /* one 4-vector per point, from the lanes of the channel vectors */
     __global double4 *o = (__global double4 *)out;
 #define RGBA4(j) ((double4)(r.s##j, g.s##j, b.s##j, a.s##j))
-#else
-    __global float4 *o = (__global float4 *)out;
-#define RGBA4(j) ((float4)(r.s##j, g.s##j, b.s##j, a.s##j))
-#endif
     o[0] = RGBA4(0); o[1] = RGBA4(1); o[2] = RGBA4(2); o[3] = RGBA4(3);
     o[4] = RGBA4(4); o[5] = RGBA4(5); o[6] = RGBA4(6); o[7] = RGBA4(7);
 #undef RGBA4
