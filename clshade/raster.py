@@ -652,7 +652,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         def claim(block):
             t, pix, key, tri = block
             won = key == zbuf[pix]
-            return t, _barycentric_weights(t), pix[won], tri[won]
+            return t, _barycentric_weights(t) if barycentrics else None, pix[won], tri[won]
 
         # The winners' planes in batches, whichever blocks they come from: a
         # few large triangles (one block) still keep every thread busy.
