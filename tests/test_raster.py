@@ -223,16 +223,21 @@ def test_many_triangles_across_chunks(monkeypatch):
     assert np.array_equal(a.position_planes, b.position_planes)
 
 
+def torus_now_and_later(dtype, **later_args):
+    """(geometry, projection, G-buffer made whole, G-buffer made with later_args) of a torus, 64x64."""
+    scene = simple_scene(mesh=shapes.torus())
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(1.0)
+    return (geom, proj, rasterize(geom, proj, 64, 64, dtype=dtype),
+            rasterize(geom, proj, 64, 64, dtype=dtype, **later_args))
+
+
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_attribute_planes_made_later_match_those_made_now(dtype):
     # Gouraud and flat frames leave position and normal planes to their first
     # use; both are made from the stored barycentric planes in the planes'
     # dtype, so they agree bit for bit.
-    scene = simple_scene(mesh=shapes.torus())
-    geom = eye_space_geometry(scene)
-    proj = scene.camera.projection_matrix(1.0)
-    now = rasterize(geom, proj, 64, 64, dtype=dtype)
-    later = rasterize(geom, proj, 64, 64, dtype=dtype, attributes=False)
+    _, _, now, later = torus_now_and_later(dtype, attributes=False)
     assert later._attributes is None                      # nothing interpolated yet
     assert np.array_equal(now.bary_planes, later.bary_planes) and np.array_equal(now.face_id, later.face_id)
     for field in ("position_planes", "normal_planes"):
@@ -276,11 +281,7 @@ def test_gbuffer_pickles_with_its_planes():
 def test_barycentrics_made_later_are_those_made_now(dtype):
     # flat frames leave the barycentric planes (and the attributes) to their
     # first use, which rasterizes again: the same planes, bit for bit
-    scene = simple_scene(mesh=shapes.torus())
-    geom = eye_space_geometry(scene)
-    proj = scene.camera.projection_matrix(1.0)
-    now = rasterize(geom, proj, 64, 64, dtype=dtype)
-    later = rasterize(geom, proj, 64, 64, dtype=dtype, attributes=False, barycentrics=False)
+    geom, proj, now, later = torus_now_and_later(dtype, attributes=False, barycentrics=False)
     assert later._bary is None and later.dtype == dtype
     for field in ("face_id", "material_id", "depth"):
         assert np.array_equal(getattr(now, field), getattr(later, field)), field
