@@ -30,6 +30,7 @@ from __future__ import annotations
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -481,6 +482,22 @@ def raster_threads() -> int:
     return max(1, min(n, 8))
 
 
+def _thread_count(threads: int | None) -> int:
+    """threads as asked (at least 1), or raster_threads() for None."""
+    return raster_threads() if threads is None else max(1, int(threads))
+
+
+@contextmanager
+def _pool(threads: int, tasks: int = 2):
+    """A thread pool of `threads` workers while the block runs, or None where
+    it would not help (one thread, or fewer than two tasks)."""
+    if threads <= 1 or tasks <= 1:
+        yield None
+        return
+    with ThreadPoolExecutor(threads) as pool:
+        yield pool
+
+
 def _map(pool: ThreadPoolExecutor | None, fn, items) -> list:
     """[fn(item) for item in items], on the pool's threads when there is one."""
     return list(pool.map(fn, items)) if pool is not None else [fn(item) for item in items]
@@ -604,12 +621,8 @@ def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_pl
         p = pix[start:start + CHUNK_FRAGMENTS]
         _interpolate_at(out, p, flat_face[p].astype(np.intp), [flat_bary[i, p] for i in range(3)])
     starts = range(0, pix.size, CHUNK_FRAGMENTS)
-    threads = raster_threads() if threads is None else max(1, int(threads))
-    if threads > 1 and len(starts) > 1:
-        with ThreadPoolExecutor(threads) as pool:
-            _map(pool, batch, starts)
-    else:
-        _map(None, batch, starts)
+    with _pool(_thread_count(threads), len(starts)) as pool:
+        _map(pool, batch, starts)
     return tuple(plane.reshape(3, h, w) for plane in out["planes"])
 
 
@@ -632,10 +645,9 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     if not barycentrics and attributes:
         raise ValueError("rasterize: attributes=True needs barycentrics=True")
     n_pix = width * height
-    threads = raster_threads() if threads is None else max(1, int(threads))
+    threads = _thread_count(threads)
     face_blocks = _face_blocks(geometry.n_faces, threads)
-    pool = ThreadPoolExecutor(threads) if threads > 1 else None
-    try:
+    with _pool(threads) as pool:
         blocks = _scan_blocks(geometry, projection, width, height, face_blocks, pool)
         # Depth test: the smallest (depth, face) key per pixel wins.  Equal keys
         # mean the same face, so every pixel has one winner, in one block.
@@ -660,9 +672,6 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
                    for t, weights, pix, tri in _map(pool, claim, blocks)
                    for k in range(0, pix.size, CHUNK_FRAGMENTS)]
         _map(pool, lambda batch: _write_winners(*batch, geometry, width, out), batches)
-    finally:
-        if pool is not None:
-            pool.shutdown()
     covered = out["face_id"] >= 0
     depth = np.where(covered, (zbuf >> np.uint64(32)).astype(np.uint32).view(np.float32), np.float32(1))
     planes = [None if plane is None else plane.reshape(3, height, width) for plane in out["planes"]]
