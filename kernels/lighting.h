@@ -475,7 +475,7 @@ CLSHADE_INLINE void clshade_put_rgba(__global real *colors, size_t i, real4 c)
 CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, realv b, realv a)
 {
 #if VW == 1
-    out[0] = r; out[1] = g; out[2] = b; out[3] = a;
+    clshade_put_rgba(out, 0, (real4)(r, g, b, a));
 #elif !defined(CLSHADE_DOUBLE)
     /* The 4 x 8 -> 8 x 4 transpose in two rounds of swizzles that stay within
      * 128-bit halves, which LLVM emits as unpack and shuffle instructions:
