@@ -2,7 +2,8 @@
 
 Timing rules (the same in every suite):
 - warm-up runs are made first and never counted (kernel builds, caches);
-- a reported time is the median of the repeated runs that follow;
+- a reported time is the median of the repeated runs that follow, with its
+  spread: n and the interquartile range (common.spread);
 - frame times are wall clock (time.perf_counter around Renderer.render and
   its per-stage timings); kernel times are device time from OpenCL profiling
   events (the queue of a Renderer has profiling enabled).
@@ -88,6 +89,29 @@ def median(values):
     return float(statistics.median(values)) if values else None
 
 
+def spread(values) -> dict:
+    """n, median, interquartile range (q3 - q1), q1, q3 and min of timings:
+    what every new record carries next to its median."""
+    values = [float(v) for v in values if v is not None]
+    if not values:
+        return {"n": 0, "median": None, "iqr": None, "q1": None, "q3": None, "min": None}
+    q1, q3 = (float(q) for q in np.percentile(values, [25, 75]))
+    return {"n": len(values), "median": float(statistics.median(values)), "iqr": q3 - q1,
+            "q1": q1, "q3": q3, "min": min(values)}
+
+
+def stage_spread(frames, keys=None) -> dict:
+    """spread() of each Frame.timings key over frames."""
+    keys = keys or frames[0].timings
+    return {k: spread([f.timings[k] for f in frames]) for k in keys}
+
+
+def outside_raster_and_shade(timings: dict) -> float:
+    """A frame's time that is neither rasterization nor shading: plan, kernel
+    look-up, tile lists, buffer set-up (upload), readback (download)."""
+    return timings["total"] - timings["raster"] - timings["shade"]
+
+
 def timed(fn, repeats: int, warmup: int = 1):
     """Run fn warmup times (discarded), then repeats times; returns (list of
     wall seconds, last result)."""
@@ -116,8 +140,8 @@ class KernelTimer(clshade.Renderer):
     signature changed, `supported` is False and suites fall back to the
     'kernel' timing of repeated renders."""
 
-    def __init__(self, device=None):
-        super().__init__(device)
+    def __init__(self, device=None, **renderer_args):
+        super().__init__(device, **renderer_args)
         self.repeats = 0
         self.log: dict = {}
         self.supported = hasattr(clshade.Renderer, "_run")
@@ -202,12 +226,29 @@ def memo_raster():
 
 
 # -- scenes ---------------------------------------------------------------------
+# UV sphere resolutions (theta, phi) of the issue-12 targets, by triangle count.
+SPHERE_4K = (64, 32)          # 3,840 triangles
+SPHERE_520K = (722, 361)      # 518,396 triangles
+SPHERE_2M = (1416, 708)       # 1,999,392 triangles
+
 SHINY = clshade.Material(ambient=(0.2, 0.2, 0.2), diffuse=(0.8, 0.3, 0.1), specular=(1, 1, 1), shininess=80)
 
 
 def key_light():
     return clshade.PointLight((3.0, 4.0, 5.0), ambient=(0.15, 0.15, 0.15), diffuse=(0.9, 0.9, 0.9),
                               specular=(1, 1, 1))
+
+
+def ring_lights(n: int):
+    """n point lights with attenuation on an arc in front of the object
+    (n = 1: the key light): the multi-light frames of the end-to-end suite.
+    Colours scale with 1/sqrt(n) so that the sum stays in range."""
+    if n == 1:
+        return [key_light()]
+    scale = 1.0 / np.sqrt(n)
+    return [clshade.PointLight((4.0 * np.cos(a), 3.0 * np.sin(a), 4.0), ambient=(0.15 * scale,) * 3,
+                               diffuse=(0.9 * scale,) * 3, specular=(scale,) * 3, attenuation=(1.0, 0.05, 0.01))
+            for a in np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)]
 
 
 def specular_only(material: clshade.Material) -> clshade.Material:

@@ -6,8 +6,11 @@
            every OpenCL device found, one after the other
 --suite    accuracy, throughput, endtoend, scaling, stages, resources (repeatable);
            default: all
---quick    small sizes and few repeats (the whole run in about two minutes
+--quick    small sizes and few repeats (the whole run in a few minutes
            on a 2-core machine); every record says so
+--results  a folder for the results, their images and a REPORT.md of them
+           (default: bench/; README.md is then left alone): for trial runs
+           that must not replace the committed results
 Results go to bench/results/<device>.json (suites of a run replace those of
 an earlier run, other suites are kept); bench/REPORT.md, its plots and the
 Benchmarks section of README.md are then regenerated from every results file.
@@ -24,7 +27,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
-SUITES = ("accuracy", "throughput", "endtoend", "scaling", "stages", "resources", "specialize")
+SUITES = ("accuracy", "throughput", "endtoend", "scaling", "raster", "stages", "resources", "specialize")
 
 
 @dataclass
@@ -36,6 +39,7 @@ class Context:
     env: dict
     image_dir: Path
     notes: list = field(default_factory=list)
+    renderers: dict = field(default_factory=dict)     # by rasterizer, for suites that compare them
 
     def bar(self, total, label):
         from .progress import bar
@@ -65,18 +69,18 @@ def load_results(path: Path) -> dict:
         return {}
 
 
-def run_device(device, suites, quick, argv) -> Path:
+def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "images") -> Path:
     from . import common
     renderer = common.KernelTimer(device)
     env = common.environment(device, argv, quick)
     slug = common.device_slug(device)
-    path = RESULTS / f"{slug}.json"
+    path = results / f"{slug}.json"
     data = load_results(path)
     data["device"] = env["device"]
     data["slug"] = slug
     data.setdefault("suites", {})
     ctx = Context(renderer=renderer, device=device, quick=quick, env=env,
-                  image_dir=HERE / "images" / slug)
+                  image_dir=images / slug)
     print(f"== {env['device']} on {env['platform']} ({env['platform_version']}; driver "
           f"{env['driver_version']}), {'quick' if quick else 'full'} run", file=sys.stderr)
     for name in suites:
@@ -91,7 +95,7 @@ def run_device(device, suites, quick, argv) -> Path:
         result["env"] = env
         result["suite_seconds"] = time.perf_counter() - t0
         data["suites"][name] = result
-        RESULTS.mkdir(parents=True, exist_ok=True)
+        results.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(data, indent=1, default=_json_default, allow_nan=True) + "\n")
         print(f"   {name}: {status} in {result['suite_seconds']:.1f} s", file=sys.stderr)
     return path
@@ -107,7 +111,10 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="small sizes, few repeats (about 2 minutes)")
     parser.add_argument("--no-report", action="store_true", help="do not regenerate REPORT.md and README")
     parser.add_argument("--report-only", action="store_true", help="only regenerate the report from results/")
+    parser.add_argument("--results", type=Path, default=None,
+                        help="folder for results/, images/ and REPORT.md instead of bench/ (README untouched)")
     args = parser.parse_args(argv)
+    base = args.results.resolve() if args.results else HERE
     t0 = time.perf_counter()
     if not args.report_only:
         from clshade.device import all_devices, find_device
@@ -115,13 +122,13 @@ def main(argv=None) -> int:
         suites = args.suite or list(SUITES)
         for device in devices:
             try:
-                run_device(device, suites, args.quick, argv)
+                run_device(device, suites, args.quick, argv, base / "results", base / "images")
             except Exception:
                 traceback.print_exc()
                 print(f"device {device.name.strip()}: failed, continuing with the next", file=sys.stderr)
     if not args.no_report:
         from . import report
-        report.write_all()
+        report.write_all(base, readme=args.results is None)
     print(f"bench: done in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return 0
 
