@@ -1,5 +1,5 @@
-"""Suite 3, end to end vs VTK: the same mesh, camera and one light, a whole
-frame each, in the same run.
+"""Suite 3, end to end vs VTK and moderngl: the same mesh, camera and lights,
+a whole frame each, in the same run.
 
 clshade: Renderer.render wall clock (raster, upload, shade, download into a
 numpy image), Phong, Gouraud and flat, float precision, reflect-vector
@@ -14,17 +14,30 @@ cached image without drawing).  "first" is a new plotter through its first scree
 (scene set-up, upload to OpenGL); "frame" is a repeated screenshot, median
 after a warm-up.  The ratio vtk/clshade above 1 means clshade is faster.
 
+moderngl (bench/peers/moderngl_peer.py): a standalone EGL context (Mesa's
+llvmpipe without a GPU) drawing the same triangles with the same
+per-fragment Blinn-Phong as clshade's Phong frame (specular='blinn', the
+default) into an RGBA32F framebuffer and reading the float RGBA back; with 1
+light and with 8 (attenuated point lights).  Each is timed with back-face
+culling where it is exact (closed mesh) and without; the faster is the
+headline.  Equal work is checked: the RMSE and max abs difference of its
+image against clshade's frame are recorded.  Without moderngl or EGL the
+peer is skipped and the record says why.
+
 Also the Gouraud vs Phong ratio on the same frame, where pixels far outnumber
-vertices (a 4k-triangle sphere filling most of the frame)."""
+vertices (a 4k-triangle sphere filling most of the frame), with 1 and 8
+lights.  Whole frames use clshade's default rasterizer (the record names it)."""
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
 
 from clshade import shapes
 
-from .. import common
+from .. import common, rasterizers
+from ..peers import moderngl_peer
 
 NAME = "endtoend"
 
@@ -106,22 +119,90 @@ def vtk_frames(scene, width, height, repeats):
     return first, common.median(times), img, info
 
 
-def clshade_frames(renderer, scene, width, height, repeats, shading):
-    args = dict(shading=shading, specular="phong")        # VTK's specular is the reflect-vector one
+def clshade_frames(renderer, scene, width, height, repeats, shading, specular="phong"):
+    """(median of each stage, spread of the frame time, last frame).  The VTK
+    comparison uses specular='phong' (VTK's reflect-vector model), the
+    moderngl one 'blinn'."""
+    args = dict(shading=shading, specular=specular)
     renderer.render(scene, width, height, **args)          # warm-up (build)
     frames = [renderer.render(scene, width, height, **args) for _ in range(repeats)]
     stages = {k: common.median([f.timings[k] for f in frames]) for k in frames[0].timings}
-    return stages, frames[-1]
+    stages["outside"] = common.median([common.outside_raster_and_shade(f.timings) for f in frames])
+    return stages, common.spread([f.timings["total"] for f in frames]), frames[-1]
+
+
+def _time_moderngl(gl_ctx, scene, width, height, repeats, warmup, cull, frame, variants):
+    """Time moderngl with or without back-face culling into variants[key],
+    with its image's difference from clshade's frame."""
+    key = "cull_back_faces" if cull else "no_culling"
+    try:
+        peer = moderngl_peer.PhongFrames(scene, width, height, cull_back_faces=cull, ctx=gl_ctx)
+    except moderngl_peer.UnsupportedScene as exc:
+        variants[key] = {"skipped": str(exc)}
+        return
+    try:
+        times, image = common.timed(peer.frame, repeats, warmup=warmup)
+        image = image.copy()
+    finally:
+        peer.release()
+    errors = common.image_errors(image, frame.color)
+    raw = np.abs(image - frame.color)
+    variants[key] = {**common.spread(times), **{f"image_{k}": v for k, v in errors.items()},
+                     "raw_max_abs": float(raw.max()),
+                     "pixels_differing_1e-3": int(np.count_nonzero(raw.max(axis=-1) > 1e-3))}
+
+
+def moderngl_comparison(renderer, scene, width, height, repeats, warmup=2) -> dict:
+    """clshade's Blinn-Phong frame and moderngl's of the same scene: times
+    (n, median, IQR), the image difference, and the ratio (moderngl time ÷
+    clshade time: above 1 clshade is faster)."""
+    stages, total, frame = clshade_frames(renderer, scene, width, height, repeats, "phong", "blinn")
+    out = {"lights": len(scene.lights), "clshade_s": total["median"], "clshade": total, "clshade_stages": stages}
+    variants = {}
+    # A context of its own for each comparison: once VTK has drawn through its
+    # EGL context, an older moderngl context can no longer make programs.
+    gl_ctx = moderngl_peer.create_context()
+    try:
+        for cull in (True, False):
+            _time_moderngl(gl_ctx, scene, width, height, repeats, warmup, cull, frame, variants)
+    finally:
+        gl_ctx.release()
+    out["moderngl"] = variants
+    timed = {k: v for k, v in variants.items() if "median" in v}
+    if timed:
+        best = min(timed, key=lambda k: timed[k]["median"])
+        out.update(moderngl_best=best, moderngl_s=timed[best]["median"],
+                   vs_moderngl=timed[best]["median"] / total["median"])
+    return out, frame
+
+
+MODERNGL_LIGHTS = (1, 8)
+
+
+def _gl_record(notes) -> dict:
+    """The moderngl peer's driver record (Mesa version, renderer), or why it
+    cannot run ({'error': ...}, and a note)."""
+    try:
+        gl_ctx = moderngl_peer.create_context()
+    except moderngl_peer.Unavailable as exc:
+        notes.append(f"moderngl peer skipped: {exc}")
+        return {"error": str(exc)}
+    try:
+        return {**moderngl_peer.gl_info(gl_ctx), "lp_num_threads": os.environ.get("LP_NUM_THREADS")}
+    finally:
+        gl_ctx.release()
 
 
 def run(ctx) -> dict:
     if ctx.quick:
         width, height, repeats, sphere_res = 640, 360, 2, (224, 112)
     else:
-        width, height, repeats, sphere_res = 1920, 1080, 5, (708, 354)
+        width, height, repeats, sphere_res = 1920, 1080, 7, common.SPHERE_520K
     cases = [("sphere", shapes.sphere(1.0, *sphere_res), "sphere"),
              ("airplane", shapes.bundled("airplane"), "mesh")]
-    bar = ctx.bar(len(cases) * 4 + 2, NAME)
+    notes = []
+    gl_record = _gl_record(notes)
+    bar = ctx.bar(len(cases) * (4 + len(MODERNGL_LIGHTS)) + 4, NAME)
     rows = []
     images = {}
     for label, mesh, kind in cases:
@@ -129,8 +210,9 @@ def run(ctx) -> dict:
         row = {"mesh": label, "triangles": int(mesh.n_faces), "vertices": int(mesh.n_vertices),
                "width": width, "height": height}
         for shading in ("phong", "gouraud", "flat"):
-            stages, frame = clshade_frames(ctx.renderer, scene, width, height, repeats, shading)
+            stages, total, frame = clshade_frames(ctx.renderer, scene, width, height, repeats, shading)
             row[f"clshade_{shading}_s"] = stages["total"]
+            row[f"clshade_{shading}"] = total
             row[f"clshade_{shading}_stages"] = stages
             if shading == "phong":
                 images[label] = frame.to_uint8()[..., :3]
@@ -146,26 +228,41 @@ def run(ctx) -> dict:
             row["vtk_error"] = f"{type(exc).__name__}: {exc}"
         bar.advance(f"{label} vtk")
         row["phong_over_gouraud"] = row["clshade_phong_s"] / row["clshade_gouraud_s"]
+        row["moderngl_rows"] = []
+        for n_lights in MODERNGL_LIGHTS:
+            if "error" not in gl_record:
+                lit = common.object_scene(mesh, kind=kind, lights=common.ring_lights(n_lights))
+                try:
+                    result, frame = moderngl_comparison(ctx.renderer, lit, width, height, repeats)
+                    row["moderngl_rows"].append(result)
+                except Exception as exc:     # a driver failure loses this peer only
+                    row["moderngl_rows"].append({"lights": n_lights, "error": f"{type(exc).__name__}: {exc}"})
+            bar.advance(f"{label} moderngl, {n_lights} light(s)")
         rows.append(row)
-    # Gouraud vs Phong where pixels far outnumber vertices.
-    gp_mesh = shapes.sphere(1.0, 64, 32)
-    gp_scene = common.object_scene(gp_mesh, kind="sphere")
-    gp = {"mesh": "sphere 64x32", "triangles": int(gp_mesh.n_faces), "vertices": int(gp_mesh.n_vertices),
-          "width": width, "height": height}
-    for shading in ("phong", "gouraud"):
-        stages, frame = clshade_frames(ctx.renderer, gp_scene, width, height, repeats, shading)
-        gp[shading] = stages
-        bar.advance(f"gouraud vs phong: {shading}")
-    gp["covered_pixels"] = int(np.count_nonzero(frame.gbuffer.face_id >= 0))
-    gp["frame_ratio"] = gp["phong"]["total"] / gp["gouraud"]["total"]
-    gp["shade_ratio"] = gp["phong"]["shade"] / gp["gouraud"]["shade"]
-    gp["kernel_ratio"] = gp["phong"]["kernel"] / gp["gouraud"]["kernel"]
+    # Gouraud vs Phong where pixels far outnumber vertices, 1 and 8 lights.
+    gp_mesh = shapes.sphere(1.0, *common.SPHERE_4K)
+    gp_rows = []
+    for n_lights in (1, 8):
+        gp_scene = common.object_scene(gp_mesh, kind="sphere", lights=common.ring_lights(n_lights))
+        gp = {"mesh": "sphere %dx%d" % common.SPHERE_4K, "lights": n_lights, "triangles": int(gp_mesh.n_faces),
+              "vertices": int(gp_mesh.n_vertices), "width": width, "height": height}
+        for shading in ("phong", "gouraud"):
+            stages, total, frame = clshade_frames(ctx.renderer, gp_scene, width, height, repeats, shading)
+            gp[shading] = stages
+            gp[f"{shading}_frame"] = total
+            bar.advance(f"gouraud vs phong, {n_lights} light(s): {shading}")
+        gp["covered_pixels"] = int(np.count_nonzero(frame.gbuffer.face_id >= 0))
+        gp["frame_ratio"] = gp["phong"]["total"] / gp["gouraud"]["total"]
+        gp["shade_ratio"] = gp["phong"]["shade"] / gp["gouraud"]["shade"]
+        gp["kernel_ratio"] = gp["phong"]["kernel"] / gp["gouraud"]["kernel"]
+        gp_rows.append(gp)
     bar.close()
     saved = _save_images(ctx, images)
     return {"size": [width, height], "repeats": repeats, "warmup": 1,
             "size_note": f"quick run: {width}x{height} and a {int(cases[0][1].n_faces)}-triangle sphere "
-                         "instead of 1920x1080 and about 500k" if ctx.quick else "",
-            "rows": rows, "gouraud_vs_phong": gp, "images": saved}
+                         "instead of 1920x1080 and about 520k" if ctx.quick else "",
+            "rows": rows, "gouraud_vs_phong": gp_rows[0], "gouraud_vs_phong_rows": gp_rows,
+            "moderngl": gl_record, "rasterizers": rasterizers.record(), "notes": notes, "images": saved}
 
 
 def _save_images(ctx, images):
