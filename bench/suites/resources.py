@@ -1,17 +1,22 @@
-"""Suite 6, resources: peak resident memory of one big frame, the G-buffer's
-bytes per pixel, and start-up (first frame with the kernel build).
+"""Suite 7, resources: peak resident memory of one big frame, the G-buffer's
+bytes per pixel, and start-up (first frame with every compilation in it).
 
 Each measurement runs in a fresh Python process (sys.executable), so that
-peak RSS and first-build times are those of a new program:
-memory:   render one frame (Phong, float) and report the peak resident set
-          (VmHWM of /proc/self/status), and the RSS
-          after `import clshade` and Renderer() for scale;
-start-up: with an empty PoCL cache (POCL_CACHE_DIR in a new temporary
-          folder): import, Renderer(), first Phong frame (its build time
-          reported by the frame), then a first Gouraud frame (another
-          variant); then a second process on the now filled PoCL cache (what
-          every later program start sees); and in-process, the build time of
-          a variant already built (0 by the cache)."""
+peak RSS and first-build times are those of a new program, which imports
+clshade plainly (no environment variable of clshade's or numpy's is set):
+memory:   render one frame (Phong, float; 3840x2160, the 2M-triangle sphere)
+          and report the peak resident set (VmHWM of /proc/self/status),
+          and the RSS after `import clshade` and Renderer() for scale;
+start-up: a fresh install, with empty caches: PoCL's kernel cache
+          (POCL_CACHE_DIR) and numba's (NUMBA_CACHE_DIR) in new temporary
+          folders, only to isolate the measurement from caches an earlier
+          run filled; import, Renderer(), first Phong frame (its kernel build
+          and its raster time, numba's compilation included, reported by
+          the frame), then a first Gouraud frame (another variant); then a
+          second process on the now filled caches (what every later program
+          start sees); and in-process, the build time of a variant already
+          built (0 by the cache).  Where numba is absent or clshade does not
+          use it, the record says so."""
 from __future__ import annotations
 
 import json
@@ -22,6 +27,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .. import common, rasterizers
 
 NAME = "resources"
 REPO = Path(__file__).resolve().parents[2]
@@ -68,6 +75,7 @@ import clshade
 from clshade import shapes
 from bench import common
 t_import = time.perf_counter() - t0
+numba_at_import = "numba" in sys.modules
 device = sys.argv[1]
 t1 = time.perf_counter()
 r = clshade.Renderer(device or None)
@@ -80,8 +88,13 @@ again = r.render(scene, 640, 360, shading="phong")
 t3 = time.perf_counter()
 other = r.render(scene, 640, 360, shading="gouraud")
 t_other = time.perf_counter() - t3
+numba = sys.modules.get("numba")
 print(json.dumps({"import_s": t_import, "renderer_s": t_renderer, "first_frame_s": t_first,
-                  "first_frame_build_s": first.timings["build"], "second_frame_s": again.timings["total"],
+                  "first_frame_build_s": first.timings["build"], "first_frame_raster_s": first.timings["raster"],
+                  "second_frame_raster_s": again.timings["raster"],
+                  "numba_loaded_by_import": numba_at_import, "numba_loaded_by_first_frame": numba is not None,
+                  "numba": getattr(numba, "__version__", None),
+                  "second_frame_s": again.timings["total"],
                   "second_frame_build_s": again.timings["build"],
                   "other_variant_frame_s": t_other, "other_variant_build_s": other.timings["build"],
                   "process_start_to_first_frame_s": t_import + t_renderer + t_first}))
@@ -107,39 +120,46 @@ def run(ctx) -> dict:
     bar = ctx.bar(4, NAME)
     device = _device_arg(ctx)
     if ctx.quick:
-        mem_args = (1920, 1080, 708, 354)       # about 500k triangles
+        mem_args = (1920, 1080, *common.SPHERE_520K)
     else:
-        mem_args = (3840, 2160, 1416, 708)      # about 2M triangles
+        mem_args = (3840, 2160, *common.SPHERE_2M)
     out = {}
     try:
         out["memory"] = _python(MEMORY_SCRIPT, [*mem_args, device])
     except Exception as exc:
         out["memory"] = {"error": str(exc)[-500:]}
     bar.advance("memory")
-    with tempfile.TemporaryDirectory(prefix="clshade-pocl-cache-") as cache:
-        env = {"POCL_CACHE_DIR": cache, "POCL_KERNEL_CACHE": "1"}
+    with tempfile.TemporaryDirectory(prefix="clshade-pocl-cache-") as cache, \
+            tempfile.TemporaryDirectory(prefix="clshade-numba-cache-") as numba_cache:
+        # Fresh cache folders stand for a fresh install; they isolate the
+        # measurement and are not something a user needs to set.
+        env = {"POCL_CACHE_DIR": cache, "POCL_KERNEL_CACHE": "1", "NUMBA_CACHE_DIR": numba_cache}
         try:
             out["startup_cold"] = _python(STARTUP_SCRIPT, [device], env)
         except Exception as exc:
             out["startup_cold"] = {"error": str(exc)[-500:]}
-        bar.advance("start-up, empty PoCL cache")
+        bar.advance("start-up, empty caches")
         try:
             out["startup_warm_cache"] = _python(STARTUP_SCRIPT, [device], env)
         except Exception as exc:
             out["startup_warm_cache"] = {"error": str(exc)[-500:]}
-        bar.advance("start-up, PoCL cache filled")
+        out["numba_cache_files"] = sum(1 for p in Path(numba_cache).rglob("*") if p.is_file())
+        bar.advance("start-up, caches filled")
     # in-process: a variant already built
     from clshade import shapes
-    from .. import common
     scene = common.object_scene(shapes.sphere(1.0, 32, 16), kind="sphere")
     ctx.renderer.render(scene, 320, 180, shading="phong")
     again = [ctx.renderer.render(scene, 320, 180, shading="phong").timings["build"] for _ in range(3)]
     out["cached_variant_build_s"] = float(np.median(again))
     bar.advance("cached variant")
     bar.close()
+    out["rasterizers"] = rasterizers.record()
     out["notes"] = ["start-up applies to PoCL's cache only where the platform is PoCL; other platforms "
-                    "have their own binary caches"]
+                    "have their own binary caches",
+                    "POCL_CACHE_DIR and NUMBA_CACHE_DIR point at new temporary folders for the start-up "
+                    "processes only, to isolate the measurement (a fresh install has empty caches); the "
+                    "memory process and every other suite set neither"]
     if ctx.quick:
-        out["size_note"] = ("quick run: memory measured on a 1920x1080 frame of a 500k-triangle sphere "
+        out["size_note"] = ("quick run: memory measured on a 1920x1080 frame of a 520k-triangle sphere "
                             "instead of 3840x2160 and 2M")
     return out

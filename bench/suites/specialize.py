@@ -72,18 +72,20 @@ def _time(renderer, scene, w, h, repeats, **kw):
     first = renderer.render(scene, w, h, **kw)              # warm-up: build, caches
     frames = [renderer.render(scene, w, h, **kw) for _ in range(repeats)]
     relit = [renderer.render(scene, w, h, gbuffer=first.gbuffer, **kw) for _ in range(repeats)]
-    return (common.median([fr.timings["total"] for fr in frames]),
+    return (common.spread([fr.timings["total"] for fr in frames]),
             common.median([fr.timings["kernel"] for fr in frames]),
             common.median([fr.timings.get("tiles", 0.0) for fr in frames]),
-            common.median([fr.timings["total"] for fr in relit]), frames[-1])
+            common.spread([fr.timings["total"] for fr in relit]), frames[-1])
 
 
 def _record(out: dict, key: str, timed: tuple):
-    """Store _time's frame, kernel and relight medians in out under key;
-    return (tile lists s, last frame)."""
-    frame_s, kernel_s, tiles_s, relight_s, frame = timed
-    out[f"{key}_frame_s"], out[f"{key}_kernel_s"], out[f"{key}_relight_s"] = frame_s, kernel_s, relight_s
-    return tiles_s, frame
+    """Store _time's frame, kernel and relight medians (and the frame and
+    relight spreads: n, IQR) in out under key; return (tile lists s, last frame)."""
+    frame, kernel_s, tiles_s, relight, last = timed
+    out[f"{key}_frame_s"], out[f"{key}_kernel_s"], out[f"{key}_relight_s"] = \
+        frame["median"], kernel_s, relight["median"]
+    out[f"{key}_frame"], out[f"{key}_relight"] = frame, relight
+    return tiles_s, last
 
 
 def run(ctx) -> dict:
