@@ -54,7 +54,39 @@ def _row(rows, **match):
     return None
 
 
-# -- the numbers issue 7's targets are judged by -------------------------------------
+# -- the numbers the issues' targets are judged by -------------------------------------
+def _met(value, goal, at_least=True):
+    if value is None:
+        return None
+    return value >= goal if at_least else value <= goal
+
+
+def _ms(x):
+    return "–" if x is None else f"{f(x * 1e3)} ms"
+
+
+def _spread_text(sp, scale=1e3, unit="ms"):
+    """'median (IQR x, n)' of a common.spread record."""
+    if not sp or sp.get("median") is None:
+        return "–"
+    return f"{f(sp['median'] * scale)} {unit} (IQR {f(sp['iqr'] * scale)}, n {sp['n']})"
+
+
+def _moderngl_row(ee, mesh="sphere", lights=1):
+    row = _row(ee.get("rows", []), mesh=mesh) or {}
+    return _row(row.get("moderngl_rows", []), lights=lights) or {}
+
+
+def _raster_row(rs, part, **match):
+    return _row((rs.get(part) or {}).get("rows", []), **match) or {}
+
+
+def _outside_row(st):
+    """The Phong row of the stages suite's last table (the last rasterizer listed)."""
+    tables = st.get("tables") or [{"rasterizer": "default", "rows": st["rows"]}]
+    return tables[-1]["rasterizer"], _row(tables[-1]["rows"], shading="phong") or {}
+
+
 def targets(data) -> list:
     """[(target, measured text, goal text, met: bool|None)]"""
     out = []
@@ -62,28 +94,49 @@ def targets(data) -> list:
     if tp:
         r8 = _row(tp["rows"], lights=8) or {}
         r1 = _row(tp["rows"], lights=1) or {}
-        out.append(("1. kernel vs C/OpenMP, 8 lights, float", ratio(r8.get("vs_c")), "≥ 0.90×",
-                    None if r8.get("vs_c") is None else r8["vs_c"] >= 0.9))
-        out.append(("1. kernel vs numpy, 8 lights, float", ratio(r8.get("vs_numpy")), "≥ 20×",
-                    None if r8.get("vs_numpy") is None else r8["vs_numpy"] >= 20))
-        out.append(("1. kernel Mpix·light/s, 8 lights, float", f(r8.get("mpix_light_per_s")), "≥ 150 (2 cores)",
-                    None if r8.get("mpix_light_per_s") is None else r8["mpix_light_per_s"] >= 150))
-        out.append(("2. kernel bandwidth vs copy roofline, 1 light", ratio(r1.get("vs_roofline")), "≥ 0.50×",
-                    None if r1.get("vs_roofline") is None else r1["vs_roofline"] >= 0.5))
+        out.append(("issue 7: kernel vs C/OpenMP, 8 lights, float", ratio(r8.get("vs_c")), "≥ 0.90×",
+                    _met(r8.get("vs_c"), 0.9)))
+        out.append(("issue 7: kernel vs numpy, 8 lights, float", ratio(r8.get("vs_numpy")), "≥ 20×",
+                    _met(r8.get("vs_numpy"), 20)))
+        out.append(("issue 7: kernel Mpix·light/s, 8 lights, float", f(r8.get("mpix_light_per_s")),
+                    "≥ 150 (2 cores)", _met(r8.get("mpix_light_per_s"), 150)))
+        out.append(("issue 7: kernel bandwidth vs copy roofline, 1 light", ratio(r1.get("vs_roofline")), "≥ 0.50×",
+                    _met(r1.get("vs_roofline"), 0.5)))
+    rs_raster = _suite(data, "raster")
+    if rs_raster:
+        for name in rs_raster.get("backends", []):
+            if name == "numpy":
+                continue
+            for sphere in ("520k", "4k"):
+                row = _raster_row(rs_raster, "triangles", mesh=f"sphere {sphere}")
+                out.append((f"issue 12, 1: raster {name} vs numpy, 1920x1080, sphere {row.get('triangles', sphere)} "
+                            "tris", ratio(row.get(f"{name}_speedup")), "≥ 10×", _met(row.get(f"{name}_speedup"), 10)))
+        if len(rs_raster.get("backends", [])) < 2:
+            out.append(("issue 12, 1: raster vs numpy, 1920x1080", "–",
+                        "≥ 10× (no other backend: " + "; ".join(rs_raster.get("backends_missing", {}).values()) + ")",
+                        None))
     ee = _suite(data, "endtoend")
     if ee:
         sph = _row(ee["rows"], mesh="sphere") or {}
-        out.append((f"3. whole frame vs VTK, sphere {sph.get('triangles', '?')} tris, Phong",
-                    ratio(sph.get("vs_vtk")), "≥ 2×", None if sph.get("vs_vtk") is None else sph["vs_vtk"] >= 2))
-        gp = ee.get("gouraud_vs_phong", {})
-        out.append(("3. Gouraud vs Phong, whole frame (pixels ≫ vertices)", ratio(gp.get("frame_ratio")), "≥ 3×",
-                    None if gp.get("frame_ratio") is None else gp["frame_ratio"] >= 3))
-        out.append(("3. Gouraud vs Phong, shading stage only", ratio(gp.get("shade_ratio")), "(for scale)", None))
+        for lights, goal in ((1, 2), (8, 3)):
+            m = _moderngl_row(ee, "sphere", lights)
+            out.append((f"issue 12, 2: Phong frame vs moderngl (llvmpipe), sphere {sph.get('triangles', '?')} tris, "
+                        f"{lights} light{'s' if lights > 1 else ''}", ratio(m.get("vs_moderngl")), f"≥ {goal}×",
+                        _met(m.get("vs_moderngl"), goal)))
+        out.append((f"issue 7: whole frame vs VTK, sphere {sph.get('triangles', '?')} tris, Phong",
+                    ratio(sph.get("vs_vtk")), "≥ 2×", _met(sph.get("vs_vtk"), 2)))
+        gp8 = _row(ee.get("gouraud_vs_phong_rows", []), lights=8)
+        if gp8:
+            out.append((f"issue 12, 3: 8-light Gouraud vs 8-light Phong, whole frame ({gp8['mesh']}, "
+                        f"{gp8['width']}x{gp8['height']})", ratio(gp8.get("frame_ratio")), "≥ 2.5×",
+                        _met(gp8.get("frame_ratio"), 2.5)))
+            out.append(("issue 12, 3: the same, shading stage only", ratio(gp8.get("shade_ratio")), "(for scale)",
+                        None))
     sp = _suite(data, "specialize")
     if sp:
         one = next((r for r in sp["rows"] if r["scene"].startswith("1 point, diffuse only")), None)
         if one:
-            out.append(("issue 5: specialised vs uber, 1 point light diffuse only (frame)",
+            out.append(("issue 5, 12 (3): specialised vs uber, 1 point light diffuse only (frame)",
                         ratio(one["frame_speedup"]), "≥ 1.3×", one["frame_speedup"] >= 1.3))
             out.append(("issue 5: the same, relighting a G-buffer", ratio(one["relight_speedup"]), "(for scale)",
                         None))
@@ -92,27 +145,44 @@ def targets(data) -> list:
         if last and "tiled_vs_8" in last:
             out.append((f"issue 5: tiled, {last['lights']} lights vs 8 lights (frame)", ratio(last["tiled_vs_8"]),
                         "≤ 4×", last["tiled_vs_8"] <= 4))
+    st = _suite(data, "stages")
+    if st:
+        name, row = _outside_row(st)
+        value = row.get("outside_raster_shade_s")
+        out.append((f"issue 12, 3: Phong frame outside raster + shade ({st['size'][0]}x{st['size'][1]}, "
+                    f"{st['triangles']} tris, {name} rasterizer)", _ms(value), "≤ 3 ms", _met(value, 3e-3, False)))
+    if rs_raster and rs_raster.get("target_4k_2m"):
+        t = rs_raster["target_4k_2m"]
+        for name in rs_raster.get("backends", []):
+            if name != "numpy":
+                out.append((f"issue 12, 4: raster {name} vs numpy, 3840x2160, {t['triangles']} tris",
+                            ratio(t.get(f"{name}_speedup")), "≥ 10×", _met(t.get(f"{name}_speedup"), 10)))
     rs = _suite(data, "resources")
     if rs:
         mem = rs.get("memory", {})
         if "peak_rss_mb" in mem:
-            label = f"4. peak RSS, {mem['width']}x{mem['height']}, {mem['triangles']} tris"
-            out.append((label, f"{mem['peak_rss_mb'] / 1024:.2f} GiB", "≤ 2 GB (3840x2160, 2M)",
-                        mem["peak_rss_mb"] * 2**20 <= 2e9))
-            out.append(("4. G-buffer bytes per pixel (+ colour)",
+            label = f"issue 12, 4: peak RSS, {mem['width']}x{mem['height']}, {mem['triangles']} tris"
+            out.append((label, f"{mem['peak_rss_mb'] * 2**20 / 1e9:.2f} GB", "≤ 1.5 GB (3840x2160, 2M)",
+                        mem["peak_rss_mb"] * 2**20 <= 1.5e9))
+            out.append(("issue 7: G-buffer bytes per pixel (+ colour)",
                         f"{f(mem['gbuffer_bytes_per_pixel'])} (+ {f(mem['color_bytes_per_pixel'])})",
                         "documented", None))
         cold = rs.get("startup_cold", {})
-        if "first_frame_s" in cold:
-            out.append(("5. first frame, kernel build included (empty PoCL cache)",
-                        f"{cold['first_frame_s']:.2f} s", "≤ 3 s", cold["first_frame_s"] <= 3))
+        if "process_start_to_first_frame_s" in cold:
+            out.append(("issue 12: first frame of a fresh install (empty PoCL and numba caches), from process start",
+                        f"{cold['process_start_to_first_frame_s']:.2f} s", "≤ 3 s",
+                        cold["process_start_to_first_frame_s"] <= 3))
+        warm = rs.get("startup_warm_cache", {})
+        if "process_start_to_first_frame_s" in warm:
+            out.append(("issue 12: first frame of a later process (caches filled), from process start",
+                        f"{warm['process_start_to_first_frame_s']:.2f} s", "≤ 1 s",
+                        warm["process_start_to_first_frame_s"] <= 1))
         if rs.get("cached_variant_build_s") is not None:
-            warm = rs.get("startup_warm_cache", {})
             added = rs["cached_variant_build_s"]
             txt = f"{added * 1e3:.2f} ms in process"
             if "first_frame_build_s" in warm:
                 txt += f"; {warm['first_frame_build_s'] * 1e3:.0f} ms from PoCL's disk cache"
-            out.append(("5. a cached variant adds", txt, "≤ 0.1 s",
+            out.append(("issue 7: a cached variant adds", txt, "≤ 0.1 s",
                         max(added, warm.get("first_frame_build_s", 0)) <= 0.1))
     return out
 
@@ -133,12 +203,15 @@ def headline_rows(all_data):
                      ratio(r1.get("vs_roofline")),
                      f"{f(sph.get('clshade_phong_s', 0) * 1e3 if sph.get('clshade_phong_s') else None)} / "
                      f"{f(sph.get('vtk_frame_s', 0) * 1e3 if sph.get('vtk_frame_s') else None)} ms",
-                     ratio(sph.get("vs_vtk"))])
+                     ratio(sph.get("vs_vtk")),
+                     ratio(_moderngl_row(ee, "sphere", 1).get("vs_moderngl")),
+                     ratio(_moderngl_row(ee, "sphere", 8).get("vs_moderngl"))])
     return rows
 
 
 HEADLINE_HEADER = ["device", "platform, driver", "kernel Mpix·light/s (8 lights)", "vs numpy", "vs C/OpenMP",
-                   "vs copy roofline (1 light)", "frame clshade / VTK", "VTK ÷ clshade"]
+                   "vs copy roofline (1 light)", "frame clshade / VTK", "VTK ÷ clshade",
+                   "moderngl ÷ clshade, 1 light", "8 lights"]
 
 
 def _env(data):
@@ -293,6 +366,114 @@ def _plot(md: list, draw, suite: dict, img, rel: str, name: str, alt: str) -> No
         md += [f"(plot failed: {exc})", ""]
 
 
+def _moderngl_section(md: list, ee: dict) -> None:
+    """The moderngl comparison: driver, and per mesh and light count the
+    times with spread, the ratio and the image difference."""
+    gl = ee.get("moderngl")
+    if not gl:
+        return
+    if "error" in gl:
+        md += [f"moderngl peer skipped: {gl['error']}", ""]
+        return
+    md += [f"moderngl {gl.get('moderngl')} on a standalone EGL context: `{gl.get('gl_renderer')}`, "
+           f"OpenGL `{gl.get('gl_version')}` (Mesa {gl.get('mesa_version')}); LP_NUM_THREADS "
+           f"{gl.get('lp_num_threads') or 'unset (llvmpipe uses every CPU)'}. Same mesh, matrices and "
+           "lights, per-fragment Blinn-Phong, RGBA32F read back; clshade's Blinn-Phong frame in the same run. "
+           "Times: median (IQR, n) after warm-up; ratio = moderngl's faster variant ÷ clshade (above 1: clshade "
+           "is faster); RMSE and max abs on displayed RGB against clshade's frame.", ""]
+    rows = []
+    for r in ee["rows"]:
+        for m in r.get("moderngl_rows", []):
+            if "error" in m:
+                rows.append([r["mesh"], r["triangles"], m["lights"], "–", "–", "–", "–", m["error"], ""])
+                continue
+            variants = m.get("moderngl", {})
+
+            def cell(key):
+                v = variants.get(key, {})
+                return _spread_text(v) if "median" in v else v.get("skipped", "–")
+            best = variants.get(m.get("moderngl_best"), {})
+            rows.append([r["mesh"], r["triangles"], m["lights"], _spread_text(m.get("clshade")),
+                         cell("cull_back_faces"), cell("no_culling"), ratio(m.get("vs_moderngl")),
+                         f(best.get("image_rmse")), f(best.get("image_max_abs"))])
+    md.append(table(["mesh", "triangles", "lights", "clshade Phong (Blinn)", "moderngl, back faces culled",
+                     "moderngl, no culling", "moderngl ÷ clshade", "image RMSE", "max abs"], rows))
+    md.append("")
+
+
+def raster_plot(ras, path):
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    parts = (("triangles", "triangles", "triangles (sphere)", ras.get("triangles", {}).get("size")),
+             ("resolution", "pixels", "pixels", None))
+    for ax, (part, xkey, xlabel, size) in zip(axes, parts):
+        rows = (ras.get(part) or {}).get("rows", [])
+        for name in ras.get("backends", []):
+            pts = [(r[xkey], r[name]["median"], r[name]["q1"], r[name]["q3"]) for r in rows if name in r]
+            if not pts:
+                continue
+            xs, ys, lo, hi = (list(c) for c in zip(*pts))
+            ax.errorbar(xs, ys, yerr=[[y - a for y, a in zip(ys, lo)], [b - y for y, b in zip(ys, hi)]],
+                        marker="o", ms=3, capsize=2, label=name)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("raster seconds (median, IQR bars)")
+        title = f"at {size[0]}x{size[1]}" if size else f"{(ras.get('resolution') or {}).get('mesh', '')}"
+        ax.set_title(title, fontsize=9)
+        ax.grid(True, which="both", alpha=0.2)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=72)
+    plt.close(fig)
+
+
+def _raster_table(rows, backends, first_col, first):
+    header = [first_col, "triangles", "pixels"] + [f"{b} ms (IQR, n)" for b in backends]
+    header += [f"{b} vs numpy" for b in backends if b != "numpy"]
+    out = []
+    for r in rows:
+        line = [first(r), r["triangles"], f"{r['width']}x{r['height']}"]
+        line += [_spread_text(r.get(b)) for b in backends]
+        line += [ratio(r.get(f"{b}_speedup")) for b in backends if b != "numpy"]
+        out.append(line)
+    return table(header, out)
+
+
+def _raster_section(md: list, ras: dict, img, rel) -> None:
+    md += ["### 5. Rasterizer backends", ""]
+    _size_note(md, ras)
+    backends = ras.get("backends", [])
+    missing = ras.get("backends_missing", {})
+    md += [f"`clshade.raster.rasterize` alone, called as a Phong frame calls it, {ras.get('threads')} threads; "
+           f"backends that ran: {', '.join(backends)}"
+           + (f"; not run: " + "; ".join(f"{k} ({v})" for k, v in missing.items()) if missing else "")
+           + f". One warm-up call, then the median of {ras.get('repeats')} calls "
+           f"({ras.get('repeats_large')} from 1.5M triangles), with the IQR.", ""]
+    tri = ras.get("triangles")
+    if tri:
+        md += [f"Triangle count at {tri['size'][0]}x{tri['size'][1]}:", "",
+               _raster_table(tri["rows"], backends, "mesh", lambda r: r["mesh"]), ""]
+    res = ras.get("resolution")
+    if res:
+        md += [f"Resolution, {res['mesh']} ({res['triangles']} triangles):", "",
+               _raster_table(res["rows"], backends, "resolution", lambda r: r["resolution"]), ""]
+    t = ras.get("target_4k_2m")
+    if t:
+        md += ["3840x2160, 2M triangles:", "", _raster_table([t], backends, "mesh", lambda r: r["mesh"]), ""]
+    for b in backends:
+        if b == "numpy":
+            continue
+        diffs = [r[b] for part in ("triangles", "resolution") for r in (ras.get(part) or {}).get("rows", [])
+                 if b in r and "face_id_pixels_differing" in r[b]]
+        if diffs:
+            md += [f"{b} against numpy's G-buffer, over every point: at most "
+                   f"{max(d['face_id_pixels_differing'] for d in diffs)} pixels with another face id, barycentrics "
+                   f"within {f(max(d['bary_max_abs_diff_where_same_face'] for d in diffs))} where the face agrees.",
+                   ""]
+    _plot(md, raster_plot, ras, img, rel, "raster.png", "raster time against triangles and pixels")
+
+
 def device_section(data, base: Path = HERE) -> str:
     slug = data.get("slug", "device")
     img = base / "images" / slug
@@ -308,7 +489,7 @@ def device_section(data, base: Path = HERE) -> str:
     md.append("")
     tg = targets(data)
     if tg:
-        md += ["### Performance targets (issue 7), same run", "",
+        md += ["### Performance targets, same run", "",
                table(["target", "measured", "goal", "met"],
                      [[a, b, c, "–" if d is None else ("yes" if d else "**no**")] for a, b, c, d in tg]), ""]
 
@@ -373,7 +554,7 @@ def device_section(data, base: Path = HERE) -> str:
         _plot(md, throughput_plot, tp, img, rel, "throughput.png", "throughput")
     ee = _suite(data, "endtoend")
     if ee:
-        md += ["### 3. Whole frame vs VTK (pyvista off-screen)", ""]
+        md += ["### 3. Whole frame vs VTK (pyvista off-screen) and moderngl", ""]
         _size_note(md, ee)
         rows = []
         for r in ee["rows"]:
@@ -388,12 +569,13 @@ def device_section(data, base: Path = HERE) -> str:
             st = r["clshade_phong_stages"]
             md.append(f"- {r['mesh']} Phong stages (ms): " + ", ".join(
                 f"{k} {f(st[k] * 1e3)}" for k in ("raster", "upload", "shade", "download", "kernel")))
-        gp = ee.get("gouraud_vs_phong")
-        if gp:
-            md += ["", f"Gouraud vs Phong, {gp['mesh']} ({gp['vertices']} vertices, {gp['covered_pixels']} covered "
-                   f"pixels): whole frame {ratio(gp['frame_ratio'])}, shading stage {ratio(gp['shade_ratio'])}, "
-                   f"kernels {ratio(gp['kernel_ratio'])} (Phong time ÷ Gouraud time)."]
+        gp_rows = ee.get("gouraud_vs_phong_rows") or ([ee["gouraud_vs_phong"]] if ee.get("gouraud_vs_phong") else [])
+        for gp in gp_rows:
+            md += ["", f"Gouraud vs Phong, {gp['mesh']}, {gp.get('lights', 1)} light(s) ({gp['vertices']} vertices, "
+                   f"{gp['covered_pixels']} covered pixels): whole frame {ratio(gp['frame_ratio'])}, shading stage "
+                   f"{ratio(gp['shade_ratio'])}, kernels {ratio(gp['kernel_ratio'])} (Phong time ÷ Gouraud time)."]
         md.append("")
+        _moderngl_section(md, ee)
         for name in ee.get("images", []):
             md += [f"![clshade (left) and VTK (right)]({rel}/{name})", ""]
     sc = _suite(data, "scaling")
@@ -424,21 +606,38 @@ def device_section(data, base: Path = HERE) -> str:
                             [[r["lights"], f(r["kernel"] * 1e3), f(r["mpix_light_per_s"])] for r in t["rows"]]))
             md.append("")
         _plot(md, scaling_plot, sc, img, rel, "scaling.png", "scaling")
+    ras = _suite(data, "raster")
+    if ras:
+        _raster_section(md, ras, img, rel)
     st = _suite(data, "stages")
     if st:
-        md += ["### 5. Stages", ""]
+        md += ["### 6. Stages", ""]
         _size_note(md, st)
-        md.append(table(["shading", "frame ms", "raster", "upload", "shade", "download", "other",
-                         "raster Mtri/s", "raster Mfrag/s"],
-                        [[r["shading"], f(r["total_s"] * 1e3)] +
-                         [f"{r[p + '_share'] * 100:.1f}%" for p in ("raster", "upload", "shade", "download", "other")] +
-                         [f(r["raster_triangles_per_s"] / 1e6), f(r["raster_fragments_per_s"] / 1e6)]
-                         for r in st["rows"]]))
-        md += ["", "Fragments = covered pixels of the final G-buffer per raster second.", ""]
+        md += [f"{st['size'][0]}x{st['size'][1]}, {st['triangles']}-triangle sphere, median of {st['repeats']} "
+               "frames after a warm-up; outside = total − raster − shade (plan, kernel look-up, buffer set-up, "
+               "readback).", ""]
+        tables = st.get("tables") or [{"rasterizer": "default", "rows": st["rows"]}]
+        switch = (st.get("rasterizers") or {}).get("frame_switch")
+        if len(tables) == 1:
+            md += [f"One rasterizer ({tables[0]['rasterizer']}): "
+                   + ("clshade has no public rasterizer switch yet." if not switch else "the only one that runs."), ""]
+        for tab in tables:
+            md += [f"Rasterizer: **{tab['rasterizer']}**", ""]
+            md.append(table(["shading", "frame ms (IQR)", "raster ms", "outside ms (IQR)", "raster", "upload",
+                             "shade", "download", "other", "raster Mtri/s", "raster Mfrag/s"],
+                            [[r["shading"], _spread_text(r.get("total")) if r.get("total") else f(r["total_s"] * 1e3),
+                              f(r["raster_s"] * 1e3),
+                              _spread_text(r.get("outside_raster_shade")) if r.get("outside_raster_shade") else "–"] +
+                             [f"{r[p + '_share'] * 100:.1f}%" for p in ("raster", "upload", "shade", "download",
+                                                                         "other")] +
+                             [f(r["raster_triangles_per_s"] / 1e6), f(r["raster_fragments_per_s"] / 1e6)]
+                             for r in tab["rows"]]))
+            md.append("")
+        md += ["Fragments = covered pixels of the final G-buffer per raster second.", ""]
         _plot(md, stages_plot, st, img, rel, "stages.png", "stages")
     rs = _suite(data, "resources")
     if rs:
-        md += ["### 6. Memory and start-up", ""]
+        md += ["### 7. Memory and start-up", ""]
         _size_note(md, rs)
         mem = rs.get("memory", {})
         if "peak_rss_mb" in mem:
@@ -447,19 +646,28 @@ def device_section(data, base: Path = HERE) -> str:
                       f"Renderer(): {mem['rss_after_setup_mb']:.0f} MiB); frame {mem['frame_s']:.2f} s")
             md.append(f"- G-buffer: {f(mem['gbuffer_bytes_per_pixel'])} bytes per pixel (float), colour "
                       f"{f(mem['color_bytes_per_pixel'])} bytes per pixel")
-        for key, label in (("startup_cold", "empty PoCL cache"), ("startup_warm_cache", "PoCL cache filled")):
+        for key, label in (("startup_cold", "fresh install (empty PoCL and numba caches)"),
+                           ("startup_warm_cache", "later process (caches filled)")):
             s = rs.get(key, {})
             if "first_frame_s" in s:
+                raster_txt = f", raster {s['first_frame_raster_s']:.2f} s" if "first_frame_raster_s" in s else ""
+                numba_txt = ""
+                if "numba_loaded_by_first_frame" in s:
+                    numba_txt = (f"; numba {s['numba']} in use" if s["numba_loaded_by_first_frame"]
+                                 else "; numba not loaded by clshade")
                 md.append(f"- start-up, {label}: import {s['import_s']:.2f} s, Renderer() {s['renderer_s']:.2f} s, "
-                          f"first 640x360 Phong frame {s['first_frame_s']:.2f} s (build {s['first_frame_build_s']:.2f} s), "
-                          f"first Gouraud frame {s['other_variant_frame_s']:.2f} s (build "
-                          f"{s['other_variant_build_s']:.2f} s)")
+                          f"first 640x360 Phong frame {s['first_frame_s']:.2f} s (build {s['first_frame_build_s']:.2f} s"
+                          f"{raster_txt}), process start to first frame "
+                          f"**{s.get('process_start_to_first_frame_s', float('nan')):.2f} s**; first Gouraud frame "
+                          f"{s['other_variant_frame_s']:.2f} s (build {s['other_variant_build_s']:.2f} s){numba_txt}")
         if rs.get("cached_variant_build_s") is not None:
             md.append(f"- a variant built earlier in the process: build {rs['cached_variant_build_s'] * 1e3:.3f} ms")
+        for note in rs.get("notes", []):
+            md.append(f"- note: {note}")
         md.append("")
     sp = _suite(data, "specialize")
     if sp:
-        md += ["### 7. Specialised kernels and tiled shading (issue 5)", ""]
+        md += ["### 8. Specialised kernels and tiled shading (issue 5)", ""]
         _size_note(md, sp)
         md += [f"{sp['size'][0]}x{sp['size'][1]}, median of {sp['repeats']} frames after a warm-up. "
                f"{sp.get('scene_note', '')}", ""]
@@ -534,7 +742,8 @@ def _write_readme(all_data) -> None:
     text = README.read_text()
     body = ["`make bench` (or `python -m bench [--device NAME] [--suite NAME] [--quick]`) measures what "
             "accuracy costs in time, the lighting kernel against numpy, C/OpenMP and the device's copy "
-            "roofline, and a whole frame against VTK; results per device in `bench/results/`, the full "
+            "roofline, a whole frame against VTK and moderngl, and the rasterizer backends; results per device in "
+            "`bench/results/`, the full "
             "report with every table and plot in [bench/REPORT.md](bench/REPORT.md).", "",
             table(HEADLINE_HEADER, headline_rows(all_data)), ""]
     first = next((d for d in all_data if _suite(d, "accuracy")), None)

@@ -4,4 +4,7 @@ numpy_shade  the same shading, vectorised numpy in float32 (bench-only code)
 c_shade      the same shading in C with OpenMP, compiled at bench time with the
              system compiler (-O3 -march=native -fopenmp), loaded with ctypes
 roofline     OpenCL copy kernels over the same bytes: the device's memory limit
+moderngl_peer  a whole frame in OpenGL (moderngl, standalone EGL: Mesa's
+             llvmpipe without a GPU) with the same per-fragment Blinn-Phong,
+             float RGBA read back
 """
