@@ -381,7 +381,7 @@ def _moderngl_section(md: list, ee: dict) -> None:
            "lights, per-fragment Blinn-Phong, RGBA32F read back; clshade's Blinn-Phong frame in the same run. "
            "Times: median (IQR, n) after warm-up; ratio = moderngl's faster variant ÷ clshade (above 1: clshade "
            "is faster); RMSE and max abs on displayed RGB against clshade's frame.", ""]
-    rows = []
+    rows, skipped = [], {}
     for r in ee["rows"]:
         for m in r.get("moderngl_rows", []):
             if "error" in m:
@@ -391,13 +391,18 @@ def _moderngl_section(md: list, ee: dict) -> None:
 
             def cell(key):
                 v = variants.get(key, {})
-                return _spread_text(v) if "median" in v else v.get("skipped", "–")
+                if "skipped" in v:
+                    skipped[r["mesh"]] = v["skipped"]
+                return _spread_text(v) if "median" in v else "–"
             best = variants.get(m.get("moderngl_best"), {})
             rows.append([r["mesh"], r["triangles"], m["lights"], _spread_text(m.get("clshade")),
                          cell("cull_back_faces"), cell("no_culling"), ratio(m.get("vs_moderngl")),
                          f(best.get("image_rmse")), f(best.get("image_max_abs"))])
     md.append(table(["mesh", "triangles", "lights", "clshade Phong (Blinn)", "moderngl, back faces culled",
                      "moderngl, no culling", "moderngl ÷ clshade", "image RMSE", "max abs"], rows))
+    md.append("")
+    for mesh, why in skipped.items():
+        md.append(f"- {mesh}: {why}")
     md.append("")
 
 

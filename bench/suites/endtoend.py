@@ -135,19 +135,24 @@ def _time_moderngl(gl_ctx, scene, width, height, repeats, warmup, cull, frame, v
     """Time moderngl with or without back-face culling into variants[key],
     with its image's difference from clshade's frame."""
     key = "cull_back_faces" if cull else "no_culling"
+    t0 = time.perf_counter()
     try:
         peer = moderngl_peer.PhongFrames(scene, width, height, cull_back_faces=cull, ctx=gl_ctx)
     except moderngl_peer.UnsupportedScene as exc:
         variants[key] = {"skipped": str(exc)}
         return
     try:
-        times, image = common.timed(peer.frame, repeats, warmup=warmup)
+        peer.frame()
+        # set-up (program, buffers, vertex array, framebuffer) and the first frame, not counted below
+        first = time.perf_counter() - t0
+        times, image = common.timed(peer.frame, repeats, warmup=max(warmup - 1, 0))
         image = image.copy()
     finally:
         peer.release()
     errors = common.image_errors(image, frame.color)
     raw = np.abs(image - frame.color)
-    variants[key] = {**common.spread(times), **{f"image_{k}": v for k, v in errors.items()},
+    variants[key] = {**common.spread(times), "setup_and_first_frame_s": first, "front_face": peer.front_face,
+                     **{f"image_{k}": v for k, v in errors.items()},
                      "raw_max_abs": float(raw.max()),
                      "pixels_differing_1e-3": int(np.count_nonzero(raw.max(axis=-1) > 1e-3))}
 

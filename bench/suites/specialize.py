@@ -1,4 +1,4 @@
-"""Suite 7, specialize: what per-scene kernels and tiled shading buy.
+"""Suite 8, specialize: what per-scene kernels and tiled shading buy.
 
 Part A: uber kernel (specialize=False: every feature behind run-time
 branches) against the specialised kernel, per-pixel Phong at full size, for a
