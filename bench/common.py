@@ -145,6 +145,7 @@ class KernelTimer(clshade.Renderer):
         self.repeats = 0
         self.log: dict = {}
         self.supported = hasattr(clshade.Renderer, "_run")
+        self.last_spread: dict = spread([])     # of the last kernel_seconds: n, IQR of one pass
 
     def _run(self, kernel, n, args, events=None):        # noqa: D401 - hook
         first = super()._run(kernel, n, args, events)
@@ -173,12 +174,17 @@ class KernelTimer(clshade.Renderer):
         for name, runs in self.log.items():
             per_kernel[name] = median([event_seconds(e) for batch in runs for e in batch])
         if per_kernel and all(len(b) == repeats for runs in self.log.values() for b in runs):
+            # one pass = repeat i of every kernel of the frame
+            passes = [sum(event_seconds(batch[i]) for runs in self.log.values() for batch in runs)
+                      for i in range(repeats)]
+            self.last_spread = spread(passes)
             return sum(per_kernel.values()), per_kernel, frame, "profiling events, kernel re-enqueued on the frame's G-buffer"
         # fallback: the 'kernel' timing of repeated renders
         times = []
         for _ in range(repeats):
             frame = self.render(scene, width, height, **render_args)
             times.append(frame.timings["kernel"])
+        self.last_spread = spread(times)
         return median(times), {}, frame, "profiling events of repeated renders"
 
 

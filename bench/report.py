@@ -511,10 +511,10 @@ def device_section(data, base: Path = HERE) -> str:
             md += [f"![Gouraud minus Phong]({rel}/{name})", ""]
         rows = sorted(acc["rows"], key=lambda r: (r["shape"], r["triangles"], list(SHADE_COLORS).index(r["shading"]),
                                                    list(PREC_MARKERS).index(r["precision"])))
-        md.append(table(["shape", "level", "triangles", "shading", "precision", "frame ms", "kernel ms",
-                         "RMSE", "max abs", "PSNR dB", "highlight lost", "silhouette px"],
+        md.append(table(["shape", "level", "triangles", "shading", "precision", "frame ms", "frame IQR ms",
+                         "kernel ms", "RMSE", "max abs", "PSNR dB", "highlight lost", "silhouette px"],
                         [[r["shape"], r["level"], r["triangles"], r["shading"], r["precision"], f(r["frame_ms"]),
-                          f(r["kernel_ms"]), f(r["rmse"]), f(r["max_abs"]), f(r["psnr_db"]),
+                          f(r["frame"]["iqr"] * 1e3) if r.get("frame") else "–", f(r["kernel_ms"]), f(r["rmse"]), f(r["max_abs"]), f(r["psnr_db"]),
                           f(r["highlight_energy_lost"]), r["coverage_mismatch_px"]] for r in rows]))
         md.append("")
     tp = _suite(data, "throughput")
@@ -533,7 +533,7 @@ def device_section(data, base: Path = HERE) -> str:
         for n in tp.get("notes", []):
             md.append(f"- note: {n}")
         md.append("")
-        hdr = ["lights", "kernel ms", "Mpix/s", "Mpix·light/s", "fast kernel Mpix·light/s", "GB/s",
+        hdr = ["lights", "kernel ms (IQR, n)", "Mpix/s", "Mpix·light/s", "fast kernel Mpix·light/s", "GB/s",
                "vs roofline", "numpy ms", "vs numpy"]
         has_c = "c_s" in tp["rows"][0]
         if has_c:
@@ -541,7 +541,8 @@ def device_section(data, base: Path = HERE) -> str:
         hdr += ["max abs(peer − kernel)"]
         rows = []
         for r in tp["rows"]:
-            row = [r["lights"], f(r["kernel_s"] * 1e3), f(r["mpix_per_s"]), f(r["mpix_light_per_s"]),
+            row = [r["lights"], _spread_text(r["kernel_spread"]) if r.get("kernel_spread", {}).get("n")
+                   else f(r["kernel_s"] * 1e3), f(r["mpix_per_s"]), f(r["mpix_light_per_s"]),
                    f(r["fast_mpix_light_per_s"]), f(r["achieved_bytes_per_s"] / 1e9), ratio(r["vs_roofline"]),
                    f(r["numpy_s"] * 1e3), ratio(r["vs_numpy"])]
             diffs = [r["numpy_max_abs_diff"]]

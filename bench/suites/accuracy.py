@@ -101,6 +101,7 @@ def run(ctx) -> dict:
                     "shape": shape, "level": level, "triangles": int(mesh.n_faces),
                     "vertices": int(mesh.n_vertices), "shading": shading, "precision": precision,
                     "frame_ms": t["total"] * 1e3, "kernel_ms": t["kernel"] * 1e3,
+                    "frame": common.spread([f.timings["total"] for f in frames]),
                     "raster_ms": t["raster"] * 1e3, "shade_ms": t["shade"] * 1e3,
                     "upload_ms": t["upload"] * 1e3, "download_ms": t["download"] * 1e3,
                     **err,

@@ -41,7 +41,8 @@ def slope(xs, ys):
 def _frame_stages(renderer, scene, width, height, repeats):
     renderer.render(scene, width, height, shading="phong")
     frames = [renderer.render(scene, width, height, shading="phong") for _ in range(repeats)]
-    return {k: common.median([f.timings[k] for f in frames]) for k in STAGES}
+    return {**{k: common.median([f.timings[k] for f in frames]) for k in STAGES},
+            "total_spread": common.spread([f.timings["total"] for f in frames])}
 
 
 def run(ctx) -> dict:
@@ -72,7 +73,7 @@ def run(ctx) -> dict:
         for n_lights in cfg["lights"]:
             sc = common.screen_filling_scene(n_lights)
             t, _, frame, method = ctx.renderer.kernel_seconds(sc, w, h, max(r, 2), shading="phong")
-            rows.append({"lights": n_lights, "kernel": t, "pixels": w * h,
+            rows.append({"lights": n_lights, "kernel": t, "kernel_spread": ctx.renderer.last_spread, "pixels": w * h,
                          "mpix_light_per_s": w * h * n_lights / t / 1e6})
             bar.advance(f"{n_lights} lights")
     out["lights"] = {"size": [w, h], "rows": rows, "kernel_timing": method,

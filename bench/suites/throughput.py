@@ -26,8 +26,11 @@ def _packed(scene):
     return peer_packing.pack(scene)
 
 
-def _time_peer(fn, repeats, warmup=1):
+def _time_peer(fn, repeats, warmup=1, record=None, key=None):
+    """(median seconds, last output); the spread goes to record[key + '_spread']."""
     times, out = common.timed(fn, repeats, warmup)
+    if record is not None:
+        record[f"{key}_spread"] = common.spread(times)
     return common.median(times), out
 
 
@@ -67,6 +70,7 @@ def run(ctx) -> dict:
                     scene, width, height, repeats, shading="phong", precision=precision)
                 key = "kernel" if precision == "float" else "kernel_fast"
                 row[f"{key}_s"] = t
+                row[f"{key}_spread"] = ctx.renderer.last_spread
                 row[f"{key}_frame_s"] = frame.timings["total"]
                 row["kernel_timing"] = method
                 if precision == "float":
@@ -83,7 +87,7 @@ def run(ctx) -> dict:
             n_np = n if n * n_lights <= 16_000_000 else max(16_000_000 // n_lights, 1)
             t_np, out_np = _time_peer(lambda: numpy_shade.shade(pos[:, :n_np], nrm[:, :n_np], mat[:n_np],
                                                                  lights, products, materials, bg),
-                                      repeats=2 if n_np < n else max(repeats - 2, 1))
+                                      repeats=2 if n_np < n else max(repeats - 2, 1), record=row, key="numpy")
             row["numpy_s"] = t_np * n / n_np
             row["numpy_pixels_measured"] = n_np
             row["numpy_max_abs_diff"] = float(np.max(np.abs(out_np - kernel_color[:n_np])))
@@ -91,7 +95,7 @@ def run(ctx) -> dict:
             for build, cfn in c_builds.items():
                 out = np.empty((n, 4), np.float32)
                 t_c, _ = _time_peer(lambda: cfn(pos, nrm, mat, lights, products, materials, bg, out),
-                                    repeats=repeats, warmup=1)
+                                    repeats=repeats, warmup=1, record=row, key=build)
                 row[f"{build}_s"] = t_c
                 row[f"{build}_max_abs_diff"] = float(np.max(np.abs(out - kernel_color)))
                 bar.advance(f"{n_lights} lights, {build}")
