@@ -26,7 +26,7 @@ peer is skipped and the record says why.
 
 Also the Gouraud vs Phong ratio on the same frame, where pixels far outnumber
 vertices (a 4k-triangle sphere filling most of the frame), with 1 and 8
-lights.  Whole frames use clshade's default rasterizer (the record names it)."""
+lights (Blinn specular, clshade's default).  Whole frames use clshade's default rasterizer (the record names it)."""
 from __future__ import annotations
 
 import os
@@ -238,7 +238,7 @@ def run(ctx) -> dict:
             if "error" not in gl_record:
                 lit = common.object_scene(mesh, kind=kind, lights=common.ring_lights(n_lights))
                 try:
-                    result, frame = moderngl_comparison(ctx.renderer, lit, width, height, repeats)
+                    result, _ = moderngl_comparison(ctx.renderer, lit, width, height, repeats)
                     row["moderngl_rows"].append(result)
                 except Exception as exc:     # a driver failure loses this peer only
                     row["moderngl_rows"].append({"lights": n_lights, "error": f"{type(exc).__name__}: {exc}"})
@@ -252,7 +252,8 @@ def run(ctx) -> dict:
         gp = {"mesh": "sphere %dx%d" % common.SPHERE_4K, "lights": n_lights, "triangles": int(gp_mesh.n_faces),
               "vertices": int(gp_mesh.n_vertices), "width": width, "height": height}
         for shading in ("phong", "gouraud"):
-            stages, total, frame = clshade_frames(ctx.renderer, gp_scene, width, height, repeats, shading)
+            stages, total, frame = clshade_frames(ctx.renderer, gp_scene, width, height, repeats, shading,
+                                                  specular="blinn")     # clshade's default
             gp[shading] = stages
             gp[f"{shading}_frame"] = total
             bar.advance(f"gouraud vs phong, {n_lights} light(s): {shading}")
