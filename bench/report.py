@@ -639,6 +639,8 @@ def device_section(data, base: Path = HERE) -> str:
                              [f(r["raster_triangles_per_s"] / 1e6), f(r["raster_fragments_per_s"] / 1e6)]
                              for r in tab["rows"]]))
             md.append("")
+        for name, why in (st.get("failed") or {}).items():
+            md += [f"Rasterizer {name} failed: `{why}`", ""]
         md += ["Fragments = covered pixels of the final G-buffer per raster second.", ""]
         _plot(md, stages_plot, st, img, rel, "stages.png", "stages")
     rs = _suite(data, "resources")

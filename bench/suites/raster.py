@@ -14,7 +14,9 @@ device), on the scene's eye-space geometry with its hidden back faces
 skipped (Renderer's default), with the default thread count.  One warm-up
 call (its time kept as first_call_s), then n timed calls: median and IQR.
 Every other backend's G-buffer is compared with numpy's (face ids and
-barycentric planes)."""
+barycentric planes).  A compiling backend (numba) compiles when it is
+detected, on a small mesh, before any point is timed; what compilation
+costs a program is in the resources suite's start-up record."""
 from __future__ import annotations
 
 import gc

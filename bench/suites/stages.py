@@ -57,13 +57,18 @@ def run(ctx) -> dict:
     scene = common.object_scene(mesh, kind="sphere")
     choices = rasterizers.frame_choices()
     bar = ctx.bar(len(SHADINGS) * len(choices), NAME)
-    tables = []
+    tables, failed = [], {}
     for choice in choices:
-        renderer, render_args = rasterizers.renderer_for(ctx, choice)
-        tables.append({"rasterizer": rasterizers.label(choice),
-                       "rows": _rows(renderer, render_args, scene, mesh, w, h, r, bar, rasterizers.label(choice))})
+        name = rasterizers.label(choice)
+        try:
+            renderer, render_args = rasterizers.renderer_for(ctx, choice)
+            tables.append({"rasterizer": name, "rows": _rows(renderer, render_args, scene, mesh, w, h, r, bar, name)})
+        except Exception as exc:       # a rasterizer the switch refuses loses its own table only
+            failed[name] = f"{type(exc).__name__}: {exc}"
     bar.close()
+    if not tables:
+        raise RuntimeError(f"no rasterizer rendered: {failed}")
     return {"size": [w, h], "triangles": int(mesh.n_faces), "repeats": r, "warmup": 1,
             # the first table's rows, where earlier reports read them
-            "rows": tables[0]["rows"], "tables": tables, "rasterizers": rasterizers.record(),
+            "rows": tables[0]["rows"], "tables": tables, "failed": failed, "rasterizers": rasterizers.record(),
             "size_note": f"quick run: {w}x{h}, {mesh.n_faces} triangles" if ctx.quick else ""}
