@@ -109,12 +109,12 @@ def targets(data) -> list:
                 continue
             for sphere in ("520k", "4k"):
                 row = _raster_row(rs_raster, "triangles", mesh=f"sphere {sphere}")
+                speedup = row.get(f"{name}_speedup")
                 out.append((f"issue 12, 1: raster {name} vs numpy, 1920x1080, sphere {row.get('triangles', sphere)} "
-                            "tris", ratio(row.get(f"{name}_speedup")), "≥ 10×", _met(row.get(f"{name}_speedup"), 10)))
+                            "tris", ratio(speedup), "≥ 10×", _met(speedup, 10)))
         if len(rs_raster.get("backends", [])) < 2:
-            out.append(("issue 12, 1: raster vs numpy, 1920x1080", "–",
-                        "≥ 10× (no other backend: " + "; ".join(rs_raster.get("backends_missing", {}).values()) + ")",
-                        None))
+            why = "; ".join(rs_raster.get("backends_missing", {}).values())
+            out.append(("issue 12, 1: raster vs numpy, 1920x1080", "–", f"≥ 10× (no other backend: {why})", None))
     ee = _suite(data, "endtoend")
     if ee:
         sph = _row(ee["rows"], mesh="sphere") or {}
@@ -514,7 +514,8 @@ def device_section(data, base: Path = HERE) -> str:
         md.append(table(["shape", "level", "triangles", "shading", "precision", "frame ms", "frame IQR ms",
                          "kernel ms", "RMSE", "max abs", "PSNR dB", "highlight lost", "silhouette px"],
                         [[r["shape"], r["level"], r["triangles"], r["shading"], r["precision"], f(r["frame_ms"]),
-                          f(r["frame"]["iqr"] * 1e3) if r.get("frame") else "–", f(r["kernel_ms"]), f(r["rmse"]), f(r["max_abs"]), f(r["psnr_db"]),
+                          f(r["frame"]["iqr"] * 1e3) if r.get("frame") else "–", f(r["kernel_ms"]),
+                          f(r["rmse"]), f(r["max_abs"]), f(r["psnr_db"]),
                           f(r["highlight_energy_lost"]), r["coverage_mismatch_px"]] for r in rows]))
         md.append("")
     tp = _suite(data, "throughput")
