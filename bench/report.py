@@ -452,7 +452,7 @@ def _raster_section(md: list, ras: dict, img, rel) -> None:
     missing = ras.get("backends_missing", {})
     md += [f"`clshade.raster.rasterize` alone, called as a Phong frame calls it, {ras.get('threads')} threads; "
            f"backends that ran: {', '.join(backends)}"
-           + (f"; not run: " + "; ".join(f"{k} ({v})" for k, v in missing.items()) if missing else "")
+           + ("; not run: " + "; ".join(f"{k} ({v})" for k, v in missing.items()) if missing else "")
            + f". One warm-up call, then the median of {ras.get('repeats')} calls "
            f"({ras.get('repeats_large')} from 1.5M triangles), with the IQR.", ""]
     tri = ras.get("triangles")
