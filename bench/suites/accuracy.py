@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 
-import clshade
 from clshade import reference, shapes
 
 from .. import common

@@ -9,8 +9,6 @@ a warm-up.  Peers: numpy float32 (bench/peers/numpy_shade.py), C/OpenMP
 kernel's (max abs difference recorded)."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from .. import common
