@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .abi import LIGHT
+
 TILE_SIZE = 16          # pixels per side of a shading tile (tiled deferred shading)
 
 
@@ -118,8 +120,8 @@ def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: n
                      tile: int = TILE_SIZE, cone_only=None):
     """Per screen tile, the range-limited lights that can reach a covered pixel of it.
 
-    lights: (n, LIGHT_STRIDE) packed eye-space light records (lighting.h
-    layout) that all have a range.  cone_only: (n,) bool, spotlights whose
+    lights: (n, LIGHT.stride) packed eye-space light records (clshade.abi.LIGHT)
+    that all have a range.  cone_only: (n,) bool, spotlights whose
     whole contribution lies inside their cone (no ambient), which may also be
     culled by the cone; None means none may.  Two levels: each light is tested
     against super-tiles of SUPER x SUPER tiles, then against the tiles of the
@@ -130,8 +132,8 @@ def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: n
     offsets = np.zeros(n_tiles + 1, np.int32)
     if not lights.shape[0] or not used.any():
         return tx, offsets, np.zeros(0, np.int32)
-    centre, radius = lights[:, 0:3], lights[:, 13]
-    coned = (lights[:, 12] != 0) & (np.zeros(len(lights), bool) if cone_only is None
+    centre, radius = lights[:, LIGHT["position"]:LIGHT["position"] + 3], lights[:, LIGHT["range"]]
+    coned = (lights[:, LIGHT["is_spot"]] != 0) & (np.zeros(len(lights), bool) if cone_only is None
                                     else np.asarray(cone_only, bool))
     # super-tile boxes: the union of their tiles' boxes (empty tiles hold +inf / -inf)
     sx = -(-tx // SUPER)
@@ -165,7 +167,8 @@ def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: n
         box_c = (lo[t] + hi[t]) / 2
         box_r = np.linalg.norm(hi[t] - lo[t], axis=1) / 2
         ok = np.ones(len(light), bool)
-        ok[spot] = _cone_hits_spheres(centre[k], lights[k, 4:7], lights[k, 7], box_c, box_r)
+        ok[spot] = _cone_hits_spheres(centre[k], lights[k, LIGHT.slice("direction")], lights[k, LIGHT["cos_cutoff"]],
+                                     box_c, box_r)
         t_idx, light = t_idx[ok], light[ok]
     order = np.lexsort((light, t_idx))
     t_idx, light = t_idx[order], light[order]

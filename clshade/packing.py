@@ -1,20 +1,20 @@
 """Lights, materials and toon bands packed into the flat arrays the kernels read.
 
-The record layouts are the ones lighting.h declares (LIGHT_STRIDE,
-MATERIAL_STRIDE).  Everything here is float64; the renderer
-casts to the kernel's real type.
+The record layouts are clshade.abi's LIGHT and MATERIAL, which the kernels
+compile with as well (LIGHT_* and MATERIAL_* offsets).  Everything here is
+float64; the renderer casts to the kernel's real type.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from . import validate as v
+from .abi import ATT_MIN_DENOM, LIGHT, MATERIAL
 from .errors import ValidationError
-from .scene import Material, SpotLight, check_lights  # noqa: F401 - check_lights is re-exported
+from .scene import Material, check_lights  # noqa: F401 - check_lights is re-exported
 
-LIGHT_STRIDE = 24
-MATERIAL_STRIDE = 12
-ATT_MIN_DENOM = 1e-6                           # lighting.h's floor of the attenuation denominator
+LIGHT_STRIDE = LIGHT.stride
+MATERIAL_STRIDE = MATERIAL.stride
 DEFAULT_TOON_BANDS = (0.75, 0.5, 0.25, 0.0)   # the lecture's table
 
 
@@ -37,32 +37,32 @@ def toon_bands(toon) -> np.ndarray | None:
 
 
 def pack_lights(lights, view: np.ndarray, fold_attenuation: bool = False) -> np.ndarray:
-    """(max(n, 1), LIGHT_STRIDE) float64: lights moved to eye space by view (4, 4).
+    """(max(n, 1), LIGHT.stride) float64: lights moved to eye space by view (4, 4).
 
     Colours ride along: Ia (kept only for range-limited lights: the others
     are in ambient_sum), Id, Is.  fold_attenuation: the lights have
     kl = kq = 0, so their constant 1/kc goes into Id and Is here and the
     kernel skips attenuation."""
-    out = np.zeros((max(len(lights), 1), LIGHT_STRIDE))
+    out = np.zeros((max(len(lights), 1), LIGHT.stride))
     rot = view[:3, :3]
     for i, light in enumerate(lights):
         pos = view @ np.asarray(light.position)
-        out[i, 0:4] = pos
-        out[i, 9:12] = light.attenuation
-        if isinstance(light, SpotLight) and light.cutoff != 180.0:
+        out[i, LIGHT.slice("position")] = pos
+        out[i, LIGHT.slice("attenuation")] = light.attenuation
+        if light.kind == "spot":
             d = rot @ np.asarray(light.direction)
-            out[i, 4:7] = d / np.linalg.norm(d)
-            out[i, 7] = light.cos_cutoff
-            out[i, 8] = light.exponent
-            out[i, 12] = 1.0
-        out[i, 13] = light.range or 0.0
+            out[i, LIGHT.slice("direction")] = d / np.linalg.norm(d)
+            out[i, LIGHT["cos_cutoff"]] = light.cos_cutoff
+            out[i, LIGHT["exponent"]] = light.exponent
+            out[i, LIGHT["is_spot"]] = 1.0
+        out[i, LIGHT["range"]] = light.range or 0.0
         if light.range is not None:
-            out[i, 14:17] = light.ambient[:3]
+            out[i, LIGHT.slice("ambient")] = light.ambient[:3]
         scale = 1.0
         if fold_attenuation and not light.directional:
             scale = 1.0 / max(light.attenuation[0], ATT_MIN_DENOM)
-        out[i, 17:20] = np.multiply(light.diffuse[:3], scale)
-        out[i, 20:23] = np.multiply(light.specular[:3], scale)
+        out[i, LIGHT.slice("diffuse")] = np.multiply(light.diffuse[:3], scale)
+        out[i, LIGHT.slice("specular")] = np.multiply(light.specular[:3], scale)
     return out
 
 
@@ -77,14 +77,14 @@ def ambient_sum(lights) -> np.ndarray:
 
 
 def pack_materials(materials) -> np.ndarray:
-    """(n, MATERIAL_STRIDE) float64: shininess, output alpha, ka, kd, ks (RGB)."""
-    out = np.zeros((len(materials), MATERIAL_STRIDE))
+    """(n, MATERIAL.stride) float64: shininess, output alpha, ka, kd, ks (RGB)."""
+    out = np.zeros((len(materials), MATERIAL.stride))
     for i, m in enumerate(materials):
-        out[i, 0] = m.shininess
-        out[i, 1] = m.diffuse[3]
-        out[i, 2:5] = m.ambient[:3]
-        out[i, 5:8] = m.diffuse[:3]
-        out[i, 8:11] = m.specular[:3]
+        out[i, MATERIAL["shininess"]] = m.shininess
+        out[i, MATERIAL["alpha"]] = m.diffuse[3]
+        out[i, MATERIAL.slice("ka")] = m.ambient[:3]
+        out[i, MATERIAL.slice("kd")] = m.diffuse[:3]
+        out[i, MATERIAL.slice("ks")] = m.specular[:3]
     return out
 
 

@@ -14,8 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import culling
-from .scene import SpotLight
+from . import abi, culling
 
 #: Per-pixel shading goes tiled from this many range-limited lights on (tiles
 #: cost a host pass over the G-buffer; below this brute force is cheaper).
@@ -42,7 +41,8 @@ class Plan:
     light_ids, tile_light_ids: their indices in the scene's light list.
     dropped: (scene light index, reason) of lights that provably light nothing
     visible.  all_lights: every light of the scene (their ambient sum is kept
-    even when dropped).  defines: the -D build options of the variant."""
+    even when dropped).  defines: the -D build options of the variant.
+    rasterizer: the host rasterizer of the frame (None: a point set, no raster)."""
     shading: str
     specular_model: str
     precision: str
@@ -57,6 +57,7 @@ class Plan:
     features: tuple
     defines: tuple
     fold_attenuation: bool
+    rasterizer: str | None = None
 
     def feature(self, name: str) -> Feature:
         for f in self.features:
@@ -71,14 +72,6 @@ class Plan:
         lines += [f"light {i}: dropped ({why})" for i, why in self.dropped]
         lines.append("variant: " + (" ".join(f"-D{d}" for d in self.defines) or "(uber kernel, no defines)"))
         return "\n".join(lines)
-
-
-def _kind(light) -> str:
-    if light.directional:
-        return "directional"
-    if isinstance(light, SpotLight) and light.cutoff != 180.0:
-        return "spot"
-    return "point"
 
 
 def _plural(n: int, word: str) -> str:
@@ -103,7 +96,7 @@ def _drop_reason(light, scene, visible_spheres, frustum, view) -> str | None:
         spheres = spheres[dist <= light.range]
         if len(spheres) == 0:
             return f"its range {light.range:g} reaches no visible object"
-    if isinstance(light, SpotLight) and light.cutoff != 180.0:
+    if light.kind == "spot":
         axis = view[:3, :3] @ np.asarray(light.direction)
         axis = axis / np.linalg.norm(axis)
         # a range-limited light's ambient is windowed but not coned: it must stay if it has any
@@ -114,11 +107,13 @@ def _drop_reason(light, scene, visible_spheres, frustum, view) -> str | None:
 
 
 def make_plan(lights, materials, *, shading: str = "phong", specular: str = "blinn", precision: str = "float",
-              specialize: bool = True, tiled=None, scene=None, aspect: float = 1.0) -> Plan:
+              specialize: bool = True, tiled=None, scene=None, aspect: float = 1.0, rasterizer=None) -> Plan:
     """Plan a frame (scene given) or a point set (scene None: no culling).
 
     lights: the scene's lights; materials: every material in use; tiled: None
-    (decide), True or False (only per-pixel shading can tile)."""
+    (decide), True or False (only per-pixel shading can tile); rasterizer:
+    the frame's host rasterizer, listed as a setting (None: not listed)."""
+    raster = (Feature("rasterizer", None, rasterizer),) if rasterizer is not None else ()
     lights = tuple(lights)
     per_pixel = shading in ("phong", "toon")
     features = []
@@ -133,7 +128,7 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
             Feature("tiled", False, "brute force: every pixel loops over every light"),
         ]
         return Plan(shading, specular, precision, False, False, lights, tuple(range(len(lights))), (), (), (),
-                    lights, tuple(features), defines, False)
+                    lights, tuple(features) + raster, defines, False, rasterizer)
 
     view = scene.camera.view if scene is not None else np.eye(4)
     visible = frustum = None
@@ -159,13 +154,13 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
         use_tiles = bool(tiled) and per_pixel and bool(ranged)
         tile_reason = "tiled=%s requested" % tiled + ("" if use_tiles or not tiled else
                                                       " but nothing to tile (no per-pixel range-limited light)")
-    order = {"directional": 0, "point": 1, "spot": 2}
+    order = {kind: i for i, kind in enumerate(abi.LIGHT_KINDS)}
     main = [i for i in kept if not (use_tiles and lights[i].range is not None)]
-    main.sort(key=lambda i: order[_kind(lights[i])])
+    main.sort(key=lambda i: order[lights[i].kind])
     # the same order as brute force would use, so that both sum the same terms in the same order
     extra = sorted((i for i in kept if use_tiles and lights[i].range is not None),
-                   key=lambda i: order[_kind(lights[i])])
-    counts = {k: sum(_kind(lights[i]) == k for i in main) for k in order}
+                   key=lambda i: order[lights[i].kind])
+    counts = {k: sum(lights[i].kind == k for i in main) for k in order}
     main_lights = tuple(lights[i] for i in main)
     used = tuple(lights[i] for i in kept)
     positional = [lt for lt in used if not lt.directional]
@@ -197,7 +192,7 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
                 f"{_plural(counts['point'], 'light')}" if counts["point"] else "no point light (w = 1)"),
         Feature("spot", counts["spot"] > 0,
                 f"{_plural(counts['spot'], 'light')}, cone test per point" if counts["spot"]
-                else "no SpotLight in the scene" if not any(_kind(lt) == "spot" for lt in lights)
+                else "no SpotLight in the scene" if not any(lt.kind == "spot" for lt in lights)
                 else "every SpotLight was dropped or is tiled"),
         Feature("attenuation", attenuation, att_reason),
         Feature("specular", spec_on, spec_reason),
@@ -229,5 +224,5 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
     if use_tiles:
         defines.append("TILED")
     return Plan(shading, specular, precision, True, use_tiles, main_lights, tuple(main),
-                tuple(lights[i] for i in extra), tuple(extra), tuple(dropped), lights, tuple(features),
-                tuple(defines), not attenuation)
+                tuple(lights[i] for i in extra), tuple(extra), tuple(dropped), lights, tuple(features) + raster,
+                tuple(defines), not attenuation, rasterizer)

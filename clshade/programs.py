@@ -1,10 +1,12 @@
 """OpenCL program variants: located, built once per process, kernels kept.
 
 Kernel sources live in ``kernels/`` (inside the installed package, or at the
-top of a source checkout) and are compiled with ``-I`` pointing there.  Each
-variant is keyed by (context, source file, build options); pyopencl makes a
-new ``cl.Kernel`` on every ``program.name`` access, so the kernels are created
-once here and reused.
+top of a source checkout) and are compiled with ``-I`` pointing there, after
+the prelude clshade.abi generates (record offsets, contract constants,
+parameter lists).  Each variant is keyed by (context, source file, build
+options); pyopencl makes a new ``cl.Kernel`` on every ``program.name`` access,
+so the kernels are created once here, with their scalar argument types
+declared (clshade.abi.KERNELS), and reused.
 """
 from __future__ import annotations
 
@@ -14,10 +16,9 @@ from pathlib import Path
 
 import pyopencl as cl
 
+from . import abi
 from .errors import KernelBuildError, PrecisionError
-
-PRECISIONS = ("float", "double", "fast")
-SPECULAR_MODELS = ("blinn", "phong")
+from .settings import PRECISIONS, SPECULAR_MODELS  # noqa: F401 - re-exported
 
 
 def kernel_dir() -> Path:
@@ -69,36 +70,50 @@ class ProgramCache:
         self._digest = _sources_digest(self._folder)
         self._kernels: dict = {}
         self._lock = threading.Lock()
-        self.builds = 0          # how many programs this cache compiled (tests and the plan read it)
+        self.builds = 0          # how many programs this cache compiled (the tests read it)
 
     def supports_double(self) -> bool:
         return bool(self.device.double_fp_config) or "cl_khr_fp64" in self.device.extensions
+
+    def variants(self) -> list:
+        """(source file, build options) of every variant built so far."""
+        with self._lock:
+            return list(self._kernels)
 
     def kernels(self, source: str, options: tuple) -> dict:
         """{name: cl.Kernel} of kernels/<source> built with options (cached)."""
         key = (source, options)
         with self._lock:
             found = self._kernels.get(key)
-            if found is not None:
-                return found
-            if "-DCLSHADE_DOUBLE" in options and not self.supports_double():
-                raise PrecisionError(
-                    f"precision='double' needs cl_khr_fp64, which {self.device.name.strip()} "
-                    f"does not support; use precision='float'")
-            path = self._folder / source
-            full = ("-I", str(self._folder), f"-DCLSHADE_SOURCES={self._digest}") + tuple(options)
-            program = cl.Program(self.context, path.read_text())
-            try:
-                program.build(options=list(full))
-            except cl.Error as exc:
-                try:
-                    log = program.get_build_info(self.device, cl.program_build_info.LOG)
-                except cl.Error:
-                    log = str(exc)
-                raise KernelBuildError(
-                    f"building {path.name} for {self.device.name.strip()} failed\n"
-                    f"options: {' '.join(full)}\nbuild log:\n{log.strip() or exc}") from None
-            self.builds += 1
-            found = {k.function_name: k for k in program.all_kernels()}
-            self._kernels[key] = found
+            if found is None:
+                found = self._kernels[key] = self.build(source, (self._folder / source).read_text(), options)
             return found
+
+    def build(self, name: str, text: str, options: tuple) -> dict:
+        """{name: cl.Kernel} of OpenCL source text (compiled after clshade.abi's
+        prelude, with kernels/ on the include path), not cached.  Kernels that
+        clshade.abi declares get their scalar argument types."""
+        if "-DCLSHADE_DOUBLE" in options and not self.supports_double():
+            raise PrecisionError(
+                f"precision='double' needs cl_khr_fp64, which {self.device.name.strip()} "
+                f"does not support; use precision='float'")
+        full = ("-I", str(self._folder), f"-DCLSHADE_SOURCES={self._digest}") + tuple(options)
+        program = cl.Program(self.context, abi.header() + text)
+        try:
+            program.build(options=list(full))
+        except cl.Error as exc:
+            try:
+                log = program.get_build_info(self.device, cl.program_build_info.LOG)
+            except cl.Error:
+                log = str(exc)
+            raise KernelBuildError(
+                f"building {name} for {self.device.name.strip()} failed\n"
+                f"options: {' '.join(full)}\nbuild log:\n{log.strip() or exc}") from None
+        self.builds += 1
+        real = abi.real_dtype("double" if "-DCLSHADE_DOUBLE" in options else "float")
+        found = {}
+        for kernel in program.all_kernels():
+            if kernel.function_name in abi.KERNELS:
+                kernel.set_scalar_arg_dtypes(abi.scalar_dtypes(kernel.function_name, real))
+            found[kernel.function_name] = kernel
+        return found

@@ -1,9 +1,9 @@
 """Float64 numpy reference of the lighting model: the oracle of the tests.
 
-Written from DESIGN.md's equations, independently of kernels/lighting.h (it
-reads the Light and Material objects itself, not the packed arrays).  The
-numerical contract's constants are restated here on purpose: both sides must
-agree on the answer at every singularity.
+Written from docs/design.md's equations, independently of kernels/lighting.h
+(it reads the Light and Material objects itself, not the packed arrays).  The
+numerical contract's constants are the kernels' own (clshade.abi): both sides
+must agree on the answer at every singularity.
 """
 from __future__ import annotations
 
@@ -11,14 +11,10 @@ import numpy as np
 
 from . import validate as v
 from .errors import ValidationError
+from .abi import ATT_MIN_DENOM, GEOM_EPS, HALF_EPS, SPOT_EDGE_EPS  # noqa: F401 - the contract
 from .packing import check_lights, check_material, toon_bands
-from .programs import PRECISIONS, SPECULAR_MODELS
 from .scene import SpotLight
-
-GEOM_EPS = 1e-30        # a vector whose largest component is <= this has no direction
-HALF_EPS = 1e-6         # |L + E| (largest component) below this: no half vector, no specular
-SPOT_EDGE_EPS = 1e-6    # within this (in cosine) of the cone's edge counts as inside
-ATT_MIN_DENOM = 1e-6    # attenuation denominator floor (finite light at d = 0)
+from .settings import PRECISIONS, SHADINGS, SPECULAR_MODELS
 
 
 def _unit(vec: np.ndarray):
@@ -78,7 +74,7 @@ def shade_points(positions, normals, material, lights, *, specular="blinn", toon
                 # the range window, which takes the whole light (ambient too) to 0 at d = range
                 window = np.clip(1.0 - (d / light.range) ** 4, 0.0, 1.0) ** 2
         rgb += window[:, None] * ka * np.asarray(light.ambient[:3])
-        if isinstance(light, SpotLight) and light.cutoff != 180.0:
+        if light.kind == "spot":
             cos_phi = -_dot(L, np.asarray(light.direction))
             inside = cos_phi >= light.cos_cutoff - SPOT_EDGE_EPS
             spot = np.where(inside, _pow01(np.clip(cos_phi, 0, 1), light.exponent), 0.0)
@@ -115,7 +111,6 @@ def render(scene, width: int, height: int, shading: str = "phong", specular: str
     reference face colours by face id."""
     from .geometry import eye_space_geometry
     from .raster import rasterize
-    from .render import SHADINGS
 
     v.choice("shading", shading, SHADINGS)
     if shading == "toon" and toon_bands(toon) is None:

@@ -195,6 +195,11 @@ class PointLight:
     def directional(self) -> bool:
         return self.position[3] == 0.0
 
+    @property
+    def kind(self) -> str:
+        """'directional' (w = 0) or 'point': one of clshade.abi.LIGHT_KINDS."""
+        return "directional" if self.directional else "point"
+
 
 @dataclass(frozen=True)
 class SpotLight:
@@ -237,6 +242,11 @@ class SpotLight:
     @property
     def directional(self) -> bool:
         return False
+
+    @property
+    def kind(self) -> str:
+        """'spot', or 'point' for cutoff 180 (no cone): one of clshade.abi.LIGHT_KINDS."""
+        return "point" if self.cutoff == 180.0 else "spot"
 
     @property
     def cos_cutoff(self) -> float:

@@ -26,14 +26,11 @@ typedef double real;
 typedef float real;
 #endif
 
-__kernel void interpolate_gbuffer(const int n_pixels,
-                                  __global const int *face_id,          /* n_pixels */
-                                  __global const real *bary,            /* 3 planes of n_pixels */
-                                  __global const int *faces,            /* n_faces * 3 vertex ids */
-                                  __global const real *vertex_position, /* n_vertices * 3, eye space */
-                                  __global const real *vertex_normal,   /* n_vertices * 3, eye space */
-                                  __global real *position,              /* out: 3 planes of n_pixels */
-                                  __global real *normal)                /* out: 3 planes of n_pixels */
+/* parameters: clshade/abi.py KERNELS['interpolate_gbuffer'] (n_pixels, face_id,
+ * bary: 3 planes of n_pixels, faces: n_faces * 3 vertex ids, vertex_position
+ * and vertex_normal: n_vertices * 3 eye space, position and normal: out, 3
+ * planes of n_pixels each) */
+__kernel void interpolate_gbuffer(INTERPOLATE_GBUFFER_PARAMS)
 {
     const size_t i = get_global_id(0);
     if (i >= (size_t)n_pixels) return;

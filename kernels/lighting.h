@@ -2,7 +2,7 @@
  *
  * Every kernel (per pixel, per vertex, per face, arbitrary points) calls
  * clshade_light() below, so flat, Gouraud, Phong and toon differ only in the
- * point set they light.  The equations are DESIGN.md's (eye space, eye at the
+ * point set they light.  The equations are docs/design.md's (eye space, eye at the
  * origin):
  *
  *   L = normalize(Lpos.xyz - p * Lpos.w)      w = 1 point/spot, w = 0 directional
@@ -34,7 +34,7 @@
  *   VW                 points per work-item: 1, or 8 for explicit SIMD (CPU
  *                      devices: PoCL's own vectoriser gives up on this kernel)
  *
- * Numerical contract (the same constants are in clshade/reference.py):
+ * Numerical contract (constants from clshade/abi.py, shared with clshade/reference.py):
  *   - a vector whose largest component is <= GEOM_EPS has no direction:
  *     zero normal -> ambient only; light at the point -> L = N;
  *     point at the eye -> E = N
@@ -139,38 +139,17 @@ CLSHADE_INLINE realv clshade_fabsv(realv x) { return PER_LANE(R_FABS1, x); }
 /* c ? a : b for a realv condition; the scalar operands are broadcast first */
 #define SEL(c, a, b) ((c) ? RV(a) : RV(b))
 
-#define GEOM_EPS ((real)1e-30)
-#define HALF_EPS ((real)1e-6)
-#define SPOT_EDGE_EPS ((real)1e-6)
-#define ATT_MIN_DENOM ((real)1e-6)
-
-/* Record layouts, mirrored by clshade/packing.py.  The material factors out
- * of the sum over lights (sum_k kd Id_k t_k = kd sum_k Id_k t_k), so a light
- * carries its own colours and a point reads its material once. */
-#define LIGHT_STRIDE 24   /* x y z w | dx dy dz cos_cutoff | exponent kc kl kq | is_spot range
-                             Ia rgb (range-limited lights only) | Id rgb | Is rgb | 0 */
-#define MATERIAL_STRIDE 12 /* shininess alpha | ka rgb | kd rgb | ks rgb | 0 */
-
-#define KIND_DIRECTIONAL 0
-#define KIND_POINT 1
-#define KIND_SPOT 2
-#define KIND_ANY 3        /* decided per light at run time (uber kernel, tile lists) */
-
-/* The arguments every lighting kernel takes, in this order.  The "extra"
- * lights are the range-limited ones of tiled shading; kernels that do not
- * tile pass n_extra = 0. */
-#define LIGHTING_PARAMS                                                        \
-    const int n_lights,                  /* lights in `lights` */              \
-    __global const real *lights,         /* n_lights * LIGHT_STRIDE, eye space */ \
-    __global const real *materials,      /* n_materials * MATERIAL_STRIDE */   \
-    __global const real *ambient,        /* 3: sum of Ia over lights without range */ \
-    const int n_toon_bands,              /* entries in toon_bands */           \
-    __global const real *toon_bands,     /* band lower edges, ascending */     \
-    const int n_extra,                   /* range-limited lights for tiles */  \
-    __global const real *extra_lights    /* n_extra * LIGHT_STRIDE */
-
-#define LIGHTING_ARGS n_lights, lights, materials, ambient, n_toon_bands, toon_bands, \
-                      n_extra, extra_lights
+/* The numerical contract's constants, the record offsets (LIGHT_*, MATERIAL_*),
+ * the light kinds (KIND_*) and the parameter lists (LIGHTING_PARAMS, ...) come
+ * from the prelude that clshade/abi.py generates and clshade/programs.py puts
+ * in front of every kernel source; see docs/design.md, "The kernel interface".
+ * The material factors out of the sum over lights (sum_k kd Id_k t_k =
+ * kd sum_k Id_k t_k), so a light carries its own colours and a point reads
+ * its material once. */
+#define GEOM_EPS ((real)CLSHADE_GEOM_EPS)
+#define HALF_EPS ((real)CLSHADE_HALF_EPS)
+#define SPOT_EDGE_EPS ((real)CLSHADE_SPOT_EDGE_EPS)
+#define ATT_MIN_DENOM ((real)CLSHADE_ATT_MIN_DENOM)
 
 /* A material for VW points (gathered per point when they differ). */
 typedef struct {
@@ -273,9 +252,9 @@ CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
                                const int n_toon_bands, __global const real *toon_bands,
                                realv *acc)     /* ambient rgb | diffuse rgb | specular rgb */
 {
-    const real w = (kind == KIND_DIRECTIONAL) ? (real)0 : (kind == KIND_ANY ? lt[3] : (real)1);
+    const real w = (kind == KIND_DIRECTIONAL) ? (real)0 : (kind == KIND_ANY ? lt[LIGHT_POSITION + 3] : (real)1);
     realv Lx, Ly, Lz;
-    const realv d = clshade_unit3(lt[0] - px * w, lt[1] - py * w, lt[2] - pz * w, &Lx, &Ly, &Lz);
+    const realv d = clshade_unit3(lt[LIGHT_POSITION] - px * w, lt[LIGHT_POSITION + 1] - py * w, lt[LIGHT_POSITION + 2] - pz * w, &Lx, &Ly, &Lz);
     if (kind != KIND_DIRECTIONAL) {
         Lx = SEL(d > 0, Lx, Nx); Ly = SEL(d > 0, Ly, Ny); Lz = SEL(d > 0, Lz, Nz);   /* light at the point: L = N */
     }
@@ -283,22 +262,22 @@ CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
     realv att = RV(1);
 #ifndef NO_ATTENUATION
     if (kind != KIND_DIRECTIONAL) {
-        const realv a = RV(1) / R_MAX(lt[9] + d * lt[10] + d * d * lt[11], RV(ATT_MIN_DENOM));
+        const realv a = RV(1) / R_MAX(lt[LIGHT_ATTENUATION] + d * lt[LIGHT_ATTENUATION + 1] + d * d * lt[LIGHT_ATTENUATION + 2], RV(ATT_MIN_DENOM));
         att = (w != (real)0) ? a : RV(1);
     }
 #endif
 
     realv spot = RV(1);
     if (kind == KIND_SPOT || kind == KIND_ANY) {
-        const realv cos_phi = -(Lx * lt[4] + Ly * lt[5] + Lz * lt[6]);
-        const realv s = SEL(cos_phi >= lt[7] - SPOT_EDGE_EPS,
-                            clshade_pow01(clshade_clamp01(cos_phi), RV(lt[8])), 0);
-        spot = (kind == KIND_SPOT || lt[12] != (real)0) ? s : RV(1);
+        const realv cos_phi = -(Lx * lt[LIGHT_DIRECTION] + Ly * lt[LIGHT_DIRECTION + 1] + Lz * lt[LIGHT_DIRECTION + 2]);
+        const realv s = SEL(cos_phi >= lt[LIGHT_COS_CUTOFF] - SPOT_EDGE_EPS,
+                            clshade_pow01(clshade_clamp01(cos_phi), RV(lt[LIGHT_EXPONENT])), 0);
+        spot = (kind == KIND_SPOT || lt[LIGHT_IS_SPOT] != (real)0) ? s : RV(1);
     }
 
     realv win = RV(1);
     if (with_range && kind != KIND_DIRECTIONAL) {
-        const real range = lt[13];
+        const real range = lt[LIGHT_RANGE];
         const realv q = d / R_MAX(range, GEOM_EPS);
         const realv q2 = q * q;
         const realv t = clshade_clamp01(RV(1) - q2 * q2);
@@ -339,14 +318,14 @@ CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
     const realv s = has_normal * att * spot * win;
 #ifndef NO_AMBIENT
     if (with_range) {          /* ambient of a range-limited light, windowed too */
-        acc[0] += win * lt[14]; acc[1] += win * lt[15]; acc[2] += win * lt[16];
+        acc[0] += win * lt[LIGHT_AMBIENT]; acc[1] += win * lt[LIGHT_AMBIENT + 1]; acc[2] += win * lt[LIGHT_AMBIENT + 2];
     }
 #endif
     const realv sd = s * kd_term;
-    acc[3] += sd * lt[17]; acc[4] += sd * lt[18]; acc[5] += sd * lt[19];
+    acc[3] += sd * lt[LIGHT_DIFFUSE]; acc[4] += sd * lt[LIGHT_DIFFUSE + 1]; acc[5] += sd * lt[LIGHT_DIFFUSE + 2];
 #ifndef NO_SPECULAR
     const realv ss = s * ks_term;
-    acc[6] += ss * lt[20]; acc[7] += ss * lt[21]; acc[8] += ss * lt[22];
+    acc[6] += ss * lt[LIGHT_SPECULAR]; acc[7] += ss * lt[LIGHT_SPECULAR + 1]; acc[8] += ss * lt[LIGHT_SPECULAR + 2];
 #endif
 }
 
@@ -358,37 +337,37 @@ CLSHADE_INLINE clshade_material clshade_load_material(__global const real *mater
     int same = 1;
     CLSHADE_UNROLL
     for (int j = 1; j < VW; ++j) same &= mat[j] == mat[0];
-    if (same) {                 /* the common case: 11 loads, broadcast */
+    if (same) {                 /* the common case: MATERIAL_USED loads, broadcast */
         __global const real *rec = materials + mat[0] * MATERIAL_STRIDE;
-        m.shininess = RV(rec[0]);
-        m.alpha = RV(rec[1]);
+        m.shininess = RV(rec[MATERIAL_SHININESS]);
+        m.alpha = RV(rec[MATERIAL_ALPHA]);
         CLSHADE_UNROLL
         for (int c = 0; c < 3; ++c) {
-            m.ka[c] = RV(rec[2 + c]);
-            m.kd[c] = RV(rec[5 + c]);
-            m.ks[c] = RV(rec[8 + c]);
+            m.ka[c] = RV(rec[MATERIAL_KA + c]);
+            m.kd[c] = RV(rec[MATERIAL_KD + c]);
+            m.ks[c] = RV(rec[MATERIAL_KS + c]);
         }
         return m;
     }
-    real v[VW][11];
+    real v[VW][MATERIAL_USED];
     CLSHADE_UNROLL
     for (int j = 0; j < VW; ++j) {
         __global const real *rec = materials + mat[j] * MATERIAL_STRIDE;
         CLSHADE_UNROLL
-        for (int c = 0; c < 11; ++c) v[j][c] = rec[c];
+        for (int c = 0; c < MATERIAL_USED; ++c) v[j][c] = rec[c];
     }
 #if VW == 1
 #define LANES(c) (v[0][c])
 #else
 #define LANES(c) ((realv)(v[0][c], v[1][c], v[2][c], v[3][c], v[4][c], v[5][c], v[6][c], v[7][c]))
 #endif
-    m.shininess = LANES(0);
-    m.alpha = LANES(1);
+    m.shininess = LANES(MATERIAL_SHININESS);
+    m.alpha = LANES(MATERIAL_ALPHA);
     CLSHADE_UNROLL
     for (int c = 0; c < 3; ++c) {
-        m.ka[c] = LANES(2 + c);
-        m.kd[c] = LANES(5 + c);
-        m.ks[c] = LANES(8 + c);
+        m.ka[c] = LANES(MATERIAL_KA + c);
+        m.kd[c] = LANES(MATERIAL_KD + c);
+        m.ks[c] = LANES(MATERIAL_KS + c);
     }
 #undef LANES
     return m;

@@ -23,18 +23,10 @@
 #define TILE_SIZE 16
 #endif
 
-__kernel void shade_pixels(const int n_pixels,
-                           __global const real *position,
-                           __global const real *normal,
-                           __global const int *material,
-                           const real bg_r, const real bg_g,
-                           const real bg_b, const real bg_a,
-                           LIGHTING_PARAMS,
-                           const int image_width,        /* pixels per row (TILED) */
-                           const int tiles_x,            /* tiles per row (TILED) */
-                           __global const int *tile_offsets,
-                           __global const int *tile_lights,
-                           __global real *color)
+/* parameters: clshade/abi.py KERNELS['shade_pixels'] (n_pixels, position, normal,
+ * material, bg_r .. bg_a, LIGHTING_PARAMS, image_width, tiles_x, tile_offsets,
+ * tile_lights, color) */
+__kernel void shade_pixels(SHADE_PIXELS_PARAMS)
 {
     const size_t n = (size_t)n_pixels;
     size_t base = get_global_id(0) * VW;

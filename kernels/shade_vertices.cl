@@ -13,12 +13,9 @@
  */
 #include "lighting.h"
 
-__kernel void shade_vertices(const int n_points,
-                             __global const real *position,
-                             __global const real *normal,
-                             __global const int *material,
-                             LIGHTING_PARAMS,
-                             __global real *color)
+/* parameters: clshade/abi.py KERNELS['shade_vertices'] (n_points, position,
+ * normal, material, LIGHTING_PARAMS, color) */
+__kernel void shade_vertices(SHADE_VERTICES_PARAMS)
 {
     const size_t n = (size_t)n_points;
     size_t base = get_global_id(0) * VW;
@@ -34,14 +31,10 @@ __kernel void shade_vertices(const int n_points,
     clshade_store_rgba(color + 4 * base, c[0], c[1], c[2], c[3]);
 }
 
-__kernel void gouraud_resolve(const int n_pixels,
-                              __global const int *face_id,
-                              __global const real *bary,        /* 3 planes of n_pixels */
-                              __global const int *faces,        /* n_faces * 3 vertex ids */
-                              __global const real *vertex_color, /* n_vertices * 4 */
-                              const real bg_r, const real bg_g,
-                              const real bg_b, const real bg_a,
-                              __global real *color)
+/* parameters: clshade/abi.py KERNELS['gouraud_resolve'] (n_pixels, face_id,
+ * bary: 3 planes of n_pixels, faces: n_faces * 3 vertex ids, vertex_color:
+ * n_vertices * 4, bg_r .. bg_a, color) */
+__kernel void gouraud_resolve(GOURAUD_RESOLVE_PARAMS)
 {
     const size_t i = get_global_id(0);
     if (i >= (size_t)n_pixels) return;
@@ -58,12 +51,9 @@ __kernel void gouraud_resolve(const int n_pixels,
     clshade_put_rgba(color, i, c);
 }
 
-__kernel void flat_resolve(const int n_pixels,
-                           __global const int *face_id,
-                           __global const real *face_color,   /* n_faces * 4 */
-                           const real bg_r, const real bg_g,
-                           const real bg_b, const real bg_a,
-                           __global real *color)
+/* parameters: clshade/abi.py KERNELS['flat_resolve'] (n_pixels, face_id,
+ * face_color: n_faces * 4, bg_r .. bg_a, color) */
+__kernel void flat_resolve(FLAT_RESOLVE_PARAMS)
 {
     const size_t i = get_global_id(0);
     if (i >= (size_t)n_pixels) return;

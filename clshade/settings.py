@@ -1,0 +1,80 @@
+"""The names of every render setting, defined once, and their validation.
+
+A frame's settings are checked here, all at once and before anything is
+planned, built or rasterized (:func:`frame_settings`); what comes out is a
+:class:`FrameSettings` that the later stages read without checking again.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import abi
+from . import validate as v
+from .errors import ValidationError
+
+#: Shading modes: lighting once per face, per vertex, per pixel, per pixel with L.N in bands.
+SHADINGS = ("flat", "gouraud", "phong", "toon")
+#: Specular models: Blinn's half vector, Phong's reflect vector.
+SPECULAR_MODELS = ("blinn", "phong")
+#: Kernel precisions: IEEE float32, float32 with -cl-fast-relaxed-math, float64 (cl_khr_fp64).
+PRECISIONS = ("float", "fast", "double")
+#: Host rasterizers that write the G-buffer (clshade.raster.rasterize's backend).
+RASTERIZERS = ("numba", "numpy")
+#: The rasterizer a Renderer uses unless told otherwise.
+DEFAULT_RASTERIZER = "numpy"
+
+
+@dataclass(frozen=True)
+class FrameSettings:
+    """One frame's validated settings.
+
+    bands: the toon band edges (ascending float64, clshade.packing.toon_bands)
+    for shading='toon', else None; tiled: None (the plan decides), True or
+    False; rasterizer: one of RASTERIZERS."""
+    shading: str
+    specular: str
+    precision: str
+    bands: np.ndarray | None
+    specialize: bool
+    tiled: bool | None
+    rasterizer: str
+
+    @property
+    def real(self):
+        """numpy dtype of the kernels' real type (float32, float64 for 'double')."""
+        return abi.real_dtype(self.precision)
+
+    @property
+    def toon(self) -> bool:
+        return self.bands is not None
+
+
+def check_tiled(tiled):
+    if tiled not in (None, True, False):
+        raise ValidationError(f"tiled: expected None (decide), True or False, got {tiled!r}")
+    return tiled
+
+
+def check_rasterizer(rasterizer: str) -> str:
+    return v.choice("rasterizer", rasterizer, RASTERIZERS)
+
+
+def frame_settings(*, shading="phong", specular="blinn", precision="float", toon=True, specialize=True,
+                   tiled=None, rasterizer=DEFAULT_RASTERIZER) -> FrameSettings:
+    """Check every setting of a frame; ValidationError names the first bad one.
+
+    toon: True (the lecture's bands) or a sequence of band edges; read only
+    for shading='toon', which needs bands."""
+    from .packing import toon_bands
+    v.choice("shading", shading, SHADINGS)
+    v.choice("specular", specular, SPECULAR_MODELS)
+    v.choice("precision", precision, PRECISIONS)
+    bands = toon_bands(toon) if shading == "toon" else None
+    if shading == "toon" and bands is None:
+        raise ValidationError("toon: shading='toon' needs bands (True or a sequence), got None")
+    if not isinstance(specialize, (bool, np.bool_)):
+        raise ValidationError(f"specialize: expected True or False, got {specialize!r}")
+    return FrameSettings(shading, specular, precision, bands, bool(specialize), check_tiled(tiled),
+                         check_rasterizer(rasterizer))
