@@ -112,23 +112,23 @@ class KernelTimer(clshade.Renderer):
     the profiling events of those extra runs.  This times the kernel alone,
     repeatedly, on the render's own G-buffer, with no second rasterization.
 
-    It hooks Renderer._run (a private method).  If that hook is gone or its
-    signature changed, `supported` is False and suites fall back to the
-    'kernel' timing of repeated renders."""
+    It hooks Renderer.enqueue, the one place a frame's kernels are
+    enqueued.  If that hook is gone, `supported` is False and suites fall
+    back to the 'kernel' timing of repeated renders."""
 
     def __init__(self, device=None):
         super().__init__(device)
         self.repeats = 0
         self.log: dict = {}
-        self.supported = hasattr(clshade.Renderer, "_run")
+        self.supported = hasattr(clshade.Renderer, "enqueue")
 
-    def _run(self, kernel, n, args, events=None):        # noqa: D401 - hook
-        first = super()._run(kernel, n, args, events)
+    def enqueue(self, kernel, n, args, events=None):     # noqa: D401 - hook
+        first = super().enqueue(kernel, n, args, events)
         # lighting kernels only, as Frame.timings["kernel"]: not the G-buffer interpolation
         if self.repeats and kernel.function_name != "interpolate_gbuffer":
             extra = []
             for _ in range(self.repeats):
-                super()._run(kernel, n, args, extra)
+                super().enqueue(kernel, n, args, extra)
             self.log.setdefault(kernel.function_name, []).append(extra)
         return first
 

@@ -628,7 +628,7 @@ def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_pl
 
 def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
               dtype=np.float32, threads: int | None = None, attributes: bool = True,
-              barycentrics: bool = True) -> GBuffer:
+              barycentrics: bool = True, backend: str = "numpy") -> GBuffer:
     """Rasterize eye-space geometry into a G-buffer.
 
     geometry: the scene in eye space; projection: (4, 4) float64 eye-to-clip;
@@ -641,7 +641,12 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     barycentrics: False leaves the barycentric planes (and with them the
     attributes) to the first use too, which rasterizes again: the G-buffer
     is deterministic, so they are the planes this call would have made.
+    backend: the rasterizer that writes the G-buffer (this build has 'numpy').
     """
+    if backend != "numpy":
+        from .errors import ValidationError
+        raise ValidationError("backend: 'numba' is not available in this build (use 'numpy')" if backend == "numba"
+                              else f"backend: expected 'numpy' or 'numba', got {backend!r}")
     if not barycentrics and attributes:
         raise ValueError("rasterize: attributes=True needs barycentrics=True")
     n_pix = width * height

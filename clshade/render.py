@@ -1,26 +1,38 @@
-"""The renderer: host rasterizer + OpenCL lighting, and the Frame it returns."""
+"""The renderer: a frame as a sequence of stages, host rasterizer then OpenCL shading.
+
+``Renderer.render`` runs, each stage timing itself (Frame.timings):
+
+1. plan: validate every setting once (clshade.settings), plan the frame
+   (clshade.plan), check that it fits and that a given G-buffer matches;
+2. build: the shading mode's kernels (clshade.shading.MODES);
+3. raster: the eye-space geometry and the G-buffer the mode needs;
+4. tiles: the lights packed and, for tiled plans, the per-tile light lists;
+5. upload, shade: the mode's buffers, then its kernels;
+6. download: the colour image.
+"""
 from __future__ import annotations
 
-import threading
 import time
-from dataclasses import dataclass
+from contextlib import contextmanager
 
 import numpy as np
 import pyopencl as cl
 
-from . import packing
+from . import abi, packing
 from . import validate as v
 from .device import describe, find_device
 from .errors import ValidationError
-from .culling import TILE_SIZE, tile_light_lists
+from .frame import Frame  # noqa: F401 - Frame is part of this module's interface
 from .geometry import eye_space_geometry
+from .memory import DeviceMemory
 from .plan import Plan, make_plan
-from .programs import PRECISIONS, SPECULAR_MODELS, ProgramCache, build_options
+from .programs import ProgramCache, build_options
 from .raster import GBuffer, rasterize
 from .scene import Scene
+from .settings import (DEFAULT_RASTERIZER, PRECISIONS, SHADINGS, SPECULAR_MODELS,  # noqa: F401 - re-exported
+                       FrameSettings, check_rasterizer, frame_settings)
+from .shading import MODES, FrameJob, frame_lighting, lighting_args
 
-SHADINGS = ("flat", "gouraud", "phong", "toon")
-_MF = cl.mem_flags
 #: Bytes per pixel a frame holds at once, in units of the real type's size:
 #: G-buffer planes (position, normal, barycentrics: 9), colour (4) on host and
 #: device, plus face id, material id and depth (4-byte each) on both sides.
@@ -28,6 +40,7 @@ _REALS_PER_PIXEL = 9 * 2 + 4 * 2
 _BYTES_PER_PIXEL_FIXED = 3 * 4 * 2
 #: Rasterizer working set per pixel (fragments, keys, float64 attributes).
 _RASTER_BYTES_PER_PIXEL = 200
+real_dtype = abi.real_dtype
 
 
 def _launch_size(n: int) -> int:
@@ -36,42 +49,39 @@ def _launch_size(n: int) -> int:
     return ((max(n, 1) + 63) // 64) * 64
 
 
-def real_dtype(precision: str):
-    """numpy dtype of the kernel's real type for a precision name."""
-    return np.float64 if precision == "double" else np.float32
+class _Stopwatch:
+    """Seconds per stage of one frame, each stage recording its own."""
+
+    def __init__(self):
+        self.start = time.perf_counter()
+        self.timings: dict = {}
+
+    @contextmanager
+    def stage(self, name: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[name] = time.perf_counter() - t0
 
 
-@dataclass(frozen=True)
-class Frame:
-    """One rendered frame.
+def _event_seconds(events) -> float:
+    """Device time of OpenCL profiling events, seconds."""
+    return sum((e.profile.end - e.profile.start) * 1e-9 for e in events)
 
-    color: (H, W, 4) RGBA, float32 (float64 for precision='double'), linear and
-    unclamped (several lights can sum above 1; to_uint8 and save clamp).
-    gbuffer: the GBuffer it was shaded from.  timings: seconds per stage
-    (plan: feature analysis and light culling; build: kernel compilation, 0
-    once cached; raster; tiles: per-tile light lists (tiled plans); upload;
-    shade; download; total; kernel: device time of the lighting kernels from
-    OpenCL profiling events, part of shade; interpolate: device time of the
-    G-buffer's position and normal planes, part of shade, 0 when the host
-    made them).  shading, specular, precision:
-    how it was made; plan: what was simulated and why (Plan.explain())."""
-    color: np.ndarray
-    gbuffer: GBuffer
-    timings: dict
-    shading: str
-    specular: str
-    precision: str
-    device: str = ""
-    plan: Plan | None = None
 
-    def to_uint8(self) -> np.ndarray:
-        """(H, W, 4) uint8: colour clamped to [0, 1] and rounded."""
-        return np.floor(np.clip(self.color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-
-    def save(self, path) -> None:
-        """Write the frame as an RGBA PNG."""
-        from PIL import Image
-        Image.fromarray(self.to_uint8(), mode="RGBA").save(str(path))
+def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
+    """Raise ValidationError unless gbuffer (None: rasterize) can be relit as
+    a width x height frame of scene in the real dtype."""
+    if gbuffer is None:
+        return
+    if not isinstance(gbuffer, GBuffer):
+        raise ValidationError(f"gbuffer: expected a clshade.GBuffer, got {type(gbuffer).__name__}")
+    if gbuffer.face_id.shape != (height, width) or gbuffer.dtype != real:
+        raise ValidationError(f"gbuffer: expected a {width}x{height} {np.dtype(real).name} G-buffer, got "
+                              f"{gbuffer.width}x{gbuffer.height} {gbuffer.dtype}")
+    if gbuffer.material_id.max(initial=-1) >= len(scene.objects):
+        raise ValidationError("gbuffer: its material ids do not fit this scene's objects")
 
 
 class Renderer:
@@ -81,15 +91,29 @@ class Renderer:
     pyopencl.Device, or a substring of a platform or device name.  Program
     variants are built on first use and reused for the renderer's lifetime;
     so are the device buffers of the last frame size's interpolated G-buffer
-    planes (24 bytes per pixel in float), which the next frame reuses.
+    planes (24 bytes per pixel in float), which the next frame reuses.  A
+    Renderer may be shared by threads.
 
     skip_hidden_faces: skip the back faces of closed meshes seen from outside
     (clshade.geometry.hidden_back_faces).  That assumes a closed mesh does not
     pass through itself; set it False for one that does (an everted part
-    would otherwise lose its first-hit faces)."""
+    would otherwise lose its first-hit faces).
+    rasterizer: the host rasterizer of every frame unless render() is told
+    otherwise, one of clshade.settings.RASTERIZERS.
+    zero_copy: None (decide: yes on CPU devices), True or False: kernels use
+    the host arrays in place (CL_MEM_USE_HOST_PTR) instead of copies.
+    vector_width: None (decide, see vector_width()) or 1: points per
+    work-item of the lighting kernels; 1 forces the scalar build."""
 
-    def __init__(self, device=None, *, skip_hidden_faces: bool = True):
+    def __init__(self, device=None, *, skip_hidden_faces: bool = True, rasterizer: str = DEFAULT_RASTERIZER,
+                 zero_copy: bool | None = None, vector_width: int | None = None):
         self.skip_hidden_faces = bool(skip_hidden_faces)
+        self.rasterizer = check_rasterizer(rasterizer)
+        if zero_copy not in (None, True, False):
+            raise ValidationError(f"zero_copy: expected None (decide), True or False, got {zero_copy!r}")
+        if vector_width not in (None, 1):
+            raise ValidationError(f"vector_width: expected None (decide) or 1 (scalar kernels), got {vector_width!r}")
+        self._forced_vector_width = vector_width
         self.device = find_device(device)
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context,
@@ -97,83 +121,18 @@ class Renderer:
         self.programs = ProgramCache(self.context)
         # A CPU device works on host memory: buffers then wrap the numpy arrays
         # (CL_MEM_USE_HOST_PTR) instead of copying them in and out.
-        self._zero_copy = bool(self.device.type & cl.device_type.CPU)
-        # Device buffers for a frame's intermediate planes, kept for the next
-        # frame of the same size: on a CPU device a new buffer's first touch
-        # costs page faults, about as much as the kernel that fills it.
-        self._scratch: dict = {}
-        self._scratch_lock = threading.Lock()
+        is_cpu = bool(self.device.type & cl.device_type.CPU)
+        self.memory = DeviceMemory(self.context, self.queue, is_cpu if zero_copy is None else zero_copy)
 
     def __repr__(self) -> str:
         return f"Renderer({describe(self.device)})"
 
-    # -- buffers ---------------------------------------------------------
-    def _in(self, array: np.ndarray) -> cl.Buffer:
-        array = np.ascontiguousarray(array)
-        if array.nbytes == 0:                  # OpenCL has no empty buffers
-            array = np.zeros(1, dtype=array.dtype)
-        if self._zero_copy:                    # the buffer keeps a reference to the array
-            return cl.Buffer(self.context, _MF.READ_ONLY | _MF.USE_HOST_PTR, hostbuf=array)
-        return cl.Buffer(self.context, _MF.READ_ONLY | _MF.COPY_HOST_PTR, hostbuf=array)
-
-    def _out(self, nbytes: int) -> cl.Buffer:
-        return cl.Buffer(self.context, _MF.WRITE_ONLY, size=max(int(nbytes), 1))
-
-    def _take_scratch(self, nbytes: int, count: int) -> list:
-        """count device buffers of nbytes each, reused from an earlier frame where there are."""
-        with self._scratch_lock:
-            free = self._scratch.get(nbytes, [])
-            taken = [free.pop() for _ in range(min(count, len(free)))]
-        # READ_WRITE: one kernel writes them, the next reads them
-        return taken + [cl.Buffer(self.context, _MF.READ_WRITE, size=max(int(nbytes), 1))
-                        for _ in range(count - len(taken))]
-
-    def _give_scratch(self, nbytes: int, buffers: list) -> None:
-        """Keep buffers (from _take_scratch, no kernel using them any more) for
-        the next frame; only the latest size is kept (at most 2 buffers)."""
-        with self._scratch_lock:
-            free = self._scratch.get(nbytes, [])
-            self._scratch = {nbytes: (free + list(buffers))[:2]}
-
-    def _result(self, shape, dtype) -> tuple[np.ndarray, cl.Buffer]:
-        """A host array and the buffer a kernel writes it through (on a CPU
-        device the same memory; read it with _fetch)."""
-        array = np.empty(shape, dtype=dtype)
-        if self._zero_copy and array.nbytes:
-            return array, cl.Buffer(self.context, _MF.WRITE_ONLY | _MF.USE_HOST_PTR, hostbuf=array)
-        return array, self._out(array.nbytes)
-
-    def _fetch(self, array: np.ndarray, buffer: cl.Buffer) -> np.ndarray:
-        """array, holding what the queued kernels wrote to buffer (from _result)."""
-        if array.nbytes == 0:
-            return array
-        if self._zero_copy:
-            # mapping a USE_HOST_PTR buffer synchronises the host array itself
-            mapped, _ = cl.enqueue_map_buffer(self.queue, buffer, cl.map_flags.READ, 0, array.shape, array.dtype)
-            mapped.base.release(self.queue)
-            self.queue.finish()
-        else:
-            cl.enqueue_copy(self.queue, array, buffer)
-        return array
-
-    def _lighting_args(self, plan: Plan, materials, view, bands, real, tile_records=None) -> list:
-        """The LIGHTING_PARAMS of lighting.h for a plan (lights moved to eye space by view).
-
-        tile_records: plan.tile_lights already packed, when the caller has them."""
-        band_array = np.zeros(1) if bands is None else bands
-        if tile_records is None:
-            tile_records = packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation)
-        return [np.int32(len(plan.lights)),
-                self._in(packing.pack_lights(plan.lights, view, plan.fold_attenuation).astype(real)),
-                self._in(packing.pack_materials(materials).astype(real)),
-                self._in(packing.ambient_sum(plan.all_lights).astype(real)),
-                np.int32(0 if bands is None else bands.size),
-                self._in(band_array.astype(real)),
-                np.int32(len(plan.tile_lights)),
-                self._in(tile_records.astype(real))]
-
-    def _run(self, kernel, n: int, args: list, events: list | None = None) -> cl.Event:
-        kernel.set_args(*args)
+    # -- the device ----------------------------------------------------------
+    def enqueue(self, kernel, n: int, args: dict, events: list | None = None) -> cl.Event:
+        """Enqueue kernel over n items (rounded up to whole work-groups) with
+        args by parameter name (clshade.abi.KERNELS); its event is appended
+        to events."""
+        kernel.set_args(*abi.ordered(kernel.function_name, args))
         event = cl.enqueue_nd_range_kernel(self.queue, kernel, (_launch_size(n),), None)
         if events is not None:
             events.append(event)
@@ -206,20 +165,18 @@ class Renderer:
             raise ValidationError(f"width, height: a {width}x{height} {precision} frame needs "
                                   + " and ".join(problems) + "; render a smaller image")
 
-    def _vector_width(self, n: int, precision: str, row: int | None = None) -> int:
+    def vector_width(self, n: int, precision: str, row: int | None = None) -> int:
         """Points per work-item (lighting.h's VW): 8, explicit SIMD, on CPU
         devices, whose OpenCL vectorisers give up on the lighting loop; 1 on
         GPUs, which spread work-items over their lanes themselves.  1 also for
         fewer than 8 points, for tiled shading when rows (of length row)
-        would split a work-item's pixels between tiles, and for double
-        precision (PoCL 3.0's double8 pow() returns Inf and NaN)."""
-        if (not self.device.type & cl.device_type.CPU or n < 8 or (row is not None and row % 8)
-                or precision == "double"):
+        would split a work-item's pixels between tiles, for double precision
+        (PoCL 3.0's double8 pow() returns Inf and NaN), and when the
+        Renderer was made with vector_width=1."""
+        if (self._forced_vector_width == 1 or not self.device.type & cl.device_type.CPU or n < 8
+                or (row is not None and row % 8) or precision == "double"):
             return 1
         return 8
-
-    def _variant(self, source: str, precision: str, specular: str, toon: bool, defines: tuple = ()) -> dict:
-        return self.programs.kernels(source, build_options(precision, specular, toon, defines))
 
     # -- public API --------------------------------------------------------
     def shade_points(self, positions, normals, material, lights, *, specular="blinn",
@@ -244,15 +201,20 @@ class Renderer:
         plan = make_plan(lights, (material,), shading="toon" if bands is not None else "phong",
                          specular=specular, precision=precision, specialize=specialize, tiled=False)
         count = p.shape[0]
-        vw = self._vector_width(count, precision)
-        kern = self._variant("shade_vertices.cl", precision, specular, bands is not None,
-                             plan.defines + (f"VW={vw}",))["shade_vertices"]
-        result, out = self._result((count, 4), real)
-        args = [np.int32(count), self._in(p.T.astype(real)), self._in(n.T.astype(real)),
-                self._in(np.zeros(count, np.int32))]
-        args += self._lighting_args(plan, (material,), np.eye(4), bands, real)
-        self._run(kern, -(-count // vw), args + [out])
-        return self._fetch(result, out)
+        vw = self.vector_width(count, precision)
+        kernel = self.programs.kernels("shade_vertices.cl", build_options(
+            precision, specular, bands is not None, plan.defines + (f"VW={vw}",)))["shade_vertices"]
+        result, out = self.memory.result((count, 4), real)
+        up = self.memory.upload
+        # held until the result is fetched: the buffers, and on a zero-copy
+        # device the host arrays they wrap, must outlive the kernel
+        args = {"n_points": count, "position": up(p.T.astype(real)), "normal": up(n.T.astype(real)),
+                "material": up(np.zeros(count, np.int32)),
+                **lighting_args(self.memory, plan, (material,), np.eye(4), bands, real), "color": out}
+        self.enqueue(kernel, -(-count // vw), args)
+        result = self.memory.fetch(result, out)
+        del args
+        return result
 
     def interpolate_colors(self, face_id, barycentric, faces, vertex_colors, background=(0, 0, 0, 1),
                            precision="float") -> np.ndarray:
@@ -273,32 +235,45 @@ class Renderer:
             raise ValidationError(f"faces: vertex ids must lie in [0, {colors.shape[0]})")
         if fid.size and fid.max() >= f.shape[0]:
             raise ValidationError(f"face_id: ids must be < {f.shape[0]} (the number of faces)")
-        bg = [real(c) for c in v.rgba("background", background)]
-        kern = self._variant("shade_vertices.cl", precision, "blinn", False)["gouraud_resolve"]
-        result, out = self._result((fid.size, 4), real)
-        self._run(kern, fid.size, [np.int32(fid.size), self._in(fid), self._in(bary.T.astype(real)),
-                                   self._in(f.astype(np.int32).reshape(-1)), self._in(colors.astype(real)),
-                                   *bg, out])
-        return self._fetch(result, out)
+        bg = v.rgba("background", background)
+        kernel = self.programs.kernels("shade_vertices.cl", build_options(precision, "blinn", False))["gouraud_resolve"]
+        result, out = self.memory.result((fid.size, 4), real)
+        up = self.memory.upload
+        args = {"n_pixels": fid.size, "face_id": up(fid), "bary": up(bary.T.astype(real)),
+                "faces": up(f.astype(np.int32).reshape(-1)), "vertex_color": up(colors.astype(real)),
+                **{f"bg_{c}": real(x) for c, x in zip("rgba", bg)}, "color": out}
+        self.enqueue(kernel, fid.size, args)
+        result = self.memory.fetch(result, out)
+        del args                # (held until the fetch, as in shade_points)
+        return result
+
+    def settings(self, *, shading="phong", specular="blinn", precision="float", toon=True, specialize=True,
+                 tiled=None, rasterizer=None) -> FrameSettings:
+        """Every setting of a frame, validated (rasterizer None: the renderer's)."""
+        return frame_settings(shading=shading, specular=specular, precision=precision, toon=toon,
+                              specialize=specialize, tiled=tiled,
+                              rasterizer=self.rasterizer if rasterizer is None else rasterizer)
 
     def plan(self, scene: Scene, width: int = 1, height: int = 1, *, shading: str = "phong",
-             specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None) -> Plan:
+             specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None,
+             rasterizer=None) -> Plan:
         """What a render of scene would simulate, and why (see clshade.plan)."""
         if not isinstance(scene, Scene):
             raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
         width, height = v.image_size(width, height)
-        v.choice("shading", shading, SHADINGS)
-        v.choice("specular", specular, SPECULAR_MODELS)
-        v.choice("precision", precision, PRECISIONS)
-        if tiled not in (None, True, False):
-            raise ValidationError(f"tiled: expected None (decide), True or False, got {tiled!r}")
-        return make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=shading,
-                         specular=specular, precision=precision, specialize=bool(specialize), tiled=tiled,
-                         scene=scene, aspect=width / height)
+        s = self.settings(shading=shading, specular=specular, precision=precision, specialize=specialize,
+                          tiled=tiled, rasterizer=rasterizer)
+        return self._plan(scene, width, height, s)
+
+    def _plan(self, scene: Scene, width: int, height: int, s: FrameSettings) -> Plan:
+        return make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=s.shading,
+                         specular=s.specular, precision=s.precision, specialize=s.specialize, tiled=s.tiled,
+                         scene=scene, aspect=width / height, rasterizer=s.rasterizer)
 
     def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
                specular: str = "blinn", precision: str = "float", toon=True, *,
-               specialize: bool = True, tiled=None, gbuffer: GBuffer | None = None) -> Frame:
+               specialize: bool = True, tiled=None, gbuffer: GBuffer | None = None,
+               rasterizer: str | None = None) -> Frame:
         """Render scene into a width x height Frame.
 
         shading: flat (lighting once per face, Newell normal at the centroid),
@@ -311,120 +286,68 @@ class Renderer:
         lights per 16x16 tile for per-pixel shading.
         gbuffer: relight an earlier frame's G-buffer (frame.gbuffer) instead
         of rasterizing again; valid when the scene's geometry, camera and
-        image size are unchanged (lights and materials may change)."""
-        t0 = time.perf_counter()
-        plan = self.plan(scene, width, height, shading=shading, specular=specular, precision=precision,
-                         specialize=specialize, tiled=tiled)
-        bands = packing.toon_bands(toon if shading == "toon" else None)
-        if shading == "toon" and bands is None:
-            raise ValidationError("toon: shading='toon' needs bands (True or a sequence), got None")
-        self.check_frame_fits(width, height, precision)
-        real = real_dtype(precision)
-        t_plan = time.perf_counter()
-        # Kernels first, so that a first frame's build time is reported on its own.
-        per_pixel = shading in ("phong", "toon")
-        # Per-pixel shading of a new G-buffer interpolates its position and
-        # normal planes on the device; tiled shading culls lights with them
-        # on the host first, and a given G-buffer brings its own.
-        n_faces = sum(o.mesh.n_faces for o in scene.objects)
-        n_vertices = sum(o.mesh.n_vertices for o in scene.objects)
-        device_attributes = (per_pixel and gbuffer is None and not plan.tiled
-                             and 0 < n_faces and 3 * max(n_faces, n_vertices) < 2 ** 31)   # int offsets
-        if per_pixel:
-            vw = self._vector_width(width * height, precision, width if plan.tiled else None)
-            kern = self._variant("shade_pixels.cl", precision, specular, bands is not None,
-                                 plan.defines + (f"VW={vw}",))["shade_pixels"]
-            if device_attributes:
-                interpolate = self.programs.kernels(
-                    "interpolate.cl", ("-DCLSHADE_DOUBLE",) if precision == "double" else ())["interpolate_gbuffer"]
-        else:
-            n_points = sum(o.mesh.n_vertices if shading == "gouraud" else o.mesh.n_faces for o in scene.objects)
-            vw = self._vector_width(n_points, precision)
-            kerns = self._variant("shade_vertices.cl", precision, specular, False, plan.defines + (f"VW={vw}",))
-        t_build = time.perf_counter()
+        image size are unchanged (lights and materials may change).
+        rasterizer: the host rasterizer for this frame (None: the renderer's)."""
+        clock = _Stopwatch()
+        with clock.stage("plan"):
+            job = self._plan_stage(scene, width, height, gbuffer, self.settings(
+                shading=shading, specular=specular, precision=precision, toon=toon, specialize=specialize,
+                tiled=tiled, rasterizer=rasterizer))
+        mode = MODES[job.settings.shading]
+        with clock.stage("build"):            # first, so that a first frame's build time is reported on its own
+            kernels = mode.build(self, job)
+        with clock.stage("raster"):
+            geometry, gb = self._raster_stage(job, mode)
+        with clock.stage("tiles"):
+            lighting = frame_lighting(self.memory, job, gb)
+        color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock)
+        timings = dict(clock.timings, total=time.perf_counter() - clock.start,
+                       kernel=_event_seconds(events["kernel"]), interpolate=_event_seconds(events["interpolate"]))
+        s = job.settings
+        return Frame(color=color, gbuffer=gb, timings=timings, shading=s.shading, specular=s.specular,
+                     precision=s.precision, device=describe(self.device), plan=job.plan, rasterizer=s.rasterizer)
 
-        if gbuffer is not None:
-            if not isinstance(gbuffer, GBuffer):
-                raise ValidationError(f"gbuffer: expected a clshade.GBuffer, got {type(gbuffer).__name__}")
-            if gbuffer.face_id.shape != (height, width) or gbuffer.dtype != real:
-                raise ValidationError(f"gbuffer: expected a {width}x{height} {np.dtype(real).name} G-buffer, got "
-                                      f"{gbuffer.width}x{gbuffer.height} {gbuffer.dtype}")
-            if gbuffer.material_id.max(initial=-1) >= len(scene.objects):
-                raise ValidationError("gbuffer: its material ids do not fit this scene's objects")
-        geom = eye_space_geometry(scene, cull_hidden=self.skip_hidden_faces) \
-            if gbuffer is None or not per_pixel else None
-        gb = gbuffer if gbuffer is not None else \
-            rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=real,
-                      attributes=per_pixel and not device_attributes,  # Gouraud and flat read none
-                      barycentrics=shading != "flat")                  # flat reads face ids only
-        t_raster = time.perf_counter()
+    # -- the stages of a frame ---------------------------------------------
+    def _plan_stage(self, scene, width, height, gbuffer, settings: FrameSettings) -> FrameJob:
+        """Check everything a frame is given, then plan it: no kernel is built
+        and nothing rasterized before the input is known to be good."""
+        if not isinstance(scene, Scene):
+            raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
+        width, height = v.image_size(width, height)
+        plan = self._plan(scene, width, height, settings)
+        self.check_frame_fits(width, height, settings.precision)
+        check_gbuffer(gbuffer, scene, width, height, settings.real)
+        return FrameJob(scene, width, height, settings, plan, gbuffer)
 
-        n_pix = width * height
-        bg = [real(c) for c in scene.background]
-        view = scene.camera.view
-        tile_records = packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation)
-        light_args = self._lighting_args(plan, tuple(o.material for o in scene.objects), view, bands, real,
-                                         tile_records)
-        tiles_x, offsets, ids = 1, np.zeros(2, np.int32), np.zeros(1, np.int32)
-        if plan.tiled:
-            no_ambient = [not any(light.ambient[:3]) for light in plan.tile_lights]
-            tiles_x, offsets, ids = tile_light_lists(gb.position_planes, gb.covered, tile_records, TILE_SIZE,
-                                                     cone_only=no_ambient)
-        t_tiles = time.perf_counter()
-        color, out = self._result((height, width, 4), real)
-        events: list = []
-        flat_face = gb.face_id.reshape(-1)
-        attribute_events: list = []
-        plane_bytes = 3 * n_pix * np.dtype(real).itemsize       # one (3, H, W) plane set
-        if per_pixel:
-            if device_attributes:
-                # the same planes GBuffer.position_planes / normal_planes would give, made on the device
-                planes = self._take_scratch(plane_bytes, 2)
-                attribute_args = [np.int32(n_pix), self._in(flat_face), self._in(gb.bary_planes),
-                                  self._in(geom.faces.reshape(-1)), self._in(geom.vertices.astype(real)),
-                                  self._in(geom.vertex_normals.astype(real)), *planes]
-            else:
-                planes = [self._in(gb.position_planes), self._in(gb.normal_planes)]
-            bufs = [*planes, self._in(gb.material_id.reshape(-1))]
-            tile_args = [np.int32(width), np.int32(tiles_x), self._in(offsets), self._in(ids)]
+    def _raster_stage(self, job: FrameJob, mode) -> tuple:
+        """(eye-space geometry or None, G-buffer): the given G-buffer, or a new
+        one with what the mode reads of it; the geometry where the raster or
+        the mode reads it."""
+        scene = job.scene
+        geometry = None
+        if job.gbuffer is None or mode.shades_geometry:
+            geometry = eye_space_geometry(scene, cull_hidden=self.skip_hidden_faces)
+        if job.gbuffer is not None:
+            return geometry, job.gbuffer
+        needs = mode.raster_needs(job)
+        gb = rasterize(geometry, scene.camera.projection_matrix(job.width / job.height), job.width, job.height,
+                       dtype=job.settings.real, attributes=needs.attributes, barycentrics=needs.barycentrics,
+                       backend=job.settings.rasterizer)
+        return geometry, gb
+
+    def _shade_stage(self, job: FrameJob, mode, kernels, geometry, gb, lighting, clock) -> tuple:
+        """Upload, shade and download (each timed): the colour image and the
+        profiling events of the kernels, by Frame.timings entry."""
+        with clock.stage("upload"):
+            color, out = self.memory.result((job.height, job.width, 4), job.settings.real)
+            shading = mode.upload(self.memory, job, kernels, geometry, gb, lighting, out)
             self.queue.finish()
-            t_upload = time.perf_counter()
-            if device_attributes:
-                self._run(interpolate, n_pix, attribute_args, attribute_events)
-            self._run(kern, -(-n_pix // vw), [np.int32(n_pix), *bufs, *bg, *light_args, *tile_args, out], events)
-        else:
-            if shading == "gouraud":
-                pts, nrm, mats = geom.vertices, geom.vertex_normals, geom.vertex_material
-            else:
-                pts, nrm, mats = geom.face_centroids, geom.face_normals, geom.face_material
-            count = pts.shape[0]
-            point_colors = self._out(count * 4 * np.dtype(real).itemsize)
-            point_bufs = [self._in(pts.T.astype(real)), self._in(nrm.T.astype(real)), self._in(mats)]
-            face_buf = self._in(flat_face)
-            if shading == "gouraud":
-                resolve_bufs = [self._in(gb.bary_planes), self._in(geom.faces.reshape(-1))]
+        events = {"kernel": [], "interpolate": []}
+        with clock.stage("shade"):
+            for launch in shading.launches:
+                self.enqueue(launch.kernel, launch.items, launch.args, events[launch.timing])
             self.queue.finish()
-            t_upload = time.perf_counter()
-            self._run(kerns["shade_vertices"], -(-count // vw),
-                      [np.int32(count), *point_bufs, *light_args, point_colors], events)
-            if shading == "gouraud":
-                self._run(kerns["gouraud_resolve"], n_pix,
-                          [np.int32(n_pix), face_buf, *resolve_bufs, point_colors, *bg, out], events)
-            else:
-                self._run(kerns["flat_resolve"], n_pix,
-                          [np.int32(n_pix), face_buf, point_colors, *bg, out], events)
-        self.queue.finish()
-        t_shade = time.perf_counter()
-        if device_attributes:
-            self._give_scratch(plane_bytes, planes)
-        self._fetch(color, out)
-        t_end = time.perf_counter()
-        timings = {"plan": t_plan - t0, "build": t_build - t_plan, "raster": t_raster - t_build,
-                   "tiles": t_tiles - t_raster, "upload": t_upload - t_tiles, "shade": t_shade - t_upload,
-                   "download": t_end - t_shade, "total": t_end - t0,
-                   # device time of the lighting kernels, from OpenCL profiling events
-                   "kernel": sum((e.profile.end - e.profile.start) * 1e-9 for e in events),
-                   # and of the G-buffer interpolation on the device (0 when the host made the planes)
-                   "interpolate": sum((e.profile.end - e.profile.start) * 1e-9 for e in attribute_events)}
-        return Frame(color=color, gbuffer=gb, timings=timings, shading=shading, specular=specular,
-                     precision=precision, device=describe(self.device), plan=plan)
+        shading.release()
+        with clock.stage("download"):
+            self.memory.fetch(color, out)
+        return color, events

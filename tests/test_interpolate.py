@@ -77,8 +77,7 @@ def test_copying_buffers_as_on_a_gpu_gives_the_zero_copy_frame(renderer, shading
     # GPUs get copies of the host arrays (CL_MEM_COPY_HOST_PTR) where CPU
     # devices use them in place; the path is the same on PoCL when forced.
     scene = simple_scene(mesh=shapes.torus())
-    copying = clshade.Renderer(renderer.device)
-    copying._zero_copy = False
+    copying = clshade.Renderer(renderer.device, zero_copy=False)
     want = renderer.render(scene, 64, 48, shading=shading)
     got = copying.render(scene, 64, 48, shading=shading)
     assert np.array_equal(got.color, want.color)

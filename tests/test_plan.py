@@ -65,7 +65,7 @@ def test_no_spotlight_builds_without_the_spot_feature(renderer):
     assert "attenuation: off (every positional light has kl = kq = 0" in text
     # and that variant is what the renderer builds
     frame = renderer.render(scene_with(point=True, specular=False), 16, 16)
-    keys = [opts for (_, opts) in renderer.programs._kernels]
+    keys = [opts for (_, opts) in renderer.programs.variants()]
     assert any("-DN_SPOT=0" in opts and "-DNO_SPECULAR" in opts for opts in keys)
     assert frame.plan is not None and frame.plan.defines == plan.defines
 

@@ -147,13 +147,12 @@ def test_program_variants_are_built_once(renderer):
 
 
 @pytest.mark.parametrize("shading", clshade.SHADINGS)
-def test_simd_and_scalar_kernels_agree(renderer, monkeypatch, shading):
+def test_simd_and_scalar_kernels_agree(renderer, shading):
     # CPU devices shade 8 points per work-item (VW=8), GPUs and small or
     # double-precision point sets 1: both builds of the one model must agree.
     scene = golden_scene()
     simd = renderer.render(scene, 72, 40, shading=shading)
-    monkeypatch.setattr(renderer, "_vector_width", lambda *a, **k: 1)
-    scalar = renderer.render(scene, 72, 40, shading=shading)
+    scalar = clshade.Renderer(renderer.device, vector_width=1).render(scene, 72, 40, shading=shading)
     assert np.max(np.abs(simd.color - scalar.color)) <= 2e-6
 
 

@@ -200,9 +200,17 @@ def test_reference_validates_the_same_way():
 def test_nothing_runs_before_validation(renderer, monkeypatch):
     # A bad argument is rejected before any program is built or kernel queued.
     calls = []
-    monkeypatch.setattr(renderer, "_run", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr(renderer, "enqueue", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr(renderer.programs, "kernels", lambda *a, **k: calls.append(a))
     with pytest.raises(clshade.ValidationError):
         renderer.shade_points(np.zeros((2, 3)), np.zeros((2, 3)), clshade.Material(), [], toon=(2.0,))
     with pytest.raises(clshade.ValidationError):
         renderer.render(simple_scene(), 16, 16, precision="quad")
+    for bad in ("frame.gbuffer", np.zeros((16, 16))):
+        with pytest.raises(clshade.ValidationError, match="gbuffer: expected a clshade.GBuffer"):
+            renderer.render(simple_scene(), 16, 16, gbuffer=bad)
+    for setting in ({"rasterizer": "opengl"}, {"tiled": "yes"}, {"specialize": "no"}, {"specular": "ward"},
+                    {"shading": "toon", "toon": None}):
+        with pytest.raises(clshade.ValidationError, match=next(iter(setting)) if "toon" not in setting else "toon"):
+            renderer.render(simple_scene(), 16, 16, **setting)
     assert calls == []

@@ -1,0 +1,85 @@
+"""Host and device buffers of one OpenCL context: the one place buffers are made.
+
+Three kinds, each with the access it needs by construction:
+
+- inputs (:meth:`DeviceMemory.upload`): READ_ONLY copies or wraps of host arrays;
+- intermediates (:meth:`DeviceMemory.intermediate`, :meth:`DeviceMemory.take_scratch`):
+  READ_WRITE, since one kernel writes them and the next reads them;
+- results (:meth:`DeviceMemory.result`): WRITE_ONLY, read back with :meth:`DeviceMemory.fetch`.
+"""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pyopencl as cl
+
+_MF = cl.mem_flags
+
+
+class DeviceMemory:
+    """Buffers for kernels on one queue.
+
+    zero_copy: buffers wrap the host arrays (CL_MEM_USE_HOST_PTR) instead of
+    copying them in and out: right for a CPU device, which works on host
+    memory.  Scratch buffers (the interpolated G-buffer planes) are kept for
+    the next frame of the same size; taking and giving them back is
+    thread-safe, so a Renderer may be shared by threads."""
+
+    def __init__(self, context: cl.Context, queue: cl.CommandQueue, zero_copy: bool):
+        self.context = context
+        self.queue = queue
+        self.zero_copy = bool(zero_copy)
+        # Kept for the next frame of the same size: on a CPU device a new
+        # buffer's first touch costs page faults, about as much as the kernel
+        # that fills it.
+        self._scratch: dict = {}
+        self._scratch_lock = threading.Lock()
+
+    def upload(self, array: np.ndarray) -> cl.Buffer:
+        """A READ_ONLY buffer holding array (on a zero-copy device, array itself)."""
+        array = np.ascontiguousarray(array)
+        if array.nbytes == 0:                  # OpenCL has no empty buffers
+            array = np.zeros(1, dtype=array.dtype)
+        if self.zero_copy:                     # the buffer keeps a reference to the array
+            return cl.Buffer(self.context, _MF.READ_ONLY | _MF.USE_HOST_PTR, hostbuf=array)
+        return cl.Buffer(self.context, _MF.READ_ONLY | _MF.COPY_HOST_PTR, hostbuf=array)
+
+    def intermediate(self, nbytes: int) -> cl.Buffer:
+        """A device buffer that one kernel writes and a later one reads."""
+        return cl.Buffer(self.context, _MF.READ_WRITE, size=max(int(nbytes), 1))
+
+    def take_scratch(self, nbytes: int, count: int) -> list:
+        """count intermediate buffers of nbytes each, reused from an earlier frame where there are."""
+        with self._scratch_lock:
+            free = self._scratch.get(nbytes, [])
+            taken = [free.pop() for _ in range(min(count, len(free)))]
+        return taken + [self.intermediate(nbytes) for _ in range(count - len(taken))]
+
+    def give_scratch(self, nbytes: int, buffers: list) -> None:
+        """Keep buffers (from take_scratch, no kernel using them any more) for
+        the next frame; only the latest size is kept (at most 2 buffers)."""
+        with self._scratch_lock:
+            free = self._scratch.get(nbytes, [])
+            self._scratch = {nbytes: (free + list(buffers))[:2]}
+
+    def result(self, shape, dtype) -> tuple[np.ndarray, cl.Buffer]:
+        """A host array and the WRITE_ONLY buffer a kernel writes it through
+        (on a zero-copy device the same memory; read it with fetch)."""
+        array = np.empty(shape, dtype=dtype)
+        if self.zero_copy and array.nbytes:
+            return array, cl.Buffer(self.context, _MF.WRITE_ONLY | _MF.USE_HOST_PTR, hostbuf=array)
+        return array, cl.Buffer(self.context, _MF.WRITE_ONLY, size=max(int(array.nbytes), 1))
+
+    def fetch(self, array: np.ndarray, buffer: cl.Buffer) -> np.ndarray:
+        """array, holding what the queued kernels wrote to buffer (from result)."""
+        if array.nbytes == 0:
+            return array
+        if self.zero_copy:
+            # mapping a USE_HOST_PTR buffer synchronises the host array itself
+            mapped, _ = cl.enqueue_map_buffer(self.queue, buffer, cl.map_flags.READ, 0, array.shape, array.dtype)
+            mapped.base.release(self.queue)
+            self.queue.finish()
+        else:
+            cl.enqueue_copy(self.queue, array, buffer)
+        return array

@@ -1,0 +1,279 @@
+"""The shading modes as objects: per pixel, per vertex, per face.
+
+Every mode runs the one lighting function (kernels/lighting.h) on its own
+point set and says, for the stages of a frame (clshade.render):
+
+- what it needs from the G-buffer (:meth:`raster_needs`: barycentrics, and
+  whether the host interpolates the position and normal planes) and whether
+  it reads the eye-space geometry itself (``shades_geometry``);
+- which kernels it builds (:meth:`build`);
+- what it uploads and which kernels it enqueues (:meth:`upload`, returning a
+  :class:`ShadingPass` of :class:`Launch` es with their arguments by name).
+
+=============  =========================================================
+mode           where the lighting runs
+=============  =========================================================
+PerPixel       phong, toon: every covered pixel (shade_pixels.cl)
+PerVertex      gouraud: every vertex, colours blended per pixel
+PerFace        flat: every face's centroid, its colour per pixel
+=============  =========================================================
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from . import packing
+from .culling import TILE_SIZE, tile_light_lists
+from .programs import build_options
+
+
+@dataclass(frozen=True)
+class FrameJob:
+    """What every stage of one frame reads: the scene, the image size, the
+    validated settings (clshade.settings.FrameSettings), the plan, and the
+    G-buffer to relight (None: rasterize)."""
+    scene: object
+    width: int
+    height: int
+    settings: object
+    plan: object
+    gbuffer: object = None
+
+    @property
+    def n_pixels(self) -> int:
+        return self.width * self.height
+
+
+@dataclass(frozen=True)
+class RasterNeeds:
+    """What a mode reads of a new G-buffer: attributes, the position and
+    normal planes made by the host now; barycentrics, the barycentric planes."""
+    attributes: bool
+    barycentrics: bool
+
+
+@dataclass
+class Lighting:
+    """A frame's lighting arguments (clshade.abi.LIGHTING, uploaded) and its
+    per-tile light lists (tiled plans; otherwise one empty tile)."""
+    args: dict
+    tiles_x: int = 1
+    tile_offsets: np.ndarray = field(default_factory=lambda: np.zeros(2, np.int32))
+    tile_ids: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int32))
+
+
+@dataclass
+class Launch:
+    """One kernel to enqueue over `items` work-items with its arguments by
+    name; timing: the Frame.timings entry its device time adds to."""
+    kernel: object
+    items: int
+    args: dict
+    timing: str = "kernel"
+
+
+def _nothing() -> None:
+    pass
+
+
+@dataclass
+class ShadingPass:
+    """The launches of one frame's shading, in order, and what to do once
+    they are done (give scratch buffers back)."""
+    launches: list
+    release: Callable[[], None] = _nothing
+
+
+def background(scene, real) -> dict:
+    """The background colour as the kernels' bg_r .. bg_a scalars."""
+    return {f"bg_{c}": real(value) for c, value in zip("rgba", scene.background)}
+
+
+def lighting_args(memory, plan, materials, view, bands, real, tile_records=None) -> dict:
+    """clshade.abi.LIGHTING by name, uploaded: plan's lights moved to eye space
+    by view (4, 4), materials, the ambient sum, the toon bands (None: no
+    toon) and the tiled lights (tile_records: plan.tile_lights already
+    packed, when the caller has them)."""
+    if tile_records is None:
+        tile_records = packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation)
+    return {"n_lights": len(plan.lights),
+            "lights": memory.upload(packing.pack_lights(plan.lights, view, plan.fold_attenuation).astype(real)),
+            "materials": memory.upload(packing.pack_materials(materials).astype(real)),
+            "ambient": memory.upload(packing.ambient_sum(plan.all_lights).astype(real)),
+            "n_toon_bands": 0 if bands is None else bands.size,
+            "toon_bands": memory.upload((np.zeros(1) if bands is None else bands).astype(real)),
+            "n_extra": len(plan.tile_lights),
+            "extra_lights": memory.upload(tile_records.astype(real))}
+
+
+def frame_lighting(memory, job: FrameJob, gbuffer) -> Lighting:
+    """The lighting of a frame, with the per-tile light lists of a tiled plan
+    (culled with the G-buffer's position planes, on the host)."""
+    plan, scene = job.plan, job.scene
+    view = scene.camera.view
+    tile_records = packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation)
+    lighting = Lighting(lighting_args(memory, plan, tuple(o.material for o in scene.objects), view,
+                                      job.settings.bands, job.settings.real, tile_records))
+    if plan.tiled:
+        # a spotlight without ambient lights nothing outside its cone, so its cone may cull it too
+        cone_only = [not any(light.ambient[:3]) for light in plan.tile_lights]
+        lighting.tiles_x, lighting.tile_offsets, lighting.tile_ids = tile_light_lists(
+            gbuffer.position_planes, gbuffer.covered, tile_records, TILE_SIZE, cone_only=cone_only)
+    return lighting
+
+
+def lighting_kernels(programs, source: str, settings, plan, vector_width: int, toon: bool) -> dict:
+    """{name: kernel} of the lighting variant of source for these settings and plan."""
+    options = build_options(settings.precision, settings.specular, toon, plan.defines + (f"VW={vector_width}",))
+    return programs.kernels(source, options)
+
+
+class PerPixel:
+    """Lighting at every covered pixel, on the G-buffer's interpolated
+    position and normal (phong; toon with L.N in bands)."""
+    shades_geometry = False        # it reads the G-buffer's planes, not the mesh
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def attributes_on_device(self, job: FrameJob) -> bool:
+        """Whether the device interpolates the position and normal planes (the
+        interpolate_gbuffer kernel) instead of the host: for a new G-buffer
+        of an untiled frame (tiled shading culls lights with the planes on the
+        host first; a given G-buffer brings its own), while the kernel's int
+        offsets (3 * faces, 3 * vertices) fit."""
+        objects = job.scene.objects
+        n_faces = sum(o.mesh.n_faces for o in objects)
+        n_vertices = sum(o.mesh.n_vertices for o in objects)
+        return (job.gbuffer is None and not job.plan.tiled
+                and 0 < n_faces and 3 * max(n_faces, n_vertices) < 2 ** 31)
+
+    def raster_needs(self, job: FrameJob) -> RasterNeeds:
+        return RasterNeeds(attributes=not self.attributes_on_device(job), barycentrics=True)
+
+    def build(self, renderer, job: FrameJob) -> dict:
+        s, plan = job.settings, job.plan
+        vw = renderer.vector_width(job.n_pixels, s.precision, job.width if plan.tiled else None)
+        kernels = {"vector_width": vw,
+                   "shade": lighting_kernels(renderer.programs, "shade_pixels.cl", s, plan, vw,
+                                             s.toon)["shade_pixels"]}
+        if self.attributes_on_device(job):
+            kernels["interpolate"] = renderer.programs.kernels(
+                "interpolate.cl", ("-DCLSHADE_DOUBLE",) if s.precision == "double" else ())["interpolate_gbuffer"]
+        return kernels
+
+    def upload(self, memory, job: FrameJob, kernels: dict, geometry, gbuffer, lighting: Lighting,
+               color) -> ShadingPass:
+        real, n = job.settings.real, job.n_pixels
+        launches, release = [], _nothing
+        if "interpolate" in kernels:
+            # the same planes GBuffer.position_planes / normal_planes would give, made on the device
+            plane_bytes = 3 * n * np.dtype(real).itemsize      # one (3, H, W) plane set
+            planes = memory.take_scratch(plane_bytes, 2)
+            launches.append(Launch(kernels["interpolate"], n, {
+                "n_pixels": n, "face_id": memory.upload(gbuffer.face_id.reshape(-1)),
+                "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
+                "vertex_position": memory.upload(geometry.vertices.astype(real)),
+                "vertex_normal": memory.upload(geometry.vertex_normals.astype(real)),
+                "position": planes[0], "normal": planes[1]}, timing="interpolate"))
+            release = lambda: memory.give_scratch(plane_bytes, planes)   # noqa: E731
+        else:
+            planes = [memory.upload(gbuffer.position_planes), memory.upload(gbuffer.normal_planes)]
+        launches.append(Launch(kernels["shade"], -(-n // kernels["vector_width"]), {
+            "n_pixels": n, "position": planes[0], "normal": planes[1],
+            "material": memory.upload(gbuffer.material_id.reshape(-1)),
+            **background(job.scene, real), **lighting.args,
+            "image_width": job.width, "tiles_x": lighting.tiles_x,
+            "tile_offsets": memory.upload(lighting.tile_offsets), "tile_lights": memory.upload(lighting.tile_ids),
+            "color": color}))
+        return ShadingPass(launches, release)
+
+
+class _PerPoint:
+    """Lighting at mesh points (shade_vertices), then a per-pixel resolve of
+    their colours (gouraud_resolve / flat_resolve)."""
+    shades_geometry = True         # its points are the mesh's
+    resolve = ""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def count(self, objects) -> int:
+        raise NotImplementedError
+
+    def points(self, geometry) -> tuple:
+        """Eye-space (positions (N, 3), normals (N, 3), material ids (N,)) of the lit points."""
+        raise NotImplementedError
+
+    def resolve_args(self, memory, job: FrameJob, geometry, gbuffer) -> dict:
+        raise NotImplementedError
+
+    def build(self, renderer, job: FrameJob) -> dict:
+        s = job.settings
+        vw = renderer.vector_width(self.count(job.scene.objects), s.precision)
+        kernels = lighting_kernels(renderer.programs, "shade_vertices.cl", s, job.plan, vw, False)
+        return {"vector_width": vw, "shade": kernels["shade_vertices"], "resolve": kernels[self.resolve]}
+
+    def upload(self, memory, job: FrameJob, kernels: dict, geometry, gbuffer, lighting: Lighting,
+               color) -> ShadingPass:
+        real, n = job.settings.real, job.n_pixels
+        positions, normals, materials = self.points(geometry)
+        count = positions.shape[0]
+        # written by the lighting kernel, read by the resolve
+        point_colors = memory.intermediate(count * 4 * np.dtype(real).itemsize)
+        light = Launch(kernels["shade"], -(-count // kernels["vector_width"]), {
+            "n_points": count, "position": memory.upload(positions.T.astype(real)),
+            "normal": memory.upload(normals.T.astype(real)), "material": memory.upload(materials),
+            **lighting.args, "color": point_colors})
+        resolve = Launch(kernels["resolve"], n, {
+            "n_pixels": n, "face_id": memory.upload(gbuffer.face_id.reshape(-1)),
+            **self.resolve_args(memory, job, geometry, gbuffer), **background(job.scene, real),
+            "color": color})
+        resolve.args[self.colors_arg] = point_colors
+        return ShadingPass([light, resolve])
+
+
+class PerVertex(_PerPoint):
+    """Gouraud: lighting at every vertex, colours blended per pixel by the
+    G-buffer's perspective-correct barycentrics."""
+    resolve = "gouraud_resolve"
+    colors_arg = "vertex_color"
+
+    def raster_needs(self, job: FrameJob) -> RasterNeeds:
+        return RasterNeeds(attributes=False, barycentrics=True)
+
+    def count(self, objects) -> int:
+        return sum(o.mesh.n_vertices for o in objects)
+
+    def points(self, geometry) -> tuple:
+        return geometry.vertices, geometry.vertex_normals, geometry.vertex_material
+
+    def resolve_args(self, memory, job, geometry, gbuffer) -> dict:
+        return {"bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1))}
+
+
+class PerFace(_PerPoint):
+    """Flat: lighting once per face (Newell normal at the centroid), that
+    colour on every pixel of the face.  Reads face ids only (no barycentrics)."""
+    resolve = "flat_resolve"
+    colors_arg = "face_color"
+
+    def raster_needs(self, job: FrameJob) -> RasterNeeds:
+        return RasterNeeds(attributes=False, barycentrics=False)
+
+    def count(self, objects) -> int:
+        return sum(o.mesh.n_faces for o in objects)
+
+    def points(self, geometry) -> tuple:
+        return geometry.face_centroids, geometry.face_normals, geometry.face_material
+
+    def resolve_args(self, memory, job, geometry, gbuffer) -> dict:
+        return {}
+
+
+#: The mode object of each name in clshade.settings.SHADINGS.
+MODES = {"flat": PerFace("flat"), "gouraud": PerVertex("gouraud"), "phong": PerPixel("phong"),
+         "toon": PerPixel("toon")}
