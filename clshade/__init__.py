@@ -13,13 +13,15 @@ do the lighting: one lighting model for flat, Gouraud, Phong and toon shading.
 from .errors import (DeviceError, KernelBuildError, NoOpenCLError, PrecisionError,
                      ValidationError)
 from .raster import GBuffer
-from .render import SHADINGS, Frame, Renderer
+from .frame import Frame
+from .render import Renderer
+from .settings import PRECISIONS, RASTERIZERS, SHADINGS, SPECULAR_MODELS
 from .scene import Camera, Material, Mesh, Object, PointLight, Scene, SpotLight
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Camera", "DeviceError", "Frame", "GBuffer", "KernelBuildError", "Material", "Mesh",
-    "NoOpenCLError", "Object", "PointLight", "PrecisionError", "Renderer", "SHADINGS",
-    "Scene", "SpotLight", "ValidationError",
+    "NoOpenCLError", "Object", "PointLight", "PRECISIONS", "PrecisionError", "RASTERIZERS", "Renderer",
+    "SHADINGS", "SPECULAR_MODELS", "Scene", "SpotLight", "ValidationError",
 ]

@@ -15,9 +15,8 @@ import sys
 from pathlib import Path
 
 from .errors import DeviceError, ValidationError
-
-SHADINGS = ("flat", "gouraud", "phong", "toon")
-STAGES = ("build", "raster", "upload", "shade", "download", "total", "kernel")
+from .frame import TIMINGS as STAGES
+from .settings import PRECISIONS, RASTERIZERS, SHADINGS, SPECULAR_MODELS
 
 EPILOG = """examples:
   clshade render scenes/demo.toml -o out/phong.png --shading phong --size 1920x1080
@@ -70,7 +69,7 @@ def _load(args):
 def _settings(sf, args) -> dict:
     """Render settings: the scene file's, overridden by the command line."""
     kwargs = sf.render_kwargs()
-    for key in ("shading", "specular", "precision"):
+    for key in ("shading", "specular", "precision", "rasterizer"):
         value = getattr(args, key, None)
         if value is not None:
             kwargs[key] = value
@@ -103,7 +102,7 @@ def _render(args) -> int:
         scene = sf.scene
         kinds = {"point": 0, "directional": 0, "spot": 0}
         for light in scene.lights:
-            kinds["spot" if hasattr(light, "cutoff") else "directional" if light.directional else "point"] += 1
+            kinds[light.kind] += 1
         table = Table(title="how this frame was made", title_justify="left", show_header=False)
         table.add_column("what")
         table.add_column("value")
@@ -112,7 +111,8 @@ def _render(args) -> int:
                                f"{sum(o.mesh.n_vertices for o in scene.objects)} vertices")
         table.add_row("lights", ", ".join(f"{n} {k}" for k, n in kinds.items()) or "none")
         table.add_row("camera", f"{scene.camera.projection}, eye {scene.camera.eye}, at {scene.camera.at}")
-        table.add_row("shading", f"{frame.shading} (specular {frame.specular}, precision {frame.precision})")
+        table.add_row("shading", f"{frame.shading} (specular {frame.specular}, precision {frame.precision}, "
+                                 f"rasterizer {frame.rasterizer})")
         where = {"flat": "lighting once per face (Newell normal at the centroid)",
                  "gouraud": "lighting once per vertex, colours interpolated per pixel",
                  "phong": "lighting once per covered pixel on the interpolated normal",
@@ -260,9 +260,11 @@ def _add_scene_options(p, *, shading: bool = True, output: str | None = None) ->
         p.add_argument("-o", "--output", required=True, metavar="DIR", help="the folder to write to")
     if shading:
         p.add_argument("--shading", choices=SHADINGS, help="shading mode (default: the scene file's, else phong)")
-    p.add_argument("--specular", choices=("blinn", "phong"), help="specular model (default: the scene file's)")
-    p.add_argument("--precision", choices=("float", "fast", "double"),
+    p.add_argument("--specular", choices=SPECULAR_MODELS, help="specular model (default: the scene file's)")
+    p.add_argument("--precision", choices=PRECISIONS,
                    help="kernel precision (default: the scene file's, else float)")
+    p.add_argument("--rasterizer", choices=RASTERIZERS,
+                   help="host rasterizer of the G-buffer (default: the renderer's)")
     p.add_argument("--size", type=_size, metavar="WxH", help="image size, e.g. 1920x1080 (default: the scene file's)")
     p.add_argument("--device", metavar="NAME", help="OpenCL device or platform name substring "
                                                     "(default: CLSHADE_DEVICE, else PoCL's CPU device)")

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from . import shapes
-from .render import SHADINGS, Renderer
+from .render import Renderer
+from .settings import SHADINGS
 from .scene import Camera, Material, Object, PointLight, Scene, SpotLight
 from .transforms import rotation, scaling, translation
 

@@ -94,6 +94,9 @@ class GBuffer:
 
     @property
     def bary_planes(self) -> np.ndarray:
+        """(3, H, W) barycentric planes.  A G-buffer made without them (a flat
+        frame's) makes them on first use by rasterizing the whole scene
+        again, which gives the planes bit for bit but costs a full raster."""
         with self._lock:
             if self._bary is None:
                 self._bary = self._barycentrics()
@@ -541,14 +544,17 @@ def _barycentric_weights(t: _RasterTriangles) -> tuple:
 
 
 def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np.ndarray,
-                   geometry: SceneGeometry, width: int, out: dict) -> None:
+                   geometry: SceneGeometry, width: int, out: dict, *, barycentrics: bool,
+                   attributes: bool) -> None:
     """Fill the G-buffer at pixels pix (one batch), won by triangles tri of t.
 
-    weights: _barycentric_weights(t).  out: the flat G-buffer arrays
-    (face_id, material_id: (H*W,) int32; planes: three (3, H*W) arrays:
-    position, normal, barycentric) and, when the position and normal planes
-    are made now, the geometry's face corners and vertex attributes as
-    columns (see _interpolate_at)."""
+    weights: _barycentric_weights(t) (None without barycentrics).  out: the
+    flat G-buffer arrays (face_id, material_id: (H*W,) int32; planes: three
+    (3, H*W) arrays: position, normal, barycentric, None where not made) and,
+    with attributes, the geometry's face corners and vertex attributes as
+    columns (see _interpolate_at).  barycentrics: write the barycentric
+    planes (flat shading reads face ids only); attributes: also the position
+    and normal planes (needs barycentrics)."""
     planes = out["planes"]
     # indices as intp once: numpy converts any other index type on every use
     p_w, t_w = pix.astype(np.intp), tri.astype(np.intp)
@@ -556,7 +562,7 @@ def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np
     out["face_id"][p_w] = face
     face = face.astype(np.intp)
     out["material_id"][p_w] = geometry.face_material[face]
-    if planes[2] is None:                   # no barycentrics asked for (flat shading)
+    if not barycentrics:
         return
     e_image, q_scale = weights
     # pixel column and row, exactly, in float64 (pixel indices are below 2**31:
@@ -576,7 +582,7 @@ def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np
             bary[i][clipped] = mapped[:, i]
     # the stored barycentrics: rounded to the planes' dtype, the attributes interpolated from those
     bary = [b.astype(planes[2].dtype, copy=False) for b in bary]
-    if "vertex_columns" in out:
+    if attributes:
         _interpolate_at(out, p_w, face, bary)
     for i in range(3):
         planes[2][i, p_w] = bary[i]
@@ -676,7 +682,8 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         batches = [(t, weights, pix[k:k + CHUNK_FRAGMENTS], tri[k:k + CHUNK_FRAGMENTS])
                    for t, weights, pix, tri in _map(pool, claim, blocks)
                    for k in range(0, pix.size, CHUNK_FRAGMENTS)]
-        _map(pool, lambda batch: _write_winners(*batch, geometry, width, out), batches)
+        _map(pool, lambda batch: _write_winners(*batch, geometry, width, out, barycentrics=barycentrics,
+                                                attributes=attributes), batches)
     covered = out["face_id"] >= 0
     depth = np.where(covered, (zbuf >> np.uint64(32)).astype(np.uint32).view(np.float32), np.float32(1))
     planes = [None if plane is None else plane.reshape(3, height, width) for plane in out["planes"]]

@@ -77,10 +77,8 @@ from . import transforms
 from . import validate as v
 from .errors import ValidationError
 from .scene import Camera, Material, Mesh, Object, PointLight, Scene, SpotLight
+from .settings import PRECISIONS, SHADINGS, SPECULAR_MODELS
 
-SHADINGS = ("flat", "gouraud", "phong", "toon")
-SPECULARS = ("blinn", "phong")
-PRECISIONS = ("float", "fast", "double")
 LIGHT_TYPES = ("point", "directional", "spot")
 
 _TOP_KEYS = ("image", "render", "camera", "materials", "objects", "lights")
@@ -95,11 +93,6 @@ _LIGHT_KEYS = {
     "directional": ("type", "direction", *_COLOUR_KEYS),
     "spot": ("type", "position", "direction", "cutoff", "exponent", *_COLOUR_KEYS, "attenuation", "range"),
 }
-
-
-def _has_field(cls, name: str) -> bool:
-    import dataclasses
-    return any(f.name == name for f in dataclasses.fields(cls))
 
 
 @dataclass(frozen=True)
@@ -142,7 +135,7 @@ class SceneFile:
         object.__setattr__(self, "width", width)
         object.__setattr__(self, "height", height)
         v.choice("shading", self.shading, SHADINGS)
-        v.choice("specular", self.specular, SPECULARS)
+        v.choice("specular", self.specular, SPECULAR_MODELS)
         v.choice("precision", self.precision, PRECISIONS)
         meshes = tuple(self.meshes) or (None,) * len(self.scene.objects)
         if len(meshes) != len(self.scene.objects):
@@ -250,7 +243,7 @@ def _image(doc: dict) -> tuple:
 def _render(doc: dict) -> dict:
     t = _table("render", doc.get("render", {}), _RENDER_KEYS)
     out = {"shading": _string("render.shading", t.get("shading", "phong"), SHADINGS),
-           "specular": _string("render.specular", t.get("specular", "blinn"), SPECULARS),
+           "specular": _string("render.specular", t.get("specular", "blinn"), SPECULAR_MODELS),
            "precision": _string("render.precision", t.get("precision", "float"), PRECISIONS)}
     toon = t.get("toon", True)
     if isinstance(toon, bool):
@@ -427,8 +420,6 @@ def _light(where: str, t) -> PointLight | SpotLight:
     if "attenuation" in t:
         kwargs["attenuation"] = _numbers(f"{where}.attenuation", t["attenuation"], (3,))
     if "range" in t:
-        if not _has_field(PointLight, "range"):
-            _fail(f"{where}.range", "this version of clshade has no light range")
         kwargs["range"] = _number(f"{where}.range", t["range"])
     if kind == "directional":
         d = _numbers(f"{where}.direction", _required(where, t, "direction", "an array of 3 numbers"), (3,))
@@ -548,7 +539,7 @@ def _light_table(light) -> dict:
         t[k] = list(getattr(light, k))
     if not light.directional:
         t["attenuation"] = list(light.attenuation)
-        if getattr(light, "range", None) is not None:
+        if light.range is not None:
             t["range"] = float(light.range)
     return t
 

@@ -208,7 +208,9 @@ class _PerPoint:
         """Eye-space (positions (N, 3), normals (N, 3), material ids (N,)) of the lit points."""
         raise NotImplementedError
 
-    def resolve_args(self, memory, job: FrameJob, geometry, gbuffer) -> dict:
+    def resolve_args(self, memory, geometry, gbuffer, point_colors) -> dict:
+        """The resolve kernel's own arguments: the lit points' colours and what it
+        reads of the G-buffer besides face ids."""
         raise NotImplementedError
 
     def build(self, renderer, job: FrameJob) -> dict:
@@ -230,9 +232,8 @@ class _PerPoint:
             **lighting.args, "color": point_colors})
         resolve = Launch(kernels["resolve"], n, {
             "n_pixels": n, "face_id": memory.upload(gbuffer.face_id.reshape(-1)),
-            **self.resolve_args(memory, job, geometry, gbuffer), **background(job.scene, real),
+            **self.resolve_args(memory, geometry, gbuffer, point_colors), **background(job.scene, real),
             "color": color})
-        resolve.args[self.colors_arg] = point_colors
         return ShadingPass([light, resolve])
 
 
@@ -240,7 +241,6 @@ class PerVertex(_PerPoint):
     """Gouraud: lighting at every vertex, colours blended per pixel by the
     G-buffer's perspective-correct barycentrics."""
     resolve = "gouraud_resolve"
-    colors_arg = "vertex_color"
 
     def raster_needs(self, job: FrameJob) -> RasterNeeds:
         return RasterNeeds(attributes=False, barycentrics=True)
@@ -251,15 +251,15 @@ class PerVertex(_PerPoint):
     def points(self, geometry) -> tuple:
         return geometry.vertices, geometry.vertex_normals, geometry.vertex_material
 
-    def resolve_args(self, memory, job, geometry, gbuffer) -> dict:
-        return {"bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1))}
+    def resolve_args(self, memory, geometry, gbuffer, point_colors) -> dict:
+        return {"bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
+                "vertex_color": point_colors}
 
 
 class PerFace(_PerPoint):
     """Flat: lighting once per face (Newell normal at the centroid), that
     colour on every pixel of the face.  Reads face ids only (no barycentrics)."""
     resolve = "flat_resolve"
-    colors_arg = "face_color"
 
     def raster_needs(self, job: FrameJob) -> RasterNeeds:
         return RasterNeeds(attributes=False, barycentrics=False)
@@ -270,8 +270,8 @@ class PerFace(_PerPoint):
     def points(self, geometry) -> tuple:
         return geometry.face_centroids, geometry.face_normals, geometry.face_material
 
-    def resolve_args(self, memory, job, geometry, gbuffer) -> dict:
-        return {}
+    def resolve_args(self, memory, geometry, gbuffer, point_colors) -> dict:
+        return {"face_color": point_colors}
 
 
 #: The mode object of each name in clshade.settings.SHADINGS.

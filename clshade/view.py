@@ -273,7 +273,7 @@ def default_scene(mesh: Mesh, material: Material | None = None, lights=None, cam
     return Scene([obj], lights, camera, background)
 
 
-def _apply_camera(plotter, camera: Camera, scene: Scene) -> None:
+def _apply_camera(plotter, camera: Camera) -> None:
     cam = plotter.camera
     cam.position = camera.eye
     cam.focal_point = camera.at
@@ -317,7 +317,7 @@ def show_gouraud(mesh, material: Material | None = None, lights=None, camera: Ca
         pd.point_data["gouraud"] = np.floor(np.clip(rgba[:, :3], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
         plotter.add_mesh(pd, scalars="gouraud", rgb=True, lighting=False, interpolate_before_map=False,
                          show_scalar_bar=False)
-    _apply_camera(plotter, scene.camera, scene)
+    _apply_camera(plotter, scene.camera)
     plotter.camera_set = True
     return _finish(plotter, screenshot)
 
@@ -329,8 +329,8 @@ class Viewer:
     whenever the camera moves (mouse, keys or code).
 
     scene: a clshade.Scene; renderer: a clshade.Renderer (default: a new one);
-    shading, specular, precision, toon: as for Renderer.render (per-pixel
-    Phong by default); window_size: (W, H) in pixels; interactive_scale: the fraction
+    shading, specular, precision, toon, rasterizer: as for Renderer.render
+    (per-pixel Phong by default; checked here, before any window opens); window_size: (W, H) in pixels; interactive_scale: the fraction
     of the window's resolution rendered while the mouse is dragging (the full
     resolution follows when it is released).
 
@@ -341,18 +341,19 @@ class Viewer:
     ``last_frame`` is the most recent clshade.Frame."""
 
     def __init__(self, scene: Scene, renderer=None, *, shading: str = "phong", specular: str = "blinn",
-                 precision: str = "float", toon=True, window_size=(800, 600),
+                 precision: str = "float", toon=True, rasterizer: str | None = None, window_size=(800, 600),
                  off_screen: bool | None = None, interactive_scale: float = 0.5):
-        from .render import SHADINGS, Renderer
+        from .render import Renderer
         from . import validate as v
         if not isinstance(scene, Scene):
             raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
-        v.choice("shading", shading, SHADINGS)
         self.interactive_scale = v.scalar("interactive_scale", interactive_scale, minimum=0.0,
                                           maximum=1.0, exclusive_minimum=True)
         self.scene = scene
         self.renderer = renderer or Renderer()
-        self.options = dict(shading=shading, specular=specular, precision=precision, toon=toon)
+        self.options = dict(shading=shading, specular=specular, precision=precision, toon=toon,
+                            rasterizer=rasterizer)
+        self.renderer.settings(**self.options)      # every setting checked now, not at the first frame
         self.frames = 0
         self.last_frame = None
         self._dirty = True
@@ -365,7 +366,7 @@ class Viewer:
     def _setup(self) -> None:
         from vtkmodules.vtkRenderingCore import vtkTexture
         p = self.plotter
-        _apply_camera(p, self.scene.camera, self.scene)
+        _apply_camera(p, self.scene.camera)
         p.camera_set = True
         self._texture = vtkTexture()
         self._texture.InterpolateOff()

@@ -199,9 +199,7 @@ def test_file_errors(tmp_path):
         scenefile.dumps(scenefile.SceneFile(scene))
 
 
-def test_light_range_round_trips_where_the_library_has_it():
-    if not scenefile._has_field(clshade.PointLight, "range"):
-        pytest.skip("this clshade has no light range")
+def test_light_range_round_trips():
     sf = scenefile.loads(MINIMAL + "range = 5.5\n")
     assert sf.scene.lights[0].range == 5.5
     assert scenefile.loads(scenefile.dumps(sf)).scene.lights == sf.scene.lights

@@ -24,8 +24,8 @@ from clshade import reference, shapes
 from .. import common
 
 NAME = "accuracy"
-SHADINGS = ("flat", "gouraud", "phong", "toon")
-PRECISIONS = ("double", "float", "fast")
+SHADINGS = clshade.SHADINGS
+PRECISIONS = ("double",) + tuple(p for p in clshade.PRECISIONS if p != "double")   # the reference first
 
 FULL = {"size": (1920, 1080), "repeats": 3,
         "sphere": [(16, 8), (48, 24), (128, 64), (512, 256)],

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from clshade import shapes
+from clshade import SHADINGS, shapes
 
 from .. import common
 
 NAME = "stages"
-SHADINGS = ("flat", "gouraud", "phong", "toon")
 PARTS = ("raster", "upload", "shade", "download")
 
 
