@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+import threading
 import time
 from contextlib import contextmanager
 
@@ -119,6 +120,9 @@ class Renderer:
         self.queue = cl.CommandQueue(self.context,
                                      properties=cl.command_queue_properties.PROFILING_ENABLE)
         self.programs = ProgramCache(self.context)
+        # kernels are shared by every frame: setting a kernel's arguments and
+        # enqueueing it must not interleave with another thread's
+        self._enqueue_lock = threading.Lock()
         # A CPU device works on host memory: buffers then wrap the numpy arrays
         # (CL_MEM_USE_HOST_PTR) instead of copying them in and out.
         is_cpu = bool(self.device.type & cl.device_type.CPU)
@@ -132,8 +136,10 @@ class Renderer:
         """Enqueue kernel over n items (rounded up to whole work-groups) with
         args by parameter name (clshade.abi.KERNELS); its event is appended
         to events."""
-        kernel.set_args(*abi.ordered(kernel.function_name, args))
-        event = cl.enqueue_nd_range_kernel(self.queue, kernel, (_launch_size(n),), None)
+        ordered = abi.ordered(kernel.function_name, args)
+        with self._enqueue_lock:
+            kernel.set_args(*ordered)
+            event = cl.enqueue_nd_range_kernel(self.queue, kernel, (_launch_size(n),), None)
         if events is not None:
             events.append(event)
         return event

@@ -109,3 +109,14 @@ def test_the_command_line_takes_the_rasterizer_and_counts_light_kinds_as_the_pla
     with pytest.raises(SystemExit) as exc:
         cli.main(["render", str(scene), "-o", str(tmp_path / "b.png"), "--rasterizer", "opengl"])
     assert exc.value.code == 2
+
+
+def test_a_renderer_shared_by_threads_gives_each_frame_its_own_image(renderer):
+    from concurrent.futures import ThreadPoolExecutor
+    scenes = [simple_scene(lights=[clshade.PointLight((x, 2.0, 3.0))]) for x in (-2.0, 0.0, 2.0)]
+    want = {(i, s): renderer.render(scene, 40, 30, shading=s).color
+            for i, scene in enumerate(scenes) for s in clshade.SHADINGS}
+    jobs = list(want) * 3
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda job: renderer.render(scenes[job[0]], 40, 30, shading=job[1]).color, jobs))
+    assert all(np.array_equal(g, want[job]) for g, job in zip(got, jobs))
