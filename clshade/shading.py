@@ -8,7 +8,7 @@ point set and says, for the stages of a frame (clshade.render):
   it reads the eye-space geometry itself (``shades_geometry``);
 - which kernels it builds (:meth:`build`);
 - what it uploads and which kernels it enqueues (:meth:`upload`, returning a
-  :class:`ShadingPass` of :class:`Launch` es with their arguments by name).
+  :class:`ShadingPass`: its kernel launches, each with its arguments by name).
 
 =============  =========================================================
 mode           where the lighting runs
@@ -57,8 +57,11 @@ class RasterNeeds:
 
 @dataclass
 class Lighting:
-    """A frame's lighting arguments (clshade.abi.LIGHTING, uploaded) and its
-    per-tile light lists (tiled plans; otherwise one empty tile)."""
+    """A frame's lighting arguments (clshade.abi.LIGHTING by name, uploaded)
+    and its per-tile light lists (tiled plans; otherwise one empty tile):
+    tile t's lights are tile_ids[tile_offsets[t]:tile_offsets[t + 1]]
+    (tile_offsets (T + 1,) int32, tile_ids (M,) int32, T = tiles_x * tiles
+    down)."""
     args: dict
     tiles_x: int = 1
     tile_offsets: np.ndarray = field(default_factory=lambda: np.zeros(2, np.int32))
@@ -73,6 +76,18 @@ class Launch:
     items: int
     args: dict
     timing: str = "kernel"
+
+
+@dataclass(frozen=True)
+class ModeKernels:
+    """The kernels a mode built for one frame: shade, its lighting kernel,
+    built for vector_width points per work-item; resolve, the per-pixel pass
+    after a per-point one; interpolate, the device's G-buffer interpolation
+    (None where the mode has no such pass in this frame)."""
+    vector_width: int
+    shade: object
+    resolve: object = None
+    interpolate: object = None
 
 
 def _nothing() -> None:
@@ -154,26 +169,25 @@ class PerPixel:
     def raster_needs(self, job: FrameJob) -> RasterNeeds:
         return RasterNeeds(attributes=not self.attributes_on_device(job), barycentrics=True)
 
-    def build(self, renderer, job: FrameJob) -> dict:
+    def build(self, renderer, job: FrameJob) -> ModeKernels:
         s, plan = job.settings, job.plan
         vw = renderer.vector_width(job.n_pixels, s.precision, job.width if plan.tiled else None)
-        kernels = {"vector_width": vw,
-                   "shade": lighting_kernels(renderer.programs, "shade_pixels.cl", s, plan, vw,
-                                             s.toon)["shade_pixels"]}
+        interpolate = None
         if self.attributes_on_device(job):
-            kernels["interpolate"] = renderer.programs.kernels(
+            interpolate = renderer.programs.kernels(
                 "interpolate.cl", ("-DCLSHADE_DOUBLE",) if s.precision == "double" else ())["interpolate_gbuffer"]
-        return kernels
+        shade = lighting_kernels(renderer.programs, "shade_pixels.cl", s, plan, vw, s.toon)["shade_pixels"]
+        return ModeKernels(vw, shade, interpolate=interpolate)
 
-    def upload(self, memory, job: FrameJob, kernels: dict, geometry, gbuffer, lighting: Lighting,
+    def upload(self, memory, job: FrameJob, kernels: ModeKernels, geometry, gbuffer, lighting: Lighting,
                color) -> ShadingPass:
         real, n = job.settings.real, job.n_pixels
         launches, release = [], _nothing
-        if "interpolate" in kernels:
+        if kernels.interpolate is not None:
             # the same planes GBuffer.position_planes / normal_planes would give, made on the device
             plane_bytes = 3 * n * np.dtype(real).itemsize      # one (3, H, W) plane set
             planes = memory.take_scratch(plane_bytes, 2)
-            launches.append(Launch(kernels["interpolate"], n, {
+            launches.append(Launch(kernels.interpolate, n, {
                 "n_pixels": n, "face_id": memory.upload(gbuffer.face_id.reshape(-1)),
                 "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
                 "vertex_position": memory.upload(geometry.vertices.astype(real)),
@@ -182,7 +196,7 @@ class PerPixel:
             release = lambda: memory.give_scratch(plane_bytes, planes)   # noqa: E731
         else:
             planes = [memory.upload(gbuffer.position_planes), memory.upload(gbuffer.normal_planes)]
-        launches.append(Launch(kernels["shade"], -(-n // kernels["vector_width"]), {
+        launches.append(Launch(kernels.shade, -(-n // kernels.vector_width), {
             "n_pixels": n, "position": planes[0], "normal": planes[1],
             "material": memory.upload(gbuffer.material_id.reshape(-1)),
             **background(job.scene, real), **lighting.args,
@@ -213,24 +227,24 @@ class _PerPoint:
         reads of the G-buffer besides face ids."""
         raise NotImplementedError
 
-    def build(self, renderer, job: FrameJob) -> dict:
+    def build(self, renderer, job: FrameJob) -> ModeKernels:
         s = job.settings
         vw = renderer.vector_width(self.count(job.scene.objects), s.precision)
         kernels = lighting_kernels(renderer.programs, "shade_vertices.cl", s, job.plan, vw, False)
-        return {"vector_width": vw, "shade": kernels["shade_vertices"], "resolve": kernels[self.resolve]}
+        return ModeKernels(vw, kernels["shade_vertices"], resolve=kernels[self.resolve])
 
-    def upload(self, memory, job: FrameJob, kernels: dict, geometry, gbuffer, lighting: Lighting,
+    def upload(self, memory, job: FrameJob, kernels: ModeKernels, geometry, gbuffer, lighting: Lighting,
                color) -> ShadingPass:
         real, n = job.settings.real, job.n_pixels
         positions, normals, materials = self.points(geometry)
         count = positions.shape[0]
         # written by the lighting kernel, read by the resolve
         point_colors = memory.intermediate(count * 4 * np.dtype(real).itemsize)
-        light = Launch(kernels["shade"], -(-count // kernels["vector_width"]), {
+        light = Launch(kernels.shade, -(-count // kernels.vector_width), {
             "n_points": count, "position": memory.upload(positions.T.astype(real)),
             "normal": memory.upload(normals.T.astype(real)), "material": memory.upload(materials),
             **lighting.args, "color": point_colors})
-        resolve = Launch(kernels["resolve"], n, {
+        resolve = Launch(kernels.resolve, n, {
             "n_pixels": n, "face_id": memory.upload(gbuffer.face_id.reshape(-1)),
             **self.resolve_args(memory, geometry, gbuffer, point_colors), **background(job.scene, real),
             "color": color})
