@@ -26,7 +26,7 @@ MAX_WINDOW = (2400, 1200)
 
 def _as_image(name: str, image) -> np.ndarray:
     """(H, W, 3) uint8 RGB, or (H, W) float64 scalar map, of a Frame or an array."""
-    from .render import Frame
+    from .frame import Frame
     if isinstance(image, Frame):
         return image.to_uint8()[..., :3]
     arr = np.asarray(image)
@@ -49,7 +49,7 @@ def error_map(a, b) -> np.ndarray:
 
     a, b: clshade.Frame or (H, W, 3|4) float arrays of the same size (e.g.
     the Gouraud and the Phong frame of one scene)."""
-    from .render import Frame
+    from .frame import Frame
     ca = a.color if isinstance(a, Frame) else np.asarray(a, dtype=np.float64)
     cb = b.color if isinstance(b, Frame) else np.asarray(b, dtype=np.float64)
     if ca.ndim != 3 or ca.shape[2] < 3 or ca.shape[:2] != cb.shape[:2] or cb.ndim != 3 or cb.shape[2] < 3:
@@ -180,7 +180,7 @@ def compare(frames, titles=None, screenshot=None, *, off_screen: bool | None = N
     window_size: (W, H) of the whole window; default: the panels at their own
     size, scaled down to fit MAX_WINDOW.  Returns the window's pixels,
     (H, W, 3) uint8, when off-screen or writing a screenshot, else None."""
-    from .render import Frame
+    from .frame import Frame
     if isinstance(frames, dict):
         if titles is not None:
             raise ValidationError("titles: give titles either as the dict's keys or as titles, not both")
