@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from clshade.scene import SpotLight
-
 
 def pack(scene):
     """(lights, products, materials) float32 for a scene's lights and materials."""
@@ -20,7 +18,7 @@ def pack(scene):
     for i, light in enumerate(scene.lights):
         lights[i, 0:4] = view @ np.asarray(light.position)
         lights[i, 9:12] = light.attenuation
-        if isinstance(light, SpotLight) and light.cutoff != 180.0:
+        if light.kind == "spot":
             d = view[:3, :3] @ np.asarray(light.direction)
             lights[i, 4:7] = d / np.linalg.norm(d)
             lights[i, 7] = light.cos_cutoff
