@@ -2,8 +2,8 @@
  *
  * Every kernel (per pixel, per vertex, per face, arbitrary points) calls
  * clshade_light() below, so flat, Gouraud, Phong and toon differ only in the
- * point set they light.  The equations are docs/design.md's (eye space, eye at the
- * origin):
+ * point set they light.  The equations are docs/design.md's (section 2; eye
+ * space, eye at the origin):
  *
  *   L = normalize(Lpos.xyz - p * Lpos.w)      w = 1 point/spot, w = 0 directional
  *   E = normalize(-p)
@@ -34,7 +34,8 @@
  *   VW                 points per work-item: 1, or 8 for explicit SIMD (CPU
  *                      devices: PoCL's own vectoriser gives up on this kernel)
  *
- * Numerical contract (constants from clshade/abi.py, shared with clshade/reference.py):
+ * Numerical contract (docs/design.md, section 3; the constants come from
+ * clshade/abi.py, which clshade/reference.py shares):
  *   - a vector whose largest component is <= GEOM_EPS has no direction:
  *     zero normal -> ambient only; light at the point -> L = N;
  *     point at the eye -> E = N
@@ -254,7 +255,8 @@ CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
 {
     const real w = (kind == KIND_DIRECTIONAL) ? (real)0 : (kind == KIND_ANY ? lt[LIGHT_POSITION + 3] : (real)1);
     realv Lx, Ly, Lz;
-    const realv d = clshade_unit3(lt[LIGHT_POSITION] - px * w, lt[LIGHT_POSITION + 1] - py * w, lt[LIGHT_POSITION + 2] - pz * w, &Lx, &Ly, &Lz);
+    const realv d = clshade_unit3(lt[LIGHT_POSITION] - px * w, lt[LIGHT_POSITION + 1] - py * w,
+                                  lt[LIGHT_POSITION + 2] - pz * w, &Lx, &Ly, &Lz);
     if (kind != KIND_DIRECTIONAL) {
         Lx = SEL(d > 0, Lx, Nx); Ly = SEL(d > 0, Ly, Ny); Lz = SEL(d > 0, Lz, Nz);   /* light at the point: L = N */
     }
@@ -262,14 +264,16 @@ CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
     realv att = RV(1);
 #ifndef NO_ATTENUATION
     if (kind != KIND_DIRECTIONAL) {
-        const realv a = RV(1) / R_MAX(lt[LIGHT_ATTENUATION] + d * lt[LIGHT_ATTENUATION + 1] + d * d * lt[LIGHT_ATTENUATION + 2], RV(ATT_MIN_DENOM));
+        const realv a = RV(1) / R_MAX(lt[LIGHT_ATTENUATION] + d * lt[LIGHT_ATTENUATION + 1]
+                                      + d * d * lt[LIGHT_ATTENUATION + 2], RV(ATT_MIN_DENOM));
         att = (w != (real)0) ? a : RV(1);
     }
 #endif
 
     realv spot = RV(1);
     if (kind == KIND_SPOT || kind == KIND_ANY) {
-        const realv cos_phi = -(Lx * lt[LIGHT_DIRECTION] + Ly * lt[LIGHT_DIRECTION + 1] + Lz * lt[LIGHT_DIRECTION + 2]);
+        const realv cos_phi = -(Lx * lt[LIGHT_DIRECTION] + Ly * lt[LIGHT_DIRECTION + 1]
+                                + Lz * lt[LIGHT_DIRECTION + 2]);
         const realv s = SEL(cos_phi >= lt[LIGHT_COS_CUTOFF] - SPOT_EDGE_EPS,
                             clshade_pow01(clshade_clamp01(cos_phi), RV(lt[LIGHT_EXPONENT])), 0);
         spot = (kind == KIND_SPOT || lt[LIGHT_IS_SPOT] != (real)0) ? s : RV(1);
@@ -318,14 +322,20 @@ CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
     const realv s = has_normal * att * spot * win;
 #ifndef NO_AMBIENT
     if (with_range) {          /* ambient of a range-limited light, windowed too */
-        acc[0] += win * lt[LIGHT_AMBIENT]; acc[1] += win * lt[LIGHT_AMBIENT + 1]; acc[2] += win * lt[LIGHT_AMBIENT + 2];
+        acc[0] += win * lt[LIGHT_AMBIENT];
+        acc[1] += win * lt[LIGHT_AMBIENT + 1];
+        acc[2] += win * lt[LIGHT_AMBIENT + 2];
     }
 #endif
     const realv sd = s * kd_term;
-    acc[3] += sd * lt[LIGHT_DIFFUSE]; acc[4] += sd * lt[LIGHT_DIFFUSE + 1]; acc[5] += sd * lt[LIGHT_DIFFUSE + 2];
+    acc[3] += sd * lt[LIGHT_DIFFUSE];
+    acc[4] += sd * lt[LIGHT_DIFFUSE + 1];
+    acc[5] += sd * lt[LIGHT_DIFFUSE + 2];
 #ifndef NO_SPECULAR
     const realv ss = s * ks_term;
-    acc[6] += ss * lt[LIGHT_SPECULAR]; acc[7] += ss * lt[LIGHT_SPECULAR + 1]; acc[8] += ss * lt[LIGHT_SPECULAR + 2];
+    acc[6] += ss * lt[LIGHT_SPECULAR];
+    acc[7] += ss * lt[LIGHT_SPECULAR + 1];
+    acc[8] += ss * lt[LIGHT_SPECULAR + 2];
 #endif
 }
 
