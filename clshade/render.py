@@ -71,6 +71,13 @@ def _event_seconds(events) -> float:
     return sum((e.profile.end - e.profile.start) * 1e-9 for e in events)
 
 
+def _scene_and_size(scene, width, height) -> tuple[int, int]:
+    """(width, height) as ints, once scene is known to be a Scene and the size valid."""
+    if not isinstance(scene, Scene):
+        raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
+    return v.image_size(width, height)
+
+
 def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
     """Raise ValidationError unless gbuffer (None: rasterize) can be relit as
     a width x height frame of scene in the real dtype."""
@@ -264,9 +271,7 @@ class Renderer:
              specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None,
              rasterizer=None) -> Plan:
         """What a render of scene would simulate, and why (see clshade.plan)."""
-        if not isinstance(scene, Scene):
-            raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
-        width, height = v.image_size(width, height)
+        width, height = _scene_and_size(scene, width, height)
         s = self.settings(shading=shading, specular=specular, precision=precision, specialize=specialize,
                           tiled=tiled, rasterizer=rasterizer)
         return self._plan(scene, width, height, s)
@@ -317,9 +322,7 @@ class Renderer:
     def _plan_stage(self, scene, width, height, gbuffer, settings: FrameSettings) -> FrameJob:
         """Check everything a frame is given, then plan it: no kernel is built
         and nothing rasterized before the input is known to be good."""
-        if not isinstance(scene, Scene):
-            raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
-        width, height = v.image_size(width, height)
+        width, height = _scene_and_size(scene, width, height)
         plan = self._plan(scene, width, height, settings)
         self.check_frame_fits(width, height, settings.precision)
         check_gbuffer(gbuffer, scene, width, height, settings.real)
