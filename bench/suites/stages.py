@@ -17,12 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from clshade import shapes
+from clshade import SHADINGS, shapes
 
 from .. import common, rasterizers
 
 NAME = "stages"
-SHADINGS = ("flat", "gouraud", "phong", "toon")
 PARTS = ("raster", "upload", "shade", "download")
 
 
