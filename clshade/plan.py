@@ -113,17 +113,36 @@ def _drop_reason(light, scene, visible_spheres, frustum, view) -> str | None:
     return None
 
 
+def viewer_of(camera) -> str:
+    """The viewer a camera implies (clshade.programs.VIEWERS): "infinite" for
+    an orthographic camera (its view rays are all parallel to -z, so the
+    direction to the viewer is +z at every point), "local" for a perspective
+    one (the eye at the origin)."""
+    return "infinite" if camera.projection == "orthographic" else "local"
+
+
+def _viewer_feature(viewer: str) -> Feature:
+    if viewer == "infinite":
+        return Feature("viewer at infinity", True, "orthographic camera: parallel view rays, E = (0, 0, 1)")
+    return Feature("viewer at infinity", False, "perspective camera: local viewer, E = normalize(-p)")
+
+
 def make_plan(lights, materials, *, shading: str = "phong", specular: str = "blinn", precision: str = "float",
-              specialize: bool = True, tiled=None, scene=None, aspect: float = 1.0) -> Plan:
+              specialize: bool = True, tiled=None, scene=None, aspect: float = 1.0, viewer=None) -> Plan:
     """Plan a frame (scene given) or a point set (scene None: no culling).
 
     lights: the scene's lights; materials: every material in use; tiled: None
-    (decide), True or False (only per-pixel shading can tile)."""
+    (decide), True or False (only per-pixel shading can tile); viewer: "local"
+    or "infinite" (None: from the scene's camera, local without a scene)."""
     lights = tuple(lights)
     per_pixel = shading in ("phong", "toon")
     features = []
+    if viewer is None:
+        viewer = viewer_of(scene.camera) if scene is not None else "local"
+    # not a specialisation but part of the model: the uber kernel gets it too
+    viewer_defines = ("VIEWER_AT_INFINITY",) if viewer == "infinite" else ()
     if not specialize:
-        defines = ("TILE_SIZE=%d" % culling.TILE_SIZE,)
+        defines = ("TILE_SIZE=%d" % culling.TILE_SIZE,) + viewer_defines
         features = [
             Feature("specialize", False, "specialize=False: one uber kernel, every feature tested at run time"),
             Feature("lights", bool(lights), f"{_plural(len(lights), 'light')}, none dropped"),
@@ -131,6 +150,7 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
             Feature("specular model", None, specular),
             Feature("precision", None, precision),
             Feature("tiled", False, "brute force: every pixel loops over every light"),
+            _viewer_feature(viewer),
         ]
         return Plan(shading, specular, precision, False, False, lights, tuple(range(len(lights))), (), (), (),
                     lights, tuple(features), defines, False)
@@ -210,6 +230,7 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
         Feature("precision", None, precision),
         Feature("tiled", use_tiles, (f"{culling.TILE_SIZE}x{culling.TILE_SIZE} tiles, lights culled per tile; "
                                      if use_tiles else "brute force; ") + tile_reason),
+        _viewer_feature(viewer),
     ]
     unrolled = len(main) <= MAX_UNROLLED_LIGHTS
     features.insert(1, Feature("light loop", unrolled, f"{_plural(len(main), 'light')} unrolled, one loop per kind"
@@ -228,6 +249,7 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
         defines.append("NO_AMBIENT")
     if use_tiles:
         defines.append("TILED")
+    defines += viewer_defines
     return Plan(shading, specular, precision, True, use_tiles, main_lights, tuple(main),
                 tuple(lights[i] for i in extra), tuple(extra), tuple(dropped), lights, tuple(features),
                 tuple(defines), not attenuation)

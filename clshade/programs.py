@@ -18,6 +18,11 @@ from .errors import KernelBuildError, PrecisionError
 
 PRECISIONS = ("float", "double", "fast")
 SPECULAR_MODELS = ("blinn", "phong")
+#: Where the viewer is for the specular term: "local" (E = normalize(-p), the
+#: eye at the origin: perspective cameras) or "infinite" (E = (0, 0, 1) at
+#: every point: orthographic cameras, whose view rays are parallel; GL's
+#: non-local viewer).  Built as -DVIEWER_AT_INFINITY.
+VIEWERS = ("local", "infinite")
 
 
 def kernel_dir() -> Path:

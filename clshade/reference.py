@@ -12,7 +12,7 @@ import numpy as np
 from . import validate as v
 from .errors import ValidationError
 from .packing import check_lights, check_material, toon_bands
-from .programs import PRECISIONS, SPECULAR_MODELS
+from .programs import PRECISIONS, SPECULAR_MODELS, VIEWERS
 from .scene import SpotLight
 
 GEOM_EPS = 1e-30        # a vector whose largest component is <= this has no direction
@@ -44,23 +44,29 @@ def _dot(a, b):
 
 
 def shade_points(positions, normals, material, lights, *, specular="blinn", toon=None,
-                 precision="float") -> np.ndarray:
+                 precision="float", viewer="local") -> np.ndarray:
     """Reference lighting at eye-space points; same signature as Renderer.shade_points.
 
-    positions, normals: (N, 3); lights in eye space.  Always computes in
-    float64 and returns (N, 4) float64 (precision is accepted and ignored)."""
+    positions, normals: (N, 3); lights in eye space.  viewer: "local" (E =
+    normalize(-p), perspective cameras) or "infinite" (E = (0, 0, 1),
+    orthographic cameras).  Always computes in float64 and returns (N, 4)
+    float64 (precision is accepted and ignored)."""
     p = v.finite_array("positions", positions, (None, 3))
     n = v.finite_array("normals", normals, (p.shape[0], 3))
     material = check_material(material)
     lights = check_lights(lights)
     v.choice("specular", specular, SPECULAR_MODELS)
     v.choice("precision", precision, PRECISIONS)
+    v.choice("viewer", viewer, VIEWERS)
     bands = toon_bands(toon)
 
     N, has_normal = _unit(n)
     has_normal = has_normal > 0
-    E, e_len = _unit(-p)
-    E = np.where((e_len > 0)[:, None], E, N)          # point at the eye: look along N
+    if viewer == "infinite":                          # parallel view rays along -z
+        E = np.broadcast_to([0.0, 0.0, 1.0], p.shape)
+    else:
+        E, e_len = _unit(-p)
+        E = np.where((e_len > 0)[:, None], E, N)      # point at the eye: look along N
     ka, kd, ks = (np.asarray(c[:3]) for c in (material.ambient, material.diffuse, material.specular))
     rgb = np.zeros((p.shape[0], 3))
     for light in lights:
@@ -123,6 +129,8 @@ def render(scene, width: int, height: int, shading: str = "phong", specular: str
     geom = eye_space_geometry(scene)
     gb = rasterize(geom, scene.camera.projection_matrix(width / height), width, height, dtype=np.float64)
     lights = tuple(_to_eye(light, scene.camera.view) for light in scene.lights)
+    # an orthographic camera's viewer is at infinity (E = (0, 0, 1)), as in the kernels
+    viewer = "infinite" if scene.camera.projection == "orthographic" else "local"
     color = np.empty((height, width, 4))
     color[:] = scene.background
     covered = gb.face_id >= 0
@@ -134,14 +142,16 @@ def render(scene, width: int, height: int, shading: str = "phong", specular: str
             pts = gb.position[covered][sel]
             nrm = gb.normal[covered][sel]
             lit = shade_points(pts, nrm, material, lights, specular=specular,
-                               toon=toon if shading == "toon" else None)
+                               toon=toon if shading == "toon" else None, viewer=viewer)
         elif shading == "gouraud":
             corners = geom.faces[face[sel]]
-            vcol = shade_points(geom.vertices, geom.vertex_normals, material, lights, specular=specular)
+            vcol = shade_points(geom.vertices, geom.vertex_normals, material, lights, specular=specular,
+                               viewer=viewer)
             bary = gb.barycentric[covered][sel]
             lit = np.einsum("ni,nij->nj", bary, vcol[corners])
         else:
-            fcol = shade_points(geom.face_centroids, geom.face_normals, material, lights, specular=specular)
+            fcol = shade_points(geom.face_centroids, geom.face_normals, material, lights, specular=specular,
+                               viewer=viewer)
             lit = fcol[face[sel]]
         block = color[covered]
         block[sel] = lit

@@ -15,7 +15,7 @@ from .errors import ValidationError
 from .culling import TILE_SIZE, tile_light_lists
 from .geometry import eye_space_geometry
 from .plan import Plan, make_plan
-from .programs import PRECISIONS, SPECULAR_MODELS, ProgramCache, build_options
+from .programs import PRECISIONS, SPECULAR_MODELS, VIEWERS, ProgramCache, build_options
 from .raster import GBuffer, rasterize
 from .scene import Scene
 
@@ -223,7 +223,7 @@ class Renderer:
 
     # -- public API --------------------------------------------------------
     def shade_points(self, positions, normals, material, lights, *, specular="blinn",
-                     toon=None, precision="float", specialize=True) -> np.ndarray:
+                     toon=None, precision="float", specialize=True, viewer="local") -> np.ndarray:
         """The lighting kernel at arbitrary eye-space points.
 
         positions, normals: (N, 3) float (any length normals; zero = no
@@ -231,7 +231,9 @@ class Renderer:
         SpotLight or a sequence of them, taken to be in eye space already;
         specular: 'blinn' or 'phong'; toon: None, True (the lecture's bands)
         or a sequence of band lower edges; precision: float, double or fast;
-        specialize: build for these lights' features (False: the uber kernel).
+        specialize: build for these lights' features (False: the uber kernel);
+        viewer: 'local' (E = normalize(-p), as under a perspective camera) or
+        'infinite' (E = (0, 0, 1), as under an orthographic camera).
         Returns (N, 4) RGBA, float32 (float64 for precision='double')."""
         p = v.bounded_coordinates("positions", v.finite_array("positions", positions, (None, 3)))
         n = v.finite_array("normals", normals, (p.shape[0], 3))
@@ -239,10 +241,12 @@ class Renderer:
         lights = packing.check_lights(lights)
         v.choice("specular", specular, SPECULAR_MODELS)
         v.choice("precision", precision, PRECISIONS)
+        v.choice("viewer", viewer, VIEWERS)
         bands = packing.toon_bands(toon)
         real = real_dtype(precision)
         plan = make_plan(lights, (material,), shading="toon" if bands is not None else "phong",
-                         specular=specular, precision=precision, specialize=specialize, tiled=False)
+                         specular=specular, precision=precision, specialize=specialize, tiled=False,
+                         viewer=viewer)
         count = p.shape[0]
         vw = self._vector_width(count, precision)
         kern = self._variant("shade_vertices.cl", precision, specular, bands is not None,

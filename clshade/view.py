@@ -230,6 +230,7 @@ def vertex_colors(scene: Scene, renderer=None, *, specular: str = "blinn", preci
     Renderer.shade_points).  Returns one (V_i, 4) RGBA array per object,
     float32 (float64 for precision='double'), linear and unclamped."""
     from .geometry import eye_space_geometry
+    from .plan import viewer_of
     from .render import Renderer
     if not isinstance(scene, Scene):
         raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
@@ -241,7 +242,8 @@ def vertex_colors(scene: Scene, renderer=None, *, specular: str = "blinn", preci
     for obj in scene.objects:
         stop = start + obj.mesh.n_vertices
         out.append(renderer.shade_points(geom.vertices[start:stop], geom.vertex_normals[start:stop],
-                                         obj.material, lights, specular=specular, precision=precision))
+                                         obj.material, lights, specular=specular, precision=precision,
+                                         viewer=viewer_of(scene.camera)))
         start = stop
     return out
 

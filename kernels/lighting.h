@@ -6,7 +6,9 @@
  * origin):
  *
  *   L = normalize(Lpos.xyz - p * Lpos.w)      w = 1 point/spot, w = 0 directional
- *   E = normalize(-p)
+ *   E = normalize(-p)    (local viewer: perspective cameras, the eye at the origin)
+ *   E = (0, 0, 1)        (VIEWER_AT_INFINITY: orthographic cameras, whose view
+ *                         rays are all parallel to -z; GL's non-local viewer)
  *   H = normalize(L + E)      (Blinn)    R = 2 (L.N) N - L      (Phong)
  *   I = sum_k  ka Ia_k + att_k spot_k (kd Id_k max(L.N, 0) + ks Is_k max(N.H, 0)^beta)
  *   specular = 0 where L.N <= 0;  spot = 0 outside the cone, cos(phi)^alpha inside;
@@ -21,6 +23,7 @@
  *   CLSHADE_FAST       built with -cl-fast-relaxed-math
  *   SPECULAR_PHONG     reflect-vector specular instead of Blinn's half vector
  *   TOON               quantise L.N to the lower edge of its band
+ *   VIEWER_AT_INFINITY E = (0, 0, 1) at every point (orthographic cameras)
  * Specialisation (absent = the uber kernel: every feature behind run-time tests):
  *   N_DIR, N_POINT, N_SPOT   compile-time counts of the lights array, which the
  *                            host orders directional, point, spot
@@ -37,7 +40,7 @@
  * Numerical contract (the same constants are in clshade/reference.py):
  *   - a vector whose largest component is <= GEOM_EPS has no direction:
  *     zero normal -> ambient only; light at the point -> L = N;
- *     point at the eye -> E = N
+ *     point at the eye -> E = N (local viewer only)
  *   - |L + E| too small (L = -E) -> no specular
  *   - powers: x^0 = 1 for every x >= 0, 0^y = 0 for y > 0 (no pow(0,0) NaN)
  *   - a point within SPOT_EDGE_EPS (in cosine) of the cone's edge is inside
@@ -407,8 +410,14 @@ CLSHADE_INLINE void clshade_light(realv px, realv py, realv pz,
     const realv has_normal = SEL(clshade_unit3(nx, ny, nz, &Nx, &Ny, &Nz) > 0, 1, 0);
 
     realv Ex, Ey, Ez;
+#ifdef VIEWER_AT_INFINITY
+    /* orthographic camera: every view ray runs along -z, so the direction to
+     * the viewer is +z everywhere (the viewer at infinity) */
+    Ex = RV(0); Ey = RV(0); Ez = RV(1);
+#else
     const realv e_len = clshade_unit3(-px, -py, -pz, &Ex, &Ey, &Ez);
     Ex = SEL(e_len > 0, Ex, Nx); Ey = SEL(e_len > 0, Ey, Ny); Ez = SEL(e_len > 0, Ez, Nz);   /* point at the eye: look along N */
+#endif
 
     const realv shininess = m->shininess;
     realv acc[9];
