@@ -16,10 +16,38 @@ FLOAT_TOL = 1e-5
 FAST_TOL = 5e-5
 DOUBLE_TOL = 1e-9
 
+#: Every rasterizer backend the rasterizer-facing tests (analytic frames, fill
+#: rule, snapping) run against.  The one place to add a backend.
+RASTERIZERS = ("numpy",)
+
 
 @pytest.fixture(scope="session")
 def renderer():
     return clshade.Renderer()
+
+
+_RENDERERS: dict = {}
+
+
+def renderer_for(backend: str):
+    """A Renderer (one per backend per session) whose frames are rasterized by backend."""
+    if backend not in _RENDERERS:
+        _RENDERERS[backend] = clshade.Renderer() if backend == "numpy" else clshade.Renderer(rasterizer=backend)
+    return _RENDERERS[backend]
+
+
+def rasterize_with(backend: str, geometry, projection, width, height, **kw):
+    """clshade.raster.rasterize on one backend (the numpy one takes no backend argument)."""
+    from clshade.raster import rasterize
+    if backend != "numpy":
+        kw["backend"] = backend
+    return rasterize(geometry, projection, width, height, **kw)
+
+
+@pytest.fixture(params=RASTERIZERS)
+def rasterizer(request):
+    """The name of a rasterizer backend (each test using it runs once per backend)."""
+    return request.param
 
 
 @pytest.fixture
