@@ -219,15 +219,18 @@ class Rectangle:
 
 @dataclasses.dataclass
 class Box:
-    """x = centre + axes @ diag(half) u for u in [-1, 1]^3; each face two
+    """x = centre + axes @ diag(half) @ twist u for u in [-1, 1]^3: a box,
+    or with a twist (a rotation applied before the scaling) a parallelepiped
+    whose face normals a model-view matrix would tilt; each face two
     triangles (exact), for flat shading."""
     centre: tuple
     half: tuple
     axes: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(3))
+    twist: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(3))
 
     @property
     def A(self):
-        return np.asarray(self.axes, dtype=np.float64) @ np.diag(self.half)
+        return np.asarray(self.axes, dtype=np.float64) @ np.diag(self.half) @ np.asarray(self.twist)
 
     def mesh(self):
         verts, faces = [], []

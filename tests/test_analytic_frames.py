@@ -215,9 +215,11 @@ def test_gouraud_colour(rasterizer, camera, precision):
 # viewer is at infinity (E = (0, 0, 1) everywhere).  So the face colour the
 # library lights at a triangle's centroid is the colour the oracle lights at
 # the hit point, exactly: float32 tolerance only.
+# The second is a parallelepiped (scaled after a rotation): a model-view
+# matrix would tilt its face normals, the inverse transpose does not.
 BOXES = [A.Rectangle((0, 0, -1.5), (2.6, 0, 0), (0, 1.8, 0.4)),
          A.Box((-0.7, 0, 0.2), (0.5, 0.3, 0.6), _rot(30, (1, 1, 0))),
-         A.Box((0.8, -0.1, 0.0), (0.3, 0.6, 0.25), _rot(-50, (0.2, 1, 0.4)))]
+         A.Box((0.8, -0.1, 0.0), (0.3, 0.6, 0.25), _rot(-50, (0.2, 1, 0.4)), _rot(40, (1, 0.3, 0.2)))]
 SHINY = [clshade.Material(ambient=(0.2,) * 3, diffuse=(0.6, 0.6, 0.5), specular=(0.5,) * 3, shininess=4),
          clshade.Material(ambient=(0.1,) * 3, diffuse=(0.8, 0.3, 0.2), specular=(0.6,) * 3, shininess=3),
          clshade.Material(ambient=(0.1,) * 3, diffuse=(0.2, 0.5, 0.8), specular=(0.5,) * 3, shininess=2)]
