@@ -3,6 +3,8 @@ and double builds, against the float64 reference and the agreed answers.
 
 Tolerances: float 1e-5, fast 5e-5, double 1e-9, relative to max(1, |value|)
 (the d -> 0 case is a million)."""
+import math
+
 import numpy as np
 import pytest
 
@@ -157,3 +159,61 @@ def test_double_needs_fp64(renderer, monkeypatch):
     monkeypatch.setattr(renderer, "programs", cache)
     with pytest.raises(clshade.PrecisionError, match="cl_khr_fp64"):
         renderer.shade_points([[0, 0, -1]], [[0, 0, 1]], clshade.Material(), [], precision="double")
+
+
+def test_every_catalogue_case_has_a_hand_answer():
+    # agreement with the float64 reference alone would let a shared mistake through
+    assert [c.name for c in CASES if c.expect is None] == []
+
+
+# -- exactly on an edge: toon bands and the spot cone ---------------------------
+
+MATTE = clshade.Material(ambient=(0.1, 0.1, 0.1), diffuse=(0.6, 0.6, 0.6), specular=(0, 0, 0))
+
+
+@pytest.mark.parametrize("side", ["reference", "float", "double"])
+def test_toon_exactly_on_band_edges(renderer, side):
+    # Bands (1.0, 0.8, 0.5).  L = (3, 0, 4) / 5 against N = (0, 0, 1) gives
+    # L.N = 0.8 exactly in float32 and float64 (scaled by its largest
+    # component to (0.75, 0, 1), length 1.25, z = 1 / 1.25: the correctly
+    # rounded 0.8, as is the band edge), and L = N gives exactly 1.  A value
+    # on an edge belongs to that band (L.N >= edge): 0.8 and 1.0; with L.N >
+    # edge it would fall to 0.5 and 0.8.
+    pts, nrm = [[0, 0, -5]] * 2, [[0, 0, 1]] * 2
+    lights = [[clshade.PointLight((3, 0, 4, 0), ambient=(0.2, 0.2, 0.2))],
+              [clshade.PointLight((0, 0, 1, 0), ambient=(0.2, 0.2, 0.2))]]
+    bands = (1.0, 0.8, 0.5)
+    for light, band in zip(lights, (0.8, 1.0)):
+        if side == "reference":
+            got = reference.shade_points(pts[:1], nrm[:1], MATTE, light, toon=bands)
+        else:
+            got = renderer.shade_points(pts[:1], nrm[:1], MATTE, light, toon=bands, precision=side)
+        assert got[0, 0] == pytest.approx(0.02 + 0.6 * band, abs=1e-7)
+
+
+@pytest.mark.parametrize("side", ["reference", "float", "double"])
+def test_spot_exactly_on_the_cone_edge_is_inside(renderer, side):
+    # A point is inside the cone when cos(phi) >= cos(cutoff) - SPOT_EDGE_EPS
+    # (1e-6).  Put cos(phi) exactly on that threshold, in the arithmetic of the
+    # side under test: the spot at (0, 0, t) points along +z, the point (-1,
+    # 0, 0) sees it along (1, 0, t), whose length rounds to exactly 1 for
+    # |t| < 1e-8 (float64) or 2e-4 (float32), so L = (1, 0, t) and cos(phi) =
+    # -L.D = -t.  Choosing t = -(cos(cutoff) - 1e-6), rounded as that side
+    # rounds, lands on the edge.  Exponent 0 and N = (1, 0, 0) (L.N = 1):
+    # inside gives ka Ia + kd Id = 0.02 + 0.6, outside ambient only.
+    # cos(cutoff) about 1e-4 (float32) or within 1e-8 of SPOT_EDGE_EPS (float64)
+    cutoff = 90 - math.degrees(1e-4 if side == "float" else 1e-6)
+    probe = clshade.SpotLight((0, 0, 0), (0, 0, 1), cutoff)
+    if side == "float":
+        t = float(-(np.float32(probe.cos_cutoff) - np.float32(reference.SPOT_EDGE_EPS)))
+        assert 0 < abs(t) < 2e-4 and np.float32(t) == t
+    else:
+        t = -(probe.cos_cutoff - reference.SPOT_EDGE_EPS)
+        assert 0 < abs(t) < 1e-8
+    spot = clshade.SpotLight((0, 0, t), (0, 0, 1), cutoff, exponent=0.0, ambient=(0.2, 0.2, 0.2))
+    pts, nrm = [[-1.0, 0.0, 0.0]], [[1.0, 0.0, 0.0]]
+    if side == "reference":
+        got = reference.shade_points(pts, nrm, MATTE, [spot])
+    else:
+        got = renderer.shade_points(pts, nrm, MATTE, [spot], precision=side)
+    assert got[0, 0] == pytest.approx(0.62, abs=1e-6)
