@@ -145,10 +145,20 @@ def test_non_uniform_scaling_keeps_normals_perpendicular():
 
 
 def test_model_matrix_normals_not_modelview(renderer):
-    # Rendering an ellipsoid: kernel agrees with the reference (which uses the
-    # same inverse-transpose) and the lit image is finite; a plain ModelView
-    # normal would tilt the highlight.
-    scene = simple_scene(mesh=shapes.sphere(1.0, 32, 16), model=scaling((1.5, 0.4, 1.0)))
+    # An ellipsoid x = S u (S = diag(1.5, 0.4, 1), u on the unit sphere):
+    # its true normal is the gradient of |S^-1 x|^2, S^-2 x, moved to eye
+    # space by the view's rotation.  The eye-space vertex normals must be
+    # that at every vertex (the mesh's vertex normals are exact, u); a plain
+    # model-view normal, S u, tilts by up to 60 degrees here.  The lit frame
+    # agrees with the reference, and tests/test_analytic_frames.py checks
+    # such frames against ray-cast ellipsoids.
+    s = np.array([1.5, 0.4, 1.0])
+    scene = simple_scene(mesh=shapes.sphere(1.0, 32, 16), model=scaling(tuple(s)))
+    geom = eye_space_geometry(scene)
+    world = scene.objects[0].mesh.vertices * s
+    true = (world / s ** 2) @ scene.camera.view[:3, :3].T
+    true /= np.linalg.norm(true, axis=1, keepdims=True)
+    np.testing.assert_allclose(np.sum(geom.vertex_normals * true, axis=1), 1.0, atol=1e-12)
     frame_vs_reference(renderer, scene, 48, 48, "phong", "float")
 
 

@@ -154,3 +154,21 @@ def test_toon_lecture_table(renderer, cos_theta, band):
 def test_toon_custom_bands(renderer):
     got = renderer.shade_points(P, N_UP, DIFFUSE_ONLY, [light_dir(60)], toon=(0.9, 0.4))
     assert got[0, 0] == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("side", ["kernel", "reference"])
+def test_viewer_at_infinity_and_local_viewer(renderer, side):
+    # The point (3, 0, -5) facing +z under a directional light along +z (L = N).
+    # Viewer at infinity (orthographic cameras): E = (0, 0, 1) = N, so H = N
+    # and the specular is full.  Local viewer (perspective): E = (-3, 0, 5) /
+    # sqrt 34, at atan(3/5) from N, so H is at half that angle.
+    from clshade import reference
+    m = clshade.Material(ambient=(0.1, 0.1, 0.1), diffuse=(0.6, 0.6, 0.6), specular=(0.5, 0.5, 0.5), shininess=20)
+    light = clshade.PointLight((0, 0, 1, 0), ambient=(0.2, 0.2, 0.2))
+    shade = renderer.shade_points if side == "kernel" else reference.shade_points
+    far = shade([[3, 0, -5]], N_UP, m, [light], viewer="infinite")
+    near = shade([[3, 0, -5]], N_UP, m, [light], viewer="local")
+    np.testing.assert_allclose(far[0, :3], 0.02 + 0.6 + 0.5, atol=1e-6)
+    np.testing.assert_allclose(near[0, :3], 0.02 + 0.6 + 0.5 * math.cos(math.atan(3 / 5) / 2) ** 20, atol=1e-6)
+    with pytest.raises(clshade.ValidationError, match="viewer"):
+        shade([[3, 0, -5]], N_UP, m, [light], viewer="orthographic")

@@ -218,3 +218,14 @@ def test_tile_boxes_match_a_loop_over_tiles():
         if cov.any():
             block = pos[:, y * tile:(y + 1) * tile, x * tile:(x + 1) * tile][:, cov]
             assert np.array_equal(lo[t], block.min(axis=1)) and np.array_equal(hi[t], block.max(axis=1))
+
+
+def test_orthographic_cameras_plan_the_viewer_at_infinity(renderer):
+    ortho = clshade.Camera.orthographic((0, 0, 4), (0, 0, 0), (0, 1, 0), height=3)
+    for specialize in (True, False):
+        plan = renderer.plan(simple_scene(camera=ortho), specialize=specialize)
+        assert "VIEWER_AT_INFINITY" in plan.defines
+        assert "viewer at infinity: on (orthographic camera" in plan.explain()
+        persp = renderer.plan(simple_scene(), specialize=specialize)
+        assert "VIEWER_AT_INFINITY" not in persp.defines
+        assert "viewer at infinity: off (perspective camera" in persp.explain()

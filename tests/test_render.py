@@ -111,8 +111,15 @@ def test_golden_image(renderer, shading):
     got = renderer.render(scene, 96, 96, shading=shading).to_uint8().astype(int)
     diff = np.abs(got - golden)
     # float32 vs float64 may round a channel to the neighbouring 8-bit step;
-    # toon band edges may flip a few pixels.
-    assert diff.max() <= (255 if shading == "toon" else 1)
+    # toon band edges may flip a few pixels, each by at most one band step of
+    # one light: 0.25 (the lecture table's spacing) times kd Id, at most
+    # 0.25 * 0.9 * 0.8 * 255 = 46 steps, plus the rounding step.
+    if shading == "toon":
+        step = 0.25 * max(max(o.material.diffuse[:3]) for o in scene.objects) \
+            * max(max(light.diffuse[:3]) for light in scene.lights) * 255
+        assert diff.max() <= step + 1
+    else:
+        assert diff.max() <= 1
     assert np.mean(diff.max(axis=-1) > 1) <= 0.002
 
 
@@ -128,10 +135,11 @@ def test_frame_bookkeeping_and_png(renderer, tmp_path):
     np.testing.assert_array_equal(back, u8)
 
 
-def test_double_precision_frame(renderer):
+@pytest.mark.parametrize("shading", clshade.SHADINGS)
+def test_double_precision_frame(renderer, shading):
     scene = golden_scene()
-    frame = renderer.render(scene, 48, 36, shading="phong", precision="double")
-    want, _ = reference.render(scene, 48, 36, shading="phong")
+    frame = renderer.render(scene, 48, 36, shading=shading, precision="double")
+    want, _ = reference.render(scene, 48, 36, shading=shading)
     assert frame.color.dtype == np.float64
     np.testing.assert_allclose(frame.color, want, atol=1e-9, rtol=0)
 
@@ -166,5 +174,16 @@ def test_relighting_a_gbuffer_equals_a_full_render(renderer):
     full = renderer.render(moved, 64, 48)
     assert relit.gbuffer is first.gbuffer and relit.timings["raster"] < full.timings["raster"]
     assert np.array_equal(relit.color, full.color)
+    # a changed material too: the relit frame takes the new one (and differs from the first)
+    torus = scene.objects[1]
+    gold = clshade.Material(ambient=(0.25, 0.2, 0.07), diffuse=(0.75, 0.6, 0.23, 0.6), specular=(0.6, 0.55, 0.37),
+                            shininess=51.2)
+    remade = clshade.Scene([scene.objects[0], clshade.Object(torus.mesh, gold, torus.model)], moved.lights,
+                           scene.camera, scene.background)
+    relit = renderer.render(remade, 64, 48, gbuffer=first.gbuffer)
+    assert np.array_equal(relit.color, renderer.render(remade, 64, 48).color)
+    on_torus = first.gbuffer.material_id == 1
+    assert np.all(relit.color[on_torus][:, 3] == np.float32(0.6))
+    assert np.all(np.abs(relit.color[on_torus] - full.color[on_torus]).max(axis=-1) > 1e-3)
     with pytest.raises(clshade.ValidationError, match="gbuffer"):
         renderer.render(moved, 32, 48, gbuffer=first.gbuffer)
