@@ -257,3 +257,23 @@ def test_orthographic_specular_uses_the_viewer_at_infinity(rasterizer):
     assert frame.gbuffer.covered.all()
     # by hand: L at 20 degrees from N = E, so N.H = cos 10 degrees
     np.testing.assert_allclose(frame.color[..., :3], math.cos(math.radians(10)) ** 50, atol=FLOAT_TOL)
+
+
+def test_a_floor_cut_by_the_near_plane(rasterizer):
+    # A 40 x 40 floor one unit below a camera that stands on it: its
+    # triangles reach behind the camera and are clipped at the near plane,
+    # and the clipped pieces' barycentrics must still refer to the original
+    # faces: every covered pixel's position is the ray's hit on the floor,
+    # and coverage is exactly the rays that hit it (between near and far).
+    cam = clshade.Camera.look_at((0, 0, 0), (0, -0.3, -1), (0, 1, 0), fov_y=60, near=0.1, far=100)
+    floor = [A.Rectangle((0, -1, 0), (20, 0, 0), (0, 0, -20), n=2)]
+    c = A.cast(floor, cam, W, H)
+    m = [clshade.Material(specular=(0, 0, 0))]
+    gb = renderer_for(rasterizer).render(A.scene_of(floor, m, [clshade.PointLight((0, 3, 0))], cam), W, H,
+                                         precision="double").gbuffer
+    assert c.covered.any() and not c.covered.all()
+    assert not np.any((gb.covered != c.covered) & ~c.silhouette())
+    inside = c.interior()
+    bound = A.position_bound(c, floor, cam, H)
+    err = np.linalg.norm(gb.position - c.position, axis=-1)
+    assert np.all(err[inside] <= bound[inside]), f"off by {np.max(err[inside] / bound[inside]):.3g} bounds"
