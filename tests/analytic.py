@@ -413,15 +413,16 @@ def normal_bound(c: Cast, shapes, position_error):
     Flat shapes: 0 (their normal is constant).  Ellipsoids: on the unit
     sphere the interpolated normal is the direction of the interpolated
     point u_mesh (normals are the points there, and interpolation is
-    linear), so its angle to the true u is at most |u_mesh - u| / (1 -
-    chord) <= position_error / (r_min (1 - chord)); the world normal
-    A^-T u turns by at most cond(A) times that angle."""
+    linear), so its angle to the true u is at most arcsin(|u_mesh - u| /
+    |u_mesh|) <= (pi / 2) |u_mesh - u| / (1 - chord), with |u_mesh - u| <=
+    position_error / r_min; the world normal A^-T u turns by at most cond(A)
+    times that angle (to first order in the angle)."""
     bound = np.zeros(c.index.shape)
     for k, shape in enumerate(shapes):
         sel = c.index == k
         r_min, cond = shape.surface_scale()
         if np.isfinite(r_min):
-            bound[sel] = cond * position_error[sel] / (r_min * (1.0 - shape.chord_error()))
+            bound[sel] = cond * (math.pi / 2) * position_error[sel] / (r_min * (1.0 - shape.chord_error()))
     return bound
 
 
@@ -429,26 +430,28 @@ def colour_bound(c: Cast, materials, lights, camera, position_error, normal_erro
     """(H, W) float64 bound on the colour change (every channel) when the
     hit point moves by position_error and its normal turns by normal_error.
 
-    Per light (unit vectors turn by dL <= dp / d_light, dE <= dp / |p| for
-    a local viewer, 0 at infinity; H = (L + E) / |L + E| turns by at most
-    (dL + dE) / |L + E|; R = 2 (L.N) N - L by at most 2 dN + dL... written
-    as 3 (dN + dL)): the diffuse term kd Id max(L.N, 0) changes by at most
-    kd Id (dN + dL), the specular ks Is x^beta by at most ks Is beta dx,
-    with dx <= dN + dH (Blinn) or dR + dE (Phong); attenuation
-    1 / (kc + kl d + kq d^2) by at most (kl + 2 kq d) dp / denom^2 (a
-    small-step bound: kq dp^2 is negligible here).  Spot lights are not
-    covered (the tests use none)."""
+    Angles between unit vectors bound their differences.  Per light: the
+    direction to a point light turns by dL <= arcsin(dp / d) <= (pi / 2) dp
+    / d (0 for a directional light), to a local viewer by dE <= (pi / 2) dp
+    / |p| (0 at infinity); H = (L + E) / |L + E| by dH <= (pi / 2) (dL +
+    dE) / |L + E|; R = 2 (L.N) N - L by dR <= 2 (dL + dN) + 2 dN + dL.  The
+    diffuse term kd Id max(L.N, 0) changes by at most kd Id (dN + dL), the
+    specular ks Is x^beta (beta >= 1) by at most ks Is beta dx, with dx <=
+    dN + dH (Blinn) or dR + dE (Phong); the attenuation 1 / (kc + kl d +
+    kq d^2) by at most (kl + 2 kq (d + dp)) dp / denom(d - dp)^2.  Spot
+    lights are not covered (the tests use none)."""
     bound = np.zeros(c.index.shape)
     eye_lights = [light_to_eye(light, camera) for light in lights]
     p, n = c.position, c.normal
     dp, dN = position_error, normal_error
     dist_eye = np.maximum(np.linalg.norm(p, axis=-1), 1e-9)
-    dE = np.zeros_like(dp) if viewer(camera) == "infinite" else dp / dist_eye
+    dE = np.zeros_like(dp) if viewer(camera) == "infinite" else (math.pi / 2) * dp / dist_eye
     E = np.broadcast_to([0, 0, 1.0], p.shape) if viewer(camera) == "infinite" else -p / dist_eye[..., None]
     for k, material in enumerate(materials):
         sel = c.index == k
         kd, ks = np.max(material.diffuse[:3]), np.max(material.specular[:3])
         beta = material.shininess
+        assert beta == 0 or beta >= 1, "x^beta is not Lipschitz at 0 for beta < 1"
         total = np.zeros(sel.sum())
         for light in eye_lights:
             assert not isinstance(light, clshade.SpotLight)
@@ -461,20 +464,37 @@ def colour_bound(c: Cast, materials, lights, camera, position_error, normal_erro
                 to = pos[:3] - p[sel]
                 dist = np.linalg.norm(to, axis=1)
                 L = to / dist[:, None]
-                dL = dp[sel] / np.maximum(dist - dp[sel], 1e-9)
+                dL = (math.pi / 2) * dp[sel] / dist
                 kc, kl, kq = light.attenuation
-                denom = kc + kl * dist + kq * dist * dist
-                att = 1.0 / denom
-                datt = (kl + 2 * kq * (dist + dp[sel])) * dp[sel] / denom ** 2
+                near = np.maximum(dist - dp[sel], 0.0)
+                att = 1.0 / (kc + kl * dist + kq * dist * dist)
+                datt = (kl + 2 * kq * (dist + dp[sel])) * dp[sel] / (kc + kl * near + kq * near * near) ** 2
             Id, Is = np.max(light.diffuse[:3]), np.max(light.specular[:3])
             diffuse = kd * Id * (dN[sel] + dL)
             if specular == "blinn":
                 half = np.linalg.norm(L + E[sel], axis=1)
-                dx = dN[sel] + (dL + dE[sel]) / np.maximum(half, 1e-9)
+                dx = dN[sel] + (math.pi / 2) * (dL + dE[sel]) / np.maximum(half, 1e-9)
             else:
-                dx = 3 * (dN[sel] + dL) + dE[sel]
+                dx = 4 * dN[sel] + 3 * dL + dE[sel]
             spec = ks * Is * max(beta, 1.0) * dx
             # value bounds times the attenuation's change: diffuse <= kd Id, specular <= ks Is
             total += att * (diffuse + spec) + datt * (kd * Id + ks * Is)
         bound[sel] = total
     return bound
+
+
+def gbuffer_problems(gb, c: Cast, shapes, camera, min_cos=0.35) -> list:
+    """What is wrong with a G-buffer (float64 planes) of the shapes' scene
+    against the ray cast c: objects seen away from a silhouette, positions
+    outside position_bound at interior pixels.  [] when nothing is."""
+    problems = []
+    height = c.index.shape[0]
+    wrong = (gb.material_id != c.index) & ~c.silhouette()
+    if wrong.any():
+        problems.append(f"{wrong.sum()} pixels show the wrong object away from a silhouette")
+    inside = c.interior() & (c.cos_incidence >= min_cos)
+    bound = position_bound(c, shapes, camera, height)
+    err = np.linalg.norm(gb.position - c.position, axis=-1)
+    if np.any(err[inside] > bound[inside]):
+        problems.append(f"positions off by up to {np.max(err[inside] / bound[inside]):.3g} times their bound")
+    return problems

@@ -147,7 +147,8 @@ def _near_band_edge(c, camera, lights, bands, normal_bound, position_bound):
         to = pos[:3] - c.position * pos[3]
         dist = np.linalg.norm(to, axis=-1, keepdims=True)
         ldotn = np.sum(to / dist * c.normal, axis=-1)
-        slack = normal_bound + (position_bound / dist[..., 0] if pos[3] else 0) + 1e-6
+        # L.N moves by at most dN + dL (dL as in analytic.colour_bound), plus float32 rounding
+        slack = normal_bound + ((math.pi / 2) * position_bound / dist[..., 0] if pos[3] else 0) + 1e-6
         for edge in bands:
             near |= np.abs(ldotn - edge) <= slack
     return near

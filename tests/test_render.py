@@ -15,8 +15,31 @@ from conftest import simple_scene
 
 GOLDEN = Path(__file__).parent / "golden"
 # Set CLSHADE_REGEN_GOLDEN=1 to rewrite the golden images.  They are made by
-# the float64 numpy reference (clshade.reference.render), never by the kernels.
+# the float64 numpy reference (clshade.reference.render), never by the kernels;
+# but that reference rasterizes with the library's own rasterizer, so before
+# writing anything the rasterizer is checked against the analytic oracle
+# (tests/analytic.py): a rasterizer bug is refused, not blessed.
 REGEN = os.environ.get("CLSHADE_REGEN_GOLDEN") == "1"
+
+
+def rasterizer_problems() -> list:
+    """The reference's G-buffer of an analytic scene (a wall, a sphere, an
+    ellipsoid; perspective and orthographic) against the ray cast."""
+    import analytic as A
+    shapes = [A.Rectangle((0, 0, -1.5), (2.6, 0, 0), (0, 1.8, 0.4)), A.Ellipsoid((-0.6, 0.1, 0.3), (0.8,) * 3),
+              A.Ellipsoid((0.9, -0.2, 0.2), (0.7, 0.35, 0.5), rotation(35, (1, 2, 0.5))[:3, :3])]
+    problems = []
+    for cam in (clshade.Camera.look_at((0.3, 0.5, 5), (0, 0, 0), (0, 1, 0), fov_y=40),
+                clshade.Camera.orthographic((0.3, 0.5, 5), (0, 0, 0), (0, 1, 0), height=3.6)):
+        scene = A.scene_of(shapes, [clshade.Material()] * 3, [clshade.PointLight((3, 4, 5))], cam)
+        _, gb = reference.render(scene, 96, 72)
+        problems += A.gbuffer_problems(gb, A.cast(shapes, cam, 96, 72), shapes, cam)
+    return problems
+
+
+def test_the_reference_rasterizes_analytic_shapes_right():
+    # what the golden images (and every reference frame) rest on
+    assert rasterizer_problems() == []
 
 
 def golden_scene():
@@ -103,6 +126,8 @@ def test_golden_image(renderer, shading):
     path = GOLDEN / f"{shading}.png"
     scene = golden_scene()
     if REGEN:
+        problems = rasterizer_problems()
+        assert not problems, f"not regenerating golden images from a wrong rasterizer: {problems}"
         GOLDEN.mkdir(exist_ok=True)
         color, _ = reference.render(scene, 96, 96, shading=shading)
         img = np.floor(np.clip(color, 0, 1) * 255 + 0.5).astype(np.uint8)
