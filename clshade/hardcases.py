@@ -3,8 +3,10 @@
 Each PointCase is a set of eye-space points with normals, a material and
 lights, fed to the lighting (``Renderer.shade_points`` and
 ``reference.shade_points``).  ``expect`` is the answer the numerical contract
-fixes, derived by hand from the equations (never computed by clshade); None
-where only agreement with the float64 reference is asserted.  The test suite
+fixes, derived by hand from the equations (never computed by clshade): a
+number worked out in the case, or for multi-point cases the equations
+written out in plain Python (_by_hand).  Every case has one (the tests
+check), so a mistake shared by the kernel and the float64 reference shows.  The test suite
 (tests/test_hardcases.py) and the report (bench/hardcases.py) both read it.
 
 Unless a case says otherwise: material ambient 0.1, diffuse 0.6, specular

@@ -43,13 +43,17 @@ CAMERAS = {
     "orthographic": clshade.Camera.orthographic((0.3, 0.5, 5), (0, 0, 0), (0, 1, 0), height=3.6),
 }
 
-# a tilted wall behind a sphere and an ellipsoid (radii 0.7, 0.35, 0.5, rotated)
+# a tilted wall behind a sphere and an ellipsoid (radii 0.7, 0.35, 0.5,
+# rotated), and a small sphere half sunk into the wall (which surface is in
+# front changes along their intersection curve)
 SHAPES = [A.Rectangle((0, 0, -1.5), (2.6, 0, 0), (0, 1.8, 0.4)),
           A.Ellipsoid((-0.6, 0.1, 0.3), (0.8, 0.8, 0.8)),
-          A.Ellipsoid((0.9, -0.2, 0.2), (0.7, 0.35, 0.5), _rot(35, (1, 2, 0.5)))]
+          A.Ellipsoid((0.9, -0.2, 0.2), (0.7, 0.35, 0.5), _rot(35, (1, 2, 0.5))),
+          A.Ellipsoid((0.3, 1.05, -1.5), (0.45, 0.45, 0.45))]
 MATERIALS = [clshade.Material(ambient=(0.2,) * 3, diffuse=(0.6, 0.6, 0.5), specular=(0.3,) * 3, shininess=10),
              clshade.Material(ambient=(0.1,) * 3, diffuse=(0.8, 0.3, 0.2), specular=(0.6,) * 3, shininess=20),
-             clshade.Material(ambient=(0.1,) * 3, diffuse=(0.2, 0.5, 0.8, 0.7), specular=(0.5,) * 3, shininess=15)]
+             clshade.Material(ambient=(0.1,) * 3, diffuse=(0.2, 0.5, 0.8, 0.7), specular=(0.5,) * 3, shininess=15),
+             clshade.Material(ambient=(0.1,) * 3, diffuse=(0.7, 0.7, 0.2), specular=(0.4,) * 3, shininess=8)]
 LIGHTS = [clshade.PointLight((3, 4, 5), ambient=(0.1,) * 3, diffuse=(0.7,) * 3, attenuation=(1, 0.02, 0.005)),
           clshade.PointLight((-1, 0.5, 1, 0), ambient=(0,) * 3, diffuse=(0.3,) * 3, specular=(0.4,) * 3)]
 BACKGROUND = (0.1, 0.2, 0.3, 0.25)
@@ -78,9 +82,13 @@ def test_tessellation_is_fine_enough(setup):
 def test_coverage_and_depth_order(setup, rasterizer):
     camera, c, scene = setup
     gb = renderer_for(rasterizer).render(scene, W, H, precision="double").gbuffer
+    # the scene does test depth order along a surface intersection: the wall
+    # hides part of the sunk sphere's silhouette, which shows elsewhere
+    alone = A.cast(SHAPES[3:], camera, W, H).covered
+    assert np.sum(alone & (c.index == 3)) > 50 and np.sum(alone & (c.index == 0)) > 20
     # every object is seen, and which object a pixel shows (-1 for none)
     # matches the first analytic hit away from silhouettes
-    assert set(np.unique(c.index)) == {-1, 0, 1, 2}
+    assert set(np.unique(c.index)) == {-1, 0, 1, 2, 3}
     wrong = gb.material_id != c.index
     band = c.silhouette()
     assert not np.any(wrong & ~band), f"{np.sum(wrong & ~band)} pixels wrong away from a silhouette"
@@ -196,8 +204,8 @@ def test_gouraud_colour(rasterizer, camera, precision):
         sel = c.index == k
         if isinstance(shape, A.Ellipsoid):
             r = shape.radii[0]
-            tol[sel] = sum(max(m) for m in [MATTE[k].diffuse[:3]]) * sum(max(lt.diffuse[:3]) for lt in DIRECTIONAL) \
-                * pb[sel] / r
+            # kd Id |u_mesh - u| summed over the lights, |u_mesh - u| <= dp / r
+            tol[sel] = max(MATTE[k].diffuse[:3]) * sum(max(lt.diffuse[:3]) for lt in DIRECTIONAL) * pb[sel] / r
             diagonal = math.hypot(2 * math.pi / shape.n_lon, math.pi / shape.n_lat)
             for light in DIRECTIONAL:
                 d = np.asarray(A.light_to_eye(light, cam).position[:3])
