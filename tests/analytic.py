@@ -1,11 +1,11 @@
 """Analytic frame oracle: closed-form ray casting of planes, spheres,
 ellipsoids and boxes, independent of the library's geometry pipeline.
 
-It never imports clshade.raster, clshade.geometry, clshade.clip or
-clshade.transforms: the camera basis, the pixel rays, the intersections and
-the normals are all worked out here from the Camera's public parameters (eye,
-at, up, fov_y or height, near, far), so a rasterizer cannot agree with it
-through a shared mistake.  Hit points are lit with clshade.reference
+It neither imports nor calls clshade.raster, clshade.geometry, clshade.clip
+or clshade.transforms (nor the Camera's matrices): the camera basis, the
+pixel rays, the intersections and the normals are all worked out here from
+the Camera's public parameters (eye, at, up, fov_y or height, near, far), so
+a rasterizer cannot agree with it through a shared mistake.  Hit points are lit with clshade.reference
 .shade_points, the float64 lighting oracle (not under test here), with the
 viewer this module decides: at the eye for perspective cameras, at infinity,
 E = (0, 0, 1), for orthographic ones.
