@@ -20,6 +20,11 @@ SHADINGS = ("flat", "gouraud", "phong", "toon")
 SPECULAR_MODELS = ("blinn", "phong")
 #: Kernel precisions: IEEE float32, float32 with -cl-fast-relaxed-math, float64 (cl_khr_fp64).
 PRECISIONS = ("float", "fast", "double")
+#: Where the viewer is for the specular term: "local" (E = normalize(-p), the
+#: eye at the origin: perspective cameras) or "infinite" (E = (0, 0, 1) at
+#: every point: orthographic cameras, whose view rays are parallel; GL's
+#: non-local viewer).  Built as -DVIEWER_AT_INFINITY.
+VIEWERS = ("local", "infinite")
 #: Host rasterizers that write the G-buffer (clshade.raster.rasterize's backend).
 RASTERIZERS = ("numba", "numpy")
 #: The rasterizer a Renderer uses unless told otherwise.

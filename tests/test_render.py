@@ -15,8 +15,31 @@ from conftest import simple_scene
 
 GOLDEN = Path(__file__).parent / "golden"
 # Set CLSHADE_REGEN_GOLDEN=1 to rewrite the golden images.  They are made by
-# the float64 numpy reference (clshade.reference.render), never by the kernels.
+# the float64 numpy reference (clshade.reference.render), never by the kernels;
+# but that reference rasterizes with the library's own rasterizer, so before
+# writing anything the rasterizer is checked against the analytic oracle
+# (tests/analytic.py): a rasterizer bug is refused, not blessed.
 REGEN = os.environ.get("CLSHADE_REGEN_GOLDEN") == "1"
+
+
+def rasterizer_problems() -> list:
+    """The reference's G-buffer of an analytic scene (a wall, a sphere, an
+    ellipsoid; perspective and orthographic) against the ray cast."""
+    import analytic as A
+    shapes = [A.Rectangle((0, 0, -1.5), (2.6, 0, 0), (0, 1.8, 0.4)), A.Ellipsoid((-0.6, 0.1, 0.3), (0.8,) * 3),
+              A.Ellipsoid((0.9, -0.2, 0.2), (0.7, 0.35, 0.5), rotation(35, (1, 2, 0.5))[:3, :3])]
+    problems = []
+    for cam in (clshade.Camera.look_at((0.3, 0.5, 5), (0, 0, 0), (0, 1, 0), fov_y=40),
+                clshade.Camera.orthographic((0.3, 0.5, 5), (0, 0, 0), (0, 1, 0), height=3.6)):
+        scene = A.scene_of(shapes, [clshade.Material()] * 3, [clshade.PointLight((3, 4, 5))], cam)
+        _, gb = reference.render(scene, 96, 72)
+        problems += A.gbuffer_problems(gb, A.cast(shapes, cam, 96, 72), shapes, cam)
+    return problems
+
+
+def test_the_reference_rasterizes_analytic_shapes_right():
+    # what the golden images (and every reference frame) rest on
+    assert rasterizer_problems() == []
 
 
 def golden_scene():
@@ -103,6 +126,8 @@ def test_golden_image(renderer, shading):
     path = GOLDEN / f"{shading}.png"
     scene = golden_scene()
     if REGEN:
+        problems = rasterizer_problems()
+        assert not problems, f"not regenerating golden images from a wrong rasterizer: {problems}"
         GOLDEN.mkdir(exist_ok=True)
         color, _ = reference.render(scene, 96, 96, shading=shading)
         img = np.floor(np.clip(color, 0, 1) * 255 + 0.5).astype(np.uint8)
@@ -111,8 +136,15 @@ def test_golden_image(renderer, shading):
     got = renderer.render(scene, 96, 96, shading=shading).to_uint8().astype(int)
     diff = np.abs(got - golden)
     # float32 vs float64 may round a channel to the neighbouring 8-bit step;
-    # toon band edges may flip a few pixels.
-    assert diff.max() <= (255 if shading == "toon" else 1)
+    # toon band edges may flip a few pixels, each by at most one band step of
+    # one light: 0.25 (the lecture table's spacing) times kd Id, at most
+    # 0.25 * 0.9 * 0.8 * 255 = 46 steps, plus the rounding step.
+    if shading == "toon":
+        step = 0.25 * max(max(o.material.diffuse[:3]) for o in scene.objects) \
+            * max(max(light.diffuse[:3]) for light in scene.lights) * 255
+        assert diff.max() <= step + 1
+    else:
+        assert diff.max() <= 1
     assert np.mean(diff.max(axis=-1) > 1) <= 0.002
 
 
@@ -128,10 +160,11 @@ def test_frame_bookkeeping_and_png(renderer, tmp_path):
     np.testing.assert_array_equal(back, u8)
 
 
-def test_double_precision_frame(renderer):
+@pytest.mark.parametrize("shading", clshade.SHADINGS)
+def test_double_precision_frame(renderer, shading):
     scene = golden_scene()
-    frame = renderer.render(scene, 48, 36, shading="phong", precision="double")
-    want, _ = reference.render(scene, 48, 36, shading="phong")
+    frame = renderer.render(scene, 48, 36, shading=shading, precision="double")
+    want, _ = reference.render(scene, 48, 36, shading=shading)
     assert frame.color.dtype == np.float64
     np.testing.assert_allclose(frame.color, want, atol=1e-9, rtol=0)
 
@@ -165,5 +198,16 @@ def test_relighting_a_gbuffer_equals_a_full_render(renderer):
     full = renderer.render(moved, 64, 48)
     assert relit.gbuffer is first.gbuffer and relit.timings["raster"] < full.timings["raster"]
     assert np.array_equal(relit.color, full.color)
+    # a changed material too: the relit frame takes the new one (and differs from the first)
+    torus = scene.objects[1]
+    gold = clshade.Material(ambient=(0.25, 0.2, 0.07), diffuse=(0.75, 0.6, 0.23, 0.6), specular=(0.6, 0.55, 0.37),
+                            shininess=51.2)
+    remade = clshade.Scene([scene.objects[0], clshade.Object(torus.mesh, gold, torus.model)], moved.lights,
+                           scene.camera, scene.background)
+    relit = renderer.render(remade, 64, 48, gbuffer=first.gbuffer)
+    assert np.array_equal(relit.color, renderer.render(remade, 64, 48).color)
+    on_torus = first.gbuffer.material_id == 1
+    assert np.all(relit.color[on_torus][:, 3] == np.float32(0.6))
+    assert np.all(np.abs(relit.color[on_torus] - full.color[on_torus]).max(axis=-1) > 1e-3)
     with pytest.raises(clshade.ValidationError, match="gbuffer"):
         renderer.render(moved, 32, 48, gbuffer=first.gbuffer)
