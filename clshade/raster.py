@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import os
 import threading
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -45,6 +46,7 @@ CHUNK_FRAGMENTS = 1 << 17    # fragments (and winners) per vectorised batch
 BLOCK_FACES = 1 << 15   # faces set up and scanned together (one task of the thread pool) ...
 MIN_BLOCK_FACES = 32    # ... or fewer, down to this, so that every thread gets several blocks
 EMPTY = -1              # face id / material id of a pixel no triangle covers
+BACKENDS = ("numba", "numpy")   # rasterize(backend=...): compiled (the default), or this module's numpy code
 
 # Outcodes of a clip-space point: outside one side of the view volume, or
 # beyond the guard band (the triangle is then clipped before projection).
@@ -628,7 +630,7 @@ def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_pl
 
 def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
               dtype=np.float32, threads: int | None = None, attributes: bool = True,
-              barycentrics: bool = True) -> GBuffer:
+              barycentrics: bool = True, backend: str = "numba") -> GBuffer:
     """Rasterize eye-space geometry into a G-buffer.
 
     geometry: the scene in eye space; projection: (4, 4) float64 eye-to-clip;
@@ -641,9 +643,20 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     barycentrics: False leaves the barycentric planes (and with them the
     attributes) to the first use too, which rasterizes again: the G-buffer
     is deterministic, so they are the planes this call would have made.
+    backend: "numba" (the default: clshade.raster_compiled, compiled once and
+    cached on disk; where numba cannot be used, one warning and "numpy") or
+    "numpy" (this module's vectorised code, the readable reference).  Both
+    give the same G-buffer, bit for bit.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"rasterize: backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
     if not barycentrics and attributes:
         raise ValueError("rasterize: attributes=True needs barycentrics=True")
+    if backend == "numba":
+        compiled = _compiled_backend(dtype if barycentrics else np.float32)
+        if compiled is not None:
+            return _rasterize_compiled(compiled, geometry, projection, width, height, dtype, threads,
+                                       attributes, barycentrics)
     n_pix = width * height
     threads = _thread_count(threads)
     face_blocks = _face_blocks(geometry.n_faces, threads)
@@ -677,10 +690,85 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     planes = [None if plane is None else plane.reshape(3, height, width) for plane in out["planes"]]
     face_id = out["face_id"].reshape(height, width)
     later_bary = None if barycentrics else \
-        (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False).bary_planes)
+        (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False,
+                           backend="numpy").bary_planes)
     gb = GBuffer(face_id=face_id, material_id=out["material_id"].reshape(height, width),
                  depth=depth.reshape(height, width), position_planes=planes[0],
                  normal_planes=planes[1], bary_planes=planes[2], dtype=dtype, barycentrics=later_bary,
+                 interpolate=None if attributes else
+                 (lambda: interpolate_attributes(geometry, face_id, gb.bary_planes, threads)))
+    return gb
+
+
+# The compiled back end per planes' dtype name: clshade.raster_compiled once
+# its kernels compiled (or loaded from numba's cache), None where they cannot.
+_COMPILED: dict = {}
+_COMPILED_LOCK = threading.Lock()
+_FALLBACK_WARNED = False
+
+
+def _compiled_backend(dtype):
+    """clshade.raster_compiled with its kernels ready for planes of dtype
+    (compiled on first use, by rasterizing one triangle), or None after one
+    warning (per process) where numba cannot be imported or cannot compile."""
+    global _FALLBACK_WARNED
+    key = np.dtype(dtype).name
+    with _COMPILED_LOCK:
+        if key not in _COMPILED:
+            try:
+                from . import raster_compiled
+                _warm_up(raster_compiled, dtype)
+                _COMPILED[key] = raster_compiled
+            except Exception as exc:    # ImportError, numba's errors, or a cache it cannot write or read
+                _COMPILED[key] = None
+                if not _FALLBACK_WARNED:
+                    _FALLBACK_WARNED = True
+                    warnings.warn(f"clshade.raster: the compiled rasterizer cannot be used "
+                                  f"({type(exc).__name__}: {exc}); using backend=\"numpy\" instead",
+                                  RuntimeWarning, stacklevel=3)
+        return _COMPILED[key]
+
+
+def _warm_up(compiled, dtype) -> None:
+    """Compile (or load) the kernels for dtype planes: rasterize one
+    triangle, with every plane, through the same calls as a frame."""
+    geometry = SceneGeometry(vertices=np.array([[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.5, 0.0]]),
+                             vertex_normals=np.array([[0.0, 0.0, 1.0]] * 3), faces=np.array([[0, 1, 2]], np.int32),
+                             face_material=np.zeros(1, np.int32), vertex_material=np.zeros(3, np.int32),
+                             materials=())
+    _rasterize_compiled(compiled, geometry, np.eye(4), 4, 4, dtype, 1, True, True)
+
+
+def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
+                        dtype, threads: int | None, attributes: bool, barycentrics: bool) -> GBuffer:
+    """rasterize(..., backend="numba"): this module's front end (projection,
+    outcodes, hidden faces, clipping, window coordinates: the numpy code's
+    own results), then clshade.raster_compiled's kernels."""
+    threads = _thread_count(threads)
+    v = _project_vertices(geometry, projection, width, height)
+    faces = np.ascontiguousarray(geometry.faces, dtype=np.int32)
+    pieces_clip, pieces_bary, pieces_face = _clip_pieces(v.clip[faces[v.clipped]], v.clipped)
+    contiguous = lambda a, t=np.float64: np.ascontiguousarray(a, dtype=t)     # noqa: E731
+    pieces = (tuple(contiguous(a) for a in _project(pieces_clip, width, height)),
+              contiguous(pieces_face, np.int32), contiguous(pieces_bary))
+    # every pixel is written by the kernels: no fill passes here
+    out = {"face_id": np.empty((height, width), np.int32), "material_id": np.empty((height, width), np.int32),
+           "depth": np.empty((height, width), np.float32),
+           "bary": np.empty((3, height, width), dtype) if barycentrics else None,
+           "position": np.empty((3, height, width), dtype) if attributes else None,
+           "normal": np.empty((3, height, width), dtype) if attributes else None}
+    vertex_attributes = (contiguous(geometry.vertices, dtype), contiguous(geometry.vertex_normals, dtype)) \
+        if attributes else None
+    with _pool(threads) as pool:
+        compiled.scan(tuple(contiguous(a) for a in v.window), faces, v.simple, pieces,
+                      contiguous(geometry.face_material, np.int32), width, height, out, vertex_attributes,
+                      lambda fn, items: _map(pool, fn, items), 1 if pool is None else 4 * threads)
+    face_id = out["face_id"]
+    later_bary = None if barycentrics else \
+        (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False).bary_planes)
+    gb = GBuffer(face_id=face_id, material_id=out["material_id"], depth=out["depth"],
+                 position_planes=out["position"], normal_planes=out["normal"], bary_planes=out["bary"],
+                 dtype=dtype, barycentrics=later_bary,
                  interpolate=None if attributes else
                  (lambda: interpolate_attributes(geometry, face_id, gb.bary_planes, threads)))
     return gb
