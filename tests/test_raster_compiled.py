@@ -1,0 +1,318 @@
+"""The compiled rasterizer (backend="numba", the default) against the numpy
+reference (backend="numpy"): the same G-buffer bit for bit, whatever the
+scene, the dtype, the thread count or the band size; the fallback to numpy
+where numba cannot be used; numba's cache in a read-only install."""
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import clshade
+from clshade import raster, shapes
+from clshade.geometry import eye_space_geometry
+from clshade.raster import rasterize
+from clshade.transforms import rotation, scaling, translation
+
+from conftest import simple_scene
+
+FIELDS = ("face_id", "material_id", "depth", "bary_planes", "position_planes", "normal_planes")
+
+
+def assert_bitwise_equal(a, b, fields=FIELDS):
+    for field in fields:
+        x, y = getattr(a, field), getattr(b, field)
+        assert x.dtype == y.dtype and x.shape == y.shape, field
+        # bytes, not values: -0.0 and 0.0 differ, and so would two NaNs
+        assert np.array_equal(np.ascontiguousarray(x).view(np.uint8), np.ascontiguousarray(y).view(np.uint8)), \
+            f"{field}: {np.count_nonzero(x != y)} pixels differ"
+
+
+def both_backends(scene, w, h, dtype=np.float32, cull_hidden=True, **kw):
+    """(numpy G-buffer, numba G-buffer) of scene, after checking they are the same bit for bit."""
+    geom = eye_space_geometry(scene, cull_hidden=cull_hidden)
+    proj = scene.camera.projection_matrix(w / h)
+    ref = rasterize(geom, proj, w, h, dtype=dtype, backend="numpy", **kw)
+    got = rasterize(geom, proj, w, h, dtype=dtype, backend="numba", **kw)
+    assert_bitwise_equal(ref, got)
+    return ref, got
+
+
+def ortho(mesh, height=2.0, near=1.0, far=10.0, **kw):
+    cam = clshade.Camera.orthographic((0, 0, 5), (0, 0, 0), (0, 1, 0), height=height, near=near, far=far)
+    return simple_scene(mesh=mesh, camera=cam, **kw)
+
+
+def sliver_plane():
+    """A fan of slivers sharing an apex, zero-area triangles, repeated vertex ids
+    (as tests/test_hardcases.py builds it)."""
+    n = 24
+    xs = np.linspace(-1, 1, n + 1)
+    verts = [[x, -1.0, 0.0] for x in xs] + [[0.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.5, 0.5, 0.0]]
+    top, dup, extra = n + 1, n + 2, n + 3
+    faces = [[i, i + 1, top] for i in range(n)] + [[0, n // 2, n], [top, dup, top], [extra, extra, extra]]
+    return clshade.Mesh(np.asarray(verts), np.asarray(faces))
+
+
+def pixel_fan(w, h, n=12, centre=(20.5, 20.5), radius=17.0):
+    """Triangle fan with vertices on pixel centres (the fill rule decides shared edges)."""
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    rim = np.stack([np.round(centre[0] + radius * np.cos(ang)) + 0.5,
+                    np.round(centre[1] + radius * np.sin(ang)) + 0.5], axis=1)
+    pts = np.vstack([centre, rim])
+    verts = np.array([[x / w * 2 - 1, 1 - y / h * 2, 0.0] for x, y in pts])
+    return clshade.Mesh(verts, np.array([[0, 1 + i, 1 + (i + 1) % n] for i in range(n)]))
+
+
+def scenes():
+    """name -> (scene, width, height): the kinds of scene the test suite builds."""
+    big = shapes.plane(4.0)
+    square = clshade.Mesh(np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float),
+                          np.array([[0, 1, 2], [0, 2, 3], [0, 1, 2], [0, 2, 3]]))      # the same square twice
+    lights = [clshade.PointLight((0, 0, 5))]
+    return {
+        "sphere": (simple_scene(), 64, 48),
+        "torus": (simple_scene(mesh=shapes.torus()), 80, 60),
+        "sphere far cut": (simple_scene(camera=clshade.Camera.look_at((0, 0, 4), (0, 0, 0), (0, 1, 0), far=3.5)),
+                           32, 32),
+        "near plane through the sphere": (simple_scene(camera=clshade.Camera.look_at((0, 0, 0.9), (0, 0, 0),
+                                                                                     (0, 1, 0), near=0.5)), 48, 36),
+        "camera inside a sphere": (simple_scene(mesh=shapes.sphere(2.0, 32, 16), camera=clshade.Camera.look_at(
+            (0, 0, 0), (0, 0, -1), (0, 1, 0), fov_y=90, near=0.05)), 40, 30),
+        "camera in the torus's hole": (simple_scene(mesh=shapes.torus(), camera=clshade.Camera.look_at(
+            (0.0, 0.0, 0.05), (0, 1, 0), (0, 0, 1), fov_y=70, near=0.7)), 72, 72),
+        "floor behind the camera (near plane)": (clshade.Scene(
+            [clshade.Object(shapes.plane(40.0), model=translation((0, -1, 0)))], [clshade.PointLight((0, 3, 0))],
+            clshade.Camera.look_at((0, 0, 0), (0, 0, -1), (0, 1, 0), fov_y=60, near=0.1, far=100)), 48, 36),
+        "huge tilted plane (guard band)": (clshade.Scene(
+            [clshade.Object(shapes.plane(1000.0), model=translation((3, 0, -5)) @ rotation(80, (1, 0.2, 0)))],
+            lights, clshade.Camera.look_at((0, 0, 5), (0, 0, 0), (0, 1, 0))), 64, 48),
+        "slivers and zero-area triangles": (ortho(sliver_plane(), near=1, far=5), 48, 48),
+        "pixel-centre fan (fill rule)": (ortho(pixel_fan(42, 42)), 42, 42),
+        "coincident squares (depth ties)": (ortho(square), 16, 16),
+        "sub-pixel triangles": (simple_scene(mesh=shapes.sphere(1.0, 200, 100)), 40, 40),
+        "two planes, near first": (clshade.Scene(
+            [clshade.Object(big, model=translation((0, 0, 1.0)) @ rotation(90, (1, 0, 0))),
+             clshade.Object(big, model=translation((0, 0, -1.0)) @ rotation(90, (1, 0, 0)))],
+            lights, clshade.Camera.look_at((0, 0, 5), (0, 0, 0), (0, 1, 0))), 32, 32),
+        "tilted plane in perspective": (simple_scene(mesh=shapes.plane(3.0), model=rotation(50, (1, 0, 0.3)),
+                                                     camera=clshade.Camera.look_at((0, 0, 3), (0, 0, 0), (0, 1, 0),
+                                                                                   fov_y=60)), 64, 48),
+        "far from the origin": (simple_scene(
+            mesh=shapes.torus(1.0, 0.4, 32, 16), model=translation((1e7, -1e7, 1e7)),
+            camera=clshade.Camera.look_at((1e7, 0.5 - 1e7, 1e7 + 3.5), (1e7, -1e7, 1e7), (0, 1, 0))), 64, 48),
+        "scaled, rotated sphere": (simple_scene(mesh=shapes.sphere(0.5, 20, 10),
+                                                model=translation((0.3, -0.2, 0)) @ rotation(30, (1, 1, 0.2))
+                                                @ scaling((1.5, 0.5, 1.0)),
+                                                camera=clshade.Camera.look_at((0, 0, 6), (0, 0, 0), (0, 1, 0))),
+                                   48, 48),
+        "several objects": (clshade.Scene([clshade.Object(shapes.sphere(), model=translation((-1, 0, 0))),
+                                           clshade.Object(shapes.torus(), model=translation((1, 0, 0))),
+                                           clshade.Object(shapes.cube(), model=translation((0, 0, -1)))],
+                                          lights, clshade.Camera.look_at((0, 1, 5), (0, 0, 0), (0, 1, 0))), 70, 50),
+        "one pixel": (simple_scene(), 1, 1),
+        "one row": (simple_scene(), 37, 1),
+        "tall and narrow": (simple_scene(mesh=shapes.torus()), 3, 61),
+    }
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("name", list(scenes()))
+def test_same_gbuffer_as_numpy(name, dtype):
+    scene, w, h = scenes()[name]
+    ref, _ = both_backends(scene, w, h, dtype)
+    if name not in ("sphere far cut",) and w * h > 1:
+        assert ref.covered.any()            # the comparison is about something
+
+
+def test_the_scenes_reach_the_cases_they_name():
+    # the clipped and tie scenes do clip and tie (else their comparisons would prove less)
+    geometry = {name: (eye_space_geometry(s), s.camera.projection_matrix(w / h), w, h)
+                for name, (s, w, h) in scenes().items()}
+    for name in ("camera in the torus's hole", "floor behind the camera (near plane)",
+                 "huge tilted plane (guard band)"):
+        assert raster._project_vertices(*geometry[name]).clipped.size > 0, name
+    clip = raster._project_vertices(*geometry["huge tilted plane (guard band)"]).clip
+    assert ((np.abs(clip[:, :2]) > raster.GUARD_BAND * clip[:, 3:]).any(axis=1) & (clip[:, 3] > 0)).any()
+    ties = rasterize(*geometry["coincident squares (depth ties)"])
+    assert set(np.unique(ties.face_id)) == {0, 1}
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_hidden_faces_drawn_or_skipped_the_same(dtype):
+    scene = simple_scene(mesh=shapes.torus())
+    both_backends(scene, 64, 48, dtype, cull_hidden=False)
+    both_backends(scene, 64, 48, dtype, cull_hidden=True)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_planes_left_for_later_are_the_same(dtype):
+    scene = simple_scene(mesh=shapes.torus())
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(64 / 48)
+    now = rasterize(geom, proj, 64, 48, dtype=dtype, backend="numpy")
+    for later in ({"attributes": False}, {"attributes": False, "barycentrics": False}):
+        ref = rasterize(geom, proj, 64, 48, dtype=dtype, backend="numpy", **later)
+        got = rasterize(geom, proj, 64, 48, dtype=dtype, **later)
+        assert got._attributes is None and (got._bary is None) == ("barycentrics" in later)
+        assert_bitwise_equal(ref, got)          # the planes made on first use
+        assert_bitwise_equal(now, got)
+
+
+@pytest.mark.parametrize("band_rows", [1, 3, 64])
+@pytest.mark.parametrize("threads", [1, 2, 4])
+def test_same_gbuffer_for_every_thread_count_and_band(monkeypatch, threads, band_rows):
+    from clshade import raster_compiled
+    scene, w, h = scenes()["camera in the torus's hole"]
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(w / h)
+    ref = rasterize(geom, proj, w, h, backend="numpy", threads=1)
+    monkeypatch.setattr(raster_compiled, "BAND_ROWS", band_rows)
+    assert_bitwise_equal(ref, rasterize(geom, proj, w, h, threads=threads))
+
+
+def test_thread_count_from_the_environment(monkeypatch):
+    scene, w, h = scenes()["torus"]
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(w / h)
+    ref = rasterize(geom, proj, w, h, backend="numpy")
+    for n in ("1", "3"):
+        monkeypatch.setenv("CLSHADE_RASTER_THREADS", n)
+        assert_bitwise_equal(ref, rasterize(geom, proj, w, h))
+
+
+def test_no_faces_in_view():
+    scene = simple_scene(camera=clshade.Camera.look_at((0, 0, 4), (0, 0, 8), (0, 1, 0)))     # looking away
+    ref, got = both_backends(scene, 16, 12)
+    assert not got.covered.any() and np.all(got.depth == 1) and np.all(got.bary_planes == 0)
+
+
+def test_unknown_backend_is_an_error_naming_it():
+    scene = simple_scene()
+    with pytest.raises(ValueError, match="backend"):
+        rasterize(eye_space_geometry(scene), scene.camera.projection_matrix(1.0), 8, 8, backend="cuda")
+
+
+@st.composite
+def random_scene(draw):
+    """Random triangles around and behind a random camera: clipped, sliver,
+    sub-pixel, coincident (repeated faces) and degenerate ones."""
+    n_vertices = draw(st.integers(3, 24))
+    coord = st.floats(-4, 4, allow_nan=False, width=32)
+    verts = np.array(draw(st.lists(st.tuples(coord, coord, coord), min_size=n_vertices, max_size=n_vertices)))
+    index = st.integers(0, n_vertices - 1)
+    faces = draw(st.lists(st.tuples(index, index, index), min_size=1, max_size=40))
+    faces += draw(st.lists(st.sampled_from(faces), max_size=4))          # coincident copies
+    if draw(st.booleans()):                                               # some vertices on a coarse lattice
+        verts = np.round(verts * 4) / 4
+    eye = draw(st.tuples(coord, coord, coord))
+    at = draw(st.tuples(coord, coord, coord))
+    if np.linalg.norm(np.subtract(eye, at)) < 1e-2 or np.linalg.norm(np.cross(np.subtract(at, eye), (0, 1, 0))) < 1e-3:
+        at = (eye[0], eye[1], eye[2] - 1.0)
+    near = draw(st.sampled_from([0.01, 0.1, 1.0]))
+    far = draw(st.sampled_from([5.0, 100.0]))
+    if draw(st.booleans()):
+        camera = clshade.Camera.look_at(eye, at, (0, 1, 0), fov_y=draw(st.floats(10, 120)), near=near, far=far)
+    else:
+        camera = clshade.Camera.orthographic(eye, at, (0, 1, 0), height=draw(st.floats(0.1, 10)), near=near, far=far)
+    scene = clshade.Scene([clshade.Object(clshade.Mesh(verts, np.array(faces)))], [clshade.PointLight((0, 0, 5))],
+                          camera)
+    return scene, draw(st.integers(1, 40)), draw(st.integers(1, 40))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=random_scene(), dtype=st.sampled_from([np.float32, np.float64]), threads=st.sampled_from([1, 2]))
+def test_random_meshes_and_cameras(case, dtype, threads):
+    scene, w, h = case
+    both_backends(scene, w, h, dtype, threads=threads)
+
+
+# -- where numba cannot be used ----------------------------------------------
+
+def test_falls_back_to_numpy_with_one_warning(monkeypatch):
+    def cannot_compile(compiled, dtype):
+        raise RuntimeError("no compiler here")
+    monkeypatch.setattr(raster, "_COMPILED", {})
+    monkeypatch.setattr(raster, "_FALLBACK_WARNED", False)
+    monkeypatch.setattr(raster, "_warm_up", cannot_compile)
+    scene, w, h = scenes()["torus"]
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(w / h)
+    with pytest.warns(RuntimeWarning, match=r'no compiler here.*backend="numpy"'):
+        got = rasterize(geom, proj, w, h)
+    assert_bitwise_equal(rasterize(geom, proj, w, h, backend="numpy"), got)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                  # once only
+        rasterize(geom, proj, w, h, dtype=np.float64)
+
+
+RUN_ONE_FRAME = """
+import warnings, numpy as np
+warnings.simplefilter("always")
+{prelude}
+import clshade
+from clshade import shapes
+from clshade.geometry import eye_space_geometry
+from clshade.raster import rasterize
+scene = clshade.Scene([clshade.Object(shapes.torus())], [], clshade.Camera.look_at((0, 1, 4), (0, 0, 0), (0, 1, 0)))
+geom = eye_space_geometry(scene)
+proj = scene.camera.projection_matrix(1.0)
+with warnings.catch_warnings(record=True) as caught:
+    a = rasterize(geom, proj, 48, 48)
+    b = rasterize(geom, proj, 48, 48)
+ref = rasterize(geom, proj, 48, 48, backend="numpy")
+same = all(np.array_equal(getattr(a, f), getattr(ref, f)) for f in ("face_id", "depth", "bary_planes", "position_planes"))
+print("WARNINGS", len(caught), "|".join(str(w.message) for w in caught))
+print("SAME", same, a.covered.sum())
+"""
+
+
+def run_python(code: str, env: dict, cwd) -> str:
+    result = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], env=env, cwd=cwd,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    return result.stdout
+
+
+def test_falls_back_when_numba_cannot_be_imported(tmp_path):
+    out = run_python(RUN_ONE_FRAME.format(prelude="import sys; sys.modules['numba'] = None"),
+                     dict(os.environ), tmp_path)
+    assert "WARNINGS 1 " in out and 'backend="numpy"' in out and "numba" in out
+    assert "SAME True" in out
+
+
+def test_read_only_install_caches_in_the_user_directory(tmp_path):
+    # The package copied to a read-only folder (no __pycache__ can be written
+    # beside the modules), HOME a fresh folder: numba caches under HOME, and a
+    # second process loads from there (no warning, the same G-buffer).
+    site = tmp_path / "site"
+    shutil.copytree(Path(clshade.__file__).parent, site / "clshade",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    kernels = Path(clshade.__file__).parent.parent / "kernels"
+    if kernels.is_dir() and not (site / "clshade" / "kernels").exists():
+        shutil.copytree(kernels, site / "kernels")
+    home = tmp_path / "home"
+    home.mkdir()
+    # a file where __pycache__ would go: not writable even for root, who ignores the modes below
+    (site / "clshade" / "__pycache__").write_text("")
+    for path in [site, *site.rglob("*")]:
+        path.chmod(path.stat().st_mode & ~0o222)
+    try:
+        env = {k: val for k, val in os.environ.items() if not k.startswith("NUMBA_") and k != "XDG_CACHE_HOME"}
+        env.update(HOME=str(home), PYTHONPATH=str(site))
+        for _ in range(2):
+            out = run_python(RUN_ONE_FRAME.format(prelude=""), env, tmp_path)
+            assert "WARNINGS 0 " in out and "SAME True" in out, out
+        cached = list((home / ".cache").rglob("*.nbi"))
+        assert cached, "numba wrote no cache index under HOME"
+        assert not list(site.rglob("*.nbi")) and (site / "clshade" / "__pycache__").is_file()
+    finally:
+        for path in [site, *site.rglob("*")]:
+            path.chmod(path.stat().st_mode | 0o200)
