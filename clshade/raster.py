@@ -439,9 +439,14 @@ class _Projected:
     clipped: np.ndarray     # (C,) int32 faces clipped first, ascending
 
 
+def _clip_space(geometry: SceneGeometry, projection: np.ndarray) -> np.ndarray:
+    """(V, 4) float64 clip-space vertices (both back ends use this product)."""
+    return np.concatenate([geometry.vertices, np.ones((geometry.n_vertices, 1))], axis=1) @ projection.T
+
+
 def _project_vertices(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
                       skip_hidden: bool = True) -> _Projected:
-    clip = np.concatenate([geometry.vertices, np.ones((geometry.n_vertices, 1))], axis=1) @ projection.T
+    clip = _clip_space(geometry, projection)
     simple, needs_clip = _classify(_frustum_codes(clip)[geometry.faces])
     if skip_hidden and geometry.hidden_faces is not None:
         # back faces that cannot be seen (geometry.hidden_back_faces) are not scanned
@@ -741,16 +746,18 @@ def _warm_up(compiled, dtype) -> None:
 
 def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
                         dtype, threads: int | None, attributes: bool, barycentrics: bool) -> GBuffer:
-    """rasterize(..., backend="numba"): this module's front end (projection,
-    outcodes, hidden faces, clipping, window coordinates: the numpy code's
-    own results), then clshade.raster_compiled's kernels."""
+    """rasterize(..., backend="numba"): this module's clip-space projection
+    and clipping (the numpy code's own results), clshade.raster_compiled's
+    kernels for the rest."""
     threads = _thread_count(threads)
-    v = _project_vertices(geometry, projection, width, height)
+    clip = _clip_space(geometry, projection)
     faces = np.ascontiguousarray(geometry.faces, dtype=np.int32)
-    pieces_clip, pieces_bary, pieces_face = _clip_pieces(v.clip[faces[v.clipped]], v.clipped)
     contiguous = lambda a, t=np.float64: np.ascontiguousarray(a, dtype=t)     # noqa: E731
-    pieces = (tuple(contiguous(a) for a in _project(pieces_clip, width, height)),
-              contiguous(pieces_face, np.int32), contiguous(pieces_bary))
+
+    def clip_faces(clipped):
+        pieces_clip, pieces_bary, pieces_face = _clip_pieces(clip[faces[clipped]], clipped)
+        return (tuple(contiguous(a) for a in _project(pieces_clip, width, height)),
+                contiguous(pieces_face, np.int32), contiguous(pieces_bary))
     # every pixel is written by the kernels: no fill passes here
     out = {"face_id": np.empty((height, width), np.int32), "material_id": np.empty((height, width), np.int32),
            "depth": np.empty((height, width), np.float32),
@@ -760,9 +767,9 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
     vertex_attributes = (contiguous(geometry.vertices, dtype), contiguous(geometry.vertex_normals, dtype)) \
         if attributes else None
     with _pool(threads) as pool:
-        compiled.scan(tuple(contiguous(a) for a in v.window), faces, v.simple, pieces,
-                      contiguous(geometry.face_material, np.int32), width, height, out, vertex_attributes,
-                      lambda fn, items: _map(pool, fn, items), 1 if pool is None else 4 * threads)
+        compiled.scan(clip, faces, None if geometry.hidden_faces is None else contiguous(geometry.hidden_faces, bool),
+                      contiguous(geometry.face_material, np.int32), width, height, clip_faces, out,
+                      vertex_attributes, lambda fn, items: _map(pool, fn, items), 1 if pool is None else 4 * threads)
     face_id = out["face_id"]
     later_bary = None if barycentrics else \
         (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False).bary_planes)

@@ -1,59 +1,131 @@
-"""The rasterizer's compiled back end (numba): setup, span scan, depth test
-and G-buffer write, bit for bit what clshade.raster's numpy code computes.
+"""The rasterizer's compiled back end (numba): outcodes and window
+coordinates, triangle setup, span scan, depth test and G-buffer write, bit
+for bit what clshade.raster's numpy code computes.
 
-clshade.raster keeps the front end that both back ends share (the clip-space
-projection, a BLAS matrix product whose rounding a loop need not reproduce;
-outcodes; the hidden-face mask; near-plane and guard-band clipping; window
-coordinates) and calls `scan` here with its results.
+clshade.raster keeps the front end both back ends share where bit identity
+asks for it: the clip-space projection (a BLAS matrix product, whose
+rounding a loop need not reproduce) and the near-plane and guard-band
+clipping of the few faces that need it (clshade.clip).  It calls `scan` here.
 
-How (three kernels, each compiled with nogil so a thread pool runs them in
-parallel; every float64 operation is the numpy code's, in its order, and
-fastmath stays off so no multiply-add is fused):
-1. setup_triangles: per triangle (the simple faces, then the clipped pieces)
-   the edge functions, pixel box, rows that can hold pixels, depth plane and
-   barycentric weights (raster._setup, _span_bounds, _barycentric_weights).
-2. bin_triangles: one counting pass and a prefix sum give each band of
-   BAND_ROWS image rows the triangles reaching it, in ascending order.
-3. scan_bands: each band owns its pixels: it scans its triangles' spans on
+The kernels are compiled with nogil, and clshade.raster runs them on a
+thread pool.  Each repeats the numpy code's float64 operations in its order
+(fastmath stays off, so no multiply-add is fused):
+1. project_vertices, classify_faces: outcodes and window coordinates of the
+   vertices (raster._frustum_codes, _project), then the faces to scan as
+   they are and those to clip first (raster._classify, hidden faces skipped).
+2. setup_triangles: per triangle (the faces as they are, then the clipped
+   pieces) the edge functions, pixel box, rows that can hold pixels, depth
+   plane and barycentric weights (raster._setup, _span_bounds,
+   _barycentric_weights), and how many triangles reach each band of
+   2**BAND_SHIFT image rows.
+3. fill_bins: each band's triangles, in ascending order (a prefix sum over
+   the counts of step 2 says where each task writes; no atomics).
+4. scan_bands: each band owns its pixels: it scans its triangles' spans on
    its rows (raster._spans), keeps the smallest (depth, face id) per pixel
    in band-sized buffers, then writes face id, material id, depth and the
-   planes straight into the G-buffer arrays.  The result does not depend on
-   which thread runs which band, nor on how many threads there are.
+   planes straight into the G-buffer arrays.  The result depends neither on
+   which thread runs which band nor on how many threads there are.
 
-Compiled functions are cached on disk (numba's cache: __pycache__ beside
-this file, or the user-wide cache directory where that is not writable;
-NUMBA_CACHE_DIR overrides both).
+Compiled functions are cached on disk by numba: in __pycache__ beside this
+file, or where that is not writable in the user-wide cache directory
+(~/.cache/numba); NUMBA_CACHE_DIR overrides both.
 """
 from __future__ import annotations
 
 import numba
 import numpy as np
 
-SUBPIXEL = 256          # as clshade.raster.SUBPIXEL (fixed-point steps per pixel)
-BAND_ROWS = 16          # image rows per band: one task; its buffers stay in cache
+from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_NEAR, OUT_RIGHT, OUT_TOP,
+                     OUT_VOLUME, SUBPIXEL)
 
-# Columns of the float64 setup record of a triangle (setup_triangles).
-_E0, _SX, _SY = 0, 3, 6         # edge functions at the box's first pixel centre (minus the bias), steps per pixel
-_Z0, _ZX, _ZY = 9, 10, 11       # NDC depth plane at the box's first pixel centre, steps per pixel
-_EIMG, _QS = 12, 15             # E_i at image pixel (0, 0) with the bias; 1 / (w_i A)
+BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
+
+# Columns of a triangle's float64 setup record (setup_triangles).
+_E0, _SX, _SY = 0, 3, 6         # edge functions at the box's first pixel centre (minus the bias); steps per pixel
+_Z0, _ZX, _ZY = 9, 10, 11       # NDC depth plane at the box's first pixel centre; steps per pixel
+_EIMG, _QS = 12, 15             # E_i at image pixel (0, 0), bias included; 1 / (w_i A)
 N_REAL = 18
-# Columns of the int64 record: box's first column and row, width, first local row that can hold pixels, rows.
-_X0, _Y0, _BW, _R0, _NR = 0, 1, 2, 3, 4
-N_INT = 5
+# Columns of its int64 record: box's first column and row, width, first local
+# row that can hold pixels and how many, first and last band (none: last < first).
+_X0, _Y0, _BW, _R0, _NR, _B0, _B1 = range(7)
+N_INT = 7
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 
 @_jit
+def project_vertices(lo, hi, clip, width, height, codes, win_x, win_y, win_inv_w, win_z):
+    """Vertices lo..hi-1 of clip (V, 4) float64: outcodes into codes (V,)
+    uint8 (raster._frustum_codes) and window coordinates into win_* (V,)
+    float64 (raster._project: fixed-point X, Y; 1 / w; NDC z)."""
+    half_w = 0.5 * width
+    half_h = 0.5 * height
+    for v in range(lo, hi):
+        x = clip[v, 0]
+        y = clip[v, 1]
+        z = clip[v, 2]
+        w = clip[v, 3]
+        limit = GUARD_BAND * w
+        code = 0
+        if x > w:
+            code |= OUT_RIGHT
+        if x < -w:
+            code |= OUT_LEFT
+        if y > w:
+            code |= OUT_TOP
+        if y < -w:
+            code |= OUT_BOTTOM
+        if z > w:
+            code |= OUT_FAR
+        if z < -w:
+            code |= OUT_NEAR
+        if abs(x) > limit or abs(y) > limit:
+            code |= OUT_GUARD
+        codes[v] = code
+        inv_w = 1.0 / w
+        win_inv_w[v] = inv_w
+        win_x[v] = np.rint((x * inv_w + 1.0) * half_w * SUBPIXEL)
+        win_y[v] = np.rint((1.0 - y * inv_w) * half_h * SUBPIXEL)
+        win_z[v] = z * inv_w
+
+
+@_jit
+def classify_faces(faces, codes, hidden, skip_hidden):
+    """(simple (S,), clipped (C,)) int32 ascending: the faces (F, 3) int32 to
+    scan as they are and those to clip first (raster._classify), leaving out
+    those with hidden[f] (F,) bool when skip_hidden."""
+    n = faces.shape[0]
+    simple = np.empty(n, np.int32)
+    clipped = np.empty(n, np.int32)
+    n_simple = 0
+    n_clipped = 0
+    for f in range(n):
+        if skip_hidden and hidden[f]:
+            continue
+        c0 = codes[faces[f, 0]]
+        c1 = codes[faces[f, 1]]
+        c2 = codes[faces[f, 2]]
+        if (c0 & c1 & c2 & OUT_VOLUME) != 0:
+            continue
+        if ((c0 | c1 | c2) & (OUT_NEAR | OUT_GUARD)) != 0:
+            clipped[n_clipped] = f
+            n_clipped += 1
+        else:
+            simple[n_simple] = f
+            n_simple += 1
+    return simple[:n_simple].copy(), clipped[:n_clipped].copy()
+
+
+@_jit
 def setup_triangles(lo, hi, win_x, win_y, win_inv_w, win_z, faces, simple,
-                    piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height,
-                    real, ints, tri_face):
-    """Set up triangles lo..hi-1: index t < S is face simple[t], projected
-    as it is (corners from the vertex window arrays win_*: (V,) float64, and
-    faces (F, 3) int32); t >= S is clipped piece t - S (piece_*: (Q, 3)
-    float64, piece_face (Q,) int32).  Writes real[t] (N_REAL float64), ints[t]
-    (N_INT int64; width 0 or no rows: the triangle covers nothing) and
-    tri_face[t] (int32 face id)."""
+                    piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height, band_shift,
+                    real, ints, tri_face, band_counts):
+    """Set up triangles lo..hi-1: t < S is face simple[t] (S,), projected as
+    it is (corners from the vertex window arrays win_* (V,) float64 and
+    faces (F, 3) int32); t >= S is clipped piece t - S (piece_* (Q, 3)
+    float64, piece_face (Q,) int32).  Writes real[t] (N_REAL float64),
+    ints[t] (N_INT int64) and tri_face[t] (int32 face id), and adds each
+    triangle to the counts (B,) int64 of the bands it reaches."""
     n_simple = simple.shape[0]
     half = SUBPIXEL // 2
     X = np.empty(3)
@@ -87,149 +159,176 @@ def setup_triangles(lo, hi, win_x, win_y, win_inv_w, win_z, faces, simple,
         y0 = max(np.ceil((min(min(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), 0.0)
         y1 = min(np.floor((max(max(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), height - 1.0)
         empty = area == 0 or x1 < x0 or y1 < y0
-        bh = 0.0 if empty else y1 - y0 + 1
         ox = x0 * SUBPIXEL + half
         oy = y0 * SUBPIXEL + half
-        r = real[t]
         for i in range(3):
             a = (i + 1) % 3
             b = (i + 2) % 3
             dx = (X[b] - X[a]) * sign
             dy = (Y[b] - Y[a]) * sign
             bias[i] = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0     # top-left rule
-            r[_E0 + i] = dy * (X[a] - ox) - dx * (Y[a] - oy) - bias[i]
-            r[_SX + i] = -dy * SUBPIXEL
-            r[_SY + i] = dx * SUBPIXEL
+            e0 = dy * (X[a] - ox) - dx * (Y[a] - oy) - bias[i]
+            real[t, _E0 + i] = e0
+            real[t, _SX + i] = -dy * SUBPIXEL
+            real[t, _SY + i] = dx * SUBPIXEL
             # raster._barycentric_weights: E_i at image pixel (0, 0)
-            r[_EIMG + i] = r[_E0 + i] + bias[i] - r[_SX + i] * x0 - r[_SY + i] * y0
+            real[t, _EIMG + i] = e0 + bias[i] - (-dy * SUBPIXEL) * x0 - (dx * SUBPIXEL) * y0
         area = abs(area)
         inv_area = 1.0 / area
         # depth plane z = sum_i E_i z_i / A, in raster._setup's order of operations
-        r[_Z0] = ((r[_E0] + bias[0]) * z[0] + (r[_E0 + 1] + bias[1]) * z[1]
-                  + (r[_E0 + 2] + bias[2]) * z[2]) * inv_area
-        r[_ZX] = (r[_SX] * z[0] + r[_SX + 1] * z[1] + r[_SX + 2] * z[2]) * inv_area
-        r[_ZY] = (r[_SY] * z[0] + r[_SY + 1] * z[1] + r[_SY + 2] * z[2]) * inv_area
+        real[t, _Z0] = ((real[t, _E0] + bias[0]) * z[0] + (real[t, _E0 + 1] + bias[1]) * z[1]
+                        + (real[t, _E0 + 2] + bias[2]) * z[2]) * inv_area
+        real[t, _ZX] = (real[t, _SX] * z[0] + real[t, _SX + 1] * z[1] + real[t, _SX + 2] * z[2]) * inv_area
+        real[t, _ZY] = (real[t, _SY] * z[0] + real[t, _SY + 1] * z[1] + real[t, _SY + 2] * z[2]) * inv_area
         for i in range(3):
-            r[_QS + i] = iw[i] / area
+            real[t, _QS + i] = iw[i] / area
         # raster._span_bounds: horizontal edges bound whole rows
         first = 0.0
-        last = bh - 1.0
+        last = -1.0 if empty else y1 - y0
         for i in range(3):
-            sx = r[_SX + i]
-            sy = r[_SY + i]
+            sx = real[t, _SX + i]
+            sy = real[t, _SY + i]
             if sx == 0:
                 if sy > 0:
-                    first = max(first, -np.floor(r[_E0 + i] / sy))
+                    first = max(first, -np.floor(real[t, _E0 + i] / sy))
                 elif sy < 0:
-                    last = min(last, np.floor(r[_E0 + i] / -sy))
-        n_rows = max(last - first + 1, 0.0)
-        s = ints[t]
-        s[_X0] = np.int64(x0)
-        s[_Y0] = np.int64(y0)
-        s[_BW] = 0 if empty else np.int64(x1 - x0 + 1)
-        s[_R0] = np.int64(first)
-        s[_NR] = np.int64(n_rows) if not empty else 0
+                    last = min(last, np.floor(real[t, _E0 + i] / -sy))
+        n_rows = np.int64(max(last - first + 1, 0.0))
+        ints[t, _X0] = np.int64(x0)
+        ints[t, _Y0] = np.int64(y0)
+        ints[t, _BW] = 0 if empty else np.int64(x1 - x0 + 1)
+        ints[t, _R0] = np.int64(first)
+        ints[t, _NR] = n_rows
+        if empty or n_rows == 0:
+            ints[t, _B0] = 0
+            ints[t, _B1] = -1
+        else:
+            g0 = np.int64(y0) + np.int64(first)
+            b0 = g0 >> band_shift
+            b1 = (g0 + n_rows - 1) >> band_shift
+            ints[t, _B0] = b0
+            ints[t, _B1] = b1
+            for b in range(b0, b1 + 1):
+                band_counts[b] += 1
 
 
 @_jit
-def bin_triangles(ints, height, band_rows):
-    """Bands of band_rows image rows and the triangles reaching each:
-    (offsets (B + 1,) int64, items (N,) int32): band b's triangles are
-    items[offsets[b]:offsets[b + 1]], ascending.  One counting pass, a prefix
-    sum, one filling pass."""
-    n_bands = (height + band_rows - 1) // band_rows
-    offsets = np.zeros(n_bands + 1, np.int64)
-    n = ints.shape[0]
-    for t in range(n):
-        if ints[t, _BW] > 0 and ints[t, _NR] > 0:
-            g0 = ints[t, _Y0] + ints[t, _R0]
-            g1 = g0 + ints[t, _NR] - 1
-            for b in range(g0 // band_rows, g1 // band_rows + 1):
-                offsets[b + 1] += 1
-    for b in range(n_bands):
-        offsets[b + 1] += offsets[b]
-    fill = offsets[:-1].copy()
-    items = np.empty(offsets[n_bands], np.int32)
-    for t in range(n):
-        if ints[t, _BW] > 0 and ints[t, _NR] > 0:
-            g0 = ints[t, _Y0] + ints[t, _R0]
-            g1 = g0 + ints[t, _NR] - 1
-            for b in range(g0 // band_rows, g1 // band_rows + 1):
-                items[fill[b]] = t
-                fill[b] += 1
-    return offsets, items
+def fill_bins(lo, hi, ints, band_start, items):
+    """Write triangles lo..hi-1 into the bands they reach: band b's next slot
+    is items[band_start[b]] (band_start (B,) int64, advanced here)."""
+    for t in range(lo, hi):
+        for b in range(ints[t, _B0], ints[t, _B1] + 1):
+            items[band_start[b]] = t
+            band_start[b] += 1
 
 
 @_jit
-def scan_bands(start, stride, band_rows, offsets, items, real, ints, tri_face, n_simple, piece_bary,
+def scan_bands(start, stride, band_shift, offsets, items, real, ints, tri_face, n_simple, piece_bary,
                face_material, width, height, face_id, material_id, depth,
                want_bary, bary, want_attributes, position, normal, faces, vertex_position, vertex_normal):
-    """Rasterize bands start, start + stride, ... (see bin_triangles) into the
-    G-buffer arrays: face_id, material_id (H, W) int32, depth (H, W) float32,
-    and when want_bary the barycentric planes bary (3, H, W), when
-    want_attributes also position and normal (3, H, W), interpolated in
-    their dtype from vertex_position, vertex_normal (V, 3) (bary's dtype)
-    and faces (F, 3) int32.  Every pixel of the bands is written (empty: -1,
-    -1, 1 and zero planes).
+    """Rasterize bands start, start + stride, ... into the G-buffer arrays:
+    face_id, material_id (H, W) int32, depth (H, W) float32; when want_bary
+    the barycentric planes bary (3, H, W), when want_attributes also
+    position and normal (3, H, W), interpolated in their dtype from
+    vertex_position, vertex_normal (V, 3) (bary's dtype) and faces (F, 3)
+    int32.  Every pixel of the bands is written (empty: -1, -1, 1, zeros).
 
-    real, ints, tri_face: setup_triangles' records; triangles t >= n_simple
+    Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_bins);
+    real, ints, tri_face: setup_triangles' records.  Triangles t >= n_simple
     are clipped pieces whose corners have the original face's barycentrics
     piece_bary[t - n_simple] (3, 3) float64."""
     n_bands = offsets.shape[0] - 1
+    band_rows = 1 << band_shift
     best_depth = np.empty(band_rows * width, np.float32)
     best_face = np.empty(band_rows * width, np.int32)
     best_tri = np.empty(band_rows * width, np.int32)
+    quot = np.empty(3)          # per edge: floor(E_i numerator / |step_x_i|) on the current row ...
+    rem = np.empty(3)           # ... and the remainder, in [0, |step_x_i|)
+    quot_step = np.empty(3)     # per row down: step_y_i = quot_step_i |step_x_i| + rem_step_i
+    rem_step = np.empty(3)
+    div = np.empty(3)
     for band in range(start, n_bands, stride):
-        gy0 = band * band_rows
+        gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
         n_pix = (gy1 - gy0 + 1) * width
         best_depth[:n_pix] = np.inf
-        best_face[:n_pix] = 2147483647
+        best_face[:n_pix] = -1
         best_tri[:n_pix] = -1
         for j in range(offsets[band], offsets[band + 1]):
             t = items[j]
-            r = real[t]
             x0 = ints[t, _X0]
             y0 = ints[t, _Y0]
             face = tri_face[t]
             row_a = max(ints[t, _R0], gy0 - y0)
             row_b = min(ints[t, _R0] + ints[t, _NR] - 1, gy1 - y0)
+            z0 = real[t, _Z0]
+            zx = real[t, _ZX]
+            zy = real[t, _ZY]
+            last_col = ints[t, _BW] - 1.0
+            # raster._spans computes floor((e0_i + step_y_i row) / |step_x_i|) per row: integers
+            # below 2**53 whose correctly rounded quotient never crosses an integer, so that is
+            # the exact floor division, which steps from row to row with a remainder.
+            for i in range(3):
+                sx = real[t, _SX + i]
+                if sx == 0:
+                    continue
+                d = abs(sx)
+                div[i] = d
+                num = real[t, _E0 + i] + real[t, _SY + i] * np.float64(row_a)
+                q = np.floor(num / d)
+                quot[i] = q
+                rem[i] = num - q * d
+                sy = real[t, _SY + i]
+                qs = np.floor(sy / d)
+                rs = sy - qs * d
+                if rs >= d:             # the quotients are exact (see above); these only guard it
+                    rs -= d
+                    qs += 1.0
+                elif rs < 0:
+                    rs += d
+                    qs -= 1.0
+                quot_step[i] = qs
+                rem_step[i] = rs
             for row in range(row_a, row_b + 1):
-                # raster._spans: the covered local columns of this row, exactly
-                row_f = np.float64(row)
                 lo = 0.0
-                hi = ints[t, _BW] - 1.0
+                hi = last_col
                 for i in range(3):
-                    sx = r[_SX + i]
-                    f = np.floor((r[_E0 + i] + r[_SY + i] * row_f) / (abs(sx) if sx != 0 else 1.0))
+                    sx = real[t, _SX + i]
                     if sx > 0:
-                        lo = max(lo, -f)
+                        lo = max(lo, -quot[i])
                     elif sx < 0:
-                        hi = min(hi, f)
+                        hi = min(hi, quot[i])
+                    if sx != 0:
+                        quot[i] += quot_step[i]
+                        rem[i] += rem_step[i]
+                        if rem[i] >= div[i]:
+                            rem[i] -= div[i]
+                            quot[i] += 1.0
                 if lo > hi:
                     continue
                 # raster._fragments: depth at the span's first pixel, then along it
-                z_first = (r[_Z0] + r[_ZY] * row_f) + r[_ZX] * lo
+                z_first = (z0 + zy * np.float64(row)) + zx * lo
                 first = np.int64(lo)
                 base = (y0 + row - gy0) * width + x0
                 for c in range(first, np.int64(hi) + 1):
-                    zc = z_first + r[_ZX] * np.float64(c - first)
+                    zc = z_first + zx * np.float64(c - first)
                     if zc >= -1.0 and zc <= 1.0:
-                        d = np.float32((zc + 1.0) * 0.5)
+                        dz = np.float32((zc + 1.0) * 0.5)
                         k = base + c
                         # the smallest (depth, face id) wins: raster's depth key
-                        if d < best_depth[k] or (d == best_depth[k] and face < best_face[k]):
-                            best_depth[k] = d
+                        if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
+                            best_depth[k] = dz
                             best_face[k] = face
                             best_tri[k] = t
         for y in range(gy0, gy1 + 1):
+            k0 = (y - gy0) * width
             for x in range(width):
-                k = (y - gy0) * width + x
-                t = best_tri[k]
+                face_id[y, x] = best_face[k0 + x]                   # -1 where empty
+                depth[y, x] = min(best_depth[k0 + x], np.float32(1.0))   # inf where empty
+            for x in range(width):
+                t = best_tri[k0 + x]
                 if t < 0:
-                    face_id[y, x] = -1
                     material_id[y, x] = -1
-                    depth[y, x] = 1.0
                     if want_bary:
                         for i in range(3):
                             bary[i, y, x] = 0.0
@@ -238,29 +337,26 @@ def scan_bands(start, stride, band_rows, offsets, items, real, ints, tri_face, n
                                 position[i, y, x] = 0.0
                                 normal[i, y, x] = 0.0
                     continue
-                face = best_face[k]
-                face_id[y, x] = face
+                face = best_face[k0 + x]
                 material_id[y, x] = face_material[face]
-                depth[y, x] = best_depth[k]
                 if not want_bary:
                     continue
                 # raster._write_winners: perspective-correct barycentrics, mapped to the original face
-                r = real[t]
                 px = np.float64(x)
                 py = np.float64(y)
-                q0 = ((r[_EIMG] + r[_SX] * px) + r[_SY] * py) * r[_QS]
-                q1 = ((r[_EIMG + 1] + r[_SX + 1] * px) + r[_SY + 1] * py) * r[_QS + 1]
-                q2 = ((r[_EIMG + 2] + r[_SX + 2] * px) + r[_SY + 2] * py) * r[_QS + 2]
+                q0 = ((real[t, _EIMG] + real[t, _SX] * px) + real[t, _SY] * py) * real[t, _QS]
+                q1 = ((real[t, _EIMG + 1] + real[t, _SX + 1] * px) + real[t, _SY + 1] * py) * real[t, _QS + 1]
+                q2 = ((real[t, _EIMG + 2] + real[t, _SX + 2] * px) + real[t, _SY + 2] * py) * real[t, _QS + 2]
                 total = (q0 + q1) + q2
                 b0 = q0 / total
                 b1 = q1 / total
                 b2 = q2 / total
                 if t >= n_simple:
                     # np.einsum("ni,nij->nj"): a sum from zero, corner by corner
-                    m = piece_bary[t - n_simple]
-                    c0 = ((0.0 + b0 * m[0, 0]) + b1 * m[1, 0]) + b2 * m[2, 0]
-                    c1 = ((0.0 + b0 * m[0, 1]) + b1 * m[1, 1]) + b2 * m[2, 1]
-                    c2 = ((0.0 + b0 * m[0, 2]) + b1 * m[1, 2]) + b2 * m[2, 2]
+                    p = t - n_simple
+                    c0 = ((0.0 + b0 * piece_bary[p, 0, 0]) + b1 * piece_bary[p, 1, 0]) + b2 * piece_bary[p, 2, 0]
+                    c1 = ((0.0 + b0 * piece_bary[p, 0, 1]) + b1 * piece_bary[p, 1, 1]) + b2 * piece_bary[p, 2, 1]
+                    c2 = ((0.0 + b0 * piece_bary[p, 0, 2]) + b1 * piece_bary[p, 1, 2]) + b2 * piece_bary[p, 2, 2]
                     b0, b1, b2 = c0, c1, c2
                 # stored rounded to the planes' dtype; the attributes are interpolated from those
                 bary[0, y, x] = b0
@@ -280,42 +376,63 @@ def scan_bands(start, stride, band_rows, offsets, items, real, ints, tri_face, n
                             + vertex_normal[v2, i] * w2
 
 
-def scan(window, faces, simple, pieces, face_material, width, height, out, vertex_attributes, map_tasks,
+def _ranges(n: int, n_tasks: int, least: int = 4096) -> list:
+    """Contiguous (lo, hi) ranges covering 0..n-1: n_tasks of them, or fewer of at least `least`."""
+    step = max(least, -(-n // max(n_tasks, 1)))
+    return [(lo, min(lo + step, n)) for lo in range(0, n, step)] or [(0, 0)]
+
+
+def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes, map_tasks,
          n_tasks):
     """Rasterize into the G-buffer arrays `out`.
 
-    window: the vertices' (X, Y, inv_w, z), (V,) float64 each (raster._project);
-    faces: (F, 3) int32; simple: (S,) int32 faces projected as they are;
-    pieces: (window, face, bary) of the clipped pieces: (X, Y, inv_w, z)
-    (Q, 3) float64 each, (Q,) int32 original face ids, (Q, 3, 3) float64
-    corner barycentrics; face_material: (F,) int32.
+    clip: (V, 4) float64 clip-space vertices; faces: (F, 3) int32; hidden:
+    (F,) bool faces not to scan, or None; face_material: (F,) int32.
+    clip_faces(clipped (C,) int32) -> ((X, Y, inv_w, z) (Q, 3) float64 each,
+    (Q,) int32 original face ids, (Q, 3, 3) float64 corner barycentrics):
+    the clipped pieces of those faces (clshade.raster's numpy clipping).
     out: face_id, material_id (H, W) int32, depth (H, W) float32, bary,
     position, normal ((3, H, W), one float dtype; bary None: none made;
     position None: no attributes made).  vertex_attributes: (positions,
     normals) (V, 3) in that dtype, or None.
-    map_tasks(fn, items): runs fn over items (on a thread pool or not);
-    n_tasks: how many pieces of work to make of each pass."""
-    (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = pieces
+    map_tasks(fn, items): [fn(item) for item in items], on a thread pool or
+    not; n_tasks: how many pieces of work to make of each pass."""
+    n_vertices = clip.shape[0]
+    codes = np.empty(n_vertices, np.uint8)
+    window = tuple(np.empty(n_vertices) for _ in range(4))
+    map_tasks(lambda r: project_vertices(*r, clip, width, height, codes, *window), _ranges(n_vertices, n_tasks))
+    simple, clipped = classify_faces(faces, codes, np.zeros(1, np.bool_) if hidden is None else hidden,
+                                     hidden is not None)
+    (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clipped)
+
     n_simple = simple.shape[0]
     n_tri = n_simple + piece_face.shape[0]
     real = np.empty((n_tri, N_REAL))
     ints = np.empty((n_tri, N_INT), np.int64)
     tri_face = np.empty(n_tri, np.int32)
-    step = max(1, -(-n_tri // n_tasks))
-    args = (*window, faces, simple, piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height,
+    shift = BAND_SHIFT
+    n_bands = (height + (1 << shift) - 1) >> shift
+    ranges = _ranges(n_tri, n_tasks)
+    counts = np.zeros((len(ranges), n_bands), np.int64)      # per task and band: triangles
+    args = (*window, faces, simple, piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height, shift,
             real, ints, tri_face)
-    map_tasks(lambda lo: setup_triangles(lo, min(lo + step, n_tri), *args), range(0, n_tri, step))
-    offsets, items = bin_triangles(ints, height, BAND_ROWS)
+    map_tasks(lambda k: setup_triangles(*ranges[k], *args, counts[k]), range(len(ranges)))
+    # where each task's triangles go in each band: bands in order, tasks in order within a band
+    offsets = np.zeros(n_bands + 1, np.int64)
+    np.cumsum(counts.sum(axis=0), out=offsets[1:])
+    starts = offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
+    items = np.empty(offsets[-1], np.int32)
+    map_tasks(lambda k: fill_bins(*ranges[k], ints, starts[k], items), range(len(ranges)))
+
     bary = out["bary"]
     dtype = np.float32 if bary is None else bary.dtype
     dummy = np.zeros((3, 1, 1), dtype)
     position = out["position"]
     vertex_position, vertex_normal = vertex_attributes if vertex_attributes is not None else \
         (np.zeros((1, 3), dtype),) * 2
-    n_bands = offsets.shape[0] - 1
     stride = max(1, min(n_tasks, n_bands))
     map_tasks(lambda start: scan_bands(
-        start, stride, BAND_ROWS, offsets, items, real, ints, tri_face, n_simple, piece_bary, face_material,
+        start, stride, shift, offsets, items, real, ints, tri_face, n_simple, piece_bary, face_material,
         width, height, out["face_id"], out["material_id"], out["depth"],
         bary is not None, dummy if bary is None else bary,
         position is not None, dummy if position is None else position, dummy if position is None else out["normal"],

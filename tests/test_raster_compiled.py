@@ -165,15 +165,15 @@ def test_planes_left_for_later_are_the_same(dtype):
         assert_bitwise_equal(now, got)
 
 
-@pytest.mark.parametrize("band_rows", [1, 3, 64])
+@pytest.mark.parametrize("band_shift", [0, 2, 6])
 @pytest.mark.parametrize("threads", [1, 2, 4])
-def test_same_gbuffer_for_every_thread_count_and_band(monkeypatch, threads, band_rows):
+def test_same_gbuffer_for_every_thread_count_and_band(monkeypatch, threads, band_shift):
     from clshade import raster_compiled
     scene, w, h = scenes()["camera in the torus's hole"]
     geom = eye_space_geometry(scene)
     proj = scene.camera.projection_matrix(w / h)
     ref = rasterize(geom, proj, w, h, backend="numpy", threads=1)
-    monkeypatch.setattr(raster_compiled, "BAND_ROWS", band_rows)
+    monkeypatch.setattr(raster_compiled, "BAND_SHIFT", band_shift)
     assert_bitwise_equal(ref, rasterize(geom, proj, w, h, threads=threads))
 
 
