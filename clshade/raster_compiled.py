@@ -39,6 +39,7 @@ from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_N
                      OUT_VOLUME, SUBPIXEL)
 
 BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
+SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions)
 
 # Columns of a triangle's float64 setup record (setup_triangles).
 _E0, _SX, _SY = 0, 3, 6         # edge functions at the box's first pixel centre (minus the bias); steps per pixel
@@ -223,10 +224,11 @@ def fill_bins(lo, hi, ints, band_start, items):
 
 
 @_jit
-def scan_bands(start, stride, band_shift, offsets, items, real, ints, tri_face, n_simple, piece_bary,
+def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints, tri_face, n_simple, piece_bary,
                face_material, width, height, face_id, material_id, depth,
                want_bary, bary, want_attributes, position, normal, faces, vertex_position, vertex_normal):
-    """Rasterize bands start, start + stride, ... into the G-buffer arrays:
+    """Rasterize bands start, start + stride, ... into the G-buffer arrays
+    (triangles at most small_box pixels wide test each pixel of their box):
     face_id, material_id (H, W) int32, depth (H, W) float32; when want_bary
     the barycentric planes bary (3, H, W), when want_attributes also
     position and normal (3, H, W), interpolated in their dtype from
@@ -264,7 +266,45 @@ def scan_bands(start, stride, band_shift, offsets, items, real, ints, tri_face, 
             z0 = real[t, _Z0]
             zx = real[t, _ZX]
             zy = real[t, _ZY]
-            last_col = ints[t, _BW] - 1.0
+            bw = ints[t, _BW]
+            last_col = bw - 1.0
+            if bw <= small_box:
+                # Narrow boxes: every pixel's edge functions, exactly (integers below 2**53).  A
+                # pixel is covered iff E_i >= 0 for all i, which is the span raster._spans makes
+                # (the depth along it still starts at its first pixel, as there).
+                e0 = real[t, _E0]
+                e1 = real[t, _E0 + 1]
+                e2 = real[t, _E0 + 2]
+                sx0 = real[t, _SX]
+                sx1 = real[t, _SX + 1]
+                sx2 = real[t, _SX + 2]
+                sy0 = real[t, _SY]
+                sy1 = real[t, _SY + 1]
+                sy2 = real[t, _SY + 2]
+                for row in range(row_a, row_b + 1):
+                    row_f = np.float64(row)
+                    n0 = e0 + sy0 * row_f
+                    n1 = e1 + sy1 * row_f
+                    n2 = e2 + sy2 * row_f
+                    base = (y0 + row - gy0) * width + x0
+                    first = -1
+                    z_first = 0.0
+                    for c in range(bw):
+                        c_f = np.float64(c)
+                        if min(min(n0 + sx0 * c_f, n1 + sx1 * c_f), n2 + sx2 * c_f) < 0:
+                            continue
+                        if first < 0:
+                            first = c
+                            z_first = (z0 + zy * row_f) + zx * c_f
+                        zc = z_first + zx * np.float64(c - first)
+                        if zc >= -1.0 and zc <= 1.0:
+                            dz = np.float32((zc + 1.0) * 0.5)
+                            k = base + c
+                            if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
+                                best_depth[k] = dz
+                                best_face[k] = face
+                                best_tri[k] = t
+                continue
             # raster._spans computes floor((e0_i + step_y_i row) / |step_x_i|) per row: integers
             # below 2**53 whose correctly rounded quotient never crosses an integer, so that is
             # the exact floor division, which steps from row to row with a remainder.
@@ -432,7 +472,7 @@ def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ver
         (np.zeros((1, 3), dtype),) * 2
     stride = max(1, min(n_tasks, n_bands))
     map_tasks(lambda start: scan_bands(
-        start, stride, shift, offsets, items, real, ints, tri_face, n_simple, piece_bary, face_material,
+        start, stride, shift, SMALL_BOX, offsets, items, real, ints, tri_face, n_simple, piece_bary, face_material,
         width, height, out["face_id"], out["material_id"], out["depth"],
         bary is not None, dummy if bary is None else bary,
         position is not None, dummy if position is None else position, dummy if position is None else out["normal"],

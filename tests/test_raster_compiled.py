@@ -177,6 +177,18 @@ def test_same_gbuffer_for_every_thread_count_and_band(monkeypatch, threads, band
     assert_bitwise_equal(ref, rasterize(geom, proj, w, h, threads=threads))
 
 
+@pytest.mark.parametrize("small_box", [0, 2, 10 ** 6])
+@pytest.mark.parametrize("name", ["camera in the torus's hole", "pixel-centre fan (fill rule)",
+                                  "slivers and zero-area triangles", "huge tilted plane (guard band)"])
+def test_both_span_paths_give_the_same_gbuffer(monkeypatch, name, small_box):
+    # narrow triangles test every pixel of their box, wider ones step their
+    # spans row by row: each path alone gives the reference G-buffer
+    from clshade import raster_compiled
+    monkeypatch.setattr(raster_compiled, "SMALL_BOX", small_box)
+    scene, w, h = scenes()[name]
+    both_backends(scene, w, h)
+
+
 def test_thread_count_from_the_environment(monkeypatch):
     scene, w, h = scenes()["torus"]
     geom = eye_space_geometry(scene)
