@@ -658,7 +658,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     if not barycentrics and attributes:
         raise ValueError("rasterize: attributes=True needs barycentrics=True")
     if backend == "numba":
-        compiled = _compiled_backend(dtype if barycentrics else np.float32)
+        compiled = _compiled_backend(dtype if barycentrics else np.float32, attributes)
         if compiled is not None:
             return _rasterize_compiled(compiled, geometry, projection, width, height, dtype, threads,
                                        attributes, barycentrics)
@@ -712,17 +712,18 @@ _COMPILED_LOCK = threading.Lock()
 _FALLBACK_WARNED = False
 
 
-def _compiled_backend(dtype):
-    """clshade.raster_compiled with its kernels ready for planes of dtype
-    (compiled on first use, by rasterizing one triangle), or None after one
-    warning (per process) where numba cannot be imported or cannot compile."""
+def _compiled_backend(dtype, attributes: bool = False):
+    """clshade.raster_compiled with its kernels ready for planes of dtype,
+    with or without the position and normal planes (compiled on first use,
+    by rasterizing one triangle), or None after one warning (per process)
+    where numba cannot be imported or cannot compile."""
     global _FALLBACK_WARNED
-    key = np.dtype(dtype).name
+    key = (np.dtype(dtype).name, attributes)
     with _COMPILED_LOCK:
         if key not in _COMPILED:
             try:
                 from . import raster_compiled
-                _warm_up(raster_compiled, dtype)
+                _warm_up(raster_compiled, dtype, attributes)
                 _COMPILED[key] = raster_compiled
             except Exception as exc:    # ImportError, numba's errors, or a cache it cannot write or read
                 _COMPILED[key] = None
@@ -734,14 +735,14 @@ def _compiled_backend(dtype):
         return _COMPILED[key]
 
 
-def _warm_up(compiled, dtype) -> None:
+def _warm_up(compiled, dtype, attributes: bool) -> None:
     """Compile (or load) the kernels for dtype planes: rasterize one
-    triangle, with every plane, through the same calls as a frame."""
+    triangle through the same calls as a frame."""
     geometry = SceneGeometry(vertices=np.array([[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.5, 0.0]]),
                              vertex_normals=np.array([[0.0, 0.0, 1.0]] * 3), faces=np.array([[0, 1, 2]], np.int32),
                              face_material=np.zeros(1, np.int32), vertex_material=np.zeros(3, np.int32),
                              materials=())
-    _rasterize_compiled(compiled, geometry, np.eye(4), 4, 4, dtype, 1, True, True)
+    _rasterize_compiled(compiled, geometry, np.eye(4), 4, 4, dtype, 1, attributes, True)
 
 
 def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,

@@ -23,14 +23,19 @@ thread pool.  Each repeats the numpy code's float64 operations in its order
 4. scan_bands: each band owns its pixels: it scans its triangles' spans on
    its rows (raster._spans), keeps the smallest (depth, face id) per pixel
    in band-sized buffers, then writes face id, material id, depth and the
-   planes straight into the G-buffer arrays.  The result depends neither on
-   which thread runs which band nor on how many threads there are.
+   barycentric planes straight into the G-buffer arrays.  The result
+   depends neither on which thread runs which band nor on how many threads
+   there are.
+5. interpolate_rows (only when the position and normal planes are made
+   now; compiled on first use): raster._interpolate_at.
 
 Compiled functions are cached on disk by numba: in __pycache__ beside this
 file, or where that is not writable in the user-wide cache directory
 (~/.cache/numba); NUMBA_CACHE_DIR overrides both.
 """
 from __future__ import annotations
+
+import math
 
 import numba
 import numpy as np
@@ -52,6 +57,18 @@ _X0, _Y0, _BW, _R0, _NR, _B0, _B1 = range(7)
 N_INT = 7
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+
+@numba.njit(inline="always")
+def _floor(x):
+    # math.floor (an int64) back to float64: exact for the values here (finite, below 2**53),
+    # and cheaper to compile than the np.floor ufunc
+    return float(math.floor(x))
+
+
+@numba.njit(inline="always")
+def _ceil(x):
+    return float(math.ceil(x))
 
 
 @_jit
@@ -155,10 +172,10 @@ def setup_triangles(lo, hi, win_x, win_y, win_inv_w, win_z, faces, simple,
         # raster._setup: every fixed-point quantity is an integer below 2**53 (exact)
         area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
         sign = 1.0 if area > 0 else -1.0
-        x0 = max(np.ceil((min(min(X[0], X[1]), X[2]) - half) / SUBPIXEL), 0.0)
-        x1 = min(np.floor((max(max(X[0], X[1]), X[2]) - half) / SUBPIXEL), width - 1.0)
-        y0 = max(np.ceil((min(min(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), 0.0)
-        y1 = min(np.floor((max(max(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), height - 1.0)
+        x0 = max(_ceil((min(min(X[0], X[1]), X[2]) - half) / SUBPIXEL), 0.0)
+        x1 = min(_floor((max(max(X[0], X[1]), X[2]) - half) / SUBPIXEL), width - 1.0)
+        y0 = max(_ceil((min(min(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), 0.0)
+        y1 = min(_floor((max(max(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), height - 1.0)
         empty = area == 0 or x1 < x0 or y1 < y0
         ox = x0 * SUBPIXEL + half
         oy = y0 * SUBPIXEL + half
@@ -191,20 +208,20 @@ def setup_triangles(lo, hi, win_x, win_y, win_inv_w, win_z, faces, simple,
             sy = real[t, _SY + i]
             if sx == 0:
                 if sy > 0:
-                    first = max(first, -np.floor(real[t, _E0 + i] / sy))
+                    first = max(first, -_floor(real[t, _E0 + i] / sy))
                 elif sy < 0:
-                    last = min(last, np.floor(real[t, _E0 + i] / -sy))
-        n_rows = np.int64(max(last - first + 1, 0.0))
-        ints[t, _X0] = np.int64(x0)
-        ints[t, _Y0] = np.int64(y0)
-        ints[t, _BW] = 0 if empty else np.int64(x1 - x0 + 1)
-        ints[t, _R0] = np.int64(first)
+                    last = min(last, _floor(real[t, _E0 + i] / -sy))
+        n_rows = int(max(last - first + 1, 0.0))
+        ints[t, _X0] = int(x0)
+        ints[t, _Y0] = int(y0)
+        ints[t, _BW] = 0 if empty else int(x1 - x0 + 1)
+        ints[t, _R0] = int(first)
         ints[t, _NR] = n_rows
         if empty or n_rows == 0:
             ints[t, _B0] = 0
             ints[t, _B1] = -1
         else:
-            g0 = np.int64(y0) + np.int64(first)
+            g0 = int(y0) + int(first)
             b0 = g0 >> band_shift
             b1 = (g0 + n_rows - 1) >> band_shift
             ints[t, _B0] = b0
@@ -225,15 +242,12 @@ def fill_bins(lo, hi, ints, band_start, items):
 
 @_jit
 def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints, tri_face, n_simple, piece_bary,
-               face_material, width, height, face_id, material_id, depth,
-               want_bary, bary, want_attributes, position, normal, faces, vertex_position, vertex_normal):
+               face_material, width, height, face_id, material_id, depth, want_bary, bary):
     """Rasterize bands start, start + stride, ... into the G-buffer arrays
     (triangles at most small_box pixels wide test each pixel of their box):
-    face_id, material_id (H, W) int32, depth (H, W) float32; when want_bary
-    the barycentric planes bary (3, H, W), when want_attributes also
-    position and normal (3, H, W), interpolated in their dtype from
-    vertex_position, vertex_normal (V, 3) (bary's dtype) and faces (F, 3)
-    int32.  Every pixel of the bands is written (empty: -1, -1, 1, zeros).
+    face_id, material_id (H, W) int32, depth (H, W) float32 and, when
+    want_bary, the barycentric planes bary (3, H, W) (float32 or float64).
+    Every pixel of the bands is written (empty: -1, -1, 1, zeros).
 
     Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_bins);
     real, ints, tri_face: setup_triangles' records.  Triangles t >= n_simple
@@ -282,7 +296,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
                 sy1 = real[t, _SY + 1]
                 sy2 = real[t, _SY + 2]
                 for row in range(row_a, row_b + 1):
-                    row_f = np.float64(row)
+                    row_f = float(row)
                     n0 = e0 + sy0 * row_f
                     n1 = e1 + sy1 * row_f
                     n2 = e2 + sy2 * row_f
@@ -290,13 +304,13 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
                     first = -1
                     z_first = 0.0
                     for c in range(bw):
-                        c_f = np.float64(c)
+                        c_f = float(c)
                         if min(min(n0 + sx0 * c_f, n1 + sx1 * c_f), n2 + sx2 * c_f) < 0:
                             continue
                         if first < 0:
                             first = c
                             z_first = (z0 + zy * row_f) + zx * c_f
-                        zc = z_first + zx * np.float64(c - first)
+                        zc = z_first + zx * float(c - first)
                         if zc >= -1.0 and zc <= 1.0:
                             dz = np.float32((zc + 1.0) * 0.5)
                             k = base + c
@@ -314,12 +328,12 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
                     continue
                 d = abs(sx)
                 div[i] = d
-                num = real[t, _E0 + i] + real[t, _SY + i] * np.float64(row_a)
-                q = np.floor(num / d)
+                num = real[t, _E0 + i] + real[t, _SY + i] * float(row_a)
+                q = _floor(num / d)
                 quot[i] = q
                 rem[i] = num - q * d
                 sy = real[t, _SY + i]
-                qs = np.floor(sy / d)
+                qs = _floor(sy / d)
                 rs = sy - qs * d
                 if rs >= d:             # the quotients are exact (see above); these only guard it
                     rs -= d
@@ -347,11 +361,11 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
                 if lo > hi:
                     continue
                 # raster._fragments: depth at the span's first pixel, then along it
-                z_first = (z0 + zy * np.float64(row)) + zx * lo
-                first = np.int64(lo)
+                z_first = (z0 + zy * float(row)) + zx * lo
+                first = int(lo)
                 base = (y0 + row - gy0) * width + x0
-                for c in range(first, np.int64(hi) + 1):
-                    zc = z_first + zx * np.float64(c - first)
+                for c in range(first, int(hi) + 1):
+                    zc = z_first + zx * float(c - first)
                     if zc >= -1.0 and zc <= 1.0:
                         dz = np.float32((zc + 1.0) * 0.5)
                         k = base + c
@@ -372,18 +386,14 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
                     if want_bary:
                         for i in range(3):
                             bary[i, y, x] = 0.0
-                        if want_attributes:
-                            for i in range(3):
-                                position[i, y, x] = 0.0
-                                normal[i, y, x] = 0.0
                     continue
                 face = best_face[k0 + x]
                 material_id[y, x] = face_material[face]
                 if not want_bary:
                     continue
                 # raster._write_winners: perspective-correct barycentrics, mapped to the original face
-                px = np.float64(x)
-                py = np.float64(y)
+                px = float(x)
+                py = float(y)
                 q0 = ((real[t, _EIMG] + real[t, _SX] * px) + real[t, _SY] * py) * real[t, _QS]
                 q1 = ((real[t, _EIMG + 1] + real[t, _SX + 1] * px) + real[t, _SY + 1] * py) * real[t, _QS + 1]
                 q2 = ((real[t, _EIMG + 2] + real[t, _SX + 2] * px) + real[t, _SY + 2] * py) * real[t, _QS + 2]
@@ -398,22 +408,37 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
                     c1 = ((0.0 + b0 * piece_bary[p, 0, 1]) + b1 * piece_bary[p, 1, 1]) + b2 * piece_bary[p, 2, 1]
                     c2 = ((0.0 + b0 * piece_bary[p, 0, 2]) + b1 * piece_bary[p, 1, 2]) + b2 * piece_bary[p, 2, 2]
                     b0, b1, b2 = c0, c1, c2
-                # stored rounded to the planes' dtype; the attributes are interpolated from those
+                # stored rounded to the planes' dtype (the attributes are interpolated from those)
                 bary[0, y, x] = b0
                 bary[1, y, x] = b1
                 bary[2, y, x] = b2
-                if want_attributes:
-                    w0 = bary[0, y, x]
-                    w1 = bary[1, y, x]
-                    w2 = bary[2, y, x]
-                    v0 = faces[face, 0]
-                    v1 = faces[face, 1]
-                    v2 = faces[face, 2]
-                    for i in range(3):
-                        position[i, y, x] = (vertex_position[v0, i] * w0 + vertex_position[v1, i] * w1) \
-                            + vertex_position[v2, i] * w2
-                        normal[i, y, x] = (vertex_normal[v0, i] * w0 + vertex_normal[v1, i] * w1) \
-                            + vertex_normal[v2, i] * w2
+
+
+@_jit
+def interpolate_rows(lo, hi, face_id, bary, faces, vertex_position, vertex_normal, position, normal):
+    """Position and normal planes (3, H, W) of rows lo..hi-1 from face_id
+    (H, W) int32, the barycentric planes bary (3, H, W) and the vertices'
+    vertex_position, vertex_normal (V, 3) at faces (F, 3) int32, all in the
+    planes' dtype: (b0 v0 + b1 v1) + b2 v2, each operation rounded
+    (raster._interpolate_at); zero where face_id is -1."""
+    for y in range(lo, hi):
+        for x in range(face_id.shape[1]):
+            face = face_id[y, x]
+            if face < 0:
+                for i in range(3):
+                    position[i, y, x] = 0.0
+                    normal[i, y, x] = 0.0
+                continue
+            w0 = bary[0, y, x]
+            w1 = bary[1, y, x]
+            w2 = bary[2, y, x]
+            v0 = faces[face, 0]
+            v1 = faces[face, 1]
+            v2 = faces[face, 2]
+            for i in range(3):
+                position[i, y, x] = (vertex_position[v0, i] * w0 + vertex_position[v1, i] * w1) \
+                    + vertex_position[v2, i] * w2
+                normal[i, y, x] = (vertex_normal[v0, i] * w0 + vertex_normal[v1, i] * w1) + vertex_normal[v2, i] * w2
 
 
 def _ranges(n: int, n_tasks: int, least: int = 4096) -> list:
@@ -465,15 +490,11 @@ def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ver
     map_tasks(lambda k: fill_bins(*ranges[k], ints, starts[k], items), range(len(ranges)))
 
     bary = out["bary"]
-    dtype = np.float32 if bary is None else bary.dtype
-    dummy = np.zeros((3, 1, 1), dtype)
-    position = out["position"]
-    vertex_position, vertex_normal = vertex_attributes if vertex_attributes is not None else \
-        (np.zeros((1, 3), dtype),) * 2
     stride = max(1, min(n_tasks, n_bands))
     map_tasks(lambda start: scan_bands(
         start, stride, shift, SMALL_BOX, offsets, items, real, ints, tri_face, n_simple, piece_bary, face_material,
         width, height, out["face_id"], out["material_id"], out["depth"],
-        bary is not None, dummy if bary is None else bary,
-        position is not None, dummy if position is None else position, dummy if position is None else out["normal"],
-        faces, vertex_position, vertex_normal), range(stride))
+        bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary), range(stride))
+    if out["position"] is not None:
+        map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],
+                                             out["normal"]), _ranges(height, n_tasks, least=16))

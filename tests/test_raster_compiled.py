@@ -248,7 +248,7 @@ def test_random_meshes_and_cameras(case, dtype, threads):
 # -- where numba cannot be used ----------------------------------------------
 
 def test_falls_back_to_numpy_with_one_warning(monkeypatch):
-    def cannot_compile(compiled, dtype):
+    def cannot_compile(*args):
         raise RuntimeError("no compiler here")
     monkeypatch.setattr(raster, "_COMPILED", {})
     monkeypatch.setattr(raster, "_FALLBACK_WARNED", False)
