@@ -1,6 +1,6 @@
 """clshade: deferred shading of triangle meshes from Python.
 
-The host rasterizes a G-buffer with numpy; OpenCL kernels (PoCL by default)
+The host rasterizes a G-buffer (numba-compiled); OpenCL kernels (PoCL by default)
 do the lighting: one lighting model for flat, Gouraud, Phong and toon shading.
 
     >>> import clshade

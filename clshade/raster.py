@@ -1,4 +1,10 @@
-"""Host rasterizer: eye-space triangles to a G-buffer, vectorised numpy.
+"""Host rasterizer: eye-space triangles to a G-buffer.
+
+rasterize(..., backend="numba"), the default, runs this module's front end
+(clip-space projection, clipping) and clshade.raster_compiled's kernels;
+backend="numpy" runs this module's vectorised numpy code, the readable
+reference.  Both follow the conventions below and give the same G-buffer,
+bit for bit.
 
 Conventions (OpenGL's):
 - pixel (x, y) has its centre at (x + 0.5, y + 0.5); row 0 is the top row;
@@ -17,7 +23,7 @@ Both sides of a triangle are rasterized, except back faces that provably
 cannot be seen: those of a closed mesh lying wholly beyond the near plane
 (SceneGeometry.hidden_faces; see clshade.geometry.hidden_back_faces).
 
-How (each step vectorised): vertices are projected once and classified by
+How (the numpy back end; each step vectorised): vertices are projected once and classified by
 outcodes; faces are set up in blocks (edge functions at the box origin,
 depth plane); each row of a triangle gets its covered span exactly from the
 three edge functions (no per-pixel inside tests); spans become fragments

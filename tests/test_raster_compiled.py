@@ -189,6 +189,18 @@ def test_both_span_paths_give_the_same_gbuffer(monkeypatch, name, small_box):
     both_backends(scene, w, h)
 
 
+def test_concurrent_calls_from_several_threads():
+    # a Renderer may be shared by threads: each call has its own buffers and tasks
+    from concurrent.futures import ThreadPoolExecutor
+    cases = [scenes()[name] for name in ("torus", "camera in the torus's hole", "sub-pixel triangles", "sphere")]
+    inputs = [(eye_space_geometry(s), s.camera.projection_matrix(w / h), w, h) for s, w, h in cases]
+    refs = [rasterize(*args, backend="numpy") for args in inputs]
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(lambda k: rasterize(*inputs[k % 4], threads=2), range(16)))
+    for k, got in enumerate(results):
+        assert_bitwise_equal(refs[k % 4], got)
+
+
 def test_thread_count_from_the_environment(monkeypatch):
     scene, w, h = scenes()["torus"]
     geom = eye_space_geometry(scene)
