@@ -36,6 +36,7 @@ file, or where that is not writable in the user-wide cache directory
 from __future__ import annotations
 
 import math
+import threading
 
 import numba
 import numpy as np
@@ -45,6 +46,7 @@ from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_N
 
 BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
 SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions)
+SCRATCH_KEEP = 64 << 20     # bytes of scratch buffers kept between frames (_ScratchPool)
 
 # Columns of a triangle's float64 setup record (setup_triangles).
 _E0, _SX, _SY = 0, 3, 6         # edge functions at the box's first pixel centre (minus the bias); steps per pixel
@@ -441,6 +443,53 @@ def interpolate_rows(lo, hi, face_id, bary, faces, vertex_position, vertex_norma
                 normal[i, y, x] = (vertex_normal[v0, i] * w0 + vertex_normal[v1, i] * w1) + vertex_normal[v2, i] * w2
 
 
+class _ScratchPool:
+    """Byte buffers kept from one frame to the next for the per-vertex and
+    per-triangle scratch arrays.  Fresh memory costs a page fault per page
+    on first touch, which for these arrays costs more than the setup that
+    fills them; at most SCRATCH_KEEP bytes are kept.  Thread-safe: a buffer
+    belongs to one call at a time."""
+
+    def __init__(self):
+        self._free: list = []
+        self._lock = threading.Lock()
+
+    def take(self, nbytes: int) -> np.ndarray:
+        """A (>= nbytes,) uint8 buffer, kept or new."""
+        with self._lock:
+            fits = [b for b in self._free if b.size >= nbytes]
+            if fits:
+                buf = min(fits, key=lambda b: b.size)
+                self._free = [b for b in self._free if b is not buf]
+                return buf
+        return np.empty(max(nbytes, 64), np.uint8)
+
+    def give(self, buf: np.ndarray) -> None:
+        with self._lock:
+            self._free.append(buf)
+            self._free.sort(key=lambda b: b.size)
+            while sum(b.size for b in self._free) > SCRATCH_KEEP:
+                self._free.pop()            # the largest goes first
+
+
+_SCRATCH = _ScratchPool()
+
+
+def _carve(buf: np.ndarray, specs) -> list:
+    """C-contiguous arrays of the (shape, dtype) specs laid out in buf (uint8),
+    each starting on a 64-byte boundary."""
+    out, offset = [], 0
+    for shape, dtype in specs:
+        size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        out.append(buf[offset:offset + size].view(dtype).reshape(shape))
+        offset += -(-size // 64) * 64
+    return out
+
+
+def _nbytes(specs) -> int:
+    return sum(-(-int(np.prod(shape)) * np.dtype(dtype).itemsize // 64) * 64 for shape, dtype in specs)
+
+
 def _ranges(n: int, n_tasks: int, least: int = 4096) -> list:
     """Contiguous (lo, hi) ranges covering 0..n-1: n_tasks of them, or fewer of at least `least`."""
     step = max(least, -(-n // max(n_tasks, 1)))
@@ -462,9 +511,26 @@ def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ver
     normals) (V, 3) in that dtype, or None.
     map_tasks(fn, items): [fn(item) for item in items], on a thread pool or
     not; n_tasks: how many pieces of work to make of each pass."""
+    buffers = []
+    try:
+        _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes, map_tasks,
+              n_tasks, buffers)
+    finally:
+        for buf in buffers:
+            _SCRATCH.give(buf)
+
+
+def _scratch(buffers: list, specs) -> list:
+    buf = _SCRATCH.take(_nbytes(specs))
+    buffers.append(buf)
+    return _carve(buf, specs)
+
+
+def _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes, map_tasks,
+          n_tasks, buffers):
     n_vertices = clip.shape[0]
-    codes = np.empty(n_vertices, np.uint8)
-    window = tuple(np.empty(n_vertices) for _ in range(4))
+    codes, *window = _scratch(buffers, [((n_vertices,), np.uint8)] + [((n_vertices,), np.float64)] * 4)
+    window = tuple(window)
     map_tasks(lambda r: project_vertices(*r, clip, width, height, codes, *window), _ranges(n_vertices, n_tasks))
     simple, clipped = classify_faces(faces, codes, np.zeros(1, np.bool_) if hidden is None else hidden,
                                      hidden is not None)
@@ -472,9 +538,8 @@ def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ver
 
     n_simple = simple.shape[0]
     n_tri = n_simple + piece_face.shape[0]
-    real = np.empty((n_tri, N_REAL))
-    ints = np.empty((n_tri, N_INT), np.int64)
-    tri_face = np.empty(n_tri, np.int32)
+    real, ints, tri_face = _scratch(buffers, [((n_tri, N_REAL), np.float64), ((n_tri, N_INT), np.int64),
+                                              ((n_tri,), np.int32)])
     shift = BAND_SHIFT
     n_bands = (height + (1 << shift) - 1) >> shift
     ranges = _ranges(n_tri, n_tasks)
@@ -486,7 +551,7 @@ def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ver
     offsets = np.zeros(n_bands + 1, np.int64)
     np.cumsum(counts.sum(axis=0), out=offsets[1:])
     starts = offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
-    items = np.empty(offsets[-1], np.int32)
+    items, = _scratch(buffers, [((int(offsets[-1]),), np.int32)])
     map_tasks(lambda k: fill_bins(*ranges[k], ints, starts[k], items), range(len(ranges)))
 
     bary = out["bary"]

@@ -201,6 +201,19 @@ def test_concurrent_calls_from_several_threads():
         assert_bitwise_equal(refs[k % 4], got)
 
 
+def test_scratch_buffers_reused_across_sizes(monkeypatch):
+    # kept scratch buffers serve later, smaller and larger frames: what a
+    # buffer held before never shows in a G-buffer; no more than SCRATCH_KEEP is kept
+    from clshade import raster_compiled
+    monkeypatch.setattr(raster_compiled, "_SCRATCH", raster_compiled._ScratchPool())
+    monkeypatch.setattr(raster_compiled, "SCRATCH_KEEP", 1 << 20)
+    for name in ("sub-pixel triangles", "pixel-centre fan (fill rule)", "torus", "sub-pixel triangles", "one pixel"):
+        scene, w, h = scenes()[name]
+        both_backends(scene, w, h)
+        kept = sum(b.size for b in raster_compiled._SCRATCH._free)
+        assert 0 < kept <= 1 << 20
+
+
 def test_thread_count_from_the_environment(monkeypatch):
     scene, w, h = scenes()["torus"]
     geom = eye_space_geometry(scene)
