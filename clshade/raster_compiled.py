@@ -110,13 +110,12 @@ def project_vertices(lo, hi, clip, width, height, codes, win_x, win_y, win_inv_w
 
 
 @_jit
-def classify_faces(faces, codes, hidden, skip_hidden):
-    """(simple (S,), clipped (C,)) int32 ascending: the faces (F, 3) int32 to
-    scan as they are and those to clip first (raster._classify), leaving out
-    those with hidden[f] (F,) bool when skip_hidden."""
+def classify_faces(faces, codes, hidden, skip_hidden, simple, clipped):
+    """Write into simple and clipped ((F,) int32) the faces (F, 3) int32 to
+    scan as they are and those to clip first (raster._classify), ascending,
+    leaving out those with hidden[f] (F,) bool when skip_hidden; return how
+    many of each."""
     n = faces.shape[0]
-    simple = np.empty(n, np.int32)
-    clipped = np.empty(n, np.int32)
     n_simple = 0
     n_clipped = 0
     for f in range(n):
@@ -133,26 +132,27 @@ def classify_faces(faces, codes, hidden, skip_hidden):
         else:
             simple[n_simple] = f
             n_simple += 1
-    return simple[:n_simple].copy(), clipped[:n_clipped].copy()
+    return n_simple, n_clipped
 
 
 @_jit
 def setup_triangles(lo, hi, win_x, win_y, win_inv_w, win_z, faces, simple,
                     piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height, band_shift,
-                    real, ints, tri_face, band_counts):
+                    real, ints, tri_face, band_counts, corners):
     """Set up triangles lo..hi-1: t < S is face simple[t] (S,), projected as
     it is (corners from the vertex window arrays win_* (V,) float64 and
     faces (F, 3) int32); t >= S is clipped piece t - S (piece_* (Q, 3)
     float64, piece_face (Q,) int32).  Writes real[t] (N_REAL float64),
     ints[t] (N_INT int64) and tri_face[t] (int32 face id), and adds each
-    triangle to the counts (B,) int64 of the bands it reaches."""
+    triangle to the counts (B,) int64 of the bands it reaches.  corners:
+    (5, 3) float64 scratch."""
     n_simple = simple.shape[0]
     half = SUBPIXEL // 2
-    X = np.empty(3)
-    Y = np.empty(3)
-    iw = np.empty(3)
-    z = np.empty(3)
-    bias = np.empty(3)
+    X = corners[0]
+    Y = corners[1]
+    iw = corners[2]
+    z = corners[3]
+    bias = corners[4]
     for t in range(lo, hi):
         if t < n_simple:
             f = simple[t]
@@ -244,12 +244,15 @@ def fill_bins(lo, hi, ints, band_start, items):
 
 @_jit
 def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints, tri_face, n_simple, piece_bary,
-               face_material, width, height, face_id, material_id, depth, want_bary, bary):
+               face_material, width, height, face_id, material_id, depth, want_bary, bary,
+               best_depth, best_face, best_tri, edges):
     """Rasterize bands start, start + stride, ... into the G-buffer arrays
     (triangles at most small_box pixels wide test each pixel of their box):
     face_id, material_id (H, W) int32, depth (H, W) float32 and, when
     want_bary, the barycentric planes bary (3, H, W) (float32 or float64).
     Every pixel of the bands is written (empty: -1, -1, 1, zeros).
+    Scratch: best_depth (float32), best_face, best_tri (int32), each of
+    2**band_shift * W entries; edges (5, 3) float64.
 
     Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_bins);
     real, ints, tri_face: setup_triangles' records.  Triangles t >= n_simple
@@ -257,14 +260,11 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
     piece_bary[t - n_simple] (3, 3) float64."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
-    best_depth = np.empty(band_rows * width, np.float32)
-    best_face = np.empty(band_rows * width, np.int32)
-    best_tri = np.empty(band_rows * width, np.int32)
-    quot = np.empty(3)          # per edge: floor(E_i numerator / |step_x_i|) on the current row ...
-    rem = np.empty(3)           # ... and the remainder, in [0, |step_x_i|)
-    quot_step = np.empty(3)     # per row down: step_y_i = quot_step_i |step_x_i| + rem_step_i
-    rem_step = np.empty(3)
-    div = np.empty(3)
+    quot = edges[0]         # per edge: floor(E_i numerator / |step_x_i|) on the current row ...
+    rem = edges[1]          # ... and the remainder, in [0, |step_x_i|)
+    quot_step = edges[2]    # per row down: step_y_i = quot_step_i |step_x_i| + rem_step_i
+    rem_step = edges[3]
+    div = edges[4]
     for band in range(start, n_bands, stride):
         gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
@@ -532,8 +532,10 @@ def _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ve
     codes, *window = _scratch(buffers, [((n_vertices,), np.uint8)] + [((n_vertices,), np.float64)] * 4)
     window = tuple(window)
     map_tasks(lambda r: project_vertices(*r, clip, width, height, codes, *window), _ranges(n_vertices, n_tasks))
-    simple, clipped = classify_faces(faces, codes, np.zeros(1, np.bool_) if hidden is None else hidden,
-                                     hidden is not None)
+    simple, clipped = _scratch(buffers, [((faces.shape[0],), np.int32)] * 2)
+    n_simple, n_clipped = classify_faces(faces, codes, np.zeros(1, np.bool_) if hidden is None else hidden,
+                                         hidden is not None, simple, clipped)
+    simple, clipped = simple[:n_simple], clipped[:n_clipped]
     (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clipped)
 
     n_simple = simple.shape[0]
@@ -546,7 +548,7 @@ def _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ve
     counts = np.zeros((len(ranges), n_bands), np.int64)      # per task and band: triangles
     args = (*window, faces, simple, piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height, shift,
             real, ints, tri_face)
-    map_tasks(lambda k: setup_triangles(*ranges[k], *args, counts[k]), range(len(ranges)))
+    map_tasks(lambda k: setup_triangles(*ranges[k], *args, counts[k], np.empty((5, 3))), range(len(ranges)))
     # where each task's triangles go in each band: bands in order, tasks in order within a band
     offsets = np.zeros(n_bands + 1, np.int64)
     np.cumsum(counts.sum(axis=0), out=offsets[1:])
@@ -559,7 +561,9 @@ def _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ve
     map_tasks(lambda start: scan_bands(
         start, stride, shift, SMALL_BOX, offsets, items, real, ints, tri_face, n_simple, piece_bary, face_material,
         width, height, out["face_id"], out["material_id"], out["depth"],
-        bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary), range(stride))
+        bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary,
+        np.empty(width << shift, np.float32), np.empty(width << shift, np.int32), np.empty(width << shift, np.int32),
+        np.empty((5, 3))), range(stride))
     if out["position"] is not None:
         map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],
                                              out["normal"]), _ranges(height, n_tasks, least=16))
