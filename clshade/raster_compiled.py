@@ -29,6 +29,10 @@ thread pool.  Each repeats the numpy code's float64 operations in its order
 5. interpolate_rows (only when the position and normal planes are made
    now; compiled on first use): raster._interpolate_at.
 
+The per-vertex and per-triangle scratch arrays (about 200 bytes a
+triangle) come from a small pool kept between frames (_ScratchPool): first
+touches of fresh memory cost more than the setup that fills it.
+
 Compiled functions are cached on disk by numba: in __pycache__ beside this
 file, or where that is not writable in the user-wide cache directory
 (~/.cache/numba); NUMBA_CACHE_DIR overrides both.
@@ -521,6 +525,8 @@ def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ver
 
 
 def _scratch(buffers: list, specs) -> list:
+    """Arrays of the (shape, dtype) specs in one pooled buffer, which is
+    added to buffers (given back to the pool when the frame is done)."""
     buf = _SCRATCH.take(_nbytes(specs))
     buffers.append(buf)
     return _carve(buf, specs)
