@@ -131,6 +131,17 @@ def test_same_gbuffer_as_numpy(name, dtype):
         assert ref.covered.any()            # the comparison is about something
 
 
+SCENE_FILES = sorted((Path(__file__).parent.parent / "scenes").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SCENE_FILES, ids=[p.name for p in SCENE_FILES])
+def test_same_gbuffer_as_numpy_for_the_scene_files(path):
+    from clshade import scenefile
+    sf = scenefile.load(path)
+    ref, _ = both_backends(sf.scene, sf.width // 4, sf.height // 4)
+    assert ref.covered.any()
+
+
 def test_the_scenes_reach_the_cases_they_name():
     # the clipped and tie scenes do clip and tie (else their comparisons would prove less)
     geometry = {name: (eye_space_geometry(s), s.camera.projection_matrix(w / h), w, h)
