@@ -249,14 +249,14 @@ def fill_bins(lo, hi, ints, band_start, items):
 @_jit
 def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints, tri_face, n_simple, piece_bary,
                face_material, width, height, face_id, material_id, depth, want_bary, bary,
-               best_depth, best_face, best_tri, edges):
+               best_depth, best_face, best_tri):
     """Rasterize bands start, start + stride, ... into the G-buffer arrays
     (triangles at most small_box pixels wide test each pixel of their box):
     face_id, material_id (H, W) int32, depth (H, W) float32 and, when
     want_bary, the barycentric planes bary (3, H, W) (float32 or float64).
     Every pixel of the bands is written (empty: -1, -1, 1, zeros).
     Scratch: best_depth (float32), best_face, best_tri (int32), each of
-    2**band_shift * W entries; edges (5, 3) float64.
+    2**band_shift * W entries.
 
     Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_bins);
     real, ints, tri_face: setup_triangles' records.  Triangles t >= n_simple
@@ -264,11 +264,6 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
     piece_bary[t - n_simple] (3, 3) float64."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
-    quot = edges[0]         # per edge: floor(E_i numerator / |step_x_i|) on the current row ...
-    rem = edges[1]          # ... and the remainder, in [0, |step_x_i|)
-    quot_step = edges[2]    # per row down: step_y_i = quot_step_i |step_x_i| + rem_step_i
-    rem_step = edges[3]
-    div = edges[4]
     for band in range(start, n_bands, stride):
         gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
@@ -325,45 +320,19 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
                                 best_face[k] = face
                                 best_tri[k] = t
                 continue
-            # raster._spans computes floor((e0_i + step_y_i row) / |step_x_i|) per row: integers
-            # below 2**53 whose correctly rounded quotient never crosses an integer, so that is
-            # the exact floor division, which steps from row to row with a remainder.
-            for i in range(3):
-                sx = real[t, _SX + i]
-                if sx == 0:
-                    continue
-                d = abs(sx)
-                div[i] = d
-                num = real[t, _E0 + i] + real[t, _SY + i] * float(row_a)
-                q = _floor(num / d)
-                quot[i] = q
-                rem[i] = num - q * d
-                sy = real[t, _SY + i]
-                qs = _floor(sy / d)
-                rs = sy - qs * d
-                if rs >= d:             # the quotients are exact (see above); these only guard it
-                    rs -= d
-                    qs += 1.0
-                elif rs < 0:
-                    rs += d
-                    qs -= 1.0
-                quot_step[i] = qs
-                rem_step[i] = rs
             for row in range(row_a, row_b + 1):
+                # raster._spans: the covered local columns of this row, exactly
+                row_f = float(row)
                 lo = 0.0
                 hi = last_col
                 for i in range(3):
                     sx = real[t, _SX + i]
-                    if sx > 0:
-                        lo = max(lo, -quot[i])
-                    elif sx < 0:
-                        hi = min(hi, quot[i])
                     if sx != 0:
-                        quot[i] += quot_step[i]
-                        rem[i] += rem_step[i]
-                        if rem[i] >= div[i]:
-                            rem[i] -= div[i]
-                            quot[i] += 1.0
+                        f = _floor((real[t, _E0 + i] + real[t, _SY + i] * row_f) / abs(sx))
+                        if sx > 0:
+                            lo = max(lo, -f)
+                        else:
+                            hi = min(hi, f)
                 if lo > hi:
                     continue
                 # raster._fragments: depth at the span's first pixel, then along it
@@ -568,8 +537,8 @@ def _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ve
         start, stride, shift, SMALL_BOX, offsets, items, real, ints, tri_face, n_simple, piece_bary, face_material,
         width, height, out["face_id"], out["material_id"], out["depth"],
         bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary,
-        np.empty(width << shift, np.float32), np.empty(width << shift, np.int32), np.empty(width << shift, np.int32),
-        np.empty((5, 3))), range(stride))
+        np.empty(width << shift, np.float32), np.empty(width << shift, np.int32), np.empty(width << shift, np.int32)),
+        range(stride))
     if out["position"] is not None:
         map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],
                                              out["normal"]), _ranges(height, n_tasks, least=16))
