@@ -3,7 +3,7 @@ numpy reference and fails unless the two G-buffers are the same bit for bit
 (the planes made now; those left for the first use are compared by
 test_raster_compiled.py).
 
-    pytest -p raster_crosscheck        (from tests/, or with tests/ on the path)
+    python -m pytest -p tests.raster_crosscheck        (from the repository root)
 """
 import numpy as np
 import pytest
