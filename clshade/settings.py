@@ -28,7 +28,7 @@ VIEWERS = ("local", "infinite")
 #: Host rasterizers that write the G-buffer (clshade.raster.rasterize's backend).
 RASTERIZERS = ("numba", "numpy")
 #: The rasterizer a Renderer uses unless told otherwise.
-DEFAULT_RASTERIZER = "numpy"
+DEFAULT_RASTERIZER = "numba"
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ DOUBLE_TOL = 1e-9
 
 #: Every rasterizer backend the rasterizer-facing tests (analytic frames, fill
 #: rule, snapping) run against.  The one place to add a backend.
-RASTERIZERS = ("numpy",)
+RASTERIZERS = ("numpy", "numba")
 
 
 @pytest.fixture(scope="session")
@@ -32,16 +32,14 @@ _RENDERERS: dict = {}
 def renderer_for(backend: str):
     """A Renderer (one per backend per session) whose frames are rasterized by backend."""
     if backend not in _RENDERERS:
-        _RENDERERS[backend] = clshade.Renderer() if backend == "numpy" else clshade.Renderer(rasterizer=backend)
+        _RENDERERS[backend] = clshade.Renderer(rasterizer=backend)
     return _RENDERERS[backend]
 
 
 def rasterize_with(backend: str, geometry, projection, width, height, **kw):
-    """clshade.raster.rasterize on one backend (the numpy one takes no backend argument)."""
+    """clshade.raster.rasterize on one backend."""
     from clshade.raster import rasterize
-    if backend != "numpy":
-        kw["backend"] = backend
-    return rasterize(geometry, projection, width, height, **kw)
+    return rasterize(geometry, projection, width, height, backend=backend, **kw)
 
 
 @pytest.fixture(params=RASTERIZERS)

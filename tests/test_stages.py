@@ -55,19 +55,12 @@ def test_the_rasterizer_is_a_setting(renderer):
         renderer.plan(simple_scene(), rasterizer="vulkan")
 
 
-def test_an_unavailable_rasterizer_says_so(renderer):
-    if "numba" not in clshade.RASTERIZERS:
-        pytest.skip("no numba rasterizer declared")
-    from clshade.raster import rasterize
-    from clshade.geometry import eye_space_geometry
-    scene = simple_scene()
-    try:
-        gb = rasterize(eye_space_geometry(scene), scene.camera.projection_matrix(1.5), 24, 16, backend="numba")
-    except clshade.ValidationError as exc:
-        assert "numba" in str(exc) and "not available" in str(exc)
-    else:
-        want = rasterize(eye_space_geometry(scene), scene.camera.projection_matrix(1.5), 24, 16)
-        assert np.array_equal(gb.face_id, want.face_id)
+def test_both_rasterizers_through_the_public_switch_give_the_same_frame(renderer):
+    assert clshade.Renderer(renderer.device).rasterizer == "numba"      # the default
+    frames = {name: renderer.render(simple_scene(), 24, 16, rasterizer=name) for name in ("numba", "numpy")}
+    assert [f.rasterizer for f in frames.values()] == ["numba", "numpy"]
+    assert np.array_equal(frames["numba"].color, frames["numpy"].color)
+    assert np.array_equal(frames["numba"].gbuffer.face_id, frames["numpy"].gbuffer.face_id)
 
 
 def test_the_switches_that_replace_private_hooks_are_checked(renderer):

@@ -1,0 +1,544 @@
+"""The rasterizer's compiled back end (numba): outcodes and window
+coordinates, triangle setup, span scan, depth test and G-buffer write, bit
+for bit what clshade.raster's numpy code computes.
+
+clshade.raster keeps the front end both back ends share where bit identity
+asks for it: the clip-space projection (a BLAS matrix product, whose
+rounding a loop need not reproduce) and the near-plane and guard-band
+clipping of the few faces that need it (clshade.clip).  It calls `scan` here.
+
+The kernels are compiled with nogil, and clshade.raster runs them on a
+thread pool.  Each repeats the numpy code's float64 operations in its order
+(fastmath stays off, so no multiply-add is fused):
+1. project_vertices, classify_faces: outcodes and window coordinates of the
+   vertices (raster._frustum_codes, _project), then the faces to scan as
+   they are and those to clip first (raster._classify, hidden faces skipped).
+2. setup_triangles: per triangle (the faces as they are, then the clipped
+   pieces) the edge functions, pixel box, rows that can hold pixels, depth
+   plane and barycentric weights (raster._setup, _span_bounds,
+   _barycentric_weights), and how many triangles reach each band of
+   2**BAND_SHIFT image rows.
+3. fill_bins: each band's triangles, in ascending order (a prefix sum over
+   the counts of step 2 says where each task writes; no atomics).
+4. scan_bands: each band owns its pixels: it scans its triangles' spans on
+   its rows (raster._spans), keeps the smallest (depth, face id) per pixel
+   in band-sized buffers, then writes face id, material id, depth and the
+   barycentric planes straight into the G-buffer arrays.  The result
+   depends neither on which thread runs which band nor on how many threads
+   there are.
+5. interpolate_rows (only when the position and normal planes are made
+   now; compiled on first use): raster._interpolate_at.
+
+The per-vertex and per-triangle scratch arrays (about 200 bytes a
+triangle) come from a small pool kept between frames (_ScratchPool): first
+touches of fresh memory cost more than the setup that fills it.
+
+Compiled functions are cached on disk by numba: in __pycache__ beside this
+file, or where that is not writable in the user-wide cache directory
+(~/.cache/numba); NUMBA_CACHE_DIR overrides both.
+"""
+from __future__ import annotations
+
+import math
+import threading
+
+import numba
+import numpy as np
+
+from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_NEAR, OUT_RIGHT, OUT_TOP,
+                     OUT_VOLUME, SUBPIXEL)
+
+BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
+SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions)
+SCRATCH_KEEP = 64 << 20     # bytes of scratch buffers kept between frames (_ScratchPool)
+
+# Columns of a triangle's float64 setup record (setup_triangles).
+_E0, _SX, _SY = 0, 3, 6         # edge functions at the box's first pixel centre (minus the bias); steps per pixel
+_Z0, _ZX, _ZY = 9, 10, 11       # NDC depth plane at the box's first pixel centre; steps per pixel
+_EIMG, _QS = 12, 15             # E_i at image pixel (0, 0), bias included; 1 / (w_i A)
+N_REAL = 18
+# Columns of its int64 record: box's first column and row, width, first local
+# row that can hold pixels and how many, first and last band (none: last < first).
+_X0, _Y0, _BW, _R0, _NR, _B0, _B1 = range(7)
+N_INT = 7
+
+_jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+
+@numba.njit(inline="always")
+def _floor(x):
+    # math.floor (an int64) back to float64: exact for the values here (finite, below 2**53),
+    # and cheaper to compile than the np.floor ufunc
+    return float(math.floor(x))
+
+
+@numba.njit(inline="always")
+def _ceil(x):
+    return float(math.ceil(x))
+
+
+@_jit
+def project_vertices(lo, hi, clip, width, height, codes, win_x, win_y, win_inv_w, win_z):
+    """Vertices lo..hi-1 of clip (V, 4) float64: outcodes into codes (V,)
+    uint8 (raster._frustum_codes) and window coordinates into win_* (V,)
+    float64 (raster._project: fixed-point X, Y; 1 / w; NDC z)."""
+    half_w = 0.5 * width
+    half_h = 0.5 * height
+    for v in range(lo, hi):
+        x = clip[v, 0]
+        y = clip[v, 1]
+        z = clip[v, 2]
+        w = clip[v, 3]
+        limit = GUARD_BAND * w
+        code = 0
+        if x > w:
+            code |= OUT_RIGHT
+        if x < -w:
+            code |= OUT_LEFT
+        if y > w:
+            code |= OUT_TOP
+        if y < -w:
+            code |= OUT_BOTTOM
+        if z > w:
+            code |= OUT_FAR
+        if z < -w:
+            code |= OUT_NEAR
+        if abs(x) > limit or abs(y) > limit:
+            code |= OUT_GUARD
+        codes[v] = code
+        inv_w = 1.0 / w
+        win_inv_w[v] = inv_w
+        win_x[v] = np.rint((x * inv_w + 1.0) * half_w * SUBPIXEL)
+        win_y[v] = np.rint((1.0 - y * inv_w) * half_h * SUBPIXEL)
+        win_z[v] = z * inv_w
+
+
+@_jit
+def classify_faces(faces, codes, hidden, skip_hidden, simple, clipped):
+    """Write into simple and clipped ((F,) int32) the faces (F, 3) int32 to
+    scan as they are and those to clip first (raster._classify), ascending,
+    leaving out those with hidden[f] (F,) bool when skip_hidden; return how
+    many of each."""
+    n = faces.shape[0]
+    n_simple = 0
+    n_clipped = 0
+    for f in range(n):
+        if skip_hidden and hidden[f]:
+            continue
+        c0 = codes[faces[f, 0]]
+        c1 = codes[faces[f, 1]]
+        c2 = codes[faces[f, 2]]
+        if (c0 & c1 & c2 & OUT_VOLUME) != 0:
+            continue
+        if ((c0 | c1 | c2) & (OUT_NEAR | OUT_GUARD)) != 0:
+            clipped[n_clipped] = f
+            n_clipped += 1
+        else:
+            simple[n_simple] = f
+            n_simple += 1
+    return n_simple, n_clipped
+
+
+@_jit
+def setup_triangles(lo, hi, win_x, win_y, win_inv_w, win_z, faces, simple,
+                    piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height, band_shift,
+                    real, ints, tri_face, band_counts, corners):
+    """Set up triangles lo..hi-1: t < S is face simple[t] (S,), projected as
+    it is (corners from the vertex window arrays win_* (V,) float64 and
+    faces (F, 3) int32); t >= S is clipped piece t - S (piece_* (Q, 3)
+    float64, piece_face (Q,) int32).  Writes real[t] (N_REAL float64),
+    ints[t] (N_INT int64) and tri_face[t] (int32 face id), and adds each
+    triangle to the counts (B,) int64 of the bands it reaches.  corners:
+    (5, 3) float64 scratch."""
+    n_simple = simple.shape[0]
+    half = SUBPIXEL // 2
+    X = corners[0]
+    Y = corners[1]
+    iw = corners[2]
+    z = corners[3]
+    bias = corners[4]
+    for t in range(lo, hi):
+        if t < n_simple:
+            f = simple[t]
+            for i in range(3):
+                v = faces[f, i]
+                X[i] = win_x[v]
+                Y[i] = win_y[v]
+                iw[i] = win_inv_w[v]
+                z[i] = win_z[v]
+        else:
+            p = t - n_simple
+            f = piece_face[p]
+            for i in range(3):
+                X[i] = piece_x[p, i]
+                Y[i] = piece_y[p, i]
+                iw[i] = piece_inv_w[p, i]
+                z[i] = piece_z[p, i]
+        tri_face[t] = f
+        # raster._setup: every fixed-point quantity is an integer below 2**53 (exact)
+        area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
+        sign = 1.0 if area > 0 else -1.0
+        x0 = max(_ceil((min(min(X[0], X[1]), X[2]) - half) / SUBPIXEL), 0.0)
+        x1 = min(_floor((max(max(X[0], X[1]), X[2]) - half) / SUBPIXEL), width - 1.0)
+        y0 = max(_ceil((min(min(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), 0.0)
+        y1 = min(_floor((max(max(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), height - 1.0)
+        empty = area == 0 or x1 < x0 or y1 < y0
+        ox = x0 * SUBPIXEL + half
+        oy = y0 * SUBPIXEL + half
+        for i in range(3):
+            a = (i + 1) % 3
+            b = (i + 2) % 3
+            dx = (X[b] - X[a]) * sign
+            dy = (Y[b] - Y[a]) * sign
+            bias[i] = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0     # top-left rule
+            e0 = dy * (X[a] - ox) - dx * (Y[a] - oy) - bias[i]
+            real[t, _E0 + i] = e0
+            real[t, _SX + i] = -dy * SUBPIXEL
+            real[t, _SY + i] = dx * SUBPIXEL
+            # raster._barycentric_weights: E_i at image pixel (0, 0)
+            real[t, _EIMG + i] = e0 + bias[i] - (-dy * SUBPIXEL) * x0 - (dx * SUBPIXEL) * y0
+        area = abs(area)
+        inv_area = 1.0 / area
+        # depth plane z = sum_i E_i z_i / A, in raster._setup's order of operations
+        real[t, _Z0] = ((real[t, _E0] + bias[0]) * z[0] + (real[t, _E0 + 1] + bias[1]) * z[1]
+                        + (real[t, _E0 + 2] + bias[2]) * z[2]) * inv_area
+        real[t, _ZX] = (real[t, _SX] * z[0] + real[t, _SX + 1] * z[1] + real[t, _SX + 2] * z[2]) * inv_area
+        real[t, _ZY] = (real[t, _SY] * z[0] + real[t, _SY + 1] * z[1] + real[t, _SY + 2] * z[2]) * inv_area
+        for i in range(3):
+            real[t, _QS + i] = iw[i] / area
+        # raster._span_bounds: horizontal edges bound whole rows
+        first = 0.0
+        last = -1.0 if empty else y1 - y0
+        for i in range(3):
+            sx = real[t, _SX + i]
+            sy = real[t, _SY + i]
+            if sx == 0:
+                if sy > 0:
+                    first = max(first, -_floor(real[t, _E0 + i] / sy))
+                elif sy < 0:
+                    last = min(last, _floor(real[t, _E0 + i] / -sy))
+        n_rows = int(max(last - first + 1, 0.0))
+        ints[t, _X0] = int(x0)
+        ints[t, _Y0] = int(y0)
+        ints[t, _BW] = 0 if empty else int(x1 - x0 + 1)
+        ints[t, _R0] = int(first)
+        ints[t, _NR] = n_rows
+        if empty or n_rows == 0:
+            ints[t, _B0] = 0
+            ints[t, _B1] = -1
+        else:
+            g0 = int(y0) + int(first)
+            b0 = g0 >> band_shift
+            b1 = (g0 + n_rows - 1) >> band_shift
+            ints[t, _B0] = b0
+            ints[t, _B1] = b1
+            for b in range(b0, b1 + 1):
+                band_counts[b] += 1
+
+
+@_jit
+def fill_bins(lo, hi, ints, band_start, items):
+    """Write triangles lo..hi-1 into the bands they reach: band b's next slot
+    is items[band_start[b]] (band_start (B,) int64, advanced here)."""
+    for t in range(lo, hi):
+        for b in range(ints[t, _B0], ints[t, _B1] + 1):
+            items[band_start[b]] = t
+            band_start[b] += 1
+
+
+@_jit
+def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints, tri_face, n_simple, piece_bary,
+               face_material, width, height, face_id, material_id, depth, want_bary, bary,
+               best_depth, best_face, best_tri):
+    """Rasterize bands start, start + stride, ... into the G-buffer arrays
+    (triangles at most small_box pixels wide test each pixel of their box):
+    face_id, material_id (H, W) int32, depth (H, W) float32 and, when
+    want_bary, the barycentric planes bary (3, H, W) (float32 or float64).
+    Every pixel of the bands is written (empty: -1, -1, 1, zeros).
+    Scratch: best_depth (float32), best_face, best_tri (int32), each of
+    2**band_shift * W entries.
+
+    Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_bins);
+    real, ints, tri_face: setup_triangles' records.  Triangles t >= n_simple
+    are clipped pieces whose corners have the original face's barycentrics
+    piece_bary[t - n_simple] (3, 3) float64."""
+    n_bands = offsets.shape[0] - 1
+    band_rows = 1 << band_shift
+    for band in range(start, n_bands, stride):
+        gy0 = band << band_shift
+        gy1 = min(gy0 + band_rows, height) - 1
+        n_pix = (gy1 - gy0 + 1) * width
+        best_depth[:n_pix] = np.inf
+        best_face[:n_pix] = -1
+        best_tri[:n_pix] = -1
+        for j in range(offsets[band], offsets[band + 1]):
+            t = items[j]
+            x0 = ints[t, _X0]
+            y0 = ints[t, _Y0]
+            face = tri_face[t]
+            row_a = max(ints[t, _R0], gy0 - y0)
+            row_b = min(ints[t, _R0] + ints[t, _NR] - 1, gy1 - y0)
+            z0 = real[t, _Z0]
+            zx = real[t, _ZX]
+            zy = real[t, _ZY]
+            bw = ints[t, _BW]
+            last_col = bw - 1.0
+            if bw <= small_box:
+                # Narrow boxes: every pixel's edge functions, exactly (integers below 2**53).  A
+                # pixel is covered iff E_i >= 0 for all i, which is the span raster._spans makes
+                # (the depth along it still starts at its first pixel, as there).
+                e0 = real[t, _E0]
+                e1 = real[t, _E0 + 1]
+                e2 = real[t, _E0 + 2]
+                sx0 = real[t, _SX]
+                sx1 = real[t, _SX + 1]
+                sx2 = real[t, _SX + 2]
+                sy0 = real[t, _SY]
+                sy1 = real[t, _SY + 1]
+                sy2 = real[t, _SY + 2]
+                for row in range(row_a, row_b + 1):
+                    row_f = float(row)
+                    n0 = e0 + sy0 * row_f
+                    n1 = e1 + sy1 * row_f
+                    n2 = e2 + sy2 * row_f
+                    base = (y0 + row - gy0) * width + x0
+                    first = -1
+                    z_first = 0.0
+                    for c in range(bw):
+                        c_f = float(c)
+                        if min(min(n0 + sx0 * c_f, n1 + sx1 * c_f), n2 + sx2 * c_f) < 0:
+                            continue
+                        if first < 0:
+                            first = c
+                            z_first = (z0 + zy * row_f) + zx * c_f
+                        zc = z_first + zx * float(c - first)
+                        if zc >= -1.0 and zc <= 1.0:
+                            dz = np.float32((zc + 1.0) * 0.5)
+                            k = base + c
+                            if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
+                                best_depth[k] = dz
+                                best_face[k] = face
+                                best_tri[k] = t
+                continue
+            for row in range(row_a, row_b + 1):
+                # raster._spans: the covered local columns of this row, exactly
+                row_f = float(row)
+                lo = 0.0
+                hi = last_col
+                for i in range(3):
+                    sx = real[t, _SX + i]
+                    if sx != 0:
+                        f = _floor((real[t, _E0 + i] + real[t, _SY + i] * row_f) / abs(sx))
+                        if sx > 0:
+                            lo = max(lo, -f)
+                        else:
+                            hi = min(hi, f)
+                if lo > hi:
+                    continue
+                # raster._fragments: depth at the span's first pixel, then along it
+                z_first = (z0 + zy * float(row)) + zx * lo
+                first = int(lo)
+                base = (y0 + row - gy0) * width + x0
+                for c in range(first, int(hi) + 1):
+                    zc = z_first + zx * float(c - first)
+                    if zc >= -1.0 and zc <= 1.0:
+                        dz = np.float32((zc + 1.0) * 0.5)
+                        k = base + c
+                        # the smallest (depth, face id) wins: raster's depth key
+                        if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
+                            best_depth[k] = dz
+                            best_face[k] = face
+                            best_tri[k] = t
+        for y in range(gy0, gy1 + 1):
+            k0 = (y - gy0) * width
+            for x in range(width):
+                face_id[y, x] = best_face[k0 + x]                   # -1 where empty
+                depth[y, x] = min(best_depth[k0 + x], np.float32(1.0))   # inf where empty
+            for x in range(width):
+                t = best_tri[k0 + x]
+                if t < 0:
+                    material_id[y, x] = -1
+                    if want_bary:
+                        for i in range(3):
+                            bary[i, y, x] = 0.0
+                    continue
+                face = best_face[k0 + x]
+                material_id[y, x] = face_material[face]
+                if not want_bary:
+                    continue
+                # raster._write_winners: perspective-correct barycentrics, mapped to the original face
+                px = float(x)
+                py = float(y)
+                q0 = ((real[t, _EIMG] + real[t, _SX] * px) + real[t, _SY] * py) * real[t, _QS]
+                q1 = ((real[t, _EIMG + 1] + real[t, _SX + 1] * px) + real[t, _SY + 1] * py) * real[t, _QS + 1]
+                q2 = ((real[t, _EIMG + 2] + real[t, _SX + 2] * px) + real[t, _SY + 2] * py) * real[t, _QS + 2]
+                total = (q0 + q1) + q2
+                b0 = q0 / total
+                b1 = q1 / total
+                b2 = q2 / total
+                if t >= n_simple:
+                    # np.einsum("ni,nij->nj"): a sum from zero, corner by corner
+                    p = t - n_simple
+                    c0 = ((0.0 + b0 * piece_bary[p, 0, 0]) + b1 * piece_bary[p, 1, 0]) + b2 * piece_bary[p, 2, 0]
+                    c1 = ((0.0 + b0 * piece_bary[p, 0, 1]) + b1 * piece_bary[p, 1, 1]) + b2 * piece_bary[p, 2, 1]
+                    c2 = ((0.0 + b0 * piece_bary[p, 0, 2]) + b1 * piece_bary[p, 1, 2]) + b2 * piece_bary[p, 2, 2]
+                    b0, b1, b2 = c0, c1, c2
+                # stored rounded to the planes' dtype (the attributes are interpolated from those)
+                bary[0, y, x] = b0
+                bary[1, y, x] = b1
+                bary[2, y, x] = b2
+
+
+@_jit
+def interpolate_rows(lo, hi, face_id, bary, faces, vertex_position, vertex_normal, position, normal):
+    """Position and normal planes (3, H, W) of rows lo..hi-1 from face_id
+    (H, W) int32, the barycentric planes bary (3, H, W) and the vertices'
+    vertex_position, vertex_normal (V, 3) at faces (F, 3) int32, all in the
+    planes' dtype: (b0 v0 + b1 v1) + b2 v2, each operation rounded
+    (raster._interpolate_at); zero where face_id is -1."""
+    for y in range(lo, hi):
+        for x in range(face_id.shape[1]):
+            face = face_id[y, x]
+            if face < 0:
+                for i in range(3):
+                    position[i, y, x] = 0.0
+                    normal[i, y, x] = 0.0
+                continue
+            w0 = bary[0, y, x]
+            w1 = bary[1, y, x]
+            w2 = bary[2, y, x]
+            v0 = faces[face, 0]
+            v1 = faces[face, 1]
+            v2 = faces[face, 2]
+            for i in range(3):
+                position[i, y, x] = (vertex_position[v0, i] * w0 + vertex_position[v1, i] * w1) \
+                    + vertex_position[v2, i] * w2
+                normal[i, y, x] = (vertex_normal[v0, i] * w0 + vertex_normal[v1, i] * w1) + vertex_normal[v2, i] * w2
+
+
+class _ScratchPool:
+    """Byte buffers kept from one frame to the next for the per-vertex and
+    per-triangle scratch arrays.  Fresh memory costs a page fault per page
+    on first touch, which for these arrays costs more than the setup that
+    fills them; at most SCRATCH_KEEP bytes are kept.  Thread-safe: a buffer
+    belongs to one call at a time."""
+
+    def __init__(self):
+        self._free: list = []
+        self._lock = threading.Lock()
+
+    def take(self, nbytes: int) -> np.ndarray:
+        """A (>= nbytes,) uint8 buffer, kept or new."""
+        with self._lock:
+            fits = [b for b in self._free if b.size >= nbytes]
+            if fits:
+                buf = min(fits, key=lambda b: b.size)
+                self._free = [b for b in self._free if b is not buf]
+                return buf
+        return np.empty(max(nbytes, 64), np.uint8)
+
+    def give(self, buf: np.ndarray) -> None:
+        with self._lock:
+            self._free.append(buf)
+            self._free.sort(key=lambda b: b.size)
+            while sum(b.size for b in self._free) > SCRATCH_KEEP:
+                self._free.pop()            # the largest goes first
+
+
+_SCRATCH = _ScratchPool()
+
+
+def _carve(buf: np.ndarray, specs) -> list:
+    """C-contiguous arrays of the (shape, dtype) specs laid out in buf (uint8),
+    each starting on a 64-byte boundary."""
+    out, offset = [], 0
+    for shape, dtype in specs:
+        size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        out.append(buf[offset:offset + size].view(dtype).reshape(shape))
+        offset += -(-size // 64) * 64
+    return out
+
+
+def _nbytes(specs) -> int:
+    return sum(-(-int(np.prod(shape)) * np.dtype(dtype).itemsize // 64) * 64 for shape, dtype in specs)
+
+
+def _ranges(n: int, n_tasks: int, least: int = 4096) -> list:
+    """Contiguous (lo, hi) ranges covering 0..n-1: n_tasks of them, or fewer of at least `least`."""
+    step = max(least, -(-n // max(n_tasks, 1)))
+    return [(lo, min(lo + step, n)) for lo in range(0, n, step)] or [(0, 0)]
+
+
+def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes, map_tasks,
+         n_tasks):
+    """Rasterize into the G-buffer arrays `out`.
+
+    clip: (V, 4) float64 clip-space vertices; faces: (F, 3) int32; hidden:
+    (F,) bool faces not to scan, or None; face_material: (F,) int32.
+    clip_faces(clipped (C,) int32) -> ((X, Y, inv_w, z) (Q, 3) float64 each,
+    (Q,) int32 original face ids, (Q, 3, 3) float64 corner barycentrics):
+    the clipped pieces of those faces (clshade.raster's numpy clipping).
+    out: face_id, material_id (H, W) int32, depth (H, W) float32, bary,
+    position, normal ((3, H, W), one float dtype; bary None: none made;
+    position None: no attributes made).  vertex_attributes: (positions,
+    normals) (V, 3) in that dtype, or None.
+    map_tasks(fn, items): [fn(item) for item in items], on a thread pool or
+    not; n_tasks: how many pieces of work to make of each pass."""
+    buffers = []
+    try:
+        _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes, map_tasks,
+              n_tasks, buffers)
+    finally:
+        for buf in buffers:
+            _SCRATCH.give(buf)
+
+
+def _scratch(buffers: list, specs) -> list:
+    """Arrays of the (shape, dtype) specs in one pooled buffer, which is
+    added to buffers (given back to the pool when the frame is done)."""
+    buf = _SCRATCH.take(_nbytes(specs))
+    buffers.append(buf)
+    return _carve(buf, specs)
+
+
+def _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes, map_tasks,
+          n_tasks, buffers):
+    n_vertices = clip.shape[0]
+    codes, *window = _scratch(buffers, [((n_vertices,), np.uint8)] + [((n_vertices,), np.float64)] * 4)
+    window = tuple(window)
+    map_tasks(lambda r: project_vertices(*r, clip, width, height, codes, *window), _ranges(n_vertices, n_tasks))
+    simple, clipped = _scratch(buffers, [((faces.shape[0],), np.int32)] * 2)
+    n_simple, n_clipped = classify_faces(faces, codes, np.zeros(1, np.bool_) if hidden is None else hidden,
+                                         hidden is not None, simple, clipped)
+    simple, clipped = simple[:n_simple], clipped[:n_clipped]
+    (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clipped)
+
+    n_simple = simple.shape[0]
+    n_tri = n_simple + piece_face.shape[0]
+    real, ints, tri_face = _scratch(buffers, [((n_tri, N_REAL), np.float64), ((n_tri, N_INT), np.int64),
+                                              ((n_tri,), np.int32)])
+    shift = BAND_SHIFT
+    n_bands = (height + (1 << shift) - 1) >> shift
+    ranges = _ranges(n_tri, n_tasks)
+    counts = np.zeros((len(ranges), n_bands), np.int64)      # per task and band: triangles
+    args = (*window, faces, simple, piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height, shift,
+            real, ints, tri_face)
+    map_tasks(lambda k: setup_triangles(*ranges[k], *args, counts[k], np.empty((5, 3))), range(len(ranges)))
+    # where each task's triangles go in each band: bands in order, tasks in order within a band
+    offsets = np.zeros(n_bands + 1, np.int64)
+    np.cumsum(counts.sum(axis=0), out=offsets[1:])
+    starts = offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
+    items, = _scratch(buffers, [((int(offsets[-1]),), np.int32)])
+    map_tasks(lambda k: fill_bins(*ranges[k], ints, starts[k], items), range(len(ranges)))
+
+    bary = out["bary"]
+    stride = max(1, min(n_tasks, n_bands))
+    map_tasks(lambda start: scan_bands(
+        start, stride, shift, SMALL_BOX, offsets, items, real, ints, tri_face, n_simple, piece_bary, face_material,
+        width, height, out["face_id"], out["material_id"], out["depth"],
+        bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary,
+        np.empty(width << shift, np.float32), np.empty(width << shift, np.int32), np.empty(width << shift, np.int32)),
+        range(stride))
+    if out["position"] is not None:
+        map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],
+                                             out["normal"]), _ranges(height, n_tasks, least=16))
