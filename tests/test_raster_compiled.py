@@ -336,20 +336,35 @@ def test_falls_back_when_numba_cannot_be_imported(tmp_path):
     assert "SAME True" in out
 
 
+def copy_of_the_package(tmp_path) -> Path:
+    """The package copied to tmp_path/site, with a file where its __pycache__
+    would go (numba cannot cache beside the modules, even as root)."""
+    site = tmp_path / "site"
+    shutil.copytree(Path(clshade.__file__).parent, site / "clshade", ignore=shutil.ignore_patterns("__pycache__"))
+    kernels = Path(clshade.__file__).parent.parent / "kernels"
+    if kernels.is_dir() and not (site / "clshade" / "kernels").exists():
+        shutil.copytree(kernels, site / "kernels")
+    (site / "clshade" / "__pycache__").write_text("")
+    return site
+
+
+def test_falls_back_when_numba_has_nowhere_to_cache(tmp_path):
+    site = copy_of_the_package(tmp_path)
+    (tmp_path / "home").write_text("")              # HOME a file: no user-wide cache either
+    env = {k: val for k, val in os.environ.items() if not k.startswith("NUMBA_") and k != "XDG_CACHE_HOME"}
+    env.update(HOME=str(tmp_path / "home"), PYTHONPATH=str(site))
+    out = run_python(RUN_ONE_FRAME.format(prelude=""), env, tmp_path)
+    assert "WARNINGS 1 " in out and "cannot cache" in out and 'backend="numpy"' in out
+    assert "SAME True" in out
+
+
 def test_read_only_install_caches_in_the_user_directory(tmp_path):
     # The package copied to a read-only folder (no __pycache__ can be written
     # beside the modules), HOME a fresh folder: numba caches under HOME, and a
     # second process loads from there (no warning, the same G-buffer).
-    site = tmp_path / "site"
-    shutil.copytree(Path(clshade.__file__).parent, site / "clshade",
-                    ignore=shutil.ignore_patterns("__pycache__"))
-    kernels = Path(clshade.__file__).parent.parent / "kernels"
-    if kernels.is_dir() and not (site / "clshade" / "kernels").exists():
-        shutil.copytree(kernels, site / "kernels")
+    site = copy_of_the_package(tmp_path)        # and read-only below (root ignores the modes)
     home = tmp_path / "home"
     home.mkdir()
-    # a file where __pycache__ would go: not writable even for root, who ignores the modes below
-    (site / "clshade" / "__pycache__").write_text("")
     for path in [site, *site.rglob("*")]:
         path.chmod(path.stat().st_mode & ~0o222)
     try:
