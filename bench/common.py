@@ -3,7 +3,11 @@
 Timing rules (the same in every suite):
 - warm-up runs are made first and never counted (kernel builds, caches);
 - a reported time is the median of the repeated runs that follow, with its
-  spread: n and the interquartile range (common.spread);
+  spread: n, the interquartile range, min and max, and every raw sample
+  (common.spread), so a reader can recompute any statistic;
+- where clshade and a peer are compared, their runs are interleaved
+  (common.interleaved: one of each in turn, the order rotating), so that a
+  burst of load from elsewhere hits both sides alike instead of one block;
 - frame times are wall clock (time.perf_counter around Renderer.render and
   its per-stage timings); kernel times are device time from OpenCL profiling
   events (the queue of a Renderer has profiling enabled).
@@ -90,14 +94,16 @@ def median(values):
 
 
 def spread(values) -> dict:
-    """n, median, interquartile range (q3 - q1), q1, q3 and min of timings:
-    what every new record carries next to its median."""
+    """n, median, interquartile range (q3 - q1), q1, q3, min, max and the raw
+    samples (in the order taken) of timings: what every record carries next
+    to its median."""
     values = [float(v) for v in values if v is not None]
     if not values:
-        return {"n": 0, "median": None, "iqr": None, "q1": None, "q3": None, "min": None}
+        return {"n": 0, "median": None, "iqr": None, "q1": None, "q3": None, "min": None, "max": None,
+                "samples": []}
     q1, q3 = (float(q) for q in np.percentile(values, [25, 75]))
     return {"n": len(values), "median": float(statistics.median(values)), "iqr": q3 - q1,
-            "q1": q1, "q3": q3, "min": min(values)}
+            "q1": q1, "q3": q3, "min": min(values), "max": max(values), "samples": values}
 
 
 def stage_spread(frames, keys=None) -> dict:
@@ -124,6 +130,29 @@ def timed(fn, repeats: int, warmup: int = 1):
         result = fn()
         times.append(time.perf_counter() - t0)
     return times, result
+
+
+def interleaved(fns: dict, repeats: int, warmup: int = 1, seconds=None):
+    """Time several functions in turns: warm each up (discarded), then
+    `repeats` rounds of one call of each, the order rotating by one every
+    round so that none always runs first.  seconds(name, result, wall) may
+    replace a call's wall time with its own measure (a frame's
+    timings['total']).  Returns {name: (list of seconds, last result)}."""
+    names = list(fns)
+    last = {}
+    for name in names:
+        for _ in range(warmup):
+            last[name] = fns[name]()
+    times = {name: [] for name in names}
+    for r in range(repeats):
+        k = r % len(names)
+        for name in names[k:] + names[:k]:
+            t0 = time.perf_counter()
+            result = fns[name]()
+            wall = time.perf_counter() - t0
+            times[name].append(seconds(name, result, wall) if seconds else wall)
+            last[name] = result
+    return {name: (times[name], last.get(name)) for name in names}
 
 
 def event_seconds(event) -> float:

@@ -1,8 +1,19 @@
 """The C/OpenMP peer: bench/peers/shade.c compiled now with the system compiler.
 
-Two builds: "c" (-O3 -march=native -fopenmp: IEEE float, as the float kernel
-promises) and "c_fastmath" (the same plus -ffast-math, which lets the compiler
-vectorise powf through libmvec; the counterpart of precision='fast').
+Three builds, each recorded with its flags and the compiler's own
+vectorisation report (gcc -fopt-info-vec, clang -Rpass=loop-vectorize):
+
+- "c": -O3 -march=native -fopenmp, IEEE float and libm's powf/sqrtf: the
+  pixel loop does not vectorise (scalar calls, errno);
+- "c_kernelpow": the same plus -DKERNEL_POW, the kernel's own pow
+  polynomial, and -fno-math-errno -fno-trapping-math (neither changes a
+  result: no errno, no floating-point exception flags, which OpenCL kernels
+  do not have either): the float kernel's maths, no fast-math, and a pixel
+  loop gcc vectorises;
+- "c_fastmath": "c" plus -ffast-math (powf through libmvec): the
+  counterpart of precision='fast'.
+
+The suites headline the fastest of them (BEST: the smallest median time).
 compiler() returns None when no C compiler is found; the suites then skip
 this peer with a note."""
 from __future__ import annotations
@@ -19,7 +30,32 @@ import numpy as np
 
 SOURCE = Path(__file__).with_name("shade.c")
 BASE_FLAGS = ["-O3", "-march=native", "-fopenmp", "-shared", "-fPIC"]
-BUILDS = {"c": [], "c_fastmath": ["-ffast-math"]}
+BUILDS = {"c": [], "c_kernelpow": ["-fno-math-errno", "-fno-trapping-math", "-DKERNEL_POW"], "c_fastmath": ["-ffast-math"]}
+LABELS = {"c": "C/OpenMP -O3", "c_kernelpow": "C/OpenMP -O3, kernel's pow, no fast-math",
+          "c_fastmath": "C/OpenMP -O3 -ffast-math"}
+
+
+def vectorizer_flags(cc: str) -> list:
+    """The flags that make this compiler report what it vectorised and why
+    not (written to stderr)."""
+    version = compiler_version(cc).lower()
+    if "clang" in version:
+        return ["-Rpass=loop-vectorize", "-Rpass-missed=loop-vectorize"]
+    return ["-fopt-info-vec-optimized", "-fopt-info-vec-missed"]
+
+
+def vector_report(text: str, limit: int = 80) -> list:
+    """The report's lines about shade.c's loops, duplicates dropped, in order
+    (the missed-loop notes repeat once per inlined call site)."""
+    seen, out = set(), []
+    for line in text.splitlines():
+        if SOURCE.name not in line or not ("vectoriz" in line or "vectoris" in line):
+            continue
+        line = line.split(SOURCE.name, 1)[1].lstrip(":")
+        if line not in seen:
+            seen.add(line)
+            out.append(line)
+    return out[:limit]
 
 
 def compiler() -> str | None:
@@ -50,14 +86,19 @@ class CShade:
         folder = Path(tempfile.gettempdir()) / f"clshade-bench-{os.getuid() if hasattr(os, 'getuid') else 0}"
         folder.mkdir(exist_ok=True)
         lib = folder / f"shade-{build}-{digest}.so"
-        if not lib.exists():
+        report = lib.with_suffix(".vec.txt")
+        if not lib.exists() or not report.exists():
             tmp = lib.with_suffix(f".{os.getpid()}.tmp")
-            proc = subprocess.run([cc, *flags, str(SOURCE), "-o", str(tmp), "-lm"],
+            proc = subprocess.run([cc, *flags, *vectorizer_flags(cc), str(SOURCE), "-o", str(tmp), "-lm"],
                                   capture_output=True, text=True)
             if proc.returncode != 0:
                 raise RuntimeError(f"compiling {SOURCE.name} failed: {proc.stderr.strip()[:2000]}")
+            report.write_text(proc.stderr)
             os.replace(tmp, lib)
         self.flags = " ".join(flags)
+        self.label = LABELS[build]
+        self.vector_report = vector_report(report.read_text())
+        self.vectorized_loops = sum(1 for line in self.vector_report if "optimized" in line)
         self.compiler = compiler_version(cc)
         self.lib = ctypes.CDLL(str(lib))
         f = ctypes.c_float

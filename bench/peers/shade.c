@@ -7,8 +7,23 @@
  * the shade_pixels kernel: SoA G-buffer planes, material index plane (-1 =
  * background), the packed light / product / material records (strides 16, 9,
  * 4), RGBA float output.  Blinn specular; the same guards as lighting.h.
+ *
+ * -DKERNEL_POW replaces powf by the kernel's own log2/exp2 polynomials
+ * (kernels/lighting.h, clshade_log2f and clshade_exp2f, ported line for
+ * line): the same maths as the float kernel, with no call left in the loop
+ * for the vectoriser to stop at, and no -ffast-math needed.
  */
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+/* add_light must inline into the simd loop or the loop does not vectorise;
+ * with the pow polynomial it grows past gcc's inlining limits. */
+#if defined(__GNUC__)
+#define ALWAYS_INLINE __attribute__((always_inline))
+#else
+#define ALWAYS_INLINE
+#endif
 
 #define LIGHT_STRIDE 16
 #define PRODUCT_STRIDE 9
@@ -16,25 +31,71 @@
 #define GEOM_EPS 1e-30f
 #define HALF_EPS 1e-6f
 
-static inline float unit3(float x, float y, float z, float *ux, float *uy, float *uz)
+static inline ALWAYS_INLINE float unit3(float x, float y, float z, float *ux, float *uy, float *uz)
 {
     float m = fmaxf(fabsf(x), fmaxf(fabsf(y), fabsf(z)));
     int ok = m > GEOM_EPS;
     float s = ok ? m : 1.0f;
     x /= s; y /= s; z /= s;
     float l = sqrtf(x * x + y * y + z * z);
-    float inv = ok ? 1.0f / l : 0.0f;
+    /* divide unconditionally, then select: a division under a condition is a
+     * branch to a vectoriser that must keep IEEE exception flags */
+    const float inv_l = 1.0f / (ok ? l : 1.0f);
+    const float inv = ok ? inv_l : 0.0f;
     *ux = x * inv; *uy = y * inv; *uz = z * inv;
     return ok ? m * l : 0.0f;
 }
 
-static inline float pow01(float x, float y)
+#ifdef KERNEL_POW
+static inline ALWAYS_INLINE int32_t as_int(float x) { int32_t i; memcpy(&i, &x, 4); return i; }
+static inline ALWAYS_INLINE float as_float(int32_t i) { float x; memcpy(&x, &i, 4); return x; }
+
+/* clshade_log2f: exponent from the bits, mantissa by 2 atanh(s) to s^11. */
+static inline ALWAYS_INLINE float kernel_log2f(float x)
 {
-    if (y == 0.0f) return 1.0f;
-    return x > 0.0f ? powf(x, y) : 0.0f;
+    const int32_t bits = as_int(x);
+    int32_t e = ((bits >> 23) & 0xff) - 127;
+    float m = as_float((bits & 0x007fffff) | 0x3f800000);
+    const int big = m > 1.41421356f;
+    m = big ? m * 0.5f : m;
+    e += big;
+    const float s = (m - 1.0f) / (m + 1.0f);
+    const float s2 = s * s;
+    const float series = s * (2.0f + s2 * (0.666666667f + s2 * (0.4f + s2 * (0.285714286f
+                         + s2 * (0.222222222f + s2 * 0.181818182f)))));
+    return (float)e + series * 1.44269504f;
 }
 
-static inline float clamp01(float x) { return fminf(fmaxf(x, 0.0f), 1.0f); }
+/* clshade_exp2f for y <= 0: 2^n from the bits, e^f by Taylor to degree 7.
+ * The kernel clamps y to -127 before the conversion; here n is clamped
+ * after it (gcc will not vectorise a float clamp feeding a conversion).  The
+ * values agree: below -126 the result is 0 either way, and y = shininess *
+ * log2(x >= 1e-30) stays far inside int range. */
+static inline ALWAYS_INLINE float kernel_exp2f(float y)
+{
+    int32_t ni = (int32_t)(y - 0.5f);
+    ni = ni < -127 ? -127 : ni;
+    const float n = (float)ni;
+    const float yc = y < -127.0f ? -127.0f : y;
+    const float f = (yc - n) * 0.693147181f;
+    const float p = 1.0f + f * (1.0f + f * (0.5f + f * (0.166666667f + f * (0.0416666667f
+                    + f * (0.00833333333f + f * (0.00138888889f + f * 0.000198412698f))))));
+    const float scale = as_float((ni + 127) << 23);
+    return y < -126.0f ? 0.0f : p * scale;
+}
+
+static inline ALWAYS_INLINE float powf_(float x, float y) { return kernel_exp2f(y * kernel_log2f(fmaxf(x, 1e-30f))); }
+#else
+static inline ALWAYS_INLINE float powf_(float x, float y) { return powf(x, y); }
+#endif
+
+static inline ALWAYS_INLINE float pow01(float x, float y)
+{
+    if (y == 0.0f) return 1.0f;
+    return x > 0.0f ? powf_(x, y) : 0.0f;
+}
+
+static inline ALWAYS_INLINE float clamp01(float x) { return fminf(fmaxf(x, 0.0f), 1.0f); }
 
 /* One light record, unpacked (layout in kernels/lighting.h). */
 typedef struct {
@@ -47,7 +108,7 @@ typedef struct {
 /* One light's contribution at one point (eye-space position p, unit normal
  * n, unit eye vector e), with pr the light x material products (ambient,
  * diffuse, specular rgb), added to *r, *g, *b. */
-static inline void add_light(const light_t *L, const float *pr, float px, float py, float pz,
+static inline ALWAYS_INLINE void add_light(const light_t *L, const int is_spot, const float *pr, float px, float py, float pz,
                              float nx, float ny, float nz, float ex, float ey, float ez,
                              float has_normal, float shininess, float *r, float *g, float *b)
 {
@@ -55,9 +116,10 @@ static inline void add_light(const light_t *L, const float *pr, float px, float 
     const float d = unit3(L->x - px * L->w, L->y - py * L->w, L->z - pz * L->w, &Lx, &Ly, &Lz);
     const int far = d > 0.0f;
     Lx = far ? Lx : nx; Ly = far ? Ly : ny; Lz = far ? Lz : nz;
-    const float att = (L->w != 0.0f) ? 1.0f / fmaxf(L->kc + d * L->kl + d * d * L->kq, 1e-6f) : 1.0f;
+    const float att_pos = 1.0f / fmaxf(L->kc + d * L->kl + d * d * L->kq, 1e-6f);
+    const float att = (L->w != 0.0f) ? att_pos : 1.0f;
     float spot = 1.0f;
-    if (L->is_spot) {
+    if (is_spot) {         /* a constant in each of the caller's loops */
         const float cos_phi = -(Lx * L->dx + Ly * L->dy + Lz * L->dz);
         spot = (cos_phi >= L->cosc - 1e-6f) ? pow01(clamp01(cos_phi), L->sexp) : 0.0f;
     }
@@ -68,7 +130,8 @@ static inline void add_light(const light_t *L, const float *pr, float px, float 
     float Hx, Hy, Hz;
     unit3(hx, hy, hz, &Hx, &Hy, &Hz);
     const float ndoth = clamp01(nx * Hx + ny * Hy + nz * Hz);
-    const float pw = shininess == 0.0f ? 1.0f : (ndoth > 0.0f ? powf(ndoth, shininess) : 0.0f);
+    const float pw_any = powf_(ndoth, shininess);
+    const float pw = shininess == 0.0f ? 1.0f : (ndoth > 0.0f ? pw_any : 0.0f);
     const float ks = (ldotn > 0.0f && hm > HALF_EPS) ? pw : 0.0f;
     const float s = has_normal * att * spot;
     *r += pr[0] + s * (pr[3] * kd + pr[6] * ks);
@@ -122,15 +185,20 @@ void shade_pixels(int n_pixels, const float *restrict position, const float *res
             const float *pu = products + (first_mat * n_lights + k) * PRODUCT_STRIDE;
             float u[9];
             for (int q = 0; q < 9; ++q) u[q] = pu[q];
-            if (uniform) {
+            if (uniform && !L.is_spot) {      /* the common loop, with no spot branch in it */
 #pragma omp simd
                 for (int j = 0; j < m; ++j)
-                    add_light(&L, u, P[0][j], P[1][j], P[2][j], Nx[j], Ny[j], Nz[j], Ex[j], Ey[j], Ez[j],
+                    add_light(&L, 0, u, P[0][j], P[1][j], P[2][j], Nx[j], Ny[j], Nz[j], Ex[j], Ey[j], Ez[j],
+                              hasn[j], shin[j], R + j, G + j, B + j);
+            } else if (uniform) {
+#pragma omp simd
+                for (int j = 0; j < m; ++j)
+                    add_light(&L, 1, u, P[0][j], P[1][j], P[2][j], Nx[j], Ny[j], Nz[j], Ex[j], Ey[j], Ez[j],
                               hasn[j], shin[j], R + j, G + j, B + j);
             } else {
                 for (int j = 0; j < m; ++j) {
                     const int mj = mat[j] < 0 ? 0 : mat[j];
-                    add_light(&L, products + (mj * n_lights + k) * PRODUCT_STRIDE, P[0][j], P[1][j], P[2][j],
+                    add_light(&L, L.is_spot, products + (mj * n_lights + k) * PRODUCT_STRIDE, P[0][j], P[1][j], P[2][j],
                               Nx[j], Ny[j], Nz[j], Ex[j], Ey[j], Ez[j], hasn[j], shin[j], R + j, G + j, B + j);
                 }
             }
