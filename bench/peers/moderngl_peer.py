@@ -157,11 +157,11 @@ def _scene_arrays(scene):
         ambient += np.multiply(mat.ambient[:3], light.ambient[:3])
     uniforms.update(ambient_sum=ambient, shininess=float(mat.shininess), alpha=float(mat.diffuse[3]),
                     model_view=model_view, normal_matrix=normal_matrix)
-    front = _front_winding(mesh, model_view)
+    front = front_winding(mesh, model_view)
     return vertices, indices, uniforms, n, front
 
 
-def _front_winding(mesh, model_view):
+def front_winding(mesh, model_view):
     """'ccw' or 'cw': the winding of the outward faces on screen, where
     back-face culling is exact (a closed mesh, every face wound the same way
     relative to its outside: clshade's own test, Mesh.outward_signs); None

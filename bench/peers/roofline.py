@@ -10,7 +10,19 @@ copy_float4   a plain float4 copy, bytes read = bytes written = half the
 copy_planes   the shading kernel's exact access pattern (the same 7 planes
               in, the same interleaved RGBA out) with no arithmetic.
 
-The roofline is the better of the two (bytes moved / device seconds)."""
+The bandwidth ceiling is the better of the two (bytes moved / device
+seconds).  The lighting kernel is bound by arithmetic, not memory, so the
+bandwidth alone is no limit for it: compute_peak() measures the device's
+arithmetic ceiling with an FMA microkernel (float8 multiply-adds in eight
+independent chains per work-item), and attainable() is the roofline
+min(compute peak, intensity x bandwidth) at the kernel's arithmetic
+intensity (FLOP per byte moved).
+
+The kernel's FLOP count is an estimate, counted by hand from
+kernels/lighting.h (FLOPS_PER_PIXEL, FLOPS_PER_PIXEL_LIGHT): every add,
+multiply, divide and square root counts one; comparisons, selects, min/max
+and bit operations count none; the pow polynomial is counted as written
+(log2: 19, exp2: 18)."""
 from __future__ import annotations
 
 import numpy as np
@@ -37,6 +49,28 @@ __kernel void copy_planes(const int n_pixels, __global const float *position,
     color[4 * i + 3] = m;
 }
 """
+
+FMA_SOURCE = r"""
+__kernel void fma_peak(const int iters, const float b, const float c, __global float *out)
+{
+    const float s = (float)get_global_id(0) * 1e-9f;
+    float8 a0 = s, a1 = s + 1, a2 = s + 2, a3 = s + 3, a4 = s + 4, a5 = s + 5, a6 = s + 6, a7 = s + 7;
+    for (int i = 0; i < iters; ++i) {           /* eight chains: enough to hide FMA latency */
+        a0 = a0 * b + c; a1 = a1 * b + c; a2 = a2 * b + c; a3 = a3 * b + c;
+        a4 = a4 * b + c; a5 = a5 * b + c; a6 = a6 * b + c; a7 = a7 * b + c;
+    }
+    const float8 t = ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7));
+    out[get_global_id(0)] = t.s0 + t.s1 + t.s2 + t.s3 + t.s4 + t.s5 + t.s6 + t.s7;   /* keeps it live */
+}
+"""
+
+# Estimated FLOPs of the float Blinn-Phong kernel (see the module docstring):
+# per pixel, the normal and eye vector made unit (2 x 13) and the ambient (3);
+# per point light with attenuation, L made unit (3 + 13), attenuation (5),
+# L.N and its clamp (5), H = L + E made unit (3 + 13), N.H (5), the power
+# (1 + 19 + 18) and the weighted sum into RGB (2 + 12).
+FLOPS_PER_PIXEL = 29
+FLOPS_PER_PIXEL_LIGHT = 99
 
 BYTES_READ_PER_PIXEL = 6 * 4 + 4     # float32 position + normal planes, int32 material
 BYTES_WRITTEN_PER_PIXEL = 4 * 4      # RGBA float32
@@ -87,6 +121,38 @@ def measure(context, queue, n_pixels: int, repeats: int = 5, warmup: int = 2) ->
         out[name] = {"seconds": t, "bytes": int(nbytes), "bytes_per_s": nbytes / t}
     out["roofline_bytes_per_s"] = max(out["copy_float4"]["bytes_per_s"], out["copy_planes"]["bytes_per_s"])
     return out
+
+
+def kernel_flops(n_pixels: int, n_lights: int) -> float:
+    """Estimated FLOPs of one shade_pixels pass (the module docstring says how)."""
+    return float(n_pixels) * (FLOPS_PER_PIXEL + FLOPS_PER_PIXEL_LIGHT * n_lights)
+
+
+def compute_peak(context, queue, repeats: int = 5, warmup: int = 1) -> dict:
+    """The device's float multiply-add throughput (FLOP/s, an FMA = 2) from
+    the FMA microkernel, with its spread over repeats."""
+    import statistics
+    prg = cl.Program(context, FMA_SOURCE).build(options="-cl-mad-enable")
+    kernel = cl.Kernel(prg, "fma_peak")
+    device = queue.device
+    n = max(int(device.max_compute_units), 1) * 1024
+    iters = 8192
+    out = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, size=n * 4)
+    kernel.set_args(np.int32(iters), np.float32(0.999), np.float32(1e-3), out)
+    flops = float(n) * iters * 8 * 8 * 2
+    rates = []
+    for r in range(warmup + repeats):
+        ev = cl.enqueue_nd_range_kernel(queue, kernel, (n,), None)
+        ev.wait()
+        if r >= warmup:
+            rates.append(flops / _seconds(ev))
+    return {"flops_per_s": float(statistics.median(rates)), "samples": rates, "work_items": n,
+            "iterations": iters, "method": "float8 a = a * b + c, 8 independent chains, -cl-mad-enable"}
+
+
+def attainable(intensity: float, compute_flops_per_s: float, bytes_per_s: float) -> float:
+    """The roofline: FLOP/s attainable at `intensity` FLOP per byte."""
+    return min(compute_flops_per_s, intensity * bytes_per_s)
 
 
 def host_copy_bandwidth(n_bytes: int, repeats: int = 5) -> float:

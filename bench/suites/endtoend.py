@@ -3,24 +3,24 @@ a whole frame each, in the same run.
 
 clshade: Renderer.render wall clock (raster, upload, shade, download into a
 numpy image), Phong, Gouraud and flat, float precision, reflect-vector
-specular (specular='phong', VTK's model); median of repeats
-after a warm-up.  VTK: a pyvista Plotter(off_screen=True) with the same
-triangles and vertex normals, camera (eye, focal point, up, vertical view
-angle), one positional scene light at the same place with no cone and no
-attenuation, the same material (Phong-style, specular power = shininess),
-smooth shading; timed as an explicit render-window Render() plus reading the RGB image
-back (vtkWindowToImageFilter; pyvista's screenshot() alone would return the
-cached image without drawing).  "first" is a new plotter through its first screenshot
-(scene set-up, upload to OpenGL); "frame" is a repeated screenshot, median
-after a warm-up.  The ratio vtk/clshade above 1 means clshade is faster.
+specular (specular='phong', VTK's model); median of repeats after a
+warm-up.  VTK (VTKFrames): a pyvista Plotter(off_screen=True) set up fairly
+(no MSAA or FXAA, back-face culling on, one explicit Render() per frame,
+counted by an observer, and a readback that does not render again: all
+recorded); its frames and clshade's Phong frames are timed in turns
+(common.interleaved), and the RMSE between the two images is recorded (the
+lighting models differ in detail: VTK's ambient and its light's
+intensity).  "first" on both sides: clshade, a new Renderer's first frame
+in this process (kernel build included); VTK, a new Plotter through its
+first readback.  The ratio vtk/clshade above 1 means clshade is faster.
 
 moderngl (bench/peers/moderngl_peer.py): a standalone EGL context (Mesa's
 llvmpipe without a GPU) drawing the same triangles with the same
 per-fragment Blinn-Phong as clshade's Phong frame (specular='blinn', the
 default) into an RGBA32F framebuffer and reading the float RGBA back; with 1
-light and with 8 (attenuated point lights).  Each is timed with back-face
-culling where it is exact (closed mesh) and without; the faster is the
-headline.  Equal work is checked: the RMSE and max abs difference of its
+light, with 8 and with 64 (attenuated point lights).  Each is timed with
+back-face culling where it is exact (closed mesh) and without, in turns
+with clshade's frames; the faster is the headline.  Equal work is checked: the RMSE and max abs difference of its
 image against clshade's frame are recorded.  Without moderngl or EGL the
 peer is skipped and the record says why.
 
@@ -62,61 +62,137 @@ def _quiet_vtk():
         pass
 
 
-def vtk_frames(scene, width, height, repeats):
-    """(first-frame seconds, median frame seconds, image, GL renderer)."""
-    import pyvista as pv
-    _quiet_vtk()
-    obj = scene.objects[0]
-    mesh = obj.mesh
-    verts = (obj.model[:3, :3] @ mesh.vertices.T).T + obj.model[:3, 3]
-    normals = (np.linalg.inv(obj.model[:3, :3]).T @ mesh.vertex_normals.T).T
-    faces = np.hstack([np.full((mesh.n_faces, 1), 3, np.int64), mesh.faces.astype(np.int64)]).ravel()
-    light = scene.lights[0]
-    mat = obj.material
-    cam = scene.camera
-    t0 = time.perf_counter()
-    poly = pv.PolyData(verts, faces)
-    poly.point_data["Normals"] = normals
-    poly.point_data.active_normals_name = "Normals"
-    p = pv.Plotter(off_screen=True, window_size=(width, height), lighting="none")
-    p.background_color = scene.background[:3]
-    p.add_mesh(poly, color=mat.diffuse[:3], ambient=1.0, diffuse=1.0, specular=1.0,
-               specular_power=mat.shininess, smooth_shading=True, show_scalar_bar=False,
-               interpolation="phong")
-    actor_prop = p.renderer.actors[list(p.renderer.actors)[0]].prop
-    actor_prop.ambient_color = tuple(np.multiply(mat.ambient[:3], light.ambient[:3]))
-    actor_prop.specular_color = tuple(np.multiply(mat.specular[:3], light.specular[:3]))
-    vl = pv.Light(position=light.position[:3], focal_point=cam.at, light_type="scene light",
-                  color=light.diffuse[:3], positional=True, cone_angle=180, attenuation_values=(1, 0, 0))
-    p.add_light(vl)
-    p.camera.position = cam.eye
-    p.camera.focal_point = cam.at
-    p.camera.up = cam.up
-    p.camera.view_angle = cam.fov_y
-    p.camera.clipping_range = (cam.near, cam.far)
-    import vtk
-    from vtk.util.numpy_support import vtk_to_numpy
-    grab = vtk.vtkWindowToImageFilter()
-    grab.SetInput(p.ren_win)
-    grab.SetInputBufferTypeToRGB()
-    grab.ReadFrontBufferOff()
+class VTKFrames:
+    """The scene in a pyvista off-screen Plotter, set up as a VTK user who
+    wants speed would: no antialiasing (pyvista's theme turns on 8x MSAA;
+    clshade does none), back-face culling on where it is exact (a closed,
+    consistently oriented mesh, the test clshade and the moderngl peer use:
+    clshade skips those hidden back faces too; an open mesh shows its back
+    faces, so there it stays off), the same triangles, vertex normals, camera, one positional
+    scene light, the same material (Phong-style, specular power =
+    shininess), smooth per-pixel shading.  Constructing it is the first
+    frame's set-up; frame() is one explicit Render() plus the RGB readback
+    (vtkWindowToImageFilter with re-render off, so that the readback draws
+    nothing again); an observer counts the renders of every frame."""
 
-    def frame():
+    def __init__(self, scene, width, height):
+        import copy
+
+        import pyvista as pv
+        import vtk
+        _quiet_vtk()
+        obj = scene.objects[0]
+        mesh = obj.mesh
+        verts = (obj.model[:3, :3] @ mesh.vertices.T).T + obj.model[:3, 3]
+        normals = (np.linalg.inv(obj.model[:3, :3]).T @ mesh.vertex_normals.T).T
+        faces = np.hstack([np.full((mesh.n_faces, 1), 3, np.int64), mesh.faces.astype(np.int64)]).ravel()
+        light = scene.lights[0]
+        mat = obj.material
+        cam = scene.camera
+        self.cull = moderngl_peer.front_winding(mesh, cam.view @ obj.model) is not None
+        poly = pv.PolyData(verts, faces)
+        poly.point_data["Normals"] = normals
+        poly.point_data.active_normals_name = "Normals"
+        theme = copy.deepcopy(pv.global_theme)
+        theme.multi_samples = 0          # the window is made without MSAA
+        theme.anti_aliasing = None
+        p = pv.Plotter(off_screen=True, window_size=(width, height), lighting="none", theme=theme)
+        p.disable_anti_aliasing()
+        p.background_color = scene.background[:3]
+        p.add_mesh(poly, color=mat.diffuse[:3], ambient=1.0, diffuse=1.0, specular=1.0,
+                   specular_power=mat.shininess, smooth_shading=True, show_scalar_bar=False,
+                   interpolation="phong", culling="back" if self.cull else None)
+        actor_prop = p.renderer.actors[list(p.renderer.actors)[0]].prop
+        actor_prop.ambient_color = tuple(np.multiply(mat.ambient[:3], light.ambient[:3]))
+        actor_prop.specular_color = tuple(np.multiply(mat.specular[:3], light.specular[:3]))
+        vl = pv.Light(position=light.position[:3], focal_point=cam.at, light_type="scene light",
+                      color=light.diffuse[:3], positional=True, cone_angle=180, attenuation_values=(1, 0, 0))
+        p.add_light(vl)
+        p.camera.position = cam.eye
+        p.camera.focal_point = cam.at
+        p.camera.up = cam.up
+        p.camera.view_angle = cam.fov_y
+        p.camera.clipping_range = (cam.near, cam.far)
+        self.renders = 0
+
+        def count(*_):
+            self.renders += 1
+        p.ren_win.AddObserver("EndEvent", count)
+        grab = vtk.vtkWindowToImageFilter()
+        grab.SetInput(p.ren_win)
+        grab.SetInputBufferTypeToRGB()
+        grab.ReadFrontBufferOff()
+        grab.ShouldRerenderOff()         # we Render() ourselves, once per frame
+        self.plotter, self.grab, self.prop = p, grab, actor_prop
+        self.renders_per_frame = []
+
+    def frame(self):
+        from vtk.util.numpy_support import vtk_to_numpy
+        before = self.renders
         # pyvista's screenshot() returns the last image without drawing again
         # once nothing changed: render explicitly, then read the pixels back.
-        p.ren_win.Render()
-        grab.Modified()
-        grab.Update()
-        out = grab.GetOutput()
+        self.plotter.ren_win.Render()
+        self.grab.Modified()
+        self.grab.Update()
+        out = self.grab.GetOutput()
         w, h, _ = out.GetDimensions()
+        self.renders_per_frame.append(self.renders - before)
         return vtk_to_numpy(out.GetPointData().GetScalars()).reshape(h, w, -1)[::-1]
 
-    img = frame()
-    first = time.perf_counter() - t0
-    times, img = common.timed(frame, repeats, warmup=1)
-    info = _vtk_gl_info(p)
-    p.close()
-    return first, common.median(times), img, info
+    def settings(self) -> dict:
+        rw = self.plotter.ren_win
+        return {"multi_samples": int(rw.GetMultiSamples()), "anti_aliasing": self.plotter.renderer.GetUseFXAA(),
+                "backface_culling": bool(self.prop.GetBackfaceCulling()), "interpolation": "phong",
+                "readback": "vtkWindowToImageFilter, RGB, back buffer, ShouldRerender off",
+                "gl_renderer": _vtk_gl_info(self.plotter)}
+
+    def close(self):
+        self.plotter.close()
+
+
+def _uint8_difference(a, b) -> dict:
+    """RMSE (in [0, 1] units) and the share of pixels differing by more than
+    2/255 in any channel, between two uint8 RGB images of one size."""
+    d = np.abs(a[..., :3].astype(np.int16) - b[..., :3].astype(np.int16))
+    return {"rmse": float(np.sqrt(np.mean((d / 255.0) ** 2))),
+            "pixels_differing_2_of_255": float(np.mean(d.max(axis=-1) > 2))}
+
+
+def vtk_comparison(renderer, scene, width, height, repeats) -> tuple:
+    """clshade's Phong frame (specular='phong', VTK's model) and VTK's of the
+    same scene, timed in turns; both first frames; the image difference.
+    clshade's first frame is a new Renderer's first render in this process
+    (kernel build included; PoCL's on-disk cache may hold it from earlier
+    suites); VTK's is a new Plotter through its first readback."""
+    import clshade
+    args = dict(shading="phong", specular="phong")
+    t0 = time.perf_counter()
+    fresh = clshade.Renderer(renderer.device)
+    first_frame = fresh.render(scene, width, height, **args)
+    clshade_first = time.perf_counter() - t0
+    del fresh
+    t0 = time.perf_counter()
+    vtk = VTKFrames(scene, width, height)
+    try:
+        vtk.frame()
+        vtk_first = time.perf_counter() - t0
+        runs = common.interleaved(
+            {"clshade": lambda: renderer.render(scene, width, height, **args), "vtk": vtk.frame}, repeats,
+            warmup=1, seconds=lambda name, res, wall: res.timings["total"] if name == "clshade" else wall)
+        settings = vtk.settings()
+        renders = vtk.renders_per_frame[2:]          # the timed frames only
+    finally:
+        vtk.close()
+    ct, frame = runs["clshade"]
+    vt, img = runs["vtk"]
+    out = {"clshade": common.spread(ct), "vtk": common.spread(vt),
+           "clshade_first_s": clshade_first, "clshade_first_build_s": first_frame.timings["build"],
+           "vtk_first_s": vtk_first, "vtk_settings": settings,
+           "vtk_renders_per_frame": sorted(set(renders)),
+           "image_vs_clshade": _uint8_difference(frame.to_uint8(), img)}
+    out["vs_vtk"] = out["vtk"]["median"] / out["clshade"]["median"]
+    out["vs_vtk_first"] = vtk_first / clshade_first
+    return out, frame, img
 
 
 def clshade_frames(renderer, scene, width, height, repeats, shading, specular="phong"):
@@ -131,48 +207,48 @@ def clshade_frames(renderer, scene, width, height, repeats, shading, specular="p
     return stages, common.spread([f.timings["total"] for f in frames]), frames[-1]
 
 
-def _time_moderngl(gl_ctx, scene, width, height, repeats, warmup, cull, frame, variants):
-    """Time moderngl with or without back-face culling into variants[key],
-    with its image's difference from clshade's frame."""
-    key = "cull_back_faces" if cull else "no_culling"
-    t0 = time.perf_counter()
-    try:
-        peer = moderngl_peer.PhongFrames(scene, width, height, cull_back_faces=cull, ctx=gl_ctx)
-    except moderngl_peer.UnsupportedScene as exc:
-        variants[key] = {"skipped": str(exc)}
-        return
-    try:
-        peer.frame()
-        # set-up (program, buffers, vertex array, framebuffer) and the first frame, not counted below
-        first = time.perf_counter() - t0
-        times, image = common.timed(peer.frame, repeats, warmup=max(warmup - 1, 0))
-        image = image.copy()
-    finally:
-        peer.release()
-    errors = common.image_errors(image, frame.color)
-    raw = np.abs(image - frame.color)
-    variants[key] = {**common.spread(times), "setup_and_first_frame_s": first, "front_face": peer.front_face,
-                     **{f"image_{k}": v for k, v in errors.items()},
-                     "raw_max_abs": float(raw.max()),
-                     "pixels_differing_1e-3": int(np.count_nonzero(raw.max(axis=-1) > 1e-3))}
-
-
 def moderngl_comparison(renderer, scene, width, height, repeats, warmup=2) -> dict:
-    """clshade's Blinn-Phong frame and moderngl's of the same scene: times
-    (n, median, IQR), the image difference, and the ratio (moderngl time ÷
-    clshade time: above 1 clshade is faster)."""
-    stages, total, frame = clshade_frames(renderer, scene, width, height, repeats, "phong", "blinn")
-    out = {"lights": len(scene.lights), "clshade_s": total["median"], "clshade": total, "clshade_stages": stages}
-    variants = {}
+    """clshade's Blinn-Phong frame and moderngl's of the same scene, with and
+    without back-face culling, timed in turns: times (n, median, IQR, min,
+    max, samples), set-up and first frame, the image difference, and the
+    ratio (moderngl's faster variant ÷ clshade: above 1 clshade is faster)."""
+    args = dict(shading="phong", specular="blinn")
+    variants, peers, firsts = {}, {}, {}
     # A context of its own for each comparison: once VTK has drawn through its
     # EGL context, an older moderngl context can no longer make programs.
     gl_ctx = moderngl_peer.create_context()
     try:
-        for cull in (True, False):
-            _time_moderngl(gl_ctx, scene, width, height, repeats, warmup, cull, frame, variants)
+        for key, cull in (("cull_back_faces", True), ("no_culling", False)):
+            t0 = time.perf_counter()
+            try:
+                peers[key] = moderngl_peer.PhongFrames(scene, width, height, cull_back_faces=cull, ctx=gl_ctx)
+            except moderngl_peer.UnsupportedScene as exc:
+                variants[key] = {"skipped": str(exc)}
+                continue
+            peers[key].frame()
+            # set-up (program, buffers, vertex array, framebuffer) and the first frame
+            firsts[key] = time.perf_counter() - t0
+        calls = {"clshade": lambda: renderer.render(scene, width, height, **args)}
+        calls.update({k: p.frame for k, p in peers.items()})
+        runs = common.interleaved(calls, repeats, warmup=max(warmup - 1, 1),
+                                  seconds=lambda name, res, wall: res.timings["total"] if name == "clshade" else wall)
+        times, frame = runs["clshade"]
+        for key, peer in peers.items():
+            ptimes, image = runs[key]
+            image = image.copy()
+            errors = common.image_errors(image, frame.color)
+            raw = np.abs(image - frame.color)
+            variants[key] = {**common.spread(ptimes), "setup_and_first_frame_s": firsts[key],
+                             "front_face": peer.front_face, **{f"image_{k}": v for k, v in errors.items()},
+                             "raw_max_abs": float(raw.max()),
+                             "pixels_differing_1e-3": int(np.count_nonzero(raw.max(axis=-1) > 1e-3))}
     finally:
+        for peer in peers.values():
+            peer.release()
         gl_ctx.release()
-    out["moderngl"] = variants
+    total = common.spread(times)
+    out = {"lights": len(scene.lights), "clshade_s": total["median"], "clshade": total,
+           "clshade_stages": {k: common.median([frame.timings[k]]) for k in frame.timings}, "moderngl": variants}
     timed = {k: v for k, v in variants.items() if "median" in v}
     if timed:
         best = min(timed, key=lambda k: timed[k]["median"])
@@ -181,7 +257,7 @@ def moderngl_comparison(renderer, scene, width, height, repeats, warmup=2) -> di
     return out, frame
 
 
-MODERNGL_LIGHTS = (1, 8)
+MODERNGL_LIGHTS = (1, 8, 64)
 
 
 def _gl_record(notes) -> dict:
@@ -200,9 +276,9 @@ def _gl_record(notes) -> dict:
 
 def run(ctx) -> dict:
     if ctx.quick:
-        width, height, repeats, sphere_res = 640, 360, 2, (224, 112)
+        width, height, repeats, sphere_res = 640, 360, 3, (224, 112)
     else:
-        width, height, repeats, sphere_res = 1920, 1080, 7, common.SPHERE_520K
+        width, height, repeats, sphere_res = 1920, 1080, 10, common.SPHERE_520K
     cases = [("sphere", shapes.sphere(1.0, *sphere_res), "sphere"),
              ("airplane", shapes.bundled("airplane"), "mesh")]
     notes = []
@@ -220,14 +296,14 @@ def run(ctx) -> dict:
             row[f"clshade_{shading}"] = total
             row[f"clshade_{shading}_stages"] = stages
             if shading == "phong":
-                images[label] = frame.to_uint8()[..., :3]
                 row["covered_pixels"] = int(np.count_nonzero(frame.gbuffer.face_id >= 0))
             bar.advance(f"{label} clshade {shading}")
         try:
-            first, steady, img, gl = vtk_frames(scene, width, height, repeats)
-            row.update(vtk_first_s=first, vtk_frame_s=steady, vtk_gl_renderer=gl,
-                       vs_vtk=steady / row["clshade_phong_s"],
-                       vs_vtk_first=first / row["clshade_phong_s"])
+            vt, vframe, img = vtk_comparison(ctx.renderer, scene, width, height, repeats)
+            row.update(vtk=vt, vtk_first_s=vt["vtk_first_s"], vtk_frame_s=vt["vtk"]["median"],
+                       vtk_gl_renderer=vt["vtk_settings"]["gl_renderer"], vs_vtk=vt["vs_vtk"],
+                       vs_vtk_first=vt["vs_vtk_first"], clshade_first_s=vt["clshade_first_s"])
+            images[label] = vframe.to_uint8()[..., :3]
             images[label + "_vtk"] = img[..., :3]
         except Exception as exc:         # no OpenGL: say so, keep the rest
             row["vtk_error"] = f"{type(exc).__name__}: {exc}"

@@ -3,10 +3,13 @@
 
 Kernel time: OpenCL profiling events of shade_pixels re-enqueued on the
 frame's own G-buffer (bench.common.KernelTimer), median of the repeats after
-a warm-up.  Peers: numpy float32 (bench/peers/numpy_shade.py), C/OpenMP
-(bench/peers/shade.c, two builds), and the copy roofline
-(bench/peers/roofline.py).  Every peer's image is checked against the
-kernel's (max abs difference recorded)."""
+a warm-up.  Peers: numpy float32 (bench/peers/numpy_shade.py; for scale, not
+a headline), C/OpenMP (bench/peers/shade.c, three builds, their runs
+interleaved; the headline is against the fastest, `c_best`), and the
+roofline (bench/peers/roofline.py): the copy bandwidth and the FMA compute
+peak, with the kernel's estimated arithmetic intensity placing it between
+them.  Every peer's image is checked against the kernel's (max abs
+difference recorded)."""
 from __future__ import annotations
 
 import numpy as np
@@ -35,7 +38,7 @@ def _time_peer(fn, repeats, warmup=1, record=None, key=None):
 def run(ctx) -> dict:
     width, height = (640, 360) if ctx.quick else (1920, 1080)
     n = width * height
-    repeats = 2 if ctx.quick else 5
+    repeats = 3 if ctx.quick else 10
     notes = []
     c_builds = {}
     cc = c_shade.compiler()
@@ -90,17 +93,23 @@ def run(ctx) -> dict:
             row["numpy_pixels_measured"] = n_np
             row["numpy_max_abs_diff"] = float(np.max(np.abs(out_np - kernel_color[:n_np])))
             bar.advance(f"{n_lights} lights, numpy")
-            for build, cfn in c_builds.items():
-                out = np.empty((n, 4), np.float32)
-                t_c, _ = _time_peer(lambda: cfn(pos, nrm, mat, lights, products, materials, bg, out),
-                                    repeats=repeats, warmup=1, record=row, key=build)
-                row[f"{build}_s"] = t_c
-                row[f"{build}_max_abs_diff"] = float(np.max(np.abs(out - kernel_color)))
-                bar.advance(f"{n_lights} lights, {build}")
+            if c_builds:
+                outs = {b: np.empty((n, 4), np.float32) for b in c_builds}
+                calls = {b: (lambda b=b, cfn=cfn: cfn(pos, nrm, mat, lights, products, materials, bg, outs[b]))
+                         for b, cfn in c_builds.items()}
+                # the builds in turns, so that load from elsewhere hits each alike
+                for build, (times, _) in common.interleaved(calls, repeats, warmup=1).items():
+                    row[f"{build}_spread"] = common.spread(times)
+                    row[f"{build}_s"] = common.median(times)
+                    row[f"{build}_max_abs_diff"] = float(np.max(np.abs(outs[build] - kernel_color)))
+                best = min(c_builds, key=lambda b: row[f"{b}_s"])
+                row.update(c_best=best, c_best_s=row[f"{best}_s"], c_best_spread=row[f"{best}_spread"])
+                bar.advance(f"{n_lights} lights, C builds", steps=len(c_builds))
             rows.append(row)
     roof = roofline.measure(ctx.renderer.context, ctx.renderer.queue, n, repeats=repeats + 2)
+    peak = roofline.compute_peak(ctx.renderer.context, ctx.renderer.queue, repeats=repeats)
     host_bw = roofline.host_copy_bandwidth(roofline.shading_bytes(n) // 2)
-    bar.advance("copy roofline")
+    bar.advance("roofline: copy bandwidth and FMA peak")
     bar.close()
     moved = roofline.shading_bytes(n)
     for row in rows:
@@ -111,7 +120,17 @@ def run(ctx) -> dict:
         row["fast_mpix_light_per_s"] = n * L / row["kernel_fast_s"] / 1e6
         row["bytes_moved"] = moved
         row["achieved_bytes_per_s"] = moved / t
+        # bandwidth alone: meaningful only for a memory-bound kernel (kept for the issue-7 target)
         row["vs_roofline"] = moved / t / roof["roofline_bytes_per_s"]
+        row["flops_estimate"] = roofline.kernel_flops(n, L)
+        row["intensity_flop_per_byte"] = row["flops_estimate"] / moved
+        row["achieved_flops_per_s"] = row["flops_estimate"] / t
+        row["attainable_flops_per_s"] = roofline.attainable(row["intensity_flop_per_byte"], peak["flops_per_s"],
+                                                            roof["roofline_bytes_per_s"])
+        row["bound_by"] = ("compute" if row["attainable_flops_per_s"] >= peak["flops_per_s"] else "memory")
+        row["vs_attainable"] = row["achieved_flops_per_s"] / row["attainable_flops_per_s"]
+        if "c_best_s" in row:
+            row["vs_c_best"] = row["c_best_s"] / t
         row["vs_numpy"] = row["numpy_s"] / t
         for build in c_builds:
             row[f"vs_{build}"] = row[f"{build}_s"] / t
@@ -124,8 +143,13 @@ def run(ctx) -> dict:
                  "point lights with attenuation spread in front; Blinn-Phong, shininess 80",
         "rows": rows,
         "roofline": roof,
+        "compute_peak": peak,
+        "flops_model": {"per_pixel": roofline.FLOPS_PER_PIXEL, "per_pixel_light": roofline.FLOPS_PER_PIXEL_LIGHT,
+                        "method": "estimate: operations counted by hand in kernels/lighting.h "
+                                  "(bench/peers/roofline.py)"},
         "host_copy_bytes_per_s": host_bw,
-        "c_peer": {b: {"flags": c.flags, "compiler": c.compiler, "threads": c.threads}
+        "c_peer": {b: {"flags": c.flags, "compiler": c.compiler, "threads": c.threads, "label": c.label,
+                       "vectorized_loops": c.vectorized_loops, "vectorizer_report": c.vector_report}
                    for b, c in c_builds.items()},
         "notes": notes,
     }
