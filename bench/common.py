@@ -343,15 +343,50 @@ def luminance(rgb: np.ndarray) -> np.ndarray:
     return rgb[..., 0] * 0.2126 + rgb[..., 1] * 0.7152 + rgb[..., 2] * 0.0722
 
 
-def image_errors(test: np.ndarray, ref: np.ndarray) -> dict:
+def image_errors(test: np.ndarray, ref: np.ndarray, mask=None) -> dict:
     """Errors of a test frame against the reference, on displayed values (RGB
-    clamped to [0, 1], the range a PNG keeps): RMSE, max abs, PSNR (peak 1)."""
+    clamped to [0, 1], the range a PNG keeps): RMSE, max abs, PSNR (peak 1);
+    over the pixels of mask only when one is given (pixels: their count)."""
     a = np.clip(np.asarray(test, np.float64)[..., :3], 0, 1)
     b = np.clip(np.asarray(ref, np.float64)[..., :3], 0, 1)
     d = a - b
+    if mask is not None:
+        d = d[mask]
+        if d.size == 0:
+            return {"rmse": None, "max_abs": None, "psnr_db": None, "pixels": 0}
     mse = float(np.mean(d * d))
     return {"rmse": float(np.sqrt(mse)), "max_abs": float(np.max(np.abs(d))),
-            "psnr_db": float(10 * np.log10(1.0 / mse)) if mse > 0 else float("inf")}
+            "psnr_db": float(10 * np.log10(1.0 / mse)) if mse > 0 else float("inf"), "pixels": int(d.size // 3)}
+
+
+def edge_pixels(cover: np.ndarray) -> np.ndarray:
+    """Pixels on either side of a coverage boundary (4-neighbourhood): the
+    silhouette band of a reference that has no sub-pixel coverage."""
+    edge = np.zeros_like(cover, bool)
+    for axis in (0, 1):
+        diff = np.diff(cover.astype(np.int8), axis=axis) != 0
+        lo = [slice(None)] * 2
+        hi = [slice(None)] * 2
+        lo[axis], hi[axis] = slice(0, -1), slice(1, None)
+        edge[tuple(lo)] |= diff
+        edge[tuple(hi)] |= diff
+    return edge
+
+
+def specular_difference(test_spec: np.ndarray, ref_spec: np.ndarray) -> dict:
+    """Per-pixel highlight loss and gain of a specular-only image against the
+    reference's, as shares of the reference's highlight energy (summed
+    luminance): lost = sum max(ref - test, 0) / E_ref, gained = sum max(test
+    - ref, 0) / E_ref.  Neither can go negative, and a highlight moved
+    elsewhere counts as lost where it was and gained where it went, instead
+    of cancelling as a difference of totals does."""
+    t = luminance(np.asarray(test_spec, np.float64)[..., :3])
+    r = luminance(np.asarray(ref_spec, np.float64)[..., :3])
+    energy = float(np.sum(r))
+    if energy <= 0:
+        return {"lost": None, "gained": None}
+    return {"lost": float(np.sum(np.maximum(r - t, 0))) / energy,
+            "gained": float(np.sum(np.maximum(t - r, 0))) / energy}
 
 
 def highlight_energy(spec_rgb: np.ndarray) -> float:

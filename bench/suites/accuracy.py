@@ -2,34 +2,44 @@
 {double, float, fast} x tessellation (a UV sphere and a torus at 4 levels, and
 pyvista's bundled airplane), one frame each.
 
-Reference image per shape: the float64 numpy oracle (clshade.reference.render),
-per-pixel Phong, on the finest level, with analytic normals (the sphere's
-vertex normals are exact at every level; the torus levels carry the
-library's averaged normals and the reference exact ones; the airplane has no
-finer version and is its own reference).  Errors on displayed values (RGB
-clamped to [0, 1]): RMSE, max abs, PSNR; the specular highlight energy lost is
-1 - E(test)/E(ref) where E is the summed luminance of a render with ambient and
-diffuse reflectivity set to 0 (the lighting is linear in ka, kd, ks, so that
-render is exactly the specular term of the same shading mode and precision).
+References.  Sphere: the analytic sphere (bench/analytic.py), s x s
+subsamples per pixel, each an exact ray-sphere hit in float64 lit by
+clshade.reference.shade_points: no tessellation and no aliasing, so every
+level, the finest included, is judged against the truth.  Torus: the float64
+oracle (clshade.reference.render) on the finest level with exact normals.
+Airplane: the oracle on the mesh itself (no finer version).  Phong, Gouraud
+and flat frames are scored against the Phong reference; toon frames against
+the toon reference (the same bands): toon is a different image, not a worse
+Phong.
+
+Errors on displayed values (RGB clamped to [0, 1]): RMSE, max abs, PSNR,
+over all pixels and apart over interior and silhouette pixels (sphere: by
+the analytic coverage, every subsample hit vs some; torus and airplane:
+the pixels beside the reference's coverage boundary are the silhouette),
+so that edge error does not hide the shading error inside.  Highlights:
+per-pixel loss and gain of the specular term against the reference's
+(common.specular_difference: a render with ambient and diffuse reflectivity
+0 is exactly the specular term, the lighting being linear in ka, kd, ks).
 Time per frame: wall clock of Renderer.render (raster, upload, shade,
-download), median of the repeats after a warm-up; kernel time from profiling
-events, both recorded."""
+download), median of the repeats after a warm-up, with its spread; kernel
+time from profiling events."""
 from __future__ import annotations
 
 import numpy as np
 
+import clshade
 from clshade import reference, shapes
 
-from .. import common
+from .. import analytic, common
 
 NAME = "accuracy"
 SHADINGS = clshade.SHADINGS
 PRECISIONS = ("double",) + tuple(p for p in clshade.PRECISIONS if p != "double")   # the reference first
 
-FULL = {"size": (1920, 1080), "repeats": 3,
+FULL = {"size": (1920, 1080), "repeats": 3, "subsamples": 3,
         "sphere": [(16, 8), (48, 24), (128, 64), (512, 256)],
         "torus": [(24, 12), (64, 32), (160, 80), (640, 320)]}
-QUICK = {"size": (480, 270), "repeats": 2,
+QUICK = {"size": (480, 270), "repeats": 2, "subsamples": 4,
          "sphere": [(8, 4), (16, 8), (32, 16), (96, 48)],
          "torus": [(12, 6), (24, 12), (48, 24), (128, 64)]}
 REAL_MESH = "airplane"
@@ -71,18 +81,15 @@ def run(ctx) -> dict:
     refs = {}
     rows = []
     heat = {}
+    spec_material = common.specular_only(common.SHINY)
     for shape, level, mesh, ref_mesh in meshes:
         kind = _kind(shape)
         if id(ref_mesh) not in refs:
-            ref_scene = common.object_scene(ref_mesh, kind=kind)
-            spec_scene = common.object_scene(ref_mesh, common.specular_only(common.SHINY), kind=kind)
-            color, gb = reference.render(ref_scene, width, height, "phong")
-            spec, _ = reference.render(spec_scene, width, height, "phong")
-            refs[id(ref_mesh)] = (color, common.highlight_energy(spec), gb.face_id >= 0)
+            refs[id(ref_mesh)] = _reference(shape, ref_mesh, kind, width, height, cfg["subsamples"], spec_material)
             bar.advance(f"reference {shape}")
-        ref_color, ref_energy, ref_cover = refs[id(ref_mesh)]
+        ref = refs[id(ref_mesh)]
         scene = common.object_scene(mesh, kind=kind)
-        spec_scene = common.object_scene(mesh, common.specular_only(common.SHINY), kind=kind)
+        spec_scene = common.object_scene(mesh, spec_material, kind=kind)
         for precision in precisions:
             for shading in SHADINGS:
                 args = dict(shading=shading, precision=precision)
@@ -93,19 +100,24 @@ def run(ctx) -> dict:
                     spec = ctx.renderer.render(spec_scene, width, height, **args).color
                 t = {k: common.median([f.timings[k] for f in frames]) for k in frames[0].timings}
                 color = frames[-1].color
-                err = common.image_errors(color, ref_color)
-                energy = common.highlight_energy(spec)
+                target = ref["toon"] if shading == "toon" else ref["phong"]
+                err = common.image_errors(color, target)
+                regions = {name: common.image_errors(color, target, mask)
+                           for name, mask in ref["regions"].items() if name != "all"}
+                highlight = common.specular_difference(spec, ref["spec"])
                 cover = frames[-1].gbuffer.face_id >= 0
                 rows.append({
                     "shape": shape, "level": level, "triangles": int(mesh.n_faces),
                     "vertices": int(mesh.n_vertices), "shading": shading, "precision": precision,
+                    "reference": "toon" if shading == "toon" else "phong",
                     "frame_ms": t["total"] * 1e3, "kernel_ms": t["kernel"] * 1e3,
                     "frame": common.spread([f.timings["total"] for f in frames]),
                     "raster_ms": t["raster"] * 1e3, "shade_ms": t["shade"] * 1e3,
                     "upload_ms": t["upload"] * 1e3, "download_ms": t["download"] * 1e3,
                     **err,
-                    "highlight_energy_lost": 1.0 - energy / ref_energy if ref_energy > 0 else None,
-                    "coverage_mismatch_px": int(np.count_nonzero(cover != ref_cover)),
+                    **{f"{name}_{k}": v for name, e in regions.items() for k, v in e.items()},
+                    "highlight_lost": highlight["lost"], "highlight_gained": highlight["gained"],
+                    "coverage_mismatch_px": int(np.count_nonzero(cover != ref["cover"])),
                 })
                 if precision == "float" and shading in ("gouraud", "phong"):
                     heat[(shape, level, shading)] = color
@@ -118,14 +130,37 @@ def run(ctx) -> dict:
         "repeats": repeats, "warmup": 1,
         "scene": "one object, material ka 0.2 kd (0.8,0.3,0.1) ks 1 shininess 80; one point light "
                  "(3,4,5) world; Blinn specular",
-        "reference": "clshade.reference.render (float64 numpy), per-pixel Phong, finest level, analytic "
-                     "normals (sphere, torus); the airplane is its own reference",
+        "reference": f"sphere: the analytic sphere, {cfg['subsamples']}x{cfg['subsamples']} ray-sphere "
+                     "subsamples per pixel in float64, lit by clshade.reference.shade_points (bench/analytic.py); "
+                     "torus: clshade.reference.render (float64) on the finest level with exact normals; airplane: "
+                     "its own reference; toon frames against the toon reference, the others against Phong",
+        "subsamples": cfg["subsamples"],
         "levels": {"sphere": [f"{a}x{b}" for a, b in cfg["sphere"]],
                    "torus": [f"{a}x{b}" for a, b in cfg["torus"]], "mesh": [REAL_MESH]},
         "rows": rows,
         "heatmaps": images,
         "notes": notes,
     }
+
+
+def _reference(shape, ref_mesh, kind, width, height, subsamples, spec_material) -> dict:
+    """The reference images of one shape: Phong, toon, specular only; the
+    reference coverage (covered where half a pixel or more is) and the
+    interior and silhouette masks."""
+    scene = common.object_scene(ref_mesh, kind=kind)
+    if shape == "sphere":
+        phong, coverage = analytic.sphere_image(scene, width, height, subsamples)
+        toon, _ = analytic.sphere_image(scene, width, height, subsamples, toon=True)
+        spec, _ = analytic.sphere_image(scene, width, height, subsamples, material=spec_material)
+        return {"phong": phong, "toon": toon, "spec": spec, "cover": coverage >= 0.5,
+                "regions": analytic.regions(coverage)}
+    phong, gb = reference.render(scene, width, height, "phong")
+    toon, _ = reference.render(scene, width, height, "toon")
+    spec, _ = reference.render(common.object_scene(ref_mesh, spec_material, kind=kind), width, height, "phong")
+    cover = gb.face_id >= 0
+    edge = common.edge_pixels(cover)
+    return {"phong": phong, "toon": toon, "spec": spec, "cover": cover,
+            "regions": {"interior": cover & ~edge, "silhouette": edge, "all": np.ones_like(cover)}}
 
 
 def _heatmaps(ctx, heat, levels):
