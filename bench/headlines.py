@@ -64,8 +64,8 @@ def headlines(data) -> list:
             c = peers.get("c_kernelpow", {})
             out.append(_h("kernel vs C with the kernel's own maths (no fast-math), 8 lights", r8["vs_c_kernelpow"],
                           "×", f"C {_sp(r8.get('c_kernelpow_spread'))}", "C/OpenMP `c_kernelpow`",
-                          f"`{c.get('flags')}`; {c.get('vectorized_loops')} loops vectorised (gcc's report in the "
-                          "JSON)", "throughput.rows[lights=8].vs_c_kernelpow"))
+                          f"`{c.get('flags')}`; pixel loop vectorised: "
+                          f"{'yes' if c.get('hot_loop_vectorized') else 'no'} (the compiler's report in the JSON)", "throughput.rows[lights=8].vs_c_kernelpow"))
         if r8.get("vs_attainable") is not None:
             peak = tp.get("compute_peak", {})
             roof = tp.get("roofline", {})

@@ -1,6 +1,6 @@
 """The benchmark harness: `python -m bench` (or `make bench`).
 
-    python -m bench [--device NAME ...] [--suite NAME ...] [--quick] [--no-report]
+    python -m bench [--device NAME ...] [--suite NAME ...] [--quick] [--runs N] [--strict] [--no-report]
 
 --device   an OpenCL device or platform name substring (repeatable); default:
            every OpenCL device found, one after the other
@@ -8,6 +8,11 @@
            default: all
 --quick    small sizes and few repeats (the whole run in a few minutes
            on a 2-core machine); every record says so
+--runs N   the whole bench N times in a row (default 1): runs 1 .. N-1 into
+           runs/<k>/, the last as usual (and copied to runs/<N>/); the report
+           adds each headline's run-to-run spread
+--strict   exit 1 when one configuration measured by two suites differs by
+           more than 10 % (bench/headlines.py); without it, the report flags it
 --results  a folder for the results, their images and a REPORT.md of them
            (default: bench/; README.md is then left alone): for trial runs
            that must not replace the committed results
@@ -111,6 +116,10 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="small sizes, few repeats (about 2 minutes)")
     parser.add_argument("--no-report", action="store_true", help="do not regenerate REPORT.md and README")
     parser.add_argument("--report-only", action="store_true", help="only regenerate the report from results/")
+    parser.add_argument("--runs", type=int, default=1,
+                        help="repeat the whole bench N times; the report shows the run-to-run spread")
+    parser.add_argument("--strict", action="store_true",
+                        help="fail when one configuration differs by more than 10%% between suites")
     parser.add_argument("--results", type=Path, default=None,
                         help="folder for results/, images/ and REPORT.md instead of bench/ (README untouched)")
     args = parser.parse_args(argv)
@@ -120,17 +129,32 @@ def main(argv=None) -> int:
         from clshade.device import all_devices, find_device
         devices = [find_device(d) for d in args.device] if args.device else all_devices()
         suites = args.suite or list(SUITES)
-        for device in devices:
-            try:
-                run_device(device, suites, args.quick, argv, base / "results", base / "images")
-            except Exception:
-                traceback.print_exc()
-                print(f"device {device.name.strip()}: failed, continuing with the next", file=sys.stderr)
+        runs = max(args.runs, 1)
+        for k in range(1, runs + 1):
+            # earlier runs of a repeated bench to runs/<k>/, the last one where a single run goes
+            folder = base if k == runs else base / "runs" / str(k)
+            if runs > 1:
+                print(f"== run {k} of {runs}", file=sys.stderr)
+            for device in devices:
+                try:
+                    path = run_device(device, suites, args.quick, argv, folder / "results", folder / "images")
+                    if runs > 1 and k == runs:
+                        import shutil
+                        (base / "runs" / str(k) / "results").mkdir(parents=True, exist_ok=True)
+                        shutil.copy(path, base / "runs" / str(k) / "results" / path.name)
+                except Exception:
+                    traceback.print_exc()
+                    print(f"device {device.name.strip()}: failed, continuing with the next", file=sys.stderr)
+    status = 0
     if not args.no_report:
         from . import report
-        report.write_all(base, readme=args.results is None)
+        disagreements = report.write_all(base, readme=args.results is None)
+        if disagreements:
+            print(f"bench: {disagreements} configuration(s) differ by more than 10% between suites "
+                  "(REPORT.md, 'Same configuration, two suites')", file=sys.stderr)
+            status = 1 if args.strict else 0
     print(f"bench: done in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    return 0
+    return status
 
 
 if __name__ == "__main__":

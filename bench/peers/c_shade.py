@@ -73,6 +73,17 @@ def compiler_version(cc: str) -> str:
         return "?"
 
 
+def hot_loop_vectorized(report: list) -> bool:
+    """Whether the compiler's report says the pixel loop of the common case
+    (marked HOT LOOP in shade.c) was vectorised.  gcc names a loop by the
+    line of its for or of its body's statement (the two lines after)."""
+    for number, line in enumerate(SOURCE.read_text().splitlines(), 1):
+        if "HOT LOOP" in line:
+            lines = {f"{number + k}:" for k in range(3)}
+            return any(r.split(":", 1)[0] + ":" in lines and "optimized" in r for r in report)
+    return False
+
+
 class CShade:
     """One compiled build; call it like the kernel."""
 
@@ -99,6 +110,7 @@ class CShade:
         self.label = LABELS[build]
         self.vector_report = vector_report(report.read_text())
         self.vectorized_loops = sum(1 for line in self.vector_report if "optimized" in line)
+        self.hot_loop_vectorized = hot_loop_vectorized(self.vector_report)
         self.compiler = compiler_version(cc)
         self.lib = ctypes.CDLL(str(lib))
         f = ctypes.c_float

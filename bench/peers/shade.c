@@ -187,7 +187,7 @@ void shade_pixels(int n_pixels, const float *restrict position, const float *res
             for (int q = 0; q < 9; ++q) u[q] = pu[q];
             if (uniform && !L.is_spot) {      /* the common loop, with no spot branch in it */
 #pragma omp simd
-                for (int j = 0; j < m; ++j)
+                for (int j = 0; j < m; ++j)   /* HOT LOOP (c_shade.py reads this marker) */
                     add_light(&L, 0, u, P[0][j], P[1][j], P[2][j], Nx[j], Ny[j], Nz[j], Ex[j], Ey[j], Ez[j],
                               hasn[j], shin[j], R + j, G + j, B + j);
             } else if (uniform) {

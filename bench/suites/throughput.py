@@ -149,7 +149,8 @@ def run(ctx) -> dict:
                                   "(bench/peers/roofline.py)"},
         "host_copy_bytes_per_s": host_bw,
         "c_peer": {b: {"flags": c.flags, "compiler": c.compiler, "threads": c.threads, "label": c.label,
-                       "vectorized_loops": c.vectorized_loops, "vectorizer_report": c.vector_report}
+                       "vectorized_loops": c.vectorized_loops, "hot_loop_vectorized": c.hot_loop_vectorized,
+                       "vectorizer_report": c.vector_report}
                    for b, c in c_builds.items()},
         "notes": notes,
     }
