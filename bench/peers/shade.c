@@ -31,9 +31,20 @@
 #define GEOM_EPS 1e-30f
 #define HALF_EPS 1e-6f
 
+#ifdef KERNEL_POW
+/* Selects instead of fmaxf/fminf: gcc vectorises fmaxf only under
+ * -ffinite-math-only (its NaN rule is not maxps'); the inputs are finite,
+ * so both give the same values. */
+#define FMAX(a, b) ((a) > (b) ? (a) : (b))
+#define FMIN(a, b) ((a) < (b) ? (a) : (b))
+#else
+#define FMAX fmaxf
+#define FMIN fminf
+#endif
+
 static inline ALWAYS_INLINE float unit3(float x, float y, float z, float *ux, float *uy, float *uz)
 {
-    float m = fmaxf(fabsf(x), fmaxf(fabsf(y), fabsf(z)));
+    float m = FMAX(fabsf(x), FMAX(fabsf(y), fabsf(z)));
     int ok = m > GEOM_EPS;
     float s = ok ? m : 1.0f;
     x /= s; y /= s; z /= s;
@@ -84,7 +95,7 @@ static inline ALWAYS_INLINE float kernel_exp2f(float y)
     return y < -126.0f ? 0.0f : p * scale;
 }
 
-static inline ALWAYS_INLINE float powf_(float x, float y) { return kernel_exp2f(y * kernel_log2f(fmaxf(x, 1e-30f))); }
+static inline ALWAYS_INLINE float powf_(float x, float y) { return kernel_exp2f(y * kernel_log2f(FMAX(x, 1e-30f))); }
 #else
 static inline ALWAYS_INLINE float powf_(float x, float y) { return powf(x, y); }
 #endif
@@ -95,7 +106,7 @@ static inline ALWAYS_INLINE float pow01(float x, float y)
     return x > 0.0f ? powf_(x, y) : 0.0f;
 }
 
-static inline ALWAYS_INLINE float clamp01(float x) { return fminf(fmaxf(x, 0.0f), 1.0f); }
+static inline ALWAYS_INLINE float clamp01(float x) { return FMIN(FMAX(x, 0.0f), 1.0f); }
 
 /* One light record, unpacked (layout in kernels/lighting.h). */
 typedef struct {
@@ -116,7 +127,7 @@ static inline ALWAYS_INLINE void add_light(const light_t *L, const int is_spot, 
     const float d = unit3(L->x - px * L->w, L->y - py * L->w, L->z - pz * L->w, &Lx, &Ly, &Lz);
     const int far = d > 0.0f;
     Lx = far ? Lx : nx; Ly = far ? Ly : ny; Lz = far ? Lz : nz;
-    const float att_pos = 1.0f / fmaxf(L->kc + d * L->kl + d * d * L->kq, 1e-6f);
+    const float att_pos = 1.0f / FMAX(L->kc + d * L->kl + d * d * L->kq, 1e-6f);
     const float att = (L->w != 0.0f) ? att_pos : 1.0f;
     float spot = 1.0f;
     if (is_spot) {         /* a constant in each of the caller's loops */
@@ -126,7 +137,7 @@ static inline ALWAYS_INLINE void add_light(const light_t *L, const int is_spot, 
     const float ldotn = Lx * nx + Ly * ny + Lz * nz;
     const float kd = clamp01(ldotn);
     const float hx = Lx + ex, hy = Ly + ey, hz = Lz + ez;
-    const float hm = fmaxf(fabsf(hx), fmaxf(fabsf(hy), fabsf(hz)));
+    const float hm = FMAX(fabsf(hx), FMAX(fabsf(hy), fabsf(hz)));
     float Hx, Hy, Hz;
     unit3(hx, hy, hz, &Hx, &Hy, &Hz);
     const float ndoth = clamp01(nx * Hx + ny * Hy + nz * Hz);
