@@ -51,7 +51,7 @@ def run(ctx) -> dict:
     if ctx.quick:
         (w, h), res, r = (640, 360), (224, 112), 3
     else:
-        (w, h), res, r = (1920, 1080), common.SPHERE_520K, 7
+        (w, h), res, r = (1920, 1080), common.SPHERE_520K, 10
     mesh = shapes.sphere(1.0, *res)
     scene = common.object_scene(mesh, kind="sphere")
     choices = rasterizers.frame_choices()
