@@ -526,6 +526,11 @@ def device_section(data, base: Path = HERE) -> str:
     md.append("Each suite below carries its own environment record in the JSON "
               f"(`bench/results/{slug}.json`); the table above is one of them.")
     md.append("")
+    secs = [(n, x.get("suite_seconds")) for n, x in data.get("suites", {}).items()
+            if isinstance(x, dict) and x.get("suite_seconds") is not None]
+    if secs:
+        md += ["Wall time per suite (s): " + ", ".join(f"{n} {t:.0f}" for n, t in secs)
+               + f"; {sum(t for _, t in secs):.0f} in all.", ""]
     tg = targets(data)
     if tg:
         md += ["### Performance targets, same run", "",

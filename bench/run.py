@@ -16,6 +16,10 @@
 --results  a folder for the results, their images and a REPORT.md of them
            (default: bench/; README.md is then left alone): for trial runs
            that must not replace the committed results
+A full run of every suite takes about 8-10 minutes per device on an idle
+2-core machine (an estimate from the suites' frame counts; each suite's
+wall time is recorded as suite_seconds and listed in the report), --runs 3
+three times that; --quick about 2 minutes.
 Results go to bench/results/<device>.json (suites of a run replace those of
 an earlier run, other suites are kept); bench/REPORT.md, its plots and the
 Benchmarks section of README.md are then regenerated from every results file.

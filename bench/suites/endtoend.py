@@ -230,8 +230,14 @@ def moderngl_comparison(renderer, scene, width, height, repeats, warmup=2) -> di
             firsts[key] = time.perf_counter() - t0
         calls = {"clshade": lambda: renderer.render(scene, width, height, **args)}
         calls.update({k: p.frame for k, p in peers.items()})
-        runs = common.interleaved(calls, repeats, warmup=max(warmup - 1, 1),
-                                  seconds=lambda name, res, wall: res.timings["total"] if name == "clshade" else wall)
+        timings = []          # every timed clshade frame's stages
+
+        def seconds(name, res, wall):
+            if name != "clshade":
+                return wall
+            timings.append(res.timings)
+            return res.timings["total"]
+        runs = common.interleaved(calls, repeats, warmup=max(warmup - 1, 1), seconds=seconds)
         times, frame = runs["clshade"]
         for key, peer in peers.items():
             ptimes, image = runs[key]
@@ -248,7 +254,7 @@ def moderngl_comparison(renderer, scene, width, height, repeats, warmup=2) -> di
         gl_ctx.release()
     total = common.spread(times)
     out = {"lights": len(scene.lights), "clshade_s": total["median"], "clshade": total,
-           "clshade_stages": {k: common.median([frame.timings[k]]) for k in frame.timings}, "moderngl": variants}
+           "clshade_stages": {k: common.median([t[k] for t in timings]) for k in timings[0]}, "moderngl": variants}
     timed = {k: v for k, v in variants.items() if "median" in v}
     if timed:
         best = min(timed, key=lambda k: timed[k]["median"])
