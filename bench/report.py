@@ -248,11 +248,13 @@ def pareto_plot(acc, path):
         for row_i, key, label in ((0, "frame_ms", "frame time (ms, wall clock)"),
                                   (1, "kernel_ms", "lighting kernel time (ms, profiling events)")):
             ax = axes[row_i][col]
+            # interior error where recorded: the shading's error, not the silhouette's aliasing
+            err = "interior_rmse" if all(r.get("interior_rmse") is not None for r in sub) else "rmse"
             for r in sub:
                 size = 18 + 30 * (lv.index(r["level"]) if r["level"] in lv else 0)
-                ax.scatter(r[key], max(r["rmse"], 1e-6), s=size, c=SHADE_COLORS[r["shading"]],
+                ax.scatter(r[key], max(r[err], 1e-6), s=size, c=SHADE_COLORS[r["shading"]],
                            marker=PREC_MARKERS[r["precision"]], alpha=0.8, edgecolors="k", linewidths=0.3)
-            pts = sorted((r[key], max(r["rmse"], 1e-6)) for r in sub)
+            pts = sorted((r[key], max(r[err], 1e-6)) for r in sub)
             front, best = [], float("inf")
             for x, y in pts:
                 if y < best:
@@ -263,7 +265,7 @@ def pareto_plot(acc, path):
             ax.set_xscale("log")
             ax.set_yscale("log")
             ax.set_xlabel(label)
-            ax.set_ylabel("RMSE vs reference (floored at 1e-6)")
+            ax.set_ylabel(f"{'interior ' if err != 'rmse' else ''}RMSE vs reference (floored at 1e-6)")
             ax.set_title(f"{shape}: levels {', '.join(lv)} (marker size)", fontsize=9)
             ax.grid(True, which="both", alpha=0.2)
     handles = [plt.Line2D([], [], ls="", marker="o", c=c, label=s) for s, c in SHADE_COLORS.items()]
