@@ -64,13 +64,15 @@ __kernel void fma_peak(const int iters, const float b, const float c, __global f
 }
 """
 
-# Estimated FLOPs of the float Blinn-Phong kernel (see the module docstring):
-# per pixel, the normal and eye vector made unit (2 x 13) and the ambient (3);
-# per point light with attenuation, L made unit (3 + 13), attenuation (5),
-# L.N and its clamp (5), H = L + E made unit (3 + 13), N.H (5), the power
-# (1 + 19 + 18) and the weighted sum into RGB (2 + 12).
-FLOPS_PER_PIXEL = 29
-FLOPS_PER_PIXEL_LIGHT = 99
+# Estimated FLOPs of the float Blinn-Phong kernel (see the module docstring).
+# A unit vector (scale by the largest component, length, reciprocal, three
+# products) is 14.  Per pixel: N and E made unit (2 x 14) and the ambient (3).
+# Per point light with attenuation: L = Lpos - p w (6) made unit (14),
+# attenuation 1 / (kc + kl d + kq d^2) (6), L.N (5), H = L + E (3) made unit
+# (14), N.H (5), the power y * log2 then exp2 (1 + 19 + 18), the weight
+# has_normal * att * spot (2) and the sum into RGB (15).
+FLOPS_PER_PIXEL = 31
+FLOPS_PER_PIXEL_LIGHT = 108
 
 BYTES_READ_PER_PIXEL = 6 * 4 + 4     # float32 position + normal planes, int32 material
 BYTES_WRITTEN_PER_PIXEL = 4 * 4      # RGBA float32
