@@ -15,8 +15,10 @@ Phong.
 Errors on displayed values (RGB clamped to [0, 1]): RMSE, max abs, PSNR,
 over all pixels and apart over interior and silhouette pixels (sphere: by
 the analytic coverage, every subsample hit vs some; torus and airplane:
-the pixels beside the reference's coverage boundary are the silhouette),
-so that edge error does not hide the shading error inside.  Highlights:
+the pixels beside the reference's coverage boundary are the silhouette;
+interior pixels are also covered by the frame judged, so that pixels a
+coarse polygon leaves empty, counted apart as coverage_mismatch_px, do not
+hide the shading error inside).  Highlights:
 per-pixel loss and gain of the specular term against the reference's
 (common.specular_difference: a render with ambient and diffuse reflectivity
 0 is exactly the specular term, the lighting being linear in ka, kd, ks).
@@ -102,10 +104,13 @@ def run(ctx) -> dict:
                 color = frames[-1].color
                 target = ref["toon"] if shading == "toon" else ref["phong"]
                 err = common.image_errors(color, target)
-                regions = {name: common.image_errors(color, target, mask)
-                           for name, mask in ref["regions"].items() if name != "all"}
-                highlight = common.specular_difference(spec, ref["spec"])
                 cover = frames[-1].gbuffer.face_id >= 0
+                # interior: inside the reference's outline and covered by this frame too, so
+                # that it measures shading, not the pixels a coarse polygon leaves empty
+                # (those are counted by coverage_mismatch_px)
+                masks = {"interior": ref["regions"]["interior"] & cover, "silhouette": ref["regions"]["silhouette"]}
+                regions = {name: common.image_errors(color, target, mask) for name, mask in masks.items()}
+                highlight = common.specular_difference(spec, ref["spec"])
                 rows.append({
                     "shape": shape, "level": level, "triangles": int(mesh.n_faces),
                     "vertices": int(mesh.n_vertices), "shading": shading, "precision": precision,
