@@ -3,7 +3,11 @@
 Timing rules (the same in every suite):
 - warm-up runs are made first and never counted (kernel builds, caches);
 - a reported time is the median of the repeated runs that follow, with its
-  spread: n and the interquartile range (common.spread);
+  spread: n, the interquartile range, min and max, and every raw sample
+  (common.spread), so a reader can recompute any statistic;
+- where clshade and a peer are compared, their runs are interleaved
+  (common.interleaved: one of each in turn, the order rotating), so that a
+  burst of load from elsewhere hits both sides alike instead of one block;
 - frame times are wall clock (time.perf_counter around Renderer.render and
   its per-stage timings); kernel times are device time from OpenCL profiling
   events (the queue of a Renderer has profiling enabled).
@@ -90,14 +94,16 @@ def median(values):
 
 
 def spread(values) -> dict:
-    """n, median, interquartile range (q3 - q1), q1, q3 and min of timings:
-    what every new record carries next to its median."""
+    """n, median, interquartile range (q3 - q1), q1, q3, min, max and the raw
+    samples (in the order taken) of timings: what every record carries next
+    to its median."""
     values = [float(v) for v in values if v is not None]
     if not values:
-        return {"n": 0, "median": None, "iqr": None, "q1": None, "q3": None, "min": None}
+        return {"n": 0, "median": None, "iqr": None, "q1": None, "q3": None, "min": None, "max": None,
+                "samples": []}
     q1, q3 = (float(q) for q in np.percentile(values, [25, 75]))
     return {"n": len(values), "median": float(statistics.median(values)), "iqr": q3 - q1,
-            "q1": q1, "q3": q3, "min": min(values)}
+            "q1": q1, "q3": q3, "min": min(values), "max": max(values), "samples": values}
 
 
 def stage_spread(frames, keys=None) -> dict:
@@ -124,6 +130,29 @@ def timed(fn, repeats: int, warmup: int = 1):
         result = fn()
         times.append(time.perf_counter() - t0)
     return times, result
+
+
+def interleaved(fns: dict, repeats: int, warmup: int = 1, seconds=None):
+    """Time several functions in turns: warm each up (discarded), then
+    `repeats` rounds of one call of each, the order rotating by one every
+    round so that none always runs first.  seconds(name, result, wall) may
+    replace a call's wall time with its own measure (a frame's
+    timings['total']).  Returns {name: (list of seconds, last result)}."""
+    names = list(fns)
+    last = {}
+    for name in names:
+        for _ in range(warmup):
+            last[name] = fns[name]()
+    times = {name: [] for name in names}
+    for r in range(repeats):
+        k = r % len(names)
+        for name in names[k:] + names[:k]:
+            t0 = time.perf_counter()
+            result = fns[name]()
+            wall = time.perf_counter() - t0
+            times[name].append(seconds(name, result, wall) if seconds else wall)
+            last[name] = result
+    return {name: (times[name], last.get(name)) for name in names}
 
 
 def event_seconds(event) -> float:
@@ -314,15 +343,50 @@ def luminance(rgb: np.ndarray) -> np.ndarray:
     return rgb[..., 0] * 0.2126 + rgb[..., 1] * 0.7152 + rgb[..., 2] * 0.0722
 
 
-def image_errors(test: np.ndarray, ref: np.ndarray) -> dict:
+def image_errors(test: np.ndarray, ref: np.ndarray, mask=None) -> dict:
     """Errors of a test frame against the reference, on displayed values (RGB
-    clamped to [0, 1], the range a PNG keeps): RMSE, max abs, PSNR (peak 1)."""
+    clamped to [0, 1], the range a PNG keeps): RMSE, max abs, PSNR (peak 1);
+    over the pixels of mask only when one is given (pixels: their count)."""
     a = np.clip(np.asarray(test, np.float64)[..., :3], 0, 1)
     b = np.clip(np.asarray(ref, np.float64)[..., :3], 0, 1)
     d = a - b
+    if mask is not None:
+        d = d[mask]
+        if d.size == 0:
+            return {"rmse": None, "max_abs": None, "psnr_db": None, "pixels": 0}
     mse = float(np.mean(d * d))
     return {"rmse": float(np.sqrt(mse)), "max_abs": float(np.max(np.abs(d))),
-            "psnr_db": float(10 * np.log10(1.0 / mse)) if mse > 0 else float("inf")}
+            "psnr_db": float(10 * np.log10(1.0 / mse)) if mse > 0 else float("inf"), "pixels": int(d.size // 3)}
+
+
+def edge_pixels(cover: np.ndarray) -> np.ndarray:
+    """Pixels on either side of a coverage boundary (4-neighbourhood): the
+    silhouette band of a reference that has no sub-pixel coverage."""
+    edge = np.zeros_like(cover, bool)
+    for axis in (0, 1):
+        diff = np.diff(cover.astype(np.int8), axis=axis) != 0
+        lo = [slice(None)] * 2
+        hi = [slice(None)] * 2
+        lo[axis], hi[axis] = slice(0, -1), slice(1, None)
+        edge[tuple(lo)] |= diff
+        edge[tuple(hi)] |= diff
+    return edge
+
+
+def specular_difference(test_spec: np.ndarray, ref_spec: np.ndarray) -> dict:
+    """Per-pixel highlight loss and gain of a specular-only image against the
+    reference's, as shares of the reference's highlight energy (summed
+    luminance): lost = sum max(ref - test, 0) / E_ref, gained = sum max(test
+    - ref, 0) / E_ref.  Neither can go negative, and a highlight moved
+    elsewhere counts as lost where it was and gained where it went, instead
+    of cancelling as a difference of totals does."""
+    t = luminance(np.asarray(test_spec, np.float64)[..., :3])
+    r = luminance(np.asarray(ref_spec, np.float64)[..., :3])
+    energy = float(np.sum(r))
+    if energy <= 0:
+        return {"lost": None, "gained": None}
+    return {"lost": float(np.sum(np.maximum(r - t, 0))) / energy,
+            "gained": float(np.sum(np.maximum(t - r, 0))) / energy}
 
 
 def highlight_energy(spec_rgb: np.ndarray) -> float:
