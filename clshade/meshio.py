@@ -96,7 +96,7 @@ def _surface(data):
     return data
 
 
-def from_pyvista(cls, polydata, *, keep_normals: bool = False):
+def from_pyvista(cls, polydata, *, keep_normals: bool = False, crease_angle=None):
     """Mesh of a pyvista (or VTK) dataset.
 
     polydata: a pyvista.PolyData, any other pyvista.DataSet (its outer surface
@@ -110,7 +110,17 @@ def from_pyvista(cls, polydata, *, keep_normals: bool = False):
     or an array called "Normals") become the mesh's vertex_normals (N, 3)
     instead of Gouraud's averages, and cell normals, if present, become the
     face normals; it is an error to ask for point normals the dataset lacks.
+
+    crease_angle: None, or degrees in [0, 180]: split the vertices where
+    faces meet at more than this angle (Mesh.with_creases); it computes its
+    own vertex normals, so it cannot be combined with keep_normals.
     """
+    if crease_angle is not None:
+        from .creases import check_angle
+        check_angle("crease_angle", crease_angle)
+        if keep_normals:
+            raise ValidationError("crease_angle: computes its own vertex normals; "
+                                  "it cannot be combined with keep_normals=True")
     surf = _surface(polydata)
     if surf is None:
         raise ValidationError(f"polydata: expected a pyvista or VTK dataset, got {type(polydata).__name__}")
@@ -170,7 +180,8 @@ def from_pyvista(cls, polydata, *, keep_normals: bool = False):
         taken = poly_normals[np.where(from_poly, poly_index, 0)]
         usable = from_poly & np.any(taken != 0, axis=1)   # a self-cancelling polygon keeps its own
         face_normals[usable] = taken[usable]
-    return cls(points, faces, vertex_normals=vertex_normals, face_normals=face_normals)
+    mesh = cls(points, faces, vertex_normals=vertex_normals, face_normals=face_normals)
+    return mesh if crease_angle is None else mesh.with_creases(crease_angle)
 
 
 def to_pyvista(mesh, *, normals: bool = True):

@@ -48,6 +48,9 @@ class Mesh:
             v.finite_array("vertex_normals", vertex_normals, (self.vertices.shape[0], 3))
         self._given_face_normals = None if face_normals is None else \
             v.finite_array("face_normals", face_normals, (self.faces.shape[0], 3))
+        # (N,) int64 or None: the vertex that stands for each vertex's position
+        # in topology (set by with_creases, whose split edges are still shared)
+        self._welded = None
 
     @property
     def n_vertices(self) -> int:
@@ -86,7 +89,8 @@ class Mesh:
         the solid the mesh bounds, -1 where it points in; None unless the mesh
         is a closed, consistently oriented surface (see clshade.topology).
         Lets the rasterizer skip back faces it cannot see."""
-        return _topology.outward_signs(self.vertices, self.faces)
+        faces = self.faces if self._welded is None else self._welded[self.faces]
+        return _topology.outward_signs(self.vertices, faces)
 
     @cached_property
     def outward_planes(self):
@@ -100,6 +104,23 @@ class Mesh:
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi): (3,) float64 corners of the axis-aligned bounding box of the vertices."""
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+    def with_creases(self, angle) -> "Mesh":
+        """A copy with its vertices split where adjacent faces meet at more than
+        angle degrees (in [0, 180]; clshade.creases): flat faces stay flat,
+        curved ones smooth.  Vertex normals are the normalised sums of each
+        smooth fan's unit face normals (Newell, as for vertex_normals; given
+        vertex normals are not used); face normals, face order and positions
+        are kept.  The result stays closed (outward_signs) where this mesh
+        is, judged by positions, so hidden back faces are still skipped."""
+        from . import creases
+        angle = creases.check_angle("angle", angle)
+        own = self.face_normals if self._given_face_normals is None else \
+            _normals.newell_face_normals(self.vertices, self.faces)
+        source, faces, normals, welded = creases.split(self.vertices, self.faces, own, angle)
+        mesh = Mesh(self.vertices[source], faces, vertex_normals=normals, face_normals=self._given_face_normals)
+        mesh._welded = welded
+        return mesh
 
     def __repr__(self) -> str:
         return f"Mesh(n_vertices={self.n_vertices}, n_faces={self.n_faces})"
@@ -378,10 +399,11 @@ class Scene:
         object.__setattr__(self, "background", tuple(v.rgba("background", self.background).tolist()))
 
 
-def _from_pyvista(cls, polydata, *, keep_normals: bool = False) -> "Mesh":
-    """Mesh of a pyvista/VTK dataset (see :func:`clshade.meshio.from_pyvista`)."""
+def _from_pyvista(cls, polydata, *, keep_normals: bool = False, crease_angle=None) -> "Mesh":
+    """Mesh of a pyvista/VTK dataset (see :func:`clshade.meshio.from_pyvista`);
+    crease_angle: None, or degrees for :meth:`Mesh.with_creases`."""
     from . import meshio
-    return meshio.from_pyvista(cls, polydata, keep_normals=keep_normals)
+    return meshio.from_pyvista(cls, polydata, keep_normals=keep_normals, crease_angle=crease_angle)
 
 
 def _to_pyvista(self, *, normals: bool = True):
