@@ -86,7 +86,7 @@ _IMAGE_KEYS = ("width", "height", "background")
 _RENDER_KEYS = ("shading", "specular", "precision", "toon")
 _CAMERA_KEYS = ("eye", "at", "up", "projection", "fov_y", "height", "near", "far")
 _MATERIAL_KEYS = ("ambient", "diffuse", "specular", "shininess")
-_OBJECT_KEYS = ("mesh", "args", "keep_normals", "material", "model", "translate", "rotate", "scale")
+_OBJECT_KEYS = ("mesh", "args", "keep_normals", "crease_angle", "material", "model", "translate", "rotate", "scale")
 _COLOUR_KEYS = ("ambient", "diffuse", "specular")
 _LIGHT_KEYS = {
     "point": ("type", "position", *_COLOUR_KEYS, "attenuation", "range"),
@@ -100,11 +100,14 @@ class MeshRef:
     """Where an object's mesh came from: a built-in name (with its args) or a file.
 
     name: the built-in name, or None; path: absolute Path of the file, or
-    None; args: keyword arguments of the built-in; keep_normals: for files."""
+    None; args: keyword arguments of the built-in; keep_normals: for files;
+    crease_angle: None, or degrees for Mesh.with_creases, applied to the
+    mesh as loaded."""
     name: str | None = None
     path: Path | None = None
     args: dict = field(default_factory=dict)
     keep_normals: bool = False
+    crease_angle: float | None = None
 
 
 @dataclass(frozen=True)
@@ -319,10 +322,19 @@ def _mesh_ref(where: str, t: dict, base_dir: Path) -> MeshRef:
     keep = t.get("keep_normals", False)
     if not isinstance(keep, bool):
         _fail(f"{where}.keep_normals", f"expected true or false, got {_describe(keep)}")
+    crease = None
+    if "crease_angle" in t:
+        crease = _number(f"{where}.crease_angle", t["crease_angle"])
+        if not 0 <= crease <= 180:
+            _fail(f"{where}.crease_angle", f"expected degrees in [0, 180], got {crease:g}")
+        if keep:
+            _fail(f"{where}.crease_angle", "computes its own vertex normals; it cannot be combined with "
+                                           "keep_normals = true")
     if spec in BUILTIN:
         if keep:
             _fail(f"{where}.keep_normals", f"applies to mesh files only, not the built-in {spec!r}")
-        return MeshRef(name=spec, args=_builtin_args(f"{where}.args", spec, t.get("args", {})))
+        return MeshRef(name=spec, args=_builtin_args(f"{where}.args", spec, t.get("args", {})),
+                       crease_angle=crease)
     path = Path(spec).expanduser()
     if not path.is_absolute():
         path = base_dir / path
@@ -331,18 +343,21 @@ def _mesh_ref(where: str, t: dict, base_dir: Path) -> MeshRef:
                                f"got {spec!r} (no such file: {str(path)!r})")
     if "args" in t:
         _fail(f"{where}.args", f"applies to built-in meshes only, not to the file {spec!r}")
-    return MeshRef(path=path.resolve(), keep_normals=keep)
+    return MeshRef(path=path.resolve(), keep_normals=keep, crease_angle=crease)
 
 
 def load_mesh(ref: MeshRef, where: str = "mesh") -> Mesh:
-    """The Mesh a MeshRef names (a built-in called with its args, or the file read)."""
+    """The Mesh a MeshRef names (a built-in called with its args, or the file
+    read), split at its crease angle if it has one."""
     from .shapes import BUILTIN
     if ref.name is not None:
-        return BUILTIN[ref.name](**ref.args)
-    try:
-        return Mesh.read(ref.path, keep_normals=ref.keep_normals)
-    except (ValidationError, OSError) as exc:
-        raise ValidationError(f"{where}: {exc}") from None
+        mesh = BUILTIN[ref.name](**ref.args)
+    else:
+        try:
+            mesh = Mesh.read(ref.path, keep_normals=ref.keep_normals)
+        except (ValidationError, OSError) as exc:
+            raise ValidationError(f"{where}: {exc}") from None
+    return mesh if ref.crease_angle is None else mesh.with_creases(ref.crease_angle)
 
 
 def _rotations(where: str, value) -> np.ndarray:
@@ -391,7 +406,7 @@ def _objects(doc: dict, materials: dict, base_dir: Path) -> tuple:
         where = f"objects[{i}]"
         t = _table(where, t, _OBJECT_KEYS)
         ref = _mesh_ref(where, t, base_dir)
-        key = (ref.name, str(ref.path), json.dumps(ref.args, sort_keys=True), ref.keep_normals)
+        key = (ref.name, str(ref.path), json.dumps(ref.args, sort_keys=True), ref.keep_normals, ref.crease_angle)
         if key not in cache:
             cache[key] = load_mesh(ref, f"{where}.mesh")
         material = t.get("material")
@@ -604,6 +619,8 @@ def dumps(sf: SceneFile, base_dir=".", mesh_paths: dict | None = None) -> str:
                 t["mesh"] = ref.path.as_posix()
             if ref.keep_normals:
                 t["keep_normals"] = True
+        if ref.crease_angle is not None:
+            t["crease_angle"] = float(ref.crease_angle)
         t["material"] = names[obj.material]
         if not np.array_equal(obj.model, np.eye(4)):
             t["model"] = [list(map(float, row)) for row in obj.model]

@@ -35,14 +35,24 @@ def plane(size: float = 1.0, resolution: int = 1) -> Mesh:
     return Mesh.from_pyvista(data)
 
 
-def cube(size: float = 1.0) -> Mesh:
-    """Axis-aligned cube with separate vertices per face (sharp edges)."""
+def cube(size: float = 1.0, crease_angle: float = 30.0) -> Mesh:
+    """Axis-aligned cube, its vertices split at edges sharper than
+    crease_angle degrees (Mesh.with_creases): below 90, a vertex per face
+    corner, each face exactly flat; the split cube is still closed, so its
+    hidden back faces are skipped."""
     import pyvista as pv
-    return Mesh.from_pyvista(pv.Cube(x_length=size, y_length=size, z_length=size, clean=False))
+    return Mesh.from_pyvista(pv.Cube(x_length=size, y_length=size, z_length=size), crease_angle=crease_angle)
 
 
-def bundled(name: str) -> Mesh:
-    """One of pyvista's bundled example meshes (airplane, ant, nut), fitted to a unit sphere."""
+#: Crease angle (degrees) of each bundled mesh; None: averaged normals everywhere.
+#: The nut is machined: flat faces meeting at 60-90 degree edges.
+BUNDLED_CREASES = {"airplane": None, "ant": None, "nut": 30.0}
+
+
+def bundled(name: str, crease_angle="default") -> Mesh:
+    """One of pyvista's bundled example meshes (airplane, ant, nut), fitted to
+    a unit sphere.  crease_angle: "default" (BUNDLED_CREASES), None (no
+    split) or degrees for Mesh.with_creases."""
     from pyvista import examples
     loaders = {"airplane": examples.load_airplane, "ant": examples.load_ant, "nut": examples.load_nut}
     if name not in loaders:
@@ -51,9 +61,12 @@ def bundled(name: str) -> Mesh:
     centre = (mesh.vertices.max(axis=0) + mesh.vertices.min(axis=0)) / 2
     radius = np.max(np.linalg.norm(mesh.vertices - centre, axis=1))
     # a uniform scale and a shift leave normals as they are: keep the polygons' normals
-    return Mesh((mesh.vertices - centre) / radius, mesh.faces, face_normals=mesh.face_normals)
+    mesh = Mesh((mesh.vertices - centre) / radius, mesh.faces, face_normals=mesh.face_normals)
+    if isinstance(crease_angle, str) and crease_angle == "default":
+        crease_angle = BUNDLED_CREASES[name]
+    return mesh if crease_angle is None else mesh.with_creases(crease_angle)
 
 
 BUILTIN = {"sphere": sphere, "torus": torus, "plane": plane, "cube": cube,
            "airplane": lambda: bundled("airplane"), "ant": lambda: bundled("ant"),
-           "nut": lambda: bundled("nut")}
+           "nut": lambda crease_angle=BUNDLED_CREASES["nut"]: bundled("nut", crease_angle)}
