@@ -177,6 +177,18 @@ KERNELS = {
                             _in("vertex_position"),     # n_vertices * 3, eye space
                             _in("vertex_normal"),       # n_vertices * 3, eye space
                             _out("position"), _out("normal")),   # 3 planes of n_pixels each
+    # kernels/outline.cl, enqueued after shading only for frames with an outline
+    "outline": (_scalar("image_width", I32), _scalar("image_height", I32),
+                _in("face_id", I32), _in("material_id", I32),
+                _in("depth"),                           # window depth per pixel, in [0, 1]
+                _in("face_normal"),                     # n_faces * 3 unit eye-space normals
+                _scalar("p22"), _scalar("p23"), _scalar("p32"), _scalar("p33"),   # projection rows 3, 4
+                _scalar("depth_threshold"),             # silhouette: relative depth jump per pixel
+                _scalar("cos_normal"),                  # crease: cosine of the normal threshold
+                _scalar("line_width", I32),             # pixels
+                _scalar("flags", I32),                  # 1 silhouette, 2 crease
+                _scalar("outline_r"), _scalar("outline_g"), _scalar("outline_b"), _scalar("outline_a"),
+                _out("color")),                         # RGBA interleaved, drawn on in place
 }
 
 

@@ -15,11 +15,13 @@ from __future__ import annotations
 import threading
 import time
 from contextlib import contextmanager
+from dataclasses import replace
 
 import numpy as np
 import pyopencl as cl
 
 from . import abi, packing
+from . import outline as _outline
 from . import validate as v
 from .device import describe, find_device
 from .errors import ValidationError
@@ -32,7 +34,7 @@ from .raster import GBuffer, rasterize
 from .scene import Scene
 from .settings import (DEFAULT_RASTERIZER, PRECISIONS, SHADINGS, SPECULAR_MODELS, VIEWERS,  # noqa: F401
                        FrameSettings, check_rasterizer, frame_settings)
-from .shading import MODES, FrameJob, frame_lighting, lighting_args
+from .shading import MODES, FrameJob, Launch, frame_lighting, lighting_args
 
 #: Bytes per pixel a frame holds at once, in units of the real type's size:
 #: G-buffer planes (position, normal, barycentrics: 9), colour (4) on host and
@@ -265,30 +267,32 @@ class Renderer:
         return result
 
     def settings(self, *, shading="phong", specular="blinn", precision="float", toon=True, specialize=True,
-                 tiled=None, rasterizer=None) -> FrameSettings:
+                 tiled=None, rasterizer=None, outline=None) -> FrameSettings:
         """Every setting of a frame, validated (rasterizer None: the renderer's)."""
         return frame_settings(shading=shading, specular=specular, precision=precision, toon=toon,
                               specialize=specialize, tiled=tiled,
-                              rasterizer=self.rasterizer if rasterizer is None else rasterizer)
+                              rasterizer=self.rasterizer if rasterizer is None else rasterizer, outline=outline)
 
     def plan(self, scene: Scene, width: int = 1, height: int = 1, *, shading: str = "phong",
              specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None,
-             rasterizer=None) -> Plan:
+             rasterizer=None, outline=None) -> Plan:
         """What a render of scene would simulate, and why (see clshade.plan)."""
         width, height = _scene_and_size(scene, width, height)
         s = self.settings(shading=shading, specular=specular, precision=precision, specialize=specialize,
-                          tiled=tiled, rasterizer=rasterizer)
+                          tiled=tiled, rasterizer=rasterizer, outline=outline)
         return self._plan(scene, width, height, s)
 
     def _plan(self, scene: Scene, width: int, height: int, s: FrameSettings) -> Plan:
-        return make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=s.shading,
+        plan = make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=s.shading,
                          specular=s.specular, precision=s.precision, specialize=s.specialize, tiled=s.tiled,
                          scene=scene, aspect=width / height, rasterizer=s.rasterizer)
+        # the outline is its own kernel: a line of the plan, not a define of the lighting variant
+        return replace(plan, features=plan.features + (_outline.feature(s.outline),))
 
     def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
                specular: str = "blinn", precision: str = "float", toon=True, *,
                specialize: bool = True, tiled=None, gbuffer: GBuffer | None = None,
-               rasterizer: str | None = None) -> Frame:
+               rasterizer: str | None = None, outline=None) -> Frame:
         """Render scene into a width x height Frame.
 
         shading: flat (lighting once per face, Newell normal at the centroid),
@@ -302,20 +306,25 @@ class Renderer:
         gbuffer: relight an earlier frame's G-buffer (frame.gbuffer) instead
         of rasterizing again; valid when the scene's geometry, camera and
         image size are unchanged (lights and materials may change).
-        rasterizer: the host rasterizer for this frame (None: the renderer's)."""
+        rasterizer: the host rasterizer for this frame (None: the renderer's).
+        outline: None, True (silhouettes and creases) or a table of
+        clshade.outline's keys: toon outlines drawn after shading by one
+        kernel over the G-buffer (built and enqueued only when asked)."""
         clock = _Stopwatch()
         with clock.stage("plan"):
             job = self._plan_stage(scene, width, height, gbuffer, self.settings(
                 shading=shading, specular=specular, precision=precision, toon=toon, specialize=specialize,
-                tiled=tiled, rasterizer=rasterizer))
+                tiled=tiled, rasterizer=rasterizer, outline=outline))
         mode = MODES[job.settings.shading]
         with clock.stage("build"):            # first, so that a first frame's build time is reported on its own
             kernels = mode.build(self, job)
+            outline_kernel = None if job.settings.outline is None else \
+                _outline.build(self.programs, job.settings.precision)
         with clock.stage("raster"):
             geometry, gb = self._raster_stage(job, mode)
         with clock.stage("tiles"):
             lighting = frame_lighting(self.memory, job, gb)
-        color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock)
+        color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock, outline_kernel)
         timings = dict(clock.timings, total=time.perf_counter() - clock.start,
                        kernel=_event_seconds(events["kernel"]), interpolate=_event_seconds(events["interpolate"]))
         s = job.settings
@@ -338,7 +347,7 @@ class Renderer:
         the mode reads it."""
         scene = job.scene
         geometry = None
-        if job.gbuffer is None or mode.shades_geometry:
+        if job.gbuffer is None or mode.shades_geometry or job.settings.outline is not None:
             geometry = eye_space_geometry(scene, cull_hidden=self.skip_hidden_faces)
         if job.gbuffer is not None:
             return geometry, job.gbuffer
@@ -348,12 +357,17 @@ class Renderer:
                        backend=job.settings.rasterizer)
         return geometry, gb
 
-    def _shade_stage(self, job: FrameJob, mode, kernels, geometry, gb, lighting, clock) -> tuple:
+    def _shade_stage(self, job: FrameJob, mode, kernels, geometry, gb, lighting, clock,
+                     outline_kernel=None) -> tuple:
         """Upload, shade and download (each timed): the colour image and the
-        profiling events of the kernels, by Frame.timings entry."""
+        profiling events of the kernels, by Frame.timings entry; the outline
+        kernel, if any, last (its time counts as kernel time)."""
         with clock.stage("upload"):
             color, out = self.memory.result((job.height, job.width, 4), job.settings.real)
             shading = mode.upload(self.memory, job, kernels, geometry, gb, lighting, out)
+            if outline_kernel is not None:
+                shading.launches.append(Launch(outline_kernel, job.n_pixels,
+                                               _outline.launch_args(self.memory, job, geometry, gb, out)))
             self.queue.finish()
         events = {"kernel": [], "interpolate": []}
         with clock.stage("shade"):

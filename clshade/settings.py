@@ -37,7 +37,8 @@ class FrameSettings:
 
     bands: the toon band edges (ascending float64, clshade.packing.toon_bands)
     for shading='toon', else None; tiled: None (the plan decides), True or
-    False; rasterizer: one of RASTERIZERS."""
+    False; rasterizer: one of RASTERIZERS; outline: None (no outline) or a
+    clshade.outline.Outline."""
     shading: str
     specular: str
     precision: str
@@ -45,6 +46,7 @@ class FrameSettings:
     specialize: bool
     tiled: bool | None
     rasterizer: str
+    outline: object = None
 
     @property
     def real(self):
@@ -67,11 +69,13 @@ def check_rasterizer(rasterizer: str) -> str:
 
 
 def frame_settings(*, shading="phong", specular="blinn", precision="float", toon=True, specialize=True,
-                   tiled=None, rasterizer=DEFAULT_RASTERIZER) -> FrameSettings:
+                   tiled=None, rasterizer=DEFAULT_RASTERIZER, outline=None) -> FrameSettings:
     """Check every setting of a frame; ValidationError names the first bad one.
 
     toon: True (the lecture's bands) or a sequence of band edges; read only
-    for shading='toon', which needs bands."""
+    for shading='toon', which needs bands.  outline: None, True or a table
+    (clshade.outline.check_outline)."""
+    from .outline import check_outline
     from .packing import toon_bands
     v.choice("shading", shading, SHADINGS)
     v.choice("specular", specular, SPECULAR_MODELS)
@@ -82,4 +86,4 @@ def frame_settings(*, shading="phong", specular="blinn", precision="float", toon
     if not isinstance(specialize, (bool, np.bool_)):
         raise ValidationError(f"specialize: expected True or False, got {specialize!r}")
     return FrameSettings(shading, specular, precision, bands, bool(specialize), check_tiled(tiled),
-                         check_rasterizer(rasterizer))
+                         check_rasterizer(rasterizer), check_outline(outline))
