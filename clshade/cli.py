@@ -73,6 +73,10 @@ def _settings(sf, args) -> dict:
         value = getattr(args, key, None)
         if value is not None:
             kwargs[key] = value
+    width = getattr(args, "outline", None)
+    if width is not None:          # --outline [WIDTH]: on, over the scene file's outline table if any
+        table = kwargs.get("outline")
+        kwargs["outline"] = dict(table if isinstance(table, dict) else {}, width=width)
     return kwargs
 
 
@@ -265,6 +269,9 @@ def _add_scene_options(p, *, shading: bool = True, output: str | None = None) ->
                    help="kernel precision (default: the scene file's, else float)")
     p.add_argument("--rasterizer", choices=RASTERIZERS,
                    help="host rasterizer of the G-buffer (default: the renderer's)")
+    p.add_argument("--outline", type=int, nargs="?", const=1, metavar="WIDTH",
+                   help="draw toon outlines (silhouettes and creases), WIDTH pixels wide (default 1); "
+                        "the scene file's [render] outline table sets the rest")
     p.add_argument("--size", type=_size, metavar="WxH", help="image size, e.g. 1920x1080 (default: the scene file's)")
     p.add_argument("--device", metavar="NAME", help="OpenCL device or platform name substring "
                                                     "(default: CLSHADE_DEVICE, else PoCL's CPU device)")

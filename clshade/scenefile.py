@@ -83,7 +83,7 @@ LIGHT_TYPES = ("point", "directional", "spot")
 
 _TOP_KEYS = ("image", "render", "camera", "materials", "objects", "lights")
 _IMAGE_KEYS = ("width", "height", "background")
-_RENDER_KEYS = ("shading", "specular", "precision", "toon")
+_RENDER_KEYS = ("shading", "specular", "precision", "toon", "outline")
 _CAMERA_KEYS = ("eye", "at", "up", "projection", "fov_y", "height", "near", "far")
 _MATERIAL_KEYS = ("ambient", "diffuse", "specular", "shininess")
 _OBJECT_KEYS = ("mesh", "args", "keep_normals", "crease_angle", "material", "model", "translate", "rotate", "scale")
@@ -119,7 +119,8 @@ class SceneFile:
     MeshRef per object (None for a mesh made in code, which :func:`save`
     writes to a VTP file beside the scene file); path: the file it was read
     from, if any; material_names: (name, Material) pairs of the file's
-    [materials], so that writing it back keeps the names."""
+    [materials], so that writing it back keeps the names; outline: None,
+    True or a table for Renderer.render's outline (clshade.outline)."""
     scene: Scene
     width: int = 800
     height: int = 600
@@ -130,6 +131,7 @@ class SceneFile:
     meshes: tuple = ()
     path: Path | None = None
     material_names: tuple = ()
+    outline: object = None
 
     def __post_init__(self):
         if not isinstance(self.scene, Scene):
@@ -148,7 +150,10 @@ class SceneFile:
 
     def render_kwargs(self) -> dict:
         """Keyword arguments for Renderer.render(scene, width, height, **kwargs)."""
-        return dict(shading=self.shading, specular=self.specular, precision=self.precision, toon=self.toon)
+        kwargs = dict(shading=self.shading, specular=self.specular, precision=self.precision, toon=self.toon)
+        if self.outline is not None:        # only when set: callers without outlines see what they always did
+            kwargs["outline"] = self.outline
+        return kwargs
 
     def render(self, renderer=None, **overrides):
         """Render with the file's settings (overrides replace them); returns a clshade.Frame."""
@@ -259,6 +264,13 @@ def _render(doc: dict) -> dict:
     else:
         _fail("render.toon", f"expected true or an array of band edges in [0, 1], got {_describe(toon)}")
     out["toon"] = toon
+    if "outline" in t:
+        from .outline import check_outline
+        outline = t["outline"]
+        if not isinstance(outline, (bool, dict)):
+            _fail("render.outline", f"expected true, false or a table of outline keys, got {_describe(outline)}")
+        _wrap("render", check_outline, outline)
+        out["outline"] = None if outline is False else outline
     return out
 
 
@@ -579,6 +591,9 @@ def dumps(sf: SceneFile, base_dir=".", mesh_paths: dict | None = None) -> str:
     _toml_table(lines, "[image]", {"width": sf.width, "height": sf.height, "background": list(scene.background)})
     render = {"shading": sf.shading, "specular": sf.specular, "precision": sf.precision,
               "toon": sf.toon if isinstance(sf.toon, bool) else [float(x) for x in sf.toon]}
+    if sf.outline is not None:
+        render["outline"] = sf.outline if isinstance(sf.outline, bool) else \
+            {k: list(x) if isinstance(x, (list, tuple)) else x for k, x in sf.outline.items()}
     _toml_table(lines, "[render]", render)
     cam = scene.camera
     camera = {"eye": list(cam.eye), "at": list(cam.at), "up": list(cam.up), "projection": cam.projection}

@@ -344,7 +344,7 @@ class Viewer:
 
     def __init__(self, scene: Scene, renderer=None, *, shading: str = "phong", specular: str = "blinn",
                  precision: str = "float", toon=True, rasterizer: str | None = None, window_size=(800, 600),
-                 off_screen: bool | None = None, interactive_scale: float = 0.5):
+                 off_screen: bool | None = None, interactive_scale: float = 0.5, outline=None):
         from .render import Renderer
         from . import validate as v
         if not isinstance(scene, Scene):
@@ -354,7 +354,7 @@ class Viewer:
         self.scene = scene
         self.renderer = renderer or Renderer()
         self.options = dict(shading=shading, specular=specular, precision=precision, toon=toon,
-                            rasterizer=rasterizer)
+                            rasterizer=rasterizer, outline=outline)
         self.renderer.settings(**self.options)      # every setting checked now, not at the first frame
         self.frames = 0
         self.last_frame = None

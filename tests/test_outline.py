@@ -77,6 +77,11 @@ def frames(renderer):
     return scene, out
 
 
+def read_png(path):
+    from PIL import Image
+    return np.asarray(Image.open(path))
+
+
 def outline_mask(frame):
     return np.all(frame.color == np.float32(MAGENTA), axis=-1)
 
@@ -158,3 +163,51 @@ def test_bad_outlines_are_named_before_anything_runs(renderer, outline, message)
     with pytest.raises(ValidationError, match=message):
         renderer.render(cube_over_plane(), W, H, outline=outline)
     assert renderer.programs.builds == before
+
+
+SCENE_TOML = """
+[image]
+width = 96
+height = 72
+[render]
+shading = "toon"
+{outline}
+[camera]
+eye = [2.5, 2.2, 3.5]
+at = [0, 0.3, 0]
+[[objects]]
+mesh = "cube"
+translate = [0, 0.5, 0]
+[[lights]]
+type = "point"
+position = [3, 4, 5]
+"""
+
+
+def test_scene_files_take_an_outline_and_write_it_back(renderer):
+    from clshade import scenefile
+    sf = scenefile.loads(SCENE_TOML.format(outline='outline = { width = 2, color = [1, 0, 1], crease = false }'))
+    assert sf.outline == {"width": 2, "color": [1, 0, 1], "crease": False}
+    frame = sf.render(renderer)
+    assert "outline: on (silhouettes, 2 px" in frame.plan.explain()
+    again = scenefile.loads(scenefile.dumps(sf))
+    assert again.outline == sf.outline
+    assert scenefile.loads(SCENE_TOML.format(outline="outline = false")).outline is None
+    assert "outline" not in scenefile.loads(SCENE_TOML.format(outline="")).render_kwargs()
+    with pytest.raises(ValidationError, match=r"render\.outline\.width: expected an integer"):
+        scenefile.loads(SCENE_TOML.format(outline="outline = { width = 9 }"))
+    with pytest.raises(ValidationError, match=r"render\.outline: expected true, false or a table"):
+        scenefile.loads(SCENE_TOML.format(outline='outline = "thick"'))
+
+
+def test_the_command_line_draws_outlines(tmp_path, capsys):
+    from clshade import cli
+    scene = tmp_path / "cube.toml"
+    scene.write_text(SCENE_TOML.format(outline=""))
+    assert cli.main(["render", str(scene), "-o", str(tmp_path / "plain.png")]) == 0
+    assert cli.main(["render", str(scene), "-o", str(tmp_path / "lines.png"), "--outline", "--explain"]) == 0
+    assert "outline: on" in capsys.readouterr().out
+    assert cli.main(["render", str(scene), "-o", str(tmp_path / "wide.png"), "--outline", "2"]) == 0
+    plain, lines, wide = (read_png(tmp_path / f"{n}.png") for n in ("plain", "lines", "wide"))
+    black = [np.all(img[..., :3] == 0, axis=-1) & ~np.all(plain[..., :3] == 0, axis=-1) for img in (lines, wide)]
+    assert 50 < black[0].sum() < black[1].sum()
