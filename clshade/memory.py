@@ -63,13 +63,16 @@ class DeviceMemory:
             free = self._scratch.get(nbytes, [])
             self._scratch = {nbytes: (free + list(buffers))[:2]}
 
-    def result(self, shape, dtype) -> tuple[np.ndarray, cl.Buffer]:
+    def result(self, shape, dtype, read_write: bool = False) -> tuple[np.ndarray, cl.Buffer]:
         """A host array and the WRITE_ONLY buffer a kernel writes it through
-        (on a zero-copy device the same memory; read it with fetch)."""
+        (on a zero-copy device the same memory; read it with fetch).
+        read_write: READ_WRITE instead, for a later kernel that draws on what
+        an earlier one wrote (the outline pass)."""
         array = np.empty(shape, dtype=dtype)
+        access = _MF.READ_WRITE if read_write else _MF.WRITE_ONLY
         if self.zero_copy and array.nbytes:
-            return array, cl.Buffer(self.context, _MF.WRITE_ONLY | _MF.USE_HOST_PTR, hostbuf=array)
-        return array, cl.Buffer(self.context, _MF.WRITE_ONLY, size=max(int(array.nbytes), 1))
+            return array, cl.Buffer(self.context, access | _MF.USE_HOST_PTR, hostbuf=array)
+        return array, cl.Buffer(self.context, access, size=max(int(array.nbytes), 1))
 
     def fetch(self, array: np.ndarray, buffer: cl.Buffer) -> np.ndarray:
         """array, holding what the queued kernels wrote to buffer (from result)."""

@@ -363,7 +363,8 @@ class Renderer:
         profiling events of the kernels, by Frame.timings entry; the outline
         kernel, if any, last (its time counts as kernel time)."""
         with clock.stage("upload"):
-            color, out = self.memory.result((job.height, job.width, 4), job.settings.real)
+            color, out = self.memory.result((job.height, job.width, 4), job.settings.real,
+                                            read_write=outline_kernel is not None)
             shading = mode.upload(self.memory, job, kernels, geometry, gb, lighting, out)
             if outline_kernel is not None:
                 shading.launches.append(Launch(outline_kernel, job.n_pixels,
