@@ -211,3 +211,19 @@ def test_the_command_line_draws_outlines(tmp_path, capsys):
     plain, lines, wide = (read_png(tmp_path / f"{n}.png") for n in ("plain", "lines", "wide"))
     black = [np.all(img[..., :3] == 0, axis=-1) & ~np.all(plain[..., :3] == 0, axis=-1) for img in (lines, wide)]
     assert 50 < black[0].sum() < black[1].sum()
+
+
+def test_relit_double_and_orthographic_frames_get_their_lines(renderer, frames):
+    scene, f = frames
+    want = outline_mask(f[1])
+    relit = renderer.render(scene, W, H, shading="toon", gbuffer=f["plain"].gbuffer, outline={"color": MAGENTA})
+    np.testing.assert_array_equal(outline_mask(relit), want)
+    double = renderer.render(scene, W, H, shading="gouraud", precision="double", outline={"color": MAGENTA})
+    np.testing.assert_array_equal(np.all(double.color == MAGENTA, axis=-1), want)
+    ortho = clshade.Scene(scene.objects, scene.lights,
+                          clshade.Camera.orthographic(tuple(EYE), tuple(AT), tuple(UP), height=3.0))
+    lines = renderer.render(ortho, W, H, shading="toon", outline={"color": MAGENTA, "silhouette": False})
+    cube = lines.gbuffer.material_id == 0
+    # the three crease edges of the cube, and nothing on the plane
+    mask = outline_mask(lines)
+    assert mask.sum() > 3 * 10 and np.all(cube[mask])
