@@ -96,7 +96,7 @@ def feature(outline: Outline | None):
     """The plan's line for the outline (clshade.plan.Feature)."""
     from .plan import Feature
     if outline is None:
-        return Feature("outline", False, "not asked for (outline=None)")
+        return Feature("outline", False, "not asked for: outline=None")
     return Feature("outline", True, outline.describe() + "; its own kernel after shading")
 
 

@@ -31,7 +31,10 @@ def test_outward_signs_of_known_meshes():
     assert _sign(shapes.torus().vertices, shapes.torus().faces) in (1, -1)
     # open surfaces: a plane, and a cube whose faces do not share vertices
     assert shapes.plane(2.0, 3).outward_signs is None
-    assert shapes.cube().outward_signs is None
+    import pyvista as pv
+    assert clshade.Mesh.from_pyvista(pv.Cube(clean=False)).outward_signs is None
+    # the built-in cube is split at its creases, which keeps it closed (by position)
+    assert np.all(shapes.cube().outward_signs == 1)
 
 
 def test_outward_signs_reject_holes_flips_and_repeated_vertices():
