@@ -96,8 +96,10 @@ def split(vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray, ang
     inverse = inverse.reshape(-1)
     source = uniq // n_corners
     new_faces = inverse[:n_corners].reshape(m, 3).astype(np.int32)
-    acc = np.zeros((uniq.size, 3))
-    np.add.at(acc, inverse[:n_corners], np.repeat(face_normals, 3, axis=0))
+    # the fans' sums of face normals (bincount: several times faster than np.add.at)
+    fan = inverse[:n_corners]
+    acc = np.stack([np.bincount(fan, weights=np.repeat(face_normals[:, c], 3), minlength=uniq.size)
+                    for c in range(3)], axis=1)
     vertex_normals = _normals.unit_rows(acc)
     # the new vertex standing for each position: the first new copy of its welded input vertex
     first_copy = np.empty(n, np.int64)
