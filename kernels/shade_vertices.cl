@@ -18,6 +18,8 @@
 __kernel void shade_vertices(SHADE_VERTICES_PARAMS)
 {
     const size_t n = (size_t)n_points;
+    /* fewer points than one work-item's VW (n = 0 included): n - VW below would wrap */
+    if (n < (size_t)VW) return;
     size_t base = get_global_id(0) * VW;
     base = base + VW <= n ? base : n - VW;
     int mat[VW];
