@@ -90,9 +90,9 @@ def _render(args) -> int:
     sf = _load(args)
     width, height = _size_of(sf, args)
     kwargs = _settings(sf, args)
+    out = _output_png(args.output)
     renderer = _renderer(args)
     frame = renderer.render(sf.scene, width, height, **kwargs)
-    out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     frame.save(out)
     console = _console()
@@ -130,10 +130,32 @@ def _render(args) -> int:
     return 0
 
 
+def _output_png(text: str) -> Path:
+    """-o of render: a .png file name that is no directory and no link (checked
+    before anything is rendered)."""
+    from .atomicio import check_target
+    if text in ("", "-"):
+        raise ValidationError(f"-o: expected an output file name ending in .png, got {text!r}")
+    out = Path(text)
+    if out.suffix.lower() != ".png":
+        raise ValidationError(f"-o: expected an output file name ending in .png, got {text!r}")
+    if out.parent.is_dir():
+        check_target(out, "-o")
+    elif out.parent.exists():
+        raise ValidationError(f"-o: {str(out.parent)!r} is not a folder")
+    if out.is_symlink() or out.is_dir():
+        check_target(out, "-o")
+    return out
+
+
+#: What compare writes into its folder.
+_COMPARE_FILES = tuple(f"{s}.png" for s in SHADINGS) + ("gouraud_minus_phong.png", "timings.json", "compare.png")
+
+
 def _save_error_map(diff, path: Path) -> None:
     """The error map as a colour-mapped PNG (inferno, 0 .. its maximum)."""
     import numpy as np
-    from PIL import Image
+    from .atomicio import write_png
     peak = float(diff.max())
     scaled = np.clip(diff / (peak if peak > 0 else 1.0), 0.0, 1.0)
     try:
@@ -141,7 +163,7 @@ def _save_error_map(diff, path: Path) -> None:
         rgb = colormaps["inferno"](scaled)[..., :3]
     except Exception:  # pragma: no cover - matplotlib comes with pyvista
         rgb = np.repeat(scaled[..., None], 3, axis=-1)
-    Image.fromarray(np.floor(rgb * 255 + 0.5).astype(np.uint8), mode="RGB").save(str(path))
+    write_png(path, np.floor(rgb * 255 + 0.5).astype(np.uint8), "RGB")
 
 
 def _compare(args) -> int:
@@ -150,8 +172,14 @@ def _compare(args) -> int:
     width, height = _size_of(sf, args)
     kwargs = _settings(sf, args)
     kwargs.pop("shading")
-    renderer = _renderer(args)
+    from .atomicio import check_target, write_png, write_text
     out = Path(args.output)
+    if args.output in ("", "-") or (out.exists() and not out.is_dir()):
+        raise ValidationError(f"-o: expected a folder to write to, got {args.output!r}")
+    if out.is_dir():
+        for name in _COMPARE_FILES:     # a link or folder in the way: refused before anything is written
+            check_target(out / name, f"-o: {name}")
+    renderer = _renderer(args)
     out.mkdir(parents=True, exist_ok=True)
     frames, rows = {}, {}
     for shading in SHADINGS:
@@ -166,7 +194,7 @@ def _compare(args) -> int:
                "settings": {k: (v if isinstance(v, (bool, str)) else list(v)) for k, v in kwargs.items()},
                "timings_s": rows,
                "gouraud_minus_phong": {"max": float(diff.max()), "mean": float(diff.mean())}}
-    (out / "timings.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text(out / "timings.json", json.dumps(summary, indent=2) + "\n")
     console = _console()
     device = renderer.device.name.strip()
     console.print(_timings_table(rows, f"{width}x{height} on {device}: second render of each mode "
@@ -177,12 +205,13 @@ def _compare(args) -> int:
         panels = list(frames.values()) + [diff]
         titles = list(SHADINGS) + ["error: gouraud - phong"]
         try:
-            view.compare(panels, titles, screenshot=out / "compare.png")
+            pixels = view.compare(panels, titles, off_screen=True)
         except Exception as exc:   # no OpenGL for pyvista: the other files are written already
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
             print(f"clshade: error: could not draw compare.png with pyvista ({first}); "
                   f"the other images are in {out}/; use --no-montage to skip it", file=sys.stderr)
             return 1
+        write_png(out / "compare.png", pixels, "RGB")
         written.append("compare.png")
     console.print(f"wrote {', '.join(written)} to {out}/")
     return 0
@@ -320,6 +349,21 @@ def _one_line(exc: BaseException) -> str:
     return "; ".join(line.strip() for line in text.splitlines() if line.strip())
 
 
+def _terminated(signum, _frame):
+    raise SystemExit(128 + signum)
+
+
+def _terminate_cleanly() -> None:
+    """SIGTERM as an exception, so that a file being written is cleaned up
+    (clshade.atomicio) and the old one kept, as for Ctrl-C; the default
+    handler would end the process at once."""
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+        signal.signal(signal.SIGTERM, _terminated)
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] in (["bench"], ["demo"]) and argv[1:2] not in (["-h"], ["--help"]):
@@ -327,6 +371,7 @@ def main(argv=None) -> int:
         args = argparse.Namespace(rest=argv[1:], func=_bench if argv[0] == "bench" else _demo)
     else:
         args = build_parser().parse_args(argv)
+    _terminate_cleanly()
     try:
         return args.func(args)
     except (ValidationError, DeviceError, OSError, ImportError) as exc:

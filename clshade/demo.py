@@ -69,9 +69,9 @@ def main(argv=None) -> int:
         print(f"{shading:<9}" + "".join(f"{row[s] * 1e3:>10.1f}" for s in stages))
     diff = np.abs(frames["gouraud"].color[..., :3] - frames["phong"].color[..., :3]).max(axis=-1)
     peak = float(diff.max())
-    from PIL import Image
+    from .atomicio import write_png
     img = np.clip(diff / (peak if peak > 0 else 1.0), 0, 1)
-    Image.fromarray((img * 255 + 0.5).astype(np.uint8), mode="L").save(out / "gouraud_minus_phong.png")
+    write_png(out / "gouraud_minus_phong.png", (img * 255 + 0.5).astype(np.uint8), "L")
     print(f"gouraud vs phong: max |difference| {peak:.4f}, mean {float(diff.mean()):.5f}")
     print(f"wrote {', '.join(s + '.png' for s in SHADINGS)}, gouraud_minus_phong.png to {out}/")
     return 0

@@ -45,6 +45,8 @@ class Frame:
         return np.floor(np.clip(self.color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
     def save(self, path) -> None:
-        """Write the frame as an RGBA PNG."""
-        from PIL import Image
-        Image.fromarray(self.to_uint8(), mode="RGBA").save(str(path))
+        """Write the frame as an RGBA PNG (path ends in .png), atomically: an
+        existing file is replaced whole or left as it was, and a symbolic
+        link is refused (clshade.atomicio)."""
+        from .atomicio import write_png
+        write_png(path, self.to_uint8(), "RGBA")

@@ -73,7 +73,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import transforms
+from . import atomicio, transforms
 from . import validate as v
 from .errors import ValidationError
 from .scene import Camera, Material, Mesh, Object, PointLight, Scene, SpotLight
@@ -623,14 +623,13 @@ def save(sf: SceneFile | Scene, path, **settings) -> Path:
         sf = SceneFile(sf, **settings)
     elif settings:
         raise ValidationError(f"settings: only for a Scene; got a SceneFile and {', '.join(settings)}")
-    p = Path(path)
-    if not p.parent.is_dir():
-        raise FileNotFoundError(f"path: folder does not exist: {str(p.parent)!r}")
-    mesh_paths = {}
-    for i, (obj, ref) in enumerate(zip(sf.scene.objects, sf.meshes)):
-        if ref is None:
-            target = p.with_name(f"{p.stem}-object{i}.vtp")
-            obj.mesh.to_pyvista().save(str(target))
-            mesh_paths[i] = target
-    p.write_text(dumps(sf, p.parent, mesh_paths), encoding="utf-8")
+    p = atomicio.check_target(path)
+    targets = {i: p.with_name(f"{p.stem}-object{i}.vtp") for i, ref in enumerate(sf.meshes) if ref is None}
+    for i, target in targets.items():
+        atomicio.check_target(target, f"objects[{i}]")
+    text = dumps(sf, p.parent, targets)     # everything checked before the first file is written
+    for i, target in targets.items():
+        with atomicio.replacing(target, f"objects[{i}]") as tmp:
+            sf.scene.objects[i].mesh.to_pyvista().save(str(tmp))
+    atomicio.write_text(p, text)
     return p

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import clshade
-from clshade import reference
+from clshade import reference, scenefile
 from clshade.errors import ValidationError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,3 +57,158 @@ def test_shade_points_counts_around_the_vector_width(renderer, n):
     got = renderer.shade_points(p, nn, clshade.Material(), lights)
     want = reference.shade_points(p, nn, clshade.Material(), lights)
     np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+# -- items 5, 6: outputs written whole or not at all, never through links ---------------
+
+SMALL_SCENE = """
+[image]
+width = 32
+height = 24
+[camera]
+eye = [0, 0, 4]
+at = [0, 0, 0]
+[[objects]]
+mesh = "sphere"
+args = { theta = 12, phi = 6 }
+[[lights]]
+type = "point"
+position = [2, 3, 4]
+"""
+
+
+@pytest.fixture
+def scene_file(tmp_path):
+    path = tmp_path / "scene.toml"
+    path.write_text(SMALL_SCENE)
+    return path
+
+
+def _leftovers(folder: Path, keep: set) -> list:
+    return sorted(p.name for p in folder.iterdir() if p.name not in keep)
+
+
+@pytest.fixture(scope="module")
+def small_frame():
+    sf = scenefile.loads(SMALL_SCENE)
+    return clshade.Renderer().render(sf.scene, 16, 12)
+
+
+@pytest.mark.parametrize("fault", [OSError(28, "No space left on device"), KeyboardInterrupt()])
+def test_a_failed_png_write_keeps_the_old_file_and_no_temporary(small_frame, tmp_path, monkeypatch, fault):
+    from PIL import PngImagePlugin
+    target = tmp_path / "existing.png"
+    target.write_bytes(b"the old picture")
+    real_save = PngImagePlugin._save
+
+    def broken(im, fp, filename, *a, **k):      # half a PNG, then the disk is full (or Ctrl-C)
+        fp.write(b"\x89PNG\r\n\x1a\n partial")
+        raise fault
+    monkeypatch.setattr(PngImagePlugin, "_save", broken)
+    monkeypatch.setitem(PngImagePlugin.Image.SAVE, "PNG", broken)
+    with pytest.raises(type(fault)):
+        small_frame.save(target)
+    assert target.read_bytes() == b"the old picture"
+    assert _leftovers(tmp_path, {"existing.png"}) == []
+    monkeypatch.setitem(PngImagePlugin.Image.SAVE, "PNG", real_save)
+    small_frame.save(target)
+    from PIL import Image
+    assert Image.open(target).size == (16, 12)
+    assert _leftovers(tmp_path, {"existing.png"}) == []
+
+
+def test_a_new_file_gets_the_usual_permissions_and_an_old_one_keeps_its_own(small_frame, tmp_path):
+    umask = os.umask(0o022)
+    os.umask(umask)
+    small_frame.save(tmp_path / "new.png")
+    assert (tmp_path / "new.png").stat().st_mode & 0o777 == 0o666 & ~umask
+    (tmp_path / "old.png").write_bytes(b"x")
+    os.chmod(tmp_path / "old.png", 0o640)
+    small_frame.save(tmp_path / "old.png")
+    assert (tmp_path / "old.png").stat().st_mode & 0o777 == 0o640
+
+
+def test_a_failed_scene_save_keeps_the_old_file(tmp_path, monkeypatch):
+    from clshade import atomicio
+    sf = scenefile.loads(SMALL_SCENE)
+    target = tmp_path / "copy.toml"
+    target.write_text("# the old scene\n")
+
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(atomicio.os, "fsync", full_disk)
+    with pytest.raises(OSError):
+        scenefile.save(sf, target)
+    assert target.read_text() == "# the old scene\n"
+    assert _leftovers(tmp_path, {"copy.toml"}) == []
+    monkeypatch.undo()
+    scenefile.save(sf, target)
+    assert scenefile.dumps(scenefile.load(target), tmp_path) == scenefile.dumps(sf, tmp_path)
+
+
+def test_sigterm_while_writing_keeps_the_old_png(scene_file, tmp_path):
+    # the PNG writer is interrupted by SIGTERM half-way; before, the default
+    # handler ended the process with a truncated file in place
+    target = tmp_path / "existing.png"
+    target.write_bytes(b"the old picture")
+    r = run_python(f"""
+        import os, signal, sys
+        from PIL import Image, PngImagePlugin
+        def killed(im, fp, filename, *a, **k):
+            fp.write(b"\\x89PNG partial")
+            fp.flush()
+            os.kill(os.getpid(), signal.SIGTERM)
+            fp.write(b"never")
+        Image.SAVE["PNG"] = killed
+        from clshade import cli
+        sys.exit(cli.main(["render", {str(scene_file)!r}, "-o", {str(target)!r}]))
+    """)
+    assert r.returncode == 128 + 15, r.stderr[-2000:]
+    assert target.read_bytes() == b"the old picture"
+    assert _leftovers(tmp_path, {"existing.png", "scene.toml"}) == []
+
+
+def test_frame_save_refuses_a_symlink(small_frame, tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (tmp_path / "out.png").symlink_to(victim)
+    with pytest.raises(ValidationError, match="symbolic link"):
+        small_frame.save(tmp_path / "out.png")
+    assert victim.read_text() == "precious"
+    (tmp_path / "dangling.png").symlink_to(tmp_path / "nowhere.png")
+    with pytest.raises(ValidationError, match="symbolic link"):
+        small_frame.save(tmp_path / "dangling.png")
+    assert not (tmp_path / "nowhere.png").exists()
+
+
+def test_compare_does_not_write_through_links_in_its_folder(scene_file, tmp_path, capsys):
+    from clshade import cli
+    out = tmp_path / "cmp"
+    out.mkdir()
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (out / "toon.png").symlink_to(victim)
+    assert cli.main(["compare", str(scene_file), "-o", str(out), "--no-montage"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "toon.png" in err and "symbolic link" in err
+    assert victim.read_text() == "precious"
+    assert sorted(p.name for p in out.iterdir()) == ["toon.png"]     # nothing written before the check
+
+
+def test_render_refuses_a_symlinked_output(scene_file, tmp_path, capsys):
+    from clshade import cli
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (tmp_path / "out.png").symlink_to(victim)
+    assert cli.main(["render", str(scene_file), "-o", str(tmp_path / "out.png")]) == 2
+    assert "symbolic link" in capsys.readouterr().err
+    assert victim.read_text() == "precious"
+
+
+def test_scene_save_refuses_a_symlink(tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (tmp_path / "s.toml").symlink_to(victim)
+    with pytest.raises(ValidationError, match="symbolic link"):
+        scenefile.save(scenefile.loads(SMALL_SCENE), tmp_path / "s.toml")
+    assert victim.read_text() == "precious"

@@ -1,0 +1,119 @@
+"""Writing output files whole or not at all, and never through links.
+
+Every file clshade writes (PNGs, scene files and their meshes, timings.json)
+goes through :func:`replacing`: the content is written to a new temporary
+file in the target's folder (created exclusively, so nothing else's file
+is opened), flushed to disk, then renamed over the target with
+``os.replace``, which is atomic on one file system.  An interruption
+(KeyboardInterrupt, SIGTERM turned into SystemExit by the command line), a
+full disk or any other failure leaves the old file as it was and removes
+the temporary file.  A target that is a symbolic link is refused: writing
+through it would change the file it points to.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+from .errors import ValidationError
+
+
+def check_target(path, name: str = "path") -> Path:
+    """path as a Path, once it is known to be writable as a regular file:
+    ValidationError for an empty name, a directory or a symbolic link (even
+    a dangling one); FileNotFoundError for a folder that does not exist."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise ValidationError(f"{name}: expected a file path, got {type(path).__name__}")
+    if os.fspath(path) in ("", "-"):
+        raise ValidationError(f"{name}: expected a file name, got {os.fspath(path)!r}")
+    p = Path(path)
+    if p.is_symlink():
+        raise ValidationError(f"{name}: {str(p)!r} is a symbolic link; clshade does not write through links "
+                              "(remove it or choose another name)")
+    if p.is_dir():
+        raise ValidationError(f"{name}: {str(p)!r} is a directory; expected a file name")
+    if not p.parent.is_dir():
+        raise FileNotFoundError(f"{name}: folder does not exist: {str(p.parent)!r}")
+    return p
+
+
+def _mode_for(target: Path) -> int:
+    """Permission bits the new file gets: the old file's, else 0o666 less the umask."""
+    try:
+        return target.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
+@contextmanager
+def replacing(path, name: str = "path"):
+    """Context manager: yields the Path of a new, empty temporary file beside
+    path (same suffix, so writers that go by the extension pick the format);
+    on a clean exit it is flushed to disk and renamed over path, on any
+    exception (KeyboardInterrupt included) it is removed and path is left as
+    it was."""
+    target = check_target(path, name)
+    fd, tmp = tempfile.mkstemp(dir=str(target.parent), prefix=f".{target.name}.", suffix=f".tmp{target.suffix}")
+    tmp = Path(tmp)
+    try:
+        os.close(fd)
+        yield tmp
+        with open(tmp, "rb+") as f:    # what the writer wrote, on disk before the rename
+            os.fsync(f.fileno())
+        os.chmod(tmp, _mode_for(target))
+        # the check again, just before the rename: a link put there meanwhile is not replaced either
+        check_target(target, name)
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+        raise
+    _sync_folder(target.parent)
+
+
+def _sync_folder(folder: Path) -> None:
+    """Make the rename itself durable (where the platform lets a folder be opened)."""
+    try:
+        fd = os.open(str(folder), os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def write_bytes(path, data: bytes, name: str = "path") -> Path:
+    """Write data to path atomically (see :func:`replacing`); returns the Path."""
+    with replacing(path, name) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+    return Path(path)
+
+
+def write_text(path, text: str, name: str = "path", encoding: str = "utf-8") -> Path:
+    """Write text to path atomically (see :func:`replacing`); returns the Path."""
+    return write_bytes(path, text.encode(encoding), name)
+
+
+def write_png(path, pixels, mode: str, name: str = "path") -> Path:
+    """Write pixels ((H, W, C) uint8, PIL mode e.g. 'RGBA') as a PNG, atomically.
+
+    path must end in .png: the file is a PNG whatever it is called, and a
+    name that says otherwise is a mistake to report, not to follow."""
+    from PIL import Image
+    p = check_target(path, name)
+    if p.suffix.lower() != ".png":
+        raise ValidationError(f"{name}: expected a file name ending in .png, got {str(p)!r}")
+    image = Image.fromarray(pixels, mode=mode)
+    with replacing(p, name) as tmp:
+        image.save(str(tmp), format="PNG")
+    return p
