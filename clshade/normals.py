@@ -41,15 +41,27 @@ def vertex_normals(n_vertices: int, faces: np.ndarray, face_normals: np.ndarray)
     return unit_rows(acc)
 
 
-def unit_rows(v: np.ndarray, eps: float = 1e-300) -> np.ndarray:
-    """Rows of v ((N, 3) float64) scaled to unit length; rows shorter than eps
-    become zero.  The length is np.linalg.norm's, bit for bit
-    (sqrt((x x + y y) + z z)), from the columns: a few times faster than
-    norm(axis=1) on (N, 3)."""
+def unit_rows(v: np.ndarray, eps: float = 0.0) -> np.ndarray:
+    """Rows of v ((N, 3) finite float64) scaled to unit length; rows no longer
+    than eps (default: exactly zero rows) become zero.  Every other row, of
+    any magnitude (1e300 or 1e-300 alike), becomes its direction: a row whose
+    squares would overflow or lose digits to underflow is first divided by
+    its largest component.  For the others the length is np.linalg.norm's,
+    bit for bit (sqrt((x x + y y) + z z)), from the columns: a few times
+    faster than norm(axis=1) on (N, 3)."""
     x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    length = np.sqrt(x * x + y * y + z * z)
-    ok = length > eps
-    out = v / np.where(ok, length, 1.0)[:, None]
-    if not ok.all():
-        out[~ok] = 0.0
+    with np.errstate(over="ignore", under="ignore"):
+        length = np.sqrt(x * x + y * y + z * z)
+    # lengths in this range came from squares that neither overflowed nor underflowed
+    plain = (length > 1e-150) & (length < 1e150)
+    out = v / np.where(plain, length, 1.0)[:, None]
+    if not plain.all():
+        rows = v[~plain]
+        largest = np.max(np.abs(rows), axis=1)
+        scaled = rows / np.where(largest > 0, largest, 1.0)[:, None]
+        out[~plain] = scaled / np.maximum(np.linalg.norm(scaled, axis=1), 1.0)[:, None]
+        length = length.copy()
+        length[~plain] = largest            # for the eps test: the largest component
+    if eps > 0 or not plain.all():
+        out[~(length > eps)] = 0.0
     return out

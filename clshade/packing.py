@@ -66,6 +66,43 @@ def pack_lights(lights, view: np.ndarray, fold_attenuation: bool = False) -> np.
     return out
 
 
+#: The largest attenuation denominator kc + kl d + kq d^2 the fast build may
+#: meet: -cl-fast-relaxed-math assumes no Inf, and there 1 / Inf comes out NaN
+#: (the IEEE float build gets 0, the right answer).  Below float32's 3.4e38
+#: with room for rounding.
+FAST_MAX_DENOMINATOR = 1e37
+
+
+def bounding_sphere(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centres (1, 3), radii (1,)): a sphere holding every row of points (N, 3)
+    (the box's centre; none for no points)."""
+    if not points.shape[0]:
+        return np.zeros((0, 3)), np.zeros(0)
+    centre = (points.min(axis=0) + points.max(axis=0)) / 2
+    return centre[None], np.array([np.max(np.linalg.norm(points - centre, axis=1))])
+
+
+def check_fast_attenuation(lights, view: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> None:
+    """For precision='fast': ValidationError naming the first positional light
+    whose attenuation denominator can exceed FAST_MAX_DENOMINATOR at a point
+    of the spheres (centres (n, 3), radii (n,), eye space) the lit points lie
+    in; view (4, 4) moves the lights there."""
+    if not len(centres):
+        return
+    for i, light in enumerate(lights):
+        kc, kl, kq = light.attenuation
+        if light.directional or (kl == 0 and kq == 0):
+            continue        # no attenuation, or 1/kc folded into the colours on the host
+        pos = (view @ np.asarray(light.position))[:3]
+        d = float(np.max(np.linalg.norm(centres - pos, axis=1) + radii))
+        denominator = kc + kl * d + kq * d * d
+        if denominator > FAST_MAX_DENOMINATOR:
+            raise ValidationError(
+                f"lights[{i}].attenuation: {light.attenuation} reaches {denominator:.3g} at distance {d:.3g} "
+                f"(the farthest point it may light), beyond float32's range, which precision='fast' "
+                f"(-cl-fast-relaxed-math) cannot handle; use precision='float' or smaller coefficients")
+
+
 def ambient_sum(lights) -> np.ndarray:
     """(3,) float64: the sum of Ia over every light without a range (also
     lights the plan dropped: a light that lights nothing still adds its ambient)."""

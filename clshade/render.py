@@ -21,11 +21,13 @@ import pyopencl as cl
 
 from . import abi, packing
 from . import validate as v
+from .culling import object_spheres
 from .device import describe, find_device
 from .errors import ValidationError
 from .frame import Frame  # noqa: F401 - Frame is part of this module's interface
 from .geometry import eye_space_geometry
 from .memory import DeviceMemory
+from .normals import unit_rows
 from .plan import Plan, make_plan
 from .programs import ProgramCache, build_options
 from .raster import GBuffer, rasterize
@@ -76,6 +78,21 @@ def _scene_and_size(scene, width, height) -> tuple[int, int]:
     if not isinstance(scene, Scene):
         raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
     return v.image_size(width, height)
+
+
+def check_float_range(scene: Scene, precision: str) -> None:
+    """Raise ValidationError where the float32 lighting would overflow: an
+    object reaching beyond +-MAX_COORDINATE in eye space (distances squared
+    would be Inf), or, for precision='fast', an attenuation denominator beyond
+    float32 (clshade.packing.check_fast_attenuation)."""
+    spheres = object_spheres(scene)
+    reach = np.linalg.norm(spheres[:, :3], axis=1) + spheres[:, 3]
+    for i, r in enumerate(reach):
+        if not r <= v.MAX_COORDINATE:
+            raise ValidationError(f"objects[{i}]: reaches {r:.3g} from the eye, beyond +-{v.MAX_COORDINATE:g} "
+                                  "(the float lighting squares distances); scale the scene down")
+    if precision == "fast":
+        packing.check_fast_attenuation(scene.lights, scene.camera.view, spheres[:, :3], spheres[:, 3])
 
 
 def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
@@ -204,13 +221,17 @@ class Renderer:
         specialize: build for these lights' features (False: the uber kernel).
         Returns (N, 4) RGBA, float32 (float64 for precision='double')."""
         p = v.bounded_coordinates("positions", v.finite_array("positions", positions, (None, 3)))
-        n = v.finite_array("normals", normals, (p.shape[0], 3))
+        # unit length in float64 first: a normal of length 1e39 or 1e-300 would
+        # not survive the cast to float32 (Inf or 0), and must light as its direction
+        n = unit_rows(v.finite_array("normals", normals, (p.shape[0], 3)))
         material = packing.check_material(material)
         lights = packing.check_lights(lights)
         v.choice("specular", specular, SPECULAR_MODELS)
         v.choice("precision", precision, PRECISIONS)
         bands = packing.toon_bands(toon)
         real = real_dtype(precision)
+        if precision == "fast":
+            packing.check_fast_attenuation(lights, np.eye(4), *packing.bounding_sphere(p))
         plan = make_plan(lights, (material,), shading="toon" if bands is not None else "phong",
                          specular=specular, precision=precision, specialize=specialize, tiled=False)
         count = p.shape[0]
@@ -241,6 +262,9 @@ class Renderer:
         fid = np.asarray(face_id, dtype=np.int32).reshape(-1)
         bary = v.finite_array("barycentric", barycentric, (fid.size, 3))
         colors = v.finite_array("vertex_colors", vertex_colors, (None, 4))
+        if colors.size and np.max(np.abs(colors)) > v.MAX_COLOUR:
+            raise ValidationError(f"vertex_colors: components must lie within +-{v.MAX_COLOUR:g} "
+                                  f"(float32 must hold their blends), got {np.max(np.abs(colors)):g}")
         f = np.asarray(faces)
         if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
             raise ValidationError(f"faces: expected (F, 3) integer vertex ids, got {f.shape} {f.dtype}")
@@ -325,6 +349,7 @@ class Renderer:
         width, height = _scene_and_size(scene, width, height)
         plan = self._plan(scene, width, height, settings)
         self.check_frame_fits(width, height, settings.precision)
+        check_float_range(scene, settings.precision)
         check_gbuffer(gbuffer, scene, width, height, settings.real)
         return FrameJob(scene, width, height, settings, plan, gbuffer)
 

@@ -226,10 +226,10 @@ class SpotLight:
             raise ValidationError("position: a SpotLight needs a finite position (w != 0); use PointLight for w = 0")
         object.__setattr__(self, "position", tuple(pos.tolist()))
         d = v.vector("direction", self.direction, 3)
-        length = np.linalg.norm(d)
-        if not length > 0:
+        if not np.any(d != 0):
             raise ValidationError("direction: expected a non-zero spot direction, got a zero-length vector")
-        object.__setattr__(self, "direction", tuple((d / length).tolist()))
+        # its unit vector, for every finite non-zero length (1e308 and 1e-308 alike)
+        object.__setattr__(self, "direction", tuple(_normals.unit_rows(d[None])[0].tolist()))
         c = v.scalar("cutoff", self.cutoff)
         if not (0.0 <= c <= 90.0 or c == 180.0):
             raise ValidationError(f"cutoff: expected degrees in [0, 90] or exactly 180 (no cone), got {c:g}")

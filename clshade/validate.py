@@ -15,6 +15,11 @@ from .errors import ValidationError
 #: Coordinates beyond this magnitude could overflow float32 when the lighting
 #: squares distances (d**2 * 3 must stay below 3.4e38).
 MAX_COORDINATE = 1e18
+#: Colour components (light and material, RGB) at most this: a lit point sums
+#: products material * light * attenuation (<= 1 / ATT_MIN_DENOM = 1e6) over
+#: its lights, 1e12 * 1e12 * 1e6 = 1e30 per term, which float32 (3.4e38)
+#: holds for a million lights; larger colours would render Inf.
+MAX_COLOUR = 1e12
 
 
 def _as_float_array(name: str, value) -> np.ndarray:
@@ -82,6 +87,9 @@ def rgba(name: str, value) -> np.ndarray:
         raise ValidationError(f"{name}: expected finite colour components, found NaN or Inf")
     if np.any(arr < 0):
         raise ValidationError(f"{name}: colour components must be >= 0, got {tuple(arr.tolist())}")
+    if np.any(arr > MAX_COLOUR):
+        raise ValidationError(f"{name}: colour components must be <= {MAX_COLOUR:g} (float32 lighting "
+                              f"must hold their sums of products), got {tuple(arr.tolist())}")
     if arr.shape[0] == 3:
         arr = np.append(arr, 1.0)
     if arr[3] > 1:

@@ -10,17 +10,25 @@ from clshade.normals import unit_rows
 from conftest import simple_scene
 
 
-def test_unit_rows_scales_rows_to_length_one_and_zeroes_short_ones():
+def test_unit_rows_scales_rows_to_length_one_and_zeroes_only_zero_rows():
     rng = np.random.default_rng(7)
-    v = rng.normal(size=(1000, 3)) * 10.0 ** rng.uniform(-100, 100, size=(1000, 1))
+    v = rng.normal(size=(1000, 3)) * 10.0 ** rng.uniform(-300, 300, size=(1000, 1))
     v[::97] = 0.0
-    v[5] = (1e-310, 0.0, 0.0)                        # shorter than eps: no direction
+    v[5] = (1e-310, 0.0, 0.0)                        # a denormal still has a direction
+    v[6] = (0.0, -5e-324, 5e-324)
     u = unit_rows(v)
-    length = np.linalg.norm(v, axis=1)
-    ok = length > 1e-300
-    np.testing.assert_allclose(np.linalg.norm(u[ok], axis=1), 1.0, rtol=1e-15)
-    np.testing.assert_allclose(u[ok], v[ok] / length[ok, None], rtol=0, atol=0)   # the same division
-    assert np.all(u[~ok] == 0) and not np.any(np.signbit(u[~ok]))
+    zero = ~np.any(v != 0, axis=1)
+    np.testing.assert_allclose(np.linalg.norm(u[~zero], axis=1), 1.0, rtol=1e-15)
+    np.testing.assert_array_equal(u[5], (1.0, 0.0, 0.0))
+    np.testing.assert_allclose(u[6], (0.0, -2 ** -0.5, 2 ** -0.5), rtol=1e-15)
+    scaled = v / np.max(np.abs(v), axis=1, initial=1e-320)[:, None]
+    np.testing.assert_allclose(u[~zero], scaled[~zero] / np.linalg.norm(scaled[~zero], axis=1)[:, None],
+                               rtol=1e-15, atol=0)
+    with np.errstate(over="ignore", under="ignore"):
+        length = np.linalg.norm(v, axis=1)
+    plain = (length > 1e-150) & (length < 1e150)     # these: the plain division, bit for bit
+    np.testing.assert_array_equal(u[plain], v[plain] / length[plain, None])
+    assert np.all(u[zero] == 0) and not np.any(np.signbit(u[zero]))
 
 
 def test_face_centroids_and_normals_are_those_of_the_eye_space_triangles():

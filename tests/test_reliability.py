@@ -212,3 +212,101 @@ def test_scene_save_refuses_a_symlink(tmp_path):
     with pytest.raises(ValidationError, match="symbolic link"):
         scenefile.save(scenefile.loads(SMALL_SCENE), tmp_path / "s.toml")
     assert victim.read_text() == "precious"
+
+
+# -- item 9: fast precision and an attenuation beyond float32 ---------------------------
+
+def test_fast_refuses_an_attenuation_that_overflows_float32(renderer):
+    light = [clshade.PointLight((0, 0, 1e5), attenuation=(1, 0, 1e30))]
+    p, n = [[0.0, 0.0, -1.0]], [[0.0, 0.0, 1.0]]
+    got = renderer.shade_points(p, n, clshade.Material(), light, precision="float")
+    np.testing.assert_allclose(got, reference.shade_points(p, n, clshade.Material(), light), atol=1e-6)
+    with pytest.raises(ValidationError, match=r"lights\[0\]\.attenuation.*fast"):
+        renderer.shade_points(p, n, clshade.Material(), light, precision="fast")
+
+
+def test_fast_frames_are_never_nan(renderer):
+    from conftest import simple_scene
+    far = simple_scene(lights=[clshade.PointLight((0, 0, 1e5), attenuation=(1, 0, 1e30))])
+    with pytest.raises(ValidationError, match=r"lights\[0\]\.attenuation"):
+        renderer.render(far, 16, 12, precision="fast")
+    for shading in ("flat", "phong"):
+        frame = renderer.render(far, 16, 12, shading=shading, precision="float")
+        assert np.all(np.isfinite(frame.color))
+    # an attenuation float32 holds over the scene still renders fast
+    near = simple_scene(lights=[clshade.PointLight((0, 0, 10), attenuation=(1, 0, 1e30))])
+    assert np.all(np.isfinite(renderer.render(near, 16, 12, precision="fast").color))
+
+
+def test_geometry_beyond_the_float_range_is_refused(renderer):
+    from conftest import simple_scene
+    from clshade import transforms
+    scene = simple_scene(model=transforms.translation((0, 0, -1e20)))
+    with pytest.raises(ValidationError, match=r"objects\[0\]: reaches"):
+        renderer.render(scene, 8, 8)
+
+
+# -- item 10: colours float32 cannot hold ------------------------------------------------
+
+@pytest.mark.parametrize("make", [
+    lambda: clshade.PointLight((1, 2, 3), diffuse=(1e39, 1, 1)),
+    lambda: clshade.PointLight((1, 2, 3), ambient=(1e13, 1, 1)),
+    lambda: clshade.SpotLight((1, 2, 3), (0, -1, 0), 30, specular=(1, 1e20, 1)),
+    lambda: clshade.Material(diffuse=(1e300, 1, 1)),
+    lambda: clshade.Material(ambient=(1, 1, 2e12)),
+])
+def test_colours_beyond_the_float_range_are_refused(make):
+    with pytest.raises(ValidationError, match="<= 1e\\+12"):
+        make()
+
+
+def test_the_largest_colours_still_render_finite(renderer):
+    big = clshade.Material(ambient=(1e12,) * 3, diffuse=(1e12,) * 3, specular=(1e12,) * 3, shininess=1)
+    lights = [clshade.PointLight((0, 0, 0.5 * k), ambient=(1e12,) * 3, diffuse=(1e12,) * 3, specular=(1e12,) * 3,
+                                 attenuation=(1e-30, 0, 1e-30)) for k in range(1, 5)]
+    p, n = [[0.0, 0.0, -1.0]], [[0.0, 0.0, 1.0]]
+    for precision in ("float", "fast", "double"):
+        out = renderer.shade_points(p, n, big, lights, precision=precision)
+        assert np.all(np.isfinite(out)), precision
+
+
+def test_interpolate_colors_refuses_colours_beyond_the_float_range(renderer):
+    with pytest.raises(ValidationError, match="vertex_colors"):
+        renderer.interpolate_colors([0], [[1, 0, 0]], [[0, 1, 2]], np.full((3, 4), 1e39))
+
+
+# -- item 11: the length of a normal or direction does not matter ------------------------
+
+@pytest.mark.parametrize("scale", [1e39, 1e300, 1e-30, 1e-300, 5e-324])
+def test_shade_points_normal_length_does_not_matter(renderer, scale):
+    p = [[0.0, 0.0, -1.0], [0.3, -0.2, -2.0]]
+    n = np.array([[0.0, 0.0, 1.0], [0.2, 0.5, 0.8]])
+    lights = [clshade.PointLight((2, 3, 4))]
+    want = reference.shade_points(p, n, clshade.Material(), lights)
+    for precision, tol in (("float", 1e-5), ("fast", 5e-5), ("double", 1e-9)):
+        got = renderer.shade_points(p, n * scale if scale > 1e-320 else np.sign(n) * scale, clshade.Material(),
+                                    lights, precision=precision)
+        if scale > 1e-320:
+            np.testing.assert_allclose(got, want, atol=tol, err_msg=precision)
+        else:   # the smallest denormal: only the signs survive, still a direction
+            np.testing.assert_allclose(got, reference.shade_points(p, np.sign(n), clshade.Material(), lights),
+                                       atol=tol, err_msg=precision)
+
+
+@pytest.mark.parametrize("scale", [1e300, 1e-300])
+def test_mesh_normal_length_does_not_matter(scale):
+    from clshade import shapes
+    mesh = shapes.sphere(1.0, 12, 6)
+    vn = mesh.vertex_normals
+    fn = mesh.face_normals
+    scaled = clshade.Mesh(mesh.vertices, mesh.faces, vertex_normals=vn * scale, face_normals=fn * scale)
+    np.testing.assert_allclose(scaled.vertex_normals, vn, atol=1e-15)
+    np.testing.assert_allclose(scaled.face_normals, fn, atol=1e-15)
+
+
+@pytest.mark.parametrize("direction", [(0, 1e308, 1e308), (0, 1e-308, 1e-308), (0, 5e-324, 5e-324)])
+def test_spot_direction_length_does_not_matter(direction):
+    s = clshade.SpotLight((0, 0, 0), direction, 30)
+    np.testing.assert_allclose(s.direction, (0, 2 ** -0.5, 2 ** -0.5), atol=1e-15)
+    with pytest.raises(ValidationError, match="direction"):
+        clshade.SpotLight((0, 0, 0), (0, 0, 0), 30)
