@@ -95,9 +95,47 @@ def check_float_range(scene: Scene, precision: str) -> None:
         packing.check_fast_attenuation(scene.lights, scene.camera.view, spheres[:, :3], spheres[:, 3])
 
 
+class GeometryKey:
+    """What a G-buffer shows, as Renderer.render records it on the G-buffers
+    it makes (GBuffer.made_from): the camera, and per object its mesh and
+    model matrix.  Not the rasterizer, nor materials and lights, which leave
+    the G-buffer as it is (apart from material ids, which check_gbuffer
+    checks).  Meshes compare by identity first and by content digest
+    (Mesh.digest, computed once per mesh) only when they are different
+    objects, so a relit frame pays nothing for the check."""
+
+    def __init__(self, scene: Scene):
+        self.camera = scene.camera
+        self.meshes = tuple(o.mesh for o in scene.objects)
+        self.models = tuple(o.model.tobytes() for o in scene.objects)
+
+    def __getstate__(self):
+        # pickled with digests, not the meshes themselves
+        return dict(self.__dict__, meshes=tuple(_digest(m) for m in self.meshes))
+
+    def mismatch(self, scene: Scene) -> str | None:
+        """None when scene shows what this key recorded, else what differs, in words."""
+        if self.camera != scene.camera:
+            return "another camera"
+        if len(self.meshes) != len(scene.objects):
+            return f"{len(self.meshes)} objects, this scene has {len(scene.objects)}"
+        for i, (mesh, model, obj) in enumerate(zip(self.meshes, self.models, scene.objects)):
+            if mesh is not obj.mesh and _digest(mesh) != obj.mesh.digest:
+                return f"another mesh for objects[{i}]"
+            if model != obj.model.tobytes():
+                return f"another model matrix for objects[{i}]"
+        return None
+
+
+def _digest(mesh) -> bytes:
+    return mesh if isinstance(mesh, bytes) else mesh.digest
+
+
 def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
     """Raise ValidationError unless gbuffer (None: rasterize) can be relit as
-    a width x height frame of scene in the real dtype."""
+    a width x height frame of scene in the real dtype: its size and dtype,
+    its material ids, and, for a G-buffer render() made, the camera and
+    geometry it was made from (GeometryKey)."""
     if gbuffer is None:
         return
     if not isinstance(gbuffer, GBuffer):
@@ -107,6 +145,12 @@ def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
                               f"{gbuffer.width}x{gbuffer.height} {gbuffer.dtype}")
     if gbuffer.material_id.max(initial=-1) >= len(scene.objects):
         raise ValidationError("gbuffer: its material ids do not fit this scene's objects")
+    made = getattr(gbuffer, "made_from", None)     # None: made outside render(), nothing to compare
+    mismatch = None if made is None else made.mismatch(scene)
+    if mismatch is not None:
+        raise ValidationError(f"gbuffer: it was made from {mismatch}; a G-buffer can be "
+                              "relit only with the camera and geometry it shows (new lights or "
+                              "materials); render without gbuffer= instead")
 
 
 class Renderer:
@@ -367,6 +411,7 @@ class Renderer:
         gb = rasterize(geometry, scene.camera.projection_matrix(job.width / job.height), job.width, job.height,
                        dtype=job.settings.real, attributes=needs.attributes, barycentrics=needs.barycentrics,
                        backend=job.settings.rasterizer)
+        gb.made_from = GeometryKey(scene)      # what check_gbuffer compares a later scene with
         return geometry, gb
 
     def _shade_stage(self, job: FrameJob, mode, kernels, geometry, gb, lighting, clock) -> tuple:

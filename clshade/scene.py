@@ -6,6 +6,7 @@ All classes validate their arguments on construction (see
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -95,6 +96,16 @@ class Mesh:
         against the viewpoint in model space."""
         signs = self.outward_signs
         return None if signs is None else _topology.outward_planes(self.vertices, self.faces, signs)
+
+    @cached_property
+    def digest(self) -> bytes:
+        """16 bytes identifying the mesh's content (vertices, faces, given
+        normals), computed once: a G-buffer records it to know which geometry
+        it shows (clshade.render.GeometryKey)."""
+        h = hashlib.blake2b(digest_size=16)
+        for a in (self.vertices, self.faces, self._given_vertex_normals, self._given_face_normals):
+            h.update(b"-" if a is None else np.ascontiguousarray(a).view(np.uint8).reshape(-1))
+        return h.digest()
 
     @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

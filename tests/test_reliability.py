@@ -310,3 +310,55 @@ def test_spot_direction_length_does_not_matter(direction):
     np.testing.assert_allclose(s.direction, (0, 2 ** -0.5, 2 ** -0.5), atol=1e-15)
     with pytest.raises(ValidationError, match="direction"):
         clshade.SpotLight((0, 0, 0), (0, 0, 0), 30)
+
+
+# -- item 12: a G-buffer is relit only with what it was made from ------------------------
+
+def test_a_gbuffer_refuses_another_camera_or_geometry(renderer):
+    import pickle
+    from conftest import simple_scene
+    from clshade import shapes, transforms
+    sphere = shapes.sphere(1.0, 16, 8)
+    scene = simple_scene(mesh=clshade.Mesh(sphere.vertices, sphere.faces))
+    first = renderer.render(scene, 24, 16)
+    obj = scene.objects[0]
+    relight = clshade.Scene(scene.objects, [clshade.PointLight((-2, 1, 3))], scene.camera)
+    assert np.array_equal(renderer.render(relight, 24, 16, gbuffer=first.gbuffer).color,
+                          renderer.render(relight, 24, 16).color)
+    # an equal mesh made again (a scene file read twice) is the same geometry
+    same = clshade.Mesh(obj.mesh.vertices.copy(), obj.mesh.faces.copy())
+    again = clshade.Scene([clshade.Object(same, clshade.Material(diffuse=(0, 1, 0)), obj.model)], scene.lights,
+                          scene.camera)
+    renderer.render(again, 24, 16, gbuffer=first.gbuffer)
+    cases = {
+        "another camera": clshade.Scene(scene.objects, scene.lights,
+                                        clshade.Camera.look_at((0, 1, 4), (0, 0, 0), (0, 1, 0))),
+        "another mesh for objects\\[0\\]": clshade.Scene([clshade.Object(shapes.torus(), obj.material)],
+                                                         scene.lights, scene.camera),
+        "another model matrix for objects\\[0\\]": clshade.Scene(
+            [clshade.Object(obj.mesh, obj.material, transforms.translation((0.1, 0, 0)))], scene.lights,
+            scene.camera),
+        "1 objects, this scene has 2": clshade.Scene([obj, clshade.Object(obj.mesh, obj.material)], scene.lights,
+                                                     scene.camera),
+    }
+    for message, other in cases.items():
+        with pytest.raises(ValidationError, match="gbuffer: it was made from " + message):
+            renderer.render(other, 24, 16, gbuffer=first.gbuffer)
+    # the record survives pickling (as digests), and still refuses
+    restored = pickle.loads(pickle.dumps(first.gbuffer))
+    renderer.render(relight, 24, 16, gbuffer=restored)
+    with pytest.raises(ValidationError, match="another mesh"):
+        renderer.render(cases["another mesh for objects\\[0\\]"], 24, 16, gbuffer=restored)
+
+
+def test_the_gbuffer_check_costs_nothing_per_frame():
+    import time
+    from conftest import simple_scene
+    from clshade.render import GeometryKey
+    scene = simple_scene()
+    key = GeometryKey(scene)
+    t0 = time.perf_counter()
+    for _ in range(1000):
+        assert key.mismatch(scene) is None
+    assert (time.perf_counter() - t0) / 1000 < 1e-3
+    assert "digest" not in scene.objects[0].mesh.__dict__     # the same mesh object: never hashed
