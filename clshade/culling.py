@@ -28,18 +28,42 @@ def object_spheres(scene) -> np.ndarray:
     return out
 
 
-def frustum_planes(projection: np.ndarray) -> np.ndarray:
-    """(6, 4) eye-space planes (a, b, c, d), normalised, inside where a x + b y + c z + d >= 0
-    (Gribb and Hartmann's extraction from the projection matrix)."""
-    p = projection
-    planes = np.array([p[3] + p[0], p[3] - p[0], p[3] + p[1], p[3] - p[1], p[3] + p[2], p[3] - p[2]])
+def camera_frustum(camera, aspect: float) -> np.ndarray:
+    """(6, 4) eye-space planes (a, b, c, d) of camera's view volume for an
+    image of width / height aspect, unit normals, inside where
+    a x + b y + c z + d >= 0: left, right, bottom, top, near, far.
+
+    Made from the camera's own numbers, not extracted from its projection
+    matrix: at a far/near ratio of 1e16 or more the matrix's z row rounds to
+    (0, 0, -1, -2 near), which has lost the far plane (and the extraction
+    then divides by zero, or turns the far plane round and culls everything)."""
+    near, far = float(camera.near), float(camera.far)
+    planes = np.zeros((6, 4))
+    if camera.projection == "perspective":
+        t = np.tan(np.radians(camera.fov_y) / 2.0)          # half-height per unit of depth
+        s = t * aspect
+        planes[0] = (1.0, 0.0, -s, 0.0)
+        planes[1] = (-1.0, 0.0, -s, 0.0)
+        planes[2] = (0.0, 1.0, -t, 0.0)
+        planes[3] = (0.0, -1.0, -t, 0.0)
+    else:
+        hh = camera.height / 2.0
+        hw = hh * aspect
+        planes[0] = (1.0, 0.0, 0.0, hw)
+        planes[1] = (-1.0, 0.0, 0.0, hw)
+        planes[2] = (0.0, 1.0, 0.0, hh)
+        planes[3] = (0.0, -1.0, 0.0, hh)
+    planes[4] = (0.0, 0.0, -1.0, -near)
+    planes[5] = (0.0, 0.0, 1.0, far)
     return planes / np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
 
 
 def spheres_in_frustum(spheres: np.ndarray, planes: np.ndarray) -> np.ndarray:
-    """(n,) bool: sphere (cx, cy, cz, r) is at least partly inside every plane."""
+    """(n,) bool: sphere (cx, cy, cz, r) is at least partly inside every plane
+    (within a relative 1e-9 of its size and distance: rounding never culls)."""
     dist = spheres[:, :3] @ planes[:, :3].T + planes[:, 3]
-    return np.all(dist >= -spheres[:, 3:4], axis=1)
+    slack = 1e-9 * (np.linalg.norm(spheres[:, :3], axis=1) + spheres[:, 3] + np.max(np.abs(planes[:, 3])))
+    return np.all(dist >= -(spheres[:, 3] + slack)[:, None], axis=1)
 
 
 def cone_reaches_spheres(apex, axis, cos_cutoff: float, spheres: np.ndarray) -> np.ndarray:

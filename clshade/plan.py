@@ -133,7 +133,7 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
     view = scene.camera.view if scene is not None else np.eye(4)
     visible = frustum = None
     if scene is not None:
-        frustum = culling.frustum_planes(scene.camera.projection_matrix(aspect))
+        frustum = culling.camera_frustum(scene.camera, aspect)
         spheres = culling.object_spheres(scene)
         visible = spheres[culling.spheres_in_frustum(spheres, frustum)]
     kept, dropped = [], []

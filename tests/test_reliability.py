@@ -362,3 +362,31 @@ def test_the_gbuffer_check_costs_nothing_per_frame():
         assert key.mismatch(scene) is None
     assert (time.perf_counter() - t0) / 1000 < 1e-3
     assert "digest" not in scene.objects[0].mesh.__dict__     # the same mesh object: never hashed
+
+
+# -- item 8: culling is conservative for every camera the Camera accepts -----------------
+
+CAMERAS = [(near, far, projection) for near, far in ((1e-8, 1e9), (1.0, 1e16), (1e-3, 1e20), (0.1, 100.0),
+                                                     (1e-30, 10.0), (3.9, 4.1))
+           for projection in ("perspective", "orthographic")]
+
+
+@pytest.mark.parametrize("near, far, projection", CAMERAS)
+def test_culling_keeps_every_light_that_lights_something(renderer, near, far, projection):
+    from conftest import simple_scene
+    if projection == "perspective":
+        camera = clshade.Camera.look_at((0, 0, 4), (0, 0, 0), (0, 1, 0), near=near, far=far)
+    else:
+        camera = clshade.Camera.orthographic((0, 0, 4), (0, 0, 0), (0, 1, 0), height=3, near=near, far=far)
+    lights = [clshade.SpotLight((0, 3, 0), (0, -1, 0), 30, diffuse=(0.2, 0.9, 0.2), ambient=(0, 0, 0)),
+              clshade.PointLight((1, 1, 1.5), diffuse=(0.9, 0.2, 0.2), range=2.0, ambient=(0, 0, 0)),
+              clshade.PointLight((0, 0, 50), range=1.0)]        # this one reaches nothing: may be dropped
+    scene = simple_scene(lights=lights, camera=camera)
+    plan = renderer.plan(scene, 32, 24)
+    kept = {type(light).__name__ + str(light.range) for light in plan.lights}
+    assert kept >= {"SpotLightNone", "PointLight2.0"}, plan.explain()
+    for shading in ("phong", "gouraud"):
+        special = renderer.render(scene, 32, 24, shading=shading)
+        uber = renderer.render(scene, 32, 24, shading=shading, specialize=False)
+        assert np.all(np.isfinite(special.color))
+        assert np.max(np.abs(special.color - uber.color)) <= 1e-6, (shading, plan.explain())
