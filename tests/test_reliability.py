@@ -390,3 +390,37 @@ def test_culling_keeps_every_light_that_lights_something(renderer, near, far, pr
         uber = renderer.render(scene, 32, 24, shading=shading, specialize=False)
         assert np.all(np.isfinite(special.color))
         assert np.max(np.abs(special.color - uber.color)) <= 1e-6, (shading, plan.explain())
+
+
+# -- item 1: one Renderer shared by threads -----------------------------------------------
+
+def test_threads_sharing_a_renderer_get_the_serial_results_bit_for_bit(renderer):
+    # switching threads every 0.1 ms lands switches between set_args and the
+    # enqueue of a shared kernel, and inside the program cache's builds
+    from concurrent.futures import ThreadPoolExecutor
+    from conftest import simple_scene
+    fresh = clshade.Renderer(renderer.device)          # empty program cache: the builds race too
+    scenes = [simple_scene(lights=[clshade.PointLight((x, 2.0, 3.0)),
+                                   clshade.PointLight((0, 1, 1.5), range=2.0 + x)]) for x in (-1.0, 0.0, 1.0)]
+    rng = np.random.default_rng(5)
+    points = [(rng.normal(size=(n, 3)) - [0, 0, 3], rng.normal(size=(n, 3))) for n in (5, 64, 203)]
+    light = [clshade.PointLight((1, 2, 3), attenuation=(1, 0.1, 0.01))]
+
+    def job(k):
+        kind, i, mode = k
+        if kind == "points":
+            return fresh.shade_points(*points[i], clshade.Material(), light, precision=mode)
+        return fresh.render(scenes[i], 40, 30, shading=mode, tiled=(mode == "phong" and i == 2) or None).color
+
+    jobs = ([("render", i, s) for i in range(3) for s in clshade.SHADINGS]
+            + [("points", i, p) for i in range(3) for p in ("float", "double")])
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)
+    try:
+        with ThreadPoolExecutor(4) as pool:
+            got = list(pool.map(job, jobs * 4))
+    finally:
+        sys.setswitchinterval(old)
+    want = {k: job(k) for k in jobs}                    # serially, afterwards, on the same renderer
+    bad = [k for k, g in zip(jobs * 4, got) if not np.array_equal(g, want[k])]
+    assert not bad, bad
