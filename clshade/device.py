@@ -62,7 +62,13 @@ def find_device(device=None):
     if device is None:
         device = os.environ.get("CLSHADE_DEVICE") or None
     if device is None and os.environ.get("PYOPENCL_CTX"):
-        return cl.create_some_context(interactive=False).devices[0]
+        try:
+            return cl.create_some_context(interactive=False).devices[0]
+        except (cl.Error, RuntimeError, ValueError, IndexError) as exc:    # pyopencl's own, for a bad choice
+            listing = "\n  ".join(describe(d) for d in all_devices())
+            raise NoOpenCLError(f"PYOPENCL_CTX={os.environ['PYOPENCL_CTX']!r} names no OpenCL device "
+                                f"({str(exc).strip() or type(exc).__name__}); set it to PLATFORM:DEVICE "
+                                f"indices, or unset it. Available:\n  {listing}") from None
     devices = all_devices()
     if device is not None:
         if not isinstance(device, str):

@@ -26,16 +26,89 @@ COMMON_EXTENSIONS = (".ply", ".obj", ".stl", ".vtk", ".vtp", ".vtu")
 
 @contextmanager
 def _quiet_vtk():
-    """Silence VTK's error and warning printing (the caller reports failures itself)."""
-    from vtkmodules.vtkCommonCore import vtkObject
+    """Silence VTK's error and warning printing, its output window's and its
+    logger's (the WARN| and ERR| lines): the caller reports failures itself."""
+    from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
     previous = vtkObject.GetGlobalWarningDisplay()
+    verbosity = vtkLogger.GetCurrentVerbosityCutoff()
     vtkObject.GlobalWarningDisplayOff()
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             yield
     finally:
         vtkObject.SetGlobalWarningDisplay(previous)
+        vtkLogger.SetStderrVerbosity(verbosity)
+
+
+#: Bytes of one value of each PLY scalar type in a binary file.
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+              "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+#: Largest element count clshade reads from a header: VTK keeps counts in int.
+_MAX_COUNT = 2 ** 31 - 1
+
+
+def check_counts(path: Path) -> None:
+    """Raise ValidationError when a PLY or binary STL file's header promises
+    more elements than the file's size can hold (or a negative count).
+
+    VTK trusts these counts: it allocates for them before reading, and a
+    crafted header (element vertex 2147483648, or -5) ends the process
+    (std::bad_alloc, length_error, a segfault) instead of raising.  Each PLY
+    element needs at least 2 bytes per property in ASCII ("0 ") and the sum
+    of its scalar sizes (a list's count, for lists) in binary; a binary STL
+    is exactly 84 + 50 bytes per triangle."""
+    suffix = path.suffix.lower()
+    size = path.stat().st_size
+    if suffix == ".ply":
+        _check_ply(path, size)
+    elif suffix == ".stl":
+        with open(path, "rb") as f:
+            head = f.read(84)
+        if len(head) == 84 and not head[:5].lower() == b"solid":
+            n = int.from_bytes(head[80:84], "little")
+            if 84 + 50 * n > size:
+                raise ValidationError(f"path: {path.name}: its header promises {n} triangles, more than its "
+                                      f"{size} bytes hold (a binary STL needs 84 + 50 per triangle)")
+
+
+def _check_ply(path: Path, size: int) -> None:
+    with open(path, "rb") as f:
+        header = f.read(1 << 16)
+    end = header.find(b"end_header")
+    if not header.startswith(b"ply") or end < 0:
+        return                       # not a PLY header VTK could act on: let its reader say so
+    lines = header[:end].decode("ascii", "replace").splitlines()
+    fmt = next((ln.split()[1] for ln in lines if ln.startswith("format") and len(ln.split()) > 1), "ascii")
+    elements = []                    # [name, count, minimum bytes per element]
+    for line in lines:
+        words = line.split()
+        if not words:
+            continue
+        if words[0] == "element" and len(words) >= 3:
+            try:
+                count = int(words[2])
+            except ValueError:
+                raise ValidationError(f"path: {path.name}: element {words[1]!r} has count {words[2]!r}, "
+                                      "expected a whole number") from None
+            if not 0 <= count <= _MAX_COUNT:
+                raise ValidationError(f"path: {path.name}: element {words[1]!r} has count {count}, expected "
+                                      f"0 to {_MAX_COUNT}")
+            elements.append([words[1], count, 0])
+        elif words[0] == "property" and elements:
+            if fmt == "ascii":
+                elements[-1][2] += 2
+            elif words[1:2] == ["list"]:
+                elements[-1][2] += _PLY_SIZES.get(words[2] if len(words) > 2 else "", 1)
+            else:
+                elements[-1][2] += _PLY_SIZES.get(words[1] if len(words) > 1 else "", 1)
+    body = size - (end + len(b"end_header"))
+    need = sum(count * max(per, 1) for _, count, per in elements)
+    if need > body:
+        listing = ", ".join(f"{count} {name}" for name, count, _ in elements)
+        raise ValidationError(f"path: {path.name}: its header promises {listing}, which need at least {need} "
+                              f"bytes; the file has {max(body, 0)} after its header")
 
 
 def _cell_array(cells) -> tuple[np.ndarray, np.ndarray]:
@@ -203,10 +276,16 @@ def read(cls, path, *, keep_normals: bool = False):
     if not isinstance(path, (str, os.PathLike)):
         raise ValidationError(f"path: expected a file path (str or os.PathLike), got {type(path).__name__}")
     p = Path(path)
+    if p.is_symlink() and not p.exists():
+        raise ValidationError(f"path: {str(p)!r} is a symbolic link to nothing (dangling, or a loop)")
     if not p.exists():
         raise FileNotFoundError(f"path: no such mesh file: {str(p)!r}")
     if p.is_dir():
         raise ValidationError(f"path: expected a mesh file, got a directory: {str(p)!r}")
+    if not p.is_file():
+        raise ValidationError(f"path: expected a mesh file, got {str(p)!r}, which is not a regular file "
+                              "(a device, pipe or socket)")
+    check_counts(p)
     try:
         with _quiet_vtk():
             data = pv.read(str(p))

@@ -153,6 +153,18 @@ def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
                               "materials); render without gbuffer= instead")
 
 
+def _face_ids(face_id) -> np.ndarray:
+    """face_id as (P,) int32: integers in [-1, 2^31), else ValidationError
+    (a float id would be truncated, a huge one overflow)."""
+    fid = np.asarray(face_id)
+    if fid.dtype == bool or not (np.issubdtype(fid.dtype, np.integer) or fid.size == 0):
+        raise ValidationError(f"face_id: expected integer face ids (-1 for empty), got dtype {fid.dtype}")
+    fid = fid.reshape(-1)
+    if fid.size and (fid.min() < -1 or fid.max() >= 2 ** 31):
+        raise ValidationError(f"face_id: expected ids in [-1, 2^31), got {int(fid.min())} .. {int(fid.max())}")
+    return fid.astype(np.int32)
+
+
 class Renderer:
     """Renders scenes on one OpenCL device.
 
@@ -303,7 +315,7 @@ class Renderer:
         Returns (P, 4): sum_i barycentric[:, i] * vertex_colors[faces[face_id, i]],
         background where face_id < 0."""
         real = real_dtype(v.choice("precision", precision, PRECISIONS))
-        fid = np.asarray(face_id, dtype=np.int32).reshape(-1)
+        fid = _face_ids(face_id)
         bary = v.finite_array("barycentric", barycentric, (fid.size, 3))
         colors = v.finite_array("vertex_colors", vertex_colors, (None, 4))
         if colors.size and np.max(np.abs(colors)) > v.MAX_COLOUR:

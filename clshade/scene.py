@@ -359,7 +359,14 @@ class Object:
 
 def check_lights(lights) -> tuple:
     """A light or a sequence of them, as a tuple of PointLight / SpotLight."""
-    lights = (lights,) if isinstance(lights, (PointLight, SpotLight)) else tuple(lights)
+    if isinstance(lights, (PointLight, SpotLight)):
+        lights = (lights,)
+    else:
+        try:
+            lights = tuple(lights)
+        except TypeError:
+            raise ValidationError(f"lights: expected a PointLight, a SpotLight or a sequence of them (may be "
+                                  f"empty), got {type(lights).__name__}") from None
     for i, light in enumerate(lights):
         if not isinstance(light, (PointLight, SpotLight)):
             raise ValidationError(f"lights[{i}]: expected a PointLight or SpotLight, got {type(light).__name__}")
@@ -375,7 +382,14 @@ class Scene:
     background: tuple = field(default=(0.0, 0.0, 0.0, 1.0))
 
     def __post_init__(self):
-        objs = (self.objects,) if isinstance(self.objects, Object) else tuple(self.objects)
+        if isinstance(self.objects, Object):
+            objs = (self.objects,)
+        else:
+            try:
+                objs = tuple(self.objects)
+            except TypeError:
+                raise ValidationError(f"objects: expected a clshade.Object or a sequence of them, got "
+                                      f"{type(self.objects).__name__}") from None
         if not objs:
             raise ValidationError("objects: expected at least one clshade.Object")
         for i, o in enumerate(objs):

@@ -137,6 +137,14 @@ class SceneFile:
         v.choice("shading", self.shading, SHADINGS)
         v.choice("specular", self.specular, SPECULAR_MODELS)
         v.choice("precision", self.precision, PRECISIONS)
+        from .packing import toon_bands
+        if self.toon is None or isinstance(self.toon, (bool, np.bool_)):
+            if not self.toon:
+                raise ValidationError(f"toon: expected True (the lecture's bands) or a sequence of band "
+                                      f"edges, got {self.toon!r}")
+        else:        # band edges: checked now, not when save or render meets them
+            toon_bands(self.toon)
+            object.__setattr__(self, "toon", tuple(float(x) for x in np.asarray(self.toon, dtype=float)))
         meshes = tuple(self.meshes) or (None,) * len(self.scene.objects)
         if len(meshes) != len(self.scene.objects):
             raise ValidationError(f"meshes: expected one MeshRef (or None) per object, "
@@ -326,9 +334,13 @@ def _mesh_ref(where: str, t: dict, base_dir: Path) -> MeshRef:
     path = Path(spec).expanduser()
     if not path.is_absolute():
         path = base_dir / path
-    if not path.is_file():
+    if not path.exists() and not path.is_symlink():
         _fail(f"{where}.mesh", f"expected a built-in name ({', '.join(BUILTIN)}) or a mesh file path, "
                                f"got {spec!r} (no such file: {str(path)!r})")
+    try:
+        _check_file(f"{where}.mesh", path, "mesh file")
+    except FileNotFoundError as exc:
+        raise ValidationError(str(exc)) from None
     if "args" in t:
         _fail(f"{where}.args", f"applies to built-in meshes only, not to the file {spec!r}")
     return MeshRef(path=path.resolve(), keep_normals=keep)
@@ -338,7 +350,10 @@ def load_mesh(ref: MeshRef, where: str = "mesh") -> Mesh:
     """The Mesh a MeshRef names (a built-in called with its args, or the file read)."""
     from .shapes import BUILTIN
     if ref.name is not None:
-        return BUILTIN[ref.name](**ref.args)
+        try:
+            return BUILTIN[ref.name](**ref.args)
+        except ValidationError as exc:
+            raise ValidationError(f"{where.rsplit('.', 1)[0]}.args.{exc}") from None
     try:
         return Mesh.read(ref.path, keep_normals=ref.keep_normals)
     except (ValidationError, OSError) as exc:
@@ -470,7 +485,28 @@ def loads(text: str, base_dir=".") -> SceneFile:
         doc = toml.loads(text)
     except toml.TOMLDecodeError as exc:
         raise ValidationError(f"scene file: invalid TOML: {exc}") from None
+    except RecursionError:      # tomllib parses nested arrays and inline tables recursively
+        raise ValidationError("scene file: invalid TOML: arrays or tables nested too deeply") from None
     return from_dict(doc, base_dir)
+
+
+#: Largest scene file read (a scene file holds settings, not data).
+MAX_SCENE_BYTES = 16 * 2 ** 20
+
+
+def _check_file(where: str, p: Path, what: str) -> None:
+    """Raise unless p is a regular file (through links): FileNotFoundError for
+    nothing there, ValidationError for a directory, a device or pipe (such as
+    /dev/zero, which would be read for ever) or a dangling link or loop."""
+    if p.is_symlink() and not p.exists():
+        raise ValidationError(f"{where}: {str(p)!r} is a symbolic link to nothing (dangling, or a loop)")
+    if not p.exists():
+        raise FileNotFoundError(f"{where}: no such {what}: {str(p)!r}")
+    if p.is_dir():
+        raise ValidationError(f"{where}: expected a {what}, got a directory: {str(p)!r}")
+    if not p.is_file():
+        raise ValidationError(f"{where}: expected a {what}, got {str(p)!r}, which is not a regular file "
+                              "(a device, pipe or socket)")
 
 
 def load(path) -> SceneFile:
@@ -478,15 +514,19 @@ def load(path) -> SceneFile:
     if not isinstance(path, (str, os.PathLike)):
         raise ValidationError(f"path: expected a file path, got {type(path).__name__}")
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"path: no such scene file: {str(p)!r}")
+    _check_file("path", p, "scene file")
     toml = _tomllib()
     try:
+        if p.stat().st_size > MAX_SCENE_BYTES:
+            raise ValidationError(f"path: {p.name} holds {p.stat().st_size} bytes; a scene file may hold "
+                                  f"{MAX_SCENE_BYTES} (meshes go in mesh files)")
         doc = toml.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
         raise ValidationError(f"path: {p.name} is not UTF-8 text ({exc.reason})") from None
     except toml.TOMLDecodeError as exc:
         raise ValidationError(f"{p.name}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ValidationError(f"{p.name}: invalid TOML: arrays or tables nested too deeply") from None
     sf = from_dict(doc, p.parent, p.resolve())
     return sf
 

@@ -10,9 +10,43 @@ from .errors import ValidationError
 from .scene import Mesh
 
 
+#: Most triangles a built-in mesh may have: about 3 GiB of mesh, normals and
+#: VTK's copies while it is made (some 64 bytes per triangle, several times over).
+MAX_TRIANGLES = 2 * 10 ** 7
+#: Largest segment count of any one argument (VTK keeps them in int).
+MAX_SEGMENTS = 10 ** 6
+
+
+def _segments(shape: str, **counts) -> None:
+    """Raise ValidationError unless every count is an integer in [minimum,
+    MAX_SEGMENTS] and the triangles they make (2 per pair of segments) stay
+    within MAX_TRIANGLES: checked before VTK allocates anything, where a
+    huge count would end the process (std::bad_alloc) or overflow C int."""
+    for name, (value, minimum) in counts.items():
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ValidationError(f"{name}: expected an integer number of segments, got {type(value).__name__} "
+                                  f"{value!r}")
+        if not minimum <= value <= MAX_SEGMENTS:
+            raise ValidationError(f"{name}: expected {minimum} to {MAX_SEGMENTS} segments, got {value}")
+    values = [int(v) for v, _ in counts.values()]
+    triangles = 2 * int(np.prod(values)) if len(values) > 1 else 2 * values[0] ** 2
+    if triangles > MAX_TRIANGLES:
+        listing = ", ".join(f"{n} = {int(v)}" for n, (v, _) in counts.items())
+        raise ValidationError(f"{', '.join(counts)}: a {shape} with {listing} has about {triangles:.3g} triangles "
+                              f"(some {triangles * 64 / 2 ** 30:.1f} GiB), over the {MAX_TRIANGLES:.0e} a "
+                              f"built-in mesh may have; use fewer segments")
+
+
+def _size(name: str, value) -> float:
+    from . import validate as v
+    return v.scalar(name, value, minimum=0.0, exclusive_minimum=True, maximum=v.MAX_COORDINATE)
+
+
 def sphere(radius: float = 1.0, theta: int = 64, phi: int = 32) -> Mesh:
     """UV sphere with theta x phi segments, analytic (exact) vertex normals."""
     import pyvista as pv
+    radius = _size("radius", radius)
+    _segments("sphere", theta=(theta, 3), phi=(phi, 3))
     data = pv.Sphere(radius=radius, theta_resolution=theta, phi_resolution=phi)
     mesh = Mesh.from_pyvista(data)
     return Mesh(mesh.vertices, mesh.faces, vertex_normals=mesh.vertices / radius)
@@ -21,6 +55,8 @@ def sphere(radius: float = 1.0, theta: int = 64, phi: int = 32) -> Mesh:
 def torus(ring_radius: float = 1.0, cross_radius: float = 0.35, u: int = 96, v: int = 48) -> Mesh:
     """Torus around the z axis with u x v segments."""
     import pyvista as pv
+    ring_radius, cross_radius = _size("ring_radius", ring_radius), _size("cross_radius", cross_radius)
+    _segments("torus", u=(u, 3), v=(v, 3))
     data = pv.ParametricTorus(ringradius=ring_radius, crosssectionradius=cross_radius,
                               u_res=u, v_res=v, w_res=1)
     data = data.clean()
@@ -30,6 +66,8 @@ def torus(ring_radius: float = 1.0, cross_radius: float = 0.35, u: int = 96, v: 
 def plane(size: float = 1.0, resolution: int = 1) -> Mesh:
     """Square in the xz plane (normal +y), size x size, resolution^2 quads."""
     import pyvista as pv
+    size = _size("size", size)
+    _segments("plane", resolution=(resolution, 1))
     data = pv.Plane(center=(0, 0, 0), direction=(0, 1, 0), i_size=size, j_size=size,
                     i_resolution=resolution, j_resolution=resolution)
     return Mesh.from_pyvista(data)
@@ -38,6 +76,7 @@ def plane(size: float = 1.0, resolution: int = 1) -> Mesh:
 def cube(size: float = 1.0) -> Mesh:
     """Axis-aligned cube with separate vertices per face (sharp edges)."""
     import pyvista as pv
+    size = _size("size", size)
     return Mesh.from_pyvista(pv.Cube(x_length=size, y_length=size, z_length=size, clean=False))
 
 

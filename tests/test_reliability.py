@@ -19,11 +19,18 @@ from clshade.errors import ValidationError
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _limit_memory():
+    import resource
+    limit = 6 * 2 ** 30          # a fault that allocates without bound fails there, not on the machine
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
 def run_python(code: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    """code in a fresh interpreter (a crash there must not take the test run down)."""
+    """code in a fresh interpreter with at most 6 GiB of address space (a
+    crash or a runaway allocation there must not take the test run down)."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
     return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
-                          timeout=timeout, env=env, cwd=str(ROOT))
+                          timeout=timeout, env=env, cwd=str(ROOT), preexec_fn=_limit_memory)
 
 
 # -- item 2: no points, fewer points than a work-item's width ---------------------------
@@ -424,3 +431,179 @@ def test_threads_sharing_a_renderer_get_the_serial_results_bit_for_bit(renderer)
     want = {k: job(k) for k in jobs}                    # serially, afterwards, on the same renderer
     bad = [k for k, g in zip(jobs * 4, got) if not np.array_equal(g, want[k])]
     assert not bad, bad
+
+
+# -- item 14: clear errors, one line, exit 2 ----------------------------------------------
+
+def _cli(args, capsys):
+    from clshade import cli
+    code = cli.main([str(a) for a in args])
+    err = capsys.readouterr().err.strip()
+    return code, err
+
+
+@pytest.mark.parametrize("output", ["out/noext", "out.txt", "-", "", "existing_dir"])
+def test_render_output_names_give_one_line_and_exit_2(scene_file, tmp_path, capsys, monkeypatch, output):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "existing_dir").mkdir()
+    code, err = _cli(["render", scene_file, "-o", output], capsys)
+    assert code == 2 and err.startswith("clshade: error: -o") and len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+
+
+def test_compare_output_that_is_a_file_gives_one_line(scene_file, tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    code, err = _cli(["compare", scene_file, "-o", tmp_path / "file", "--no-montage"], capsys)
+    assert code == 2 and err.startswith("clshade: error: -o") and len(err.splitlines()) == 1
+
+
+def test_deeply_nested_toml_gives_one_line(tmp_path, capsys):
+    path = tmp_path / "deep.toml"
+    path.write_text("x = " + "[" * 600 + "]" * 600 + "\n")
+    code, err = _cli(["render", path, "-o", tmp_path / "a.png"], capsys)
+    assert code == 2 and "nested too deeply" in err and len(err.splitlines()) == 1
+    with pytest.raises(ValidationError, match="nested too deeply"):
+        scenefile.loads("x = " + "{ a = " * 600 + "1" + " }" * 600)
+
+
+def test_pyopencl_ctx_that_names_no_device_gives_one_line(scene_file, tmp_path):
+    env = dict(os.environ, PYOPENCL_CTX="7")
+    env.pop("CLSHADE_DEVICE", None)
+    r = subprocess.run([sys.executable, "-m", "clshade.cli", "render", str(scene_file), "-o", str(tmp_path / "a.png")],
+                       capture_output=True, text=True, env=env, timeout=120, cwd=str(ROOT))
+    assert r.returncode == 2 and "PYOPENCL_CTX" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+@pytest.mark.parametrize("bad, message", [("lights", "lights: expected a PointLight"),
+                                          ("objects", "objects: expected a clshade.Object")])
+def test_scene_with_none_names_the_argument(bad, message):
+    from conftest import simple_scene
+    s = simple_scene()
+    kwargs = dict(objects=s.objects, lights=s.lights, camera=s.camera)
+    kwargs[bad] = None
+    with pytest.raises(ValidationError, match=message):
+        clshade.Scene(**kwargs)
+
+
+def test_scene_paths_that_are_not_files(tmp_path, capsys):
+    for path, message in (("/dev/zero", "not a regular file"), (tmp_path, "directory")):
+        with pytest.raises(ValidationError, match=message):
+            scenefile.load(path)
+        code, err = _cli(["render", path, "-o", tmp_path / "a.png"], capsys)
+        assert code == 2 and message in err
+    loop = tmp_path / "loop.toml"
+    loop.symlink_to(loop)
+    with pytest.raises(ValidationError, match="loop"):
+        scenefile.load(loop)
+
+
+def test_mesh_paths_that_are_not_files(tmp_path):
+    (tmp_path / "meshdir").mkdir()
+    (tmp_path / "loop.ply").symlink_to(tmp_path / "loop.ply")
+    for name, message in (("meshdir", "directory"), ("loop.ply", "loop"), ("/dev/zero", "not a regular file")):
+        text = SMALL_SCENE.replace('mesh = "sphere"\nargs = { theta = 12, phi = 6 }', f'mesh = "{name}"')
+        with pytest.raises(ValidationError, match=r"objects\[0\]\.mesh.*" + message):
+            scenefile.loads(text, tmp_path)
+        with pytest.raises(ValidationError, match=message):
+            clshade.Mesh.read(tmp_path / name)
+
+
+def test_a_garbage_vtk_file_prints_nothing_from_vtk(tmp_path):
+    path = tmp_path / "garbage.vtk"
+    path.write_bytes(np.random.default_rng(3).integers(0, 256, 3000, dtype=np.uint8).tobytes())
+    r = run_python(f"""
+        import clshade
+        try:
+            clshade.Mesh.read({str(path)!r})
+        except clshade.ValidationError as exc:
+            print("refused")
+    """)
+    assert r.stdout.strip() == "refused" and "WARN" not in r.stderr and "ERR" not in r.stderr, r.stderr
+
+
+def test_scenefile_toon_is_checked_at_once():
+    sf = scenefile.loads(SMALL_SCENE)
+    for bad in ("abc", [2.0], [], None, False):
+        with pytest.raises(ValidationError, match="toon"):
+            scenefile.SceneFile(sf.scene, toon=bad)
+    assert scenefile.SceneFile(sf.scene, toon=[0.5, 0.1]).toon == (0.5, 0.1)
+
+
+@pytest.mark.parametrize("face_id", [[2 ** 40], [0.5], [-2], [True]])
+def test_interpolate_colors_face_ids_are_checked(renderer, face_id):
+    with pytest.raises(ValidationError, match="face_id"):
+        renderer.interpolate_colors(face_id, [[1, 0, 0]], [[0, 1, 2]], np.ones((3, 4)))
+
+
+# -- item 3: mesh headers that promise more than the file holds ---------------------------
+
+PLY_HEADER = ("ply\nformat {fmt} 1.0\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
+              "element face 1\nproperty list uchar int vertex_indices\nend_header\n")
+
+
+@pytest.mark.parametrize("n, fmt", [(2147483648, "ascii"), (-5, "ascii"), (2147483647, "ascii"),
+                                    (100000000, "binary_little_endian"), ("1e3", "ascii")])
+def test_crafted_ply_counts_are_refused_not_crashed_on(tmp_path, n, fmt):
+    path = tmp_path / "crafted.ply"
+    path.write_text(PLY_HEADER.format(n=n, fmt=fmt) + "0 0 0\n0 1 0\n1 0 0\n3 0 1 2\n")
+    # in a child: before the check, VTK ended the process (exit 139 or 134)
+    r = run_python(f"""
+        import clshade
+        try:
+            clshade.Mesh.read({str(path)!r})
+        except clshade.ValidationError as exc:
+            print(exc)
+    """)
+    assert r.returncode == 0 and "crafted.ply" in r.stdout, (r.returncode, r.stderr[-500:])
+
+
+def test_a_ply_whose_counts_fit_still_reads(tmp_path):
+    path = tmp_path / "ok.ply"
+    path.write_text(PLY_HEADER.format(n=3, fmt="ascii") + "0 0 0\n0 1 0\n1 0 0\n3 0 1 2\n")
+    assert clshade.Mesh.read(path).n_faces == 1
+
+
+def test_a_binary_stl_with_a_crafted_count_is_refused(tmp_path):
+    path = tmp_path / "crafted.stl"
+    path.write_bytes(b"\0" * 80 + (2 ** 31).to_bytes(4, "little") + b"\0" * 50)
+    r = run_python(f"""
+        import clshade
+        try:
+            clshade.Mesh.read({str(path)!r})
+        except clshade.ValidationError as exc:
+            print(exc)
+    """)
+    assert r.returncode == 0 and "triangles" in r.stdout, (r.returncode, r.stderr[-500:])
+
+
+# -- item 4: built-in meshes are bounded ----------------------------------------------------
+
+@pytest.mark.parametrize("args, message", [("theta = 100000, phi = 100000", "triangles"),
+                                           ("theta = 99999999999999999", "segments"),
+                                           ("theta = 2", "segments"),
+                                           ("radius = 1e300", "radius")])
+def test_unbounded_builtin_meshes_are_refused_with_exit_2(tmp_path, args, message):
+    path = tmp_path / "big.toml"
+    path.write_text(SMALL_SCENE.replace("args = { theta = 12, phi = 6 }", f"args = {{ {args} }}"))
+    r = subprocess.run([sys.executable, "-m", "clshade.cli", "render", str(path), "-o", str(tmp_path / "a.png")],
+                       capture_output=True, text=True, timeout=120, cwd=str(ROOT),
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)), preexec_fn=_limit_memory)
+    err = r.stderr.strip()
+    assert r.returncode == 2 and err.startswith("clshade: error: objects[0].args.") and message in err, err
+    assert len(err.splitlines()) == 1
+
+
+def test_builtin_mesh_bounds_in_python():
+    from clshade import shapes
+    r = run_python("""
+        import clshade
+        from clshade import shapes
+        try:
+            shapes.torus(u=10 ** 5, v=10 ** 5)
+        except clshade.ValidationError as exc:
+            print(exc)
+    """)
+    assert r.returncode == 0 and "triangles" in r.stdout, (r.returncode, r.stderr[-500:])
+    with pytest.raises(ValidationError, match="resolution"):
+        shapes.plane(resolution=0)
+    assert shapes.plane(resolution=3).n_faces == 18
