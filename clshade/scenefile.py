@@ -536,8 +536,19 @@ def load(path) -> SceneFile:
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
+def _toml_string(text: str) -> str:
+    """text as a TOML basic string.  JSON's escapes are TOML's, but JSON leaves
+    U+007F (DEL) bare, which TOML forbids: it is escaped too.  Text that
+    UTF-8 cannot hold (a lone surrogate) is refused."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValidationError(f"value: {text!r} holds a lone surrogate, which a UTF-8 scene file cannot hold") from None
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
 def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.match(key) else json.dumps(key, ensure_ascii=False)
+    return key if _BARE_KEY.match(key) else _toml_string(key)
 
 
 def _toml_value(value) -> str:
@@ -551,9 +562,9 @@ def _toml_value(value) -> str:
             raise ValidationError(f"value: TOML scene files hold finite numbers only, got {x}")
         return repr(x)
     if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
+        return _toml_string(value)
     if isinstance(value, Path):
-        return json.dumps(value.as_posix(), ensure_ascii=False)
+        return _toml_string(value.as_posix())
     if isinstance(value, dict):
         return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in value.items()) + " }"
     if isinstance(value, (list, tuple, np.ndarray)):

@@ -607,3 +607,16 @@ def test_builtin_mesh_bounds_in_python():
     with pytest.raises(ValidationError, match="resolution"):
         shapes.plane(resolution=0)
     assert shapes.plane(resolution=3).n_faces == 18
+
+
+# -- item 7: save writes only TOML that load reads ------------------------------------------
+
+def test_names_with_control_characters_survive_save_and_load(tmp_path):
+    sf = scenefile.loads(SMALL_SCENE)
+    material = sf.scene.objects[0].material
+    name = "odd\x7fname " + "".join(map(chr, range(32))) + '"\\ é'
+    odd = scenefile.SceneFile(sf.scene, meshes=sf.meshes, material_names=((name, material),))
+    back = scenefile.load(scenefile.save(odd, tmp_path / "odd.toml"))
+    assert [n for n, _ in back.material_names] == [name]
+    with pytest.raises(ValidationError, match="surrogate"):
+        scenefile.dumps(scenefile.SceneFile(sf.scene, meshes=sf.meshes, material_names=(("\ud800", material),)))
