@@ -11,13 +11,15 @@ declared (clshade.abi.KERNELS), and reused.
 from __future__ import annotations
 
 import hashlib
+import os
 import threading
+from collections import OrderedDict
 from pathlib import Path
 
 import pyopencl as cl
 
 from . import abi
-from .errors import KernelBuildError, PrecisionError
+from .errors import KernelBuildError, PrecisionError, ValidationError
 from .settings import PRECISIONS, SPECULAR_MODELS  # noqa: F401 - re-exported
 
 
@@ -60,17 +62,46 @@ def build_options(precision: str = "float", specular: str = "blinn", toon: bool 
     return tuple(opts)
 
 
-class ProgramCache:
-    """Built programs and their kernels for one context, shared by a Renderer."""
+#: Variants a ProgramCache keeps by default.  Each holds several MiB of
+#: compiled code (about 7 MiB for a many-light variant on PoCL), and a scene
+#: with a new light count needs a new variant: unbounded, forty light counts
+#: took a process from 227 to 511 MiB.
+MAX_VARIANTS = 32
 
-    def __init__(self, context: cl.Context):
+
+class ProgramCache:
+    """Built programs and their kernels for one context, shared by a Renderer.
+
+    max_variants: how many variants it keeps (settable); beyond, the least
+    recently used is dropped, and built again if it is asked for again
+    (PoCL's own disk cache then makes that quick)."""
+
+    def __init__(self, context: cl.Context, max_variants: int = MAX_VARIANTS):
         self.context = context
         self.device = context.devices[0]
         self._folder = kernel_dir()
         self._digest = _sources_digest(self._folder)
-        self._kernels: dict = {}
+        self._kernels: OrderedDict = OrderedDict()      # least recently used first
         self._lock = threading.Lock()
+        self.max_variants = max_variants
         self.builds = 0          # how many programs this cache compiled (the tests read it)
+
+    @property
+    def max_variants(self) -> int:
+        return self._max_variants
+
+    @max_variants.setter
+    def max_variants(self, value: int) -> None:
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValidationError(f"max_variants: expected a positive integer, got {value!r}")
+        with self._lock:
+            self._max_variants = value
+            self._evict()
+
+    def _evict(self) -> None:
+        # kernels of a dropped variant that a frame still holds stay alive until it is done
+        while len(self._kernels) > self._max_variants:
+            self._kernels.popitem(last=False)
 
     def supports_double(self) -> bool:
         return bool(self.device.double_fp_config) or "cl_khr_fp64" in self.device.extensions
@@ -87,6 +118,9 @@ class ProgramCache:
             found = self._kernels.get(key)
             if found is None:
                 found = self._kernels[key] = self.build(source, (self._folder / source).read_text(), options)
+                self._evict()
+            else:
+                self._kernels.move_to_end(key)
             return found
 
     def build(self, name: str, text: str, options: tuple) -> dict:
@@ -97,7 +131,11 @@ class ProgramCache:
             raise PrecisionError(
                 f"precision='double' needs cl_khr_fp64, which {self.device.name.strip()} "
                 f"does not support; use precision='float'")
-        full = ("-I", str(self._folder), f"-DCLSHADE_SOURCES={self._digest}") + tuple(options)
+        # -w: many-light variants fully unroll their light loops, and from about
+        # 30 lights clang reports "loop not unrolled" for some, which is no
+        # fault (the loop runs as a loop); CLSHADE_KERNEL_WARNINGS=1 shows them
+        quiet = () if os.environ.get("CLSHADE_KERNEL_WARNINGS") else ("-w",)
+        full = ("-I", str(self._folder), f"-DCLSHADE_SOURCES={self._digest}") + quiet + tuple(options)
         program = cl.Program(self.context, abi.header() + text)
         try:
             program.build(options=list(full))

@@ -25,10 +25,12 @@ def _limit_memory():
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
 
-def run_python(code: str, timeout: float = 300) -> subprocess.CompletedProcess:
+def run_python(code: str, timeout: float = 300, **env_vars) -> subprocess.CompletedProcess:
     """code in a fresh interpreter with at most 6 GiB of address space (a
-    crash or a runaway allocation there must not take the test run down)."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    crash or a runaway allocation there must not take the test run down),
+    with env_vars added to its environment."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p),
+               **env_vars)
     return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
                           timeout=timeout, env=env, cwd=str(ROOT), preexec_fn=_limit_memory)
 
@@ -620,3 +622,50 @@ def test_names_with_control_characters_survive_save_and_load(tmp_path):
     assert [n for n, _ in back.material_names] == [name]
     with pytest.raises(ValidationError, match="surrogate"):
         scenefile.dumps(scenefile.SceneFile(sf.scene, meshes=sf.meshes, material_names=(("\ud800", material),)))
+
+
+# -- item 13: the kernel-variant cache is bounded; no compiler chatter ---------------------
+
+def test_the_program_cache_keeps_at_most_max_variants(renderer):
+    from clshade.programs import MAX_VARIANTS
+    r = clshade.Renderer(renderer.device)
+    assert r.programs.max_variants == MAX_VARIANTS
+    r.programs.max_variants = 3
+    p, n = [[0.0, 0.0, -1.0]], [[0.0, 0.0, 1.0]]
+
+    def lights(count):
+        return [clshade.PointLight((k, 1, 3)) for k in range(count)]
+    for count in range(1, 7):
+        r.shade_points(p, n, clshade.Material(), lights(count))
+        assert len(r.programs.variants()) <= 3
+    builds = r.programs.builds
+    r.shade_points(p, n, clshade.Material(), lights(6))      # kept: no build
+    r.shade_points(p, n, clshade.Material(), lights(4))      # kept, and now the most recent
+    r.shade_points(p, n, clshade.Material(), lights(7))      # new: drops 5, the least recent
+    assert r.programs.builds == builds + 1
+    r.shade_points(p, n, clshade.Material(), lights(4))
+    assert r.programs.builds == builds + 1
+    r.shade_points(p, n, clshade.Material(), lights(1))      # dropped long ago: built again
+    assert r.programs.builds == builds + 2
+    got = r.shade_points(p, n, clshade.Material(), lights(1))
+    np.testing.assert_allclose(got, reference.shade_points(p, n, clshade.Material(), lights(1)), atol=1e-5)
+    r.programs.max_variants = 1
+    assert len(r.programs.variants()) == 1
+    with pytest.raises(ValidationError, match="max_variants"):
+        r.programs.max_variants = 0
+
+
+def test_many_light_variants_build_without_compiler_warnings():
+    # from about 30 lights clang said "loop not unrolled" on every such build
+    r = run_python("""
+        import warnings, sys
+        import numpy as np, clshade
+        sys.path.insert(0, "tests")
+        from conftest import simple_scene
+        warnings.simplefilter("error")
+        lights = [clshade.PointLight((np.cos(k), np.sin(k), 3), attenuation=(1, 0.1, 0)) for k in range(31)]
+        clshade.Renderer().render(simple_scene(lights=lights), 16, 12, shading="phong")
+        print("ok")
+    """, POCL_KERNEL_CACHE="0", PYOPENCL_NO_CACHE="1")   # really compile: no disk cache serves an old build
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-1500:]
+    assert "warning" not in r.stderr, r.stderr[-1500:]
