@@ -353,15 +353,18 @@ def _terminated(signum, _frame):
     raise SystemExit(128 + signum)
 
 
-def _terminate_cleanly() -> None:
+def _terminate_cleanly():
     """SIGTERM as an exception, so that a file being written is cleaned up
     (clshade.atomicio) and the old one kept, as for Ctrl-C; the default
-    handler would end the process at once."""
+    handler would end the process at once.  Returns a function that puts
+    the previous handler back (main's caller may be a longer-lived program)."""
     import signal
     import threading
     if threading.current_thread() is threading.main_thread() and \
             signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
-        signal.signal(signal.SIGTERM, _terminated)
+        previous = signal.signal(signal.SIGTERM, _terminated)
+        return lambda: signal.signal(signal.SIGTERM, previous)
+    return lambda: None
 
 
 def main(argv=None) -> int:
@@ -371,7 +374,7 @@ def main(argv=None) -> int:
         args = argparse.Namespace(rest=argv[1:], func=_bench if argv[0] == "bench" else _demo)
     else:
         args = build_parser().parse_args(argv)
-    _terminate_cleanly()
+    restore = _terminate_cleanly()
     try:
         return args.func(args)
     except (ValidationError, DeviceError, OSError, ImportError) as exc:
@@ -380,6 +383,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("clshade: interrupted", file=sys.stderr)
         return 130
+    finally:
+        restore()
 
 
 if __name__ == "__main__":

@@ -209,9 +209,12 @@ def test_render_refuses_a_symlinked_output(scene_file, tmp_path, capsys):
     victim = tmp_path / "victim.txt"
     victim.write_text("precious")
     (tmp_path / "out.png").symlink_to(victim)
+    import signal
+    before = signal.getsignal(signal.SIGTERM)
     assert cli.main(["render", str(scene_file), "-o", str(tmp_path / "out.png")]) == 2
     assert "symbolic link" in capsys.readouterr().err
     assert victim.read_text() == "precious"
+    assert signal.getsignal(signal.SIGTERM) is before      # main's SIGTERM handler is its own business
 
 
 def test_scene_save_refuses_a_symlink(tmp_path):
