@@ -109,6 +109,176 @@ def _check_ply(path: Path, size: int) -> None:
         listing = ", ".join(f"{count} {name}" for name, count, _ in elements)
         raise ValidationError(f"path: {path.name}: its header promises {listing}, which need at least {need} "
                               f"bytes; the file has {max(body, 0)} after its header")
+    if fmt in ("binary_little_endian", "binary_big_endian"):
+        _check_ply_binary(path, header[:end].decode("ascii", "replace"), end, fmt)
+    elif fmt == "ascii":
+        _check_ply_ascii(path, header[:end].decode("ascii", "replace"), end)
+
+
+def _check_ply_ascii(path: Path, header_text: str, end: int) -> None:
+    """As _check_ply_binary, for an ASCII PLY: its numbers as one array,
+    walked element by element (lists of one length at once)."""
+    text = path.read_bytes()[end + len(b"end_header"):].decode("ascii", "replace")
+    with warnings.catch_warnings():
+        # numpy's C parser (stops at the first token that is not a number:
+        # the walk then finds the file short, which VTK would refuse anyway)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        values = np.fromstring(text, dtype=np.float64, sep=" ")
+    elements = _ply_elements(header_text)
+    n_vertices = next((count for name, count, _ in elements if name == "vertex"), None)
+    pos = 0
+    for _, count, props in elements:
+        if all(c is None for _, _, c in props):
+            pos += count * len(props)
+            continue
+        # fast path: every list as long as in the element's first item
+        probe, where = pos, []
+        for pname, _, c in props:
+            if c is None:
+                probe += 1
+                continue
+            if probe >= values.size:
+                raise ValidationError(f"path: {path.name}: a list runs past the end of the file")
+            k = int(values[probe])
+            where.append((pname, probe - pos, k))
+            probe += 1 + max(k, 0)
+        stride = probe - pos
+        rows = None
+        if count and pos + stride * count <= values.size:
+            rows = values[pos:pos + stride * count].reshape(count, stride)
+            if not all(np.all(rows[:, at] == k) for _, at, k in where):
+                rows = None
+        if rows is not None:
+            for pname, at, k in where:
+                if pname in ("vertex_indices", "vertex_index") and k > 0:
+                    _check_indices(path, rows[:, at + 1:at + 1 + k], n_vertices)
+            pos += stride * count
+            continue
+        for _ in range(count):       # item by item (mixed polygon sizes)
+            for pname, _, c in props:
+                if c is None:
+                    pos += 1
+                    continue
+                if pos >= values.size:
+                    raise ValidationError(f"path: {path.name}: a list runs past the end of the file")
+                k = int(values[pos])
+                if k < 0 or pos + 1 + k > values.size:
+                    raise ValidationError(f"path: {path.name}: a list runs past the end of the file")
+                if pname in ("vertex_indices", "vertex_index"):
+                    _check_indices(path, values[pos + 1:pos + 1 + k], n_vertices)
+                pos += 1 + k
+    if pos > values.size:
+        raise ValidationError(f"path: {path.name}: its elements need {pos} numbers, the file holds {values.size}")
+
+
+def _check_indices(path: Path, values: np.ndarray, n_vertices) -> None:
+    if n_vertices is not None and values.size and (values.min() < 0 or values.max() >= n_vertices):
+        raise ValidationError(f"path: {path.name}: a face names a vertex that is not there "
+                              f"(indices must lie in [0, {n_vertices}))")
+
+
+def _ply_elements(header_text: str) -> list:
+    """[(name, count, [(property name, type, list count type or None)])] of a PLY header."""
+    out = []
+    for line in header_text.splitlines():
+        words = line.split()
+        if words[:1] == ["element"] and len(words) >= 3:
+            out.append((words[1], int(words[2]), []))
+        elif words[:1] == ["property"] and out:
+            if words[1:2] == ["list"] and len(words) >= 5:
+                out[-1][2].append((words[4], words[3], words[2]))
+            elif len(words) >= 3:
+                out[-1][2].append((words[2], words[1], None))
+    return out
+
+
+def _check_ply_binary(path: Path, header_text: str, end: int, fmt: str) -> None:
+    """Walk a binary PLY's elements: raise ValidationError where a list runs
+    past the end of the file or a face's vertex index is not a vertex (VTK's
+    reader trusts both, and crashes).  Elements whose lists all have the same
+    length (triangles) are checked with numpy at once; others item by item."""
+    data = np.fromfile(path, dtype=np.uint8)
+    start = end + len(b"end_header")
+    while start < data.size and data[start] in (ord("\r"), ord("\n")):
+        start += 1
+        if data[start - 1] == ord("\n"):
+            break
+    order = "<" if fmt == "binary_little_endian" else ">"
+    kinds = {"char": "i1", "uchar": "u1", "int8": "i1", "uint8": "u1", "short": "i2", "ushort": "u2", "int16": "i2",
+             "uint16": "u2", "int": "i4", "uint": "u4", "int32": "i4", "uint32": "u4", "float": "f4",
+             "float32": "f4", "double": "f8", "float64": "f8"}
+    elements = _ply_elements(header_text)
+    n_vertices = next((count for name, count, _ in elements if name == "vertex"), None)
+    pos = start
+    for name, count, props in elements:
+        if any(kinds.get(t) is None or (c is not None and kinds.get(c) is None) for _, t, c in props):
+            return                   # a type VTK does not know either: its reader refuses the file
+        if all(c is None for _, _, c in props):
+            pos += count * sum(_PLY_SIZES[t] for _, t, _ in props)
+            continue
+        pos = _walk_lists(path, data, pos, count, props, kinds, order, n_vertices)
+    if pos > data.size:
+        raise ValidationError(f"path: {path.name}: its elements run {pos - data.size} bytes past the end of "
+                              "the file (truncated or a wrong count)")
+
+
+def _walk_lists(path, data, pos, count, props, kinds, order, n_vertices) -> int:
+    """pos after count elements with list properties, from pos in data; checks vertex indices."""
+    def dt(t):
+        return np.dtype(order + kinds[t])
+
+    def bad_index(values):
+        return n_vertices is not None and values.size and (values.min() < 0 or values.max() >= n_vertices)
+
+    # fast path: every list of the element as long as in its first item
+    probe, lengths = pos, []
+    for _, t, c in props:
+        if c is None:
+            probe += dt(t).itemsize
+            lengths.append(None)
+            continue
+        if probe + dt(c).itemsize > data.size:
+            raise ValidationError(f"path: {path.name}: a list runs past the end of the file")
+        k = int(data[probe:probe + dt(c).itemsize].view(dt(c))[0])
+        lengths.append(k)
+        probe += dt(c).itemsize + k * dt(t).itemsize
+    stride = probe - pos
+    if count and stride > 0 and pos + stride * count <= data.size:
+        rows = data[pos:pos + stride * count].reshape(count, stride)
+        offset, uniform = 0, True
+        for (pname, t, c), k in zip(props, lengths):
+            if c is None:
+                offset += dt(t).itemsize
+                continue
+            n_c = dt(c).itemsize
+            if not np.all(rows[:, offset:offset + n_c] == rows[0, offset:offset + n_c]):
+                uniform = False
+                break
+            if pname in ("vertex_indices", "vertex_index") and k:
+                values = np.ascontiguousarray(rows[:, offset + n_c:offset + n_c + k * dt(t).itemsize]).view(dt(t))
+                if bad_index(values):
+                    raise ValidationError(f"path: {path.name}: a face names a vertex that is not there "
+                                          f"(indices must lie in [0, {n_vertices}))")
+            offset += n_c + k * dt(t).itemsize
+        if uniform:
+            return pos + stride * count
+    # item by item (mixed polygon sizes)
+    for _ in range(count):
+        for pname, t, c in props:
+            if c is None:
+                pos += dt(t).itemsize
+                continue
+            if pos + dt(c).itemsize > data.size:
+                raise ValidationError(f"path: {path.name}: a list runs past the end of the file")
+            k = int(data[pos:pos + dt(c).itemsize].view(dt(c))[0])
+            pos += dt(c).itemsize
+            if k < 0 or pos + k * dt(t).itemsize > data.size:
+                raise ValidationError(f"path: {path.name}: a list runs past the end of the file")
+            if pname in ("vertex_indices", "vertex_index") and bad_index(data[pos:pos + k * dt(t).itemsize].view(dt(t))):
+                raise ValidationError(f"path: {path.name}: a face names a vertex that is not there "
+                                      f"(indices must lie in [0, {n_vertices}))")
+            pos += k * dt(t).itemsize
+    return pos
 
 
 def _cell_array(cells) -> tuple[np.ndarray, np.ndarray]:

@@ -672,3 +672,47 @@ def test_many_light_variants_build_without_compiler_warnings():
     """, POCL_KERNEL_CACHE="0", PYOPENCL_NO_CACHE="1")   # really compile: no disk cache serves an old build
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-1500:]
     assert "warning" not in r.stderr, r.stderr[-1500:]
+
+
+def _ply_triangle(fmt: str, faces: str | bytes, n_faces: int = 1) -> bytes:
+    head = PLY_HEADER.replace("element face 1", f"element face {n_faces}").format(n=3, fmt=fmt).encode()
+    if fmt == "ascii":
+        return head + b"0 0 0\n0 1 0\n1 0 0\n" + faces
+    return head + np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0]], "<f4").tobytes() + faces
+
+
+@pytest.mark.parametrize("name, content, message", [
+    ("oob-binary", _ply_triangle("binary_little_endian", b"\x03" + np.array([0, 1, 500000], "<i4").tobytes()),
+     "not there"),
+    ("short-binary", _ply_triangle("binary_little_endian", b"\xc8" + np.array([0, 1, 2], "<i4").tobytes()),
+     "past the end"),
+    ("oob-ascii", _ply_triangle("ascii", b"3 0 1 500000\n"), "not there"),
+    ("mixed-ascii", _ply_triangle("ascii", b"3 0 1 2\n4 0 1 2 7\n", 2), "not there"),
+    ("mixed-binary", _ply_triangle("binary_little_endian", b"\x03" + np.array([0, 1, 2], "<i4").tobytes()
+                                   + b"\x04" + np.array([0, 1, 2, -1], "<i4").tobytes(), 2), "not there"),
+])
+def test_ply_faces_that_name_missing_vertices_or_run_short_are_refused(tmp_path, name, content, message):
+    # VTK's PLY reader trusts both and segfaulted (found by bench/reliability.py's fuzzing)
+    path = tmp_path / f"{name}.ply"
+    path.write_bytes(content)
+    r = run_python(f"""
+        import clshade
+        try:
+            clshade.Mesh.read({str(path)!r})
+        except clshade.ValidationError as exc:
+            print(exc)
+    """)
+    assert r.returncode == 0 and message in r.stdout, (r.returncode, r.stdout, r.stderr[-500:])
+
+
+def test_good_ply_files_still_read(tmp_path):
+    from clshade import shapes
+    mesh = shapes.sphere(1.0, 16, 8)
+    for binary in (True, False):
+        path = tmp_path / f"s{binary}.ply"
+        mesh.to_pyvista(normals=False).save(str(path), binary=binary)
+        back = clshade.Mesh.read(path)
+        assert back.n_faces == mesh.n_faces
+    quads = _ply_triangle("ascii", b"3 0 1 2\n3 2 1 0\n", 2)
+    (tmp_path / "two.ply").write_bytes(quads)
+    assert clshade.Mesh.read(tmp_path / "two.ply").n_faces == 2
