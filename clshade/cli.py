@@ -130,21 +130,21 @@ def _render(args) -> int:
     return 0
 
 
-def _output_png(text: str) -> Path:
-    """-o of render: a .png file name that is no directory and no link (checked
-    before anything is rendered)."""
+def _output_png(text: str, name: str = "-o") -> Path:
+    """-o of render (or --screenshot of view: name): a .png file name that is
+    no directory and no link (checked before anything is rendered)."""
     from .atomicio import check_target
     if text in ("", "-"):
-        raise ValidationError(f"-o: expected an output file name ending in .png, got {text!r}")
+        raise ValidationError(f"{name}: expected an output file name ending in .png, got {text!r}")
     out = Path(text)
     if out.suffix.lower() != ".png":
-        raise ValidationError(f"-o: expected an output file name ending in .png, got {text!r}")
+        raise ValidationError(f"{name}: expected an output file name ending in .png, got {text!r}")
     if out.parent.is_dir():
-        check_target(out, "-o")
+        check_target(out, name)
     elif out.parent.exists():
-        raise ValidationError(f"-o: {str(out.parent)!r} is not a folder")
+        raise ValidationError(f"{name}: {str(out.parent)!r} is not a folder")
     if out.is_symlink() or out.is_dir():
-        check_target(out, "-o")
+        check_target(out, name)
     return out
 
 
@@ -225,9 +225,15 @@ def _view(args) -> int:
     renderer = _renderer(args)
     off_screen = True if args.screenshot else None
     if args.screenshot:
-        Path(args.screenshot).parent.mkdir(parents=True, exist_ok=True)
+        shot = _output_png(args.screenshot, "--screenshot")
+        shot.parent.mkdir(parents=True, exist_ok=True)
     viewer = view.Viewer(sf.scene, renderer, window_size=(width, height), off_screen=off_screen, **kwargs)
-    viewer.show(screenshot=args.screenshot)
+    if args.screenshot:
+        from .atomicio import replacing
+        with replacing(shot, "--screenshot") as tmp:    # pyvista writes the PNG; whole or not at all
+            viewer.show(screenshot=tmp)
+    else:
+        viewer.show()
     if args.screenshot:
         _console().print(f"wrote {args.screenshot} ({width}x{height}, {viewer.options['shading']}, "
                          f"{viewer.frames} clshade frame{'s' if viewer.frames != 1 else ''})")

@@ -716,3 +716,15 @@ def test_good_ply_files_still_read(tmp_path):
     quads = _ply_triangle("ascii", b"3 0 1 2\n3 2 1 0\n", 2)
     (tmp_path / "two.ply").write_bytes(quads)
     assert clshade.Mesh.read(tmp_path / "two.ply").n_faces == 2
+
+
+def test_view_screenshot_is_written_whole_and_not_through_links(scene_file, tmp_path, capsys):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (tmp_path / "shot.png").symlink_to(victim)
+    code, err = _cli(["view", scene_file, "--screenshot", tmp_path / "shot.png"], capsys)
+    assert code == 2 and err.startswith("clshade: error: --screenshot") and "symbolic link" in err
+    assert victim.read_text() == "precious"
+    code, err = _cli(["view", scene_file, "--screenshot", tmp_path / "shot.txt"], capsys)
+    assert code == 2 and ".png" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml", "shot.png", "victim.txt"]
