@@ -23,11 +23,13 @@ import pyopencl as cl
 from . import abi, packing
 from . import outline as _outline
 from . import validate as v
+from .culling import object_spheres
 from .device import describe, find_device
 from .errors import ValidationError
 from .frame import Frame  # noqa: F401 - Frame is part of this module's interface
 from .geometry import eye_space_geometry
 from .memory import DeviceMemory
+from .normals import unit_rows
 from .plan import Plan, make_plan
 from .programs import ProgramCache, build_options
 from .raster import GBuffer, rasterize
@@ -80,9 +82,62 @@ def _scene_and_size(scene, width, height) -> tuple[int, int]:
     return v.image_size(width, height)
 
 
+def check_float_range(scene: Scene, precision: str) -> None:
+    """Raise ValidationError where the float32 lighting would overflow: an
+    object reaching beyond +-MAX_COORDINATE in eye space (distances squared
+    would be Inf), or, for precision='fast', an attenuation denominator beyond
+    float32 (clshade.packing.check_fast_attenuation)."""
+    spheres = object_spheres(scene)
+    reach = np.linalg.norm(spheres[:, :3], axis=1) + spheres[:, 3]
+    for i, r in enumerate(reach):
+        if not r <= v.MAX_COORDINATE:
+            raise ValidationError(f"objects[{i}]: reaches {r:.3g} from the eye, beyond +-{v.MAX_COORDINATE:g} "
+                                  "(the float lighting squares distances); scale the scene down")
+    if precision == "fast":
+        packing.check_fast_attenuation(scene.lights, scene.camera.view, spheres[:, :3], spheres[:, 3])
+
+
+class GeometryKey:
+    """What a G-buffer shows, as Renderer.render records it on the G-buffers
+    it makes (GBuffer.made_from): the camera, and per object its mesh and
+    model matrix.  Not the rasterizer, nor materials and lights, which leave
+    the G-buffer as it is (apart from material ids, which check_gbuffer
+    checks).  Meshes compare by identity first and by content digest
+    (Mesh.digest, computed once per mesh) only when they are different
+    objects, so a relit frame pays nothing for the check."""
+
+    def __init__(self, scene: Scene):
+        self.camera = scene.camera
+        self.meshes = tuple(o.mesh for o in scene.objects)
+        self.models = tuple(o.model.tobytes() for o in scene.objects)
+
+    def __getstate__(self):
+        # pickled with digests, not the meshes themselves
+        return dict(self.__dict__, meshes=tuple(_digest(m) for m in self.meshes))
+
+    def mismatch(self, scene: Scene) -> str | None:
+        """None when scene shows what this key recorded, else what differs, in words."""
+        if self.camera != scene.camera:
+            return "another camera"
+        if len(self.meshes) != len(scene.objects):
+            return f"{len(self.meshes)} objects, this scene has {len(scene.objects)}"
+        for i, (mesh, model, obj) in enumerate(zip(self.meshes, self.models, scene.objects)):
+            if mesh is not obj.mesh and _digest(mesh) != obj.mesh.digest:
+                return f"another mesh for objects[{i}]"
+            if model != obj.model.tobytes():
+                return f"another model matrix for objects[{i}]"
+        return None
+
+
+def _digest(mesh) -> bytes:
+    return mesh if isinstance(mesh, bytes) else mesh.digest
+
+
 def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
     """Raise ValidationError unless gbuffer (None: rasterize) can be relit as
-    a width x height frame of scene in the real dtype."""
+    a width x height frame of scene in the real dtype: its size and dtype,
+    its material ids, and, for a G-buffer render() made, the camera and
+    geometry it was made from (GeometryKey)."""
     if gbuffer is None:
         return
     if not isinstance(gbuffer, GBuffer):
@@ -92,6 +147,24 @@ def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
                               f"{gbuffer.width}x{gbuffer.height} {gbuffer.dtype}")
     if gbuffer.material_id.max(initial=-1) >= len(scene.objects):
         raise ValidationError("gbuffer: its material ids do not fit this scene's objects")
+    made = getattr(gbuffer, "made_from", None)     # None: made outside render(), nothing to compare
+    mismatch = None if made is None else made.mismatch(scene)
+    if mismatch is not None:
+        raise ValidationError(f"gbuffer: it was made from {mismatch}; a G-buffer can be "
+                              "relit only with the camera and geometry it shows (new lights or "
+                              "materials); render without gbuffer= instead")
+
+
+def _face_ids(face_id) -> np.ndarray:
+    """face_id as (P,) int32: integers in [-1, 2^31), else ValidationError
+    (a float id would be truncated, a huge one overflow)."""
+    fid = np.asarray(face_id)
+    if fid.dtype == bool or not (np.issubdtype(fid.dtype, np.integer) or fid.size == 0):
+        raise ValidationError(f"face_id: expected integer face ids (-1 for empty), got dtype {fid.dtype}")
+    fid = fid.reshape(-1)
+    if fid.size and (fid.min() < -1 or fid.max() >= 2 ** 31):
+        raise ValidationError(f"face_id: expected ids in [-1, 2^31), got {int(fid.min())} .. {int(fid.max())}")
+    return fid.astype(np.int32)
 
 
 class Renderer:
@@ -208,7 +281,9 @@ class Renderer:
         'infinite' (E = (0, 0, 1), as under an orthographic camera).
         Returns (N, 4) RGBA, float32 (float64 for precision='double')."""
         p = v.bounded_coordinates("positions", v.finite_array("positions", positions, (None, 3)))
-        n = v.finite_array("normals", normals, (p.shape[0], 3))
+        # unit length in float64 first: a normal of length 1e39 or 1e-300 would
+        # not survive the cast to float32 (Inf or 0), and must light as its direction
+        n = unit_rows(v.finite_array("normals", normals, (p.shape[0], 3)))
         material = packing.check_material(material)
         lights = packing.check_lights(lights)
         v.choice("specular", specular, SPECULAR_MODELS)
@@ -216,6 +291,8 @@ class Renderer:
         v.choice("viewer", viewer, VIEWERS)
         bands = packing.toon_bands(toon)
         real = real_dtype(precision)
+        if precision == "fast":
+            packing.check_fast_attenuation(lights, np.eye(4), *packing.bounding_sphere(p))
         plan = make_plan(lights, (material,), shading="toon" if bands is not None else "phong",
                          specular=specular, precision=precision, specialize=specialize, tiled=False,
                          viewer=viewer)
@@ -244,9 +321,12 @@ class Renderer:
         Returns (P, 4): sum_i barycentric[:, i] * vertex_colors[faces[face_id, i]],
         background where face_id < 0."""
         real = real_dtype(v.choice("precision", precision, PRECISIONS))
-        fid = np.asarray(face_id, dtype=np.int32).reshape(-1)
+        fid = _face_ids(face_id)
         bary = v.finite_array("barycentric", barycentric, (fid.size, 3))
         colors = v.finite_array("vertex_colors", vertex_colors, (None, 4))
+        if colors.size and np.max(np.abs(colors)) > v.MAX_COLOUR:
+            raise ValidationError(f"vertex_colors: components must lie within +-{v.MAX_COLOUR:g} "
+                                  f"(float32 must hold their blends), got {np.max(np.abs(colors)):g}")
         f = np.asarray(faces)
         if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
             raise ValidationError(f"faces: expected (F, 3) integer vertex ids, got {f.shape} {f.dtype}")
@@ -338,6 +418,7 @@ class Renderer:
         width, height = _scene_and_size(scene, width, height)
         plan = self._plan(scene, width, height, settings)
         self.check_frame_fits(width, height, settings.precision)
+        check_float_range(scene, settings.precision)
         check_gbuffer(gbuffer, scene, width, height, settings.real)
         return FrameJob(scene, width, height, settings, plan, gbuffer)
 
@@ -355,6 +436,7 @@ class Renderer:
         gb = rasterize(geometry, scene.camera.projection_matrix(job.width / job.height), job.width, job.height,
                        dtype=job.settings.real, attributes=needs.attributes, barycentrics=needs.barycentrics,
                        backend=job.settings.rasterizer)
+        gb.made_from = GeometryKey(scene)      # what check_gbuffer compares a later scene with
         return geometry, gb
 
     def _shade_stage(self, job: FrameJob, mode, kernels, geometry, gb, lighting, clock,

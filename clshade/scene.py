@@ -6,6 +6,7 @@ All classes validate their arguments on construction (see
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -99,6 +100,16 @@ class Mesh:
         against the viewpoint in model space."""
         signs = self.outward_signs
         return None if signs is None else _topology.outward_planes(self.vertices, self.faces, signs)
+
+    @cached_property
+    def digest(self) -> bytes:
+        """16 bytes identifying the mesh's content (vertices, faces, given
+        normals), computed once: a G-buffer records it to know which geometry
+        it shows (clshade.render.GeometryKey)."""
+        h = hashlib.blake2b(digest_size=16)
+        for a in (self.vertices, self.faces, self._given_vertex_normals, self._given_face_normals):
+            h.update(b"-" if a is None else np.ascontiguousarray(a).view(np.uint8).reshape(-1))
+        return h.digest()
 
     @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -247,10 +258,10 @@ class SpotLight:
             raise ValidationError("position: a SpotLight needs a finite position (w != 0); use PointLight for w = 0")
         object.__setattr__(self, "position", tuple(pos.tolist()))
         d = v.vector("direction", self.direction, 3)
-        length = np.linalg.norm(d)
-        if not length > 0:
+        if not np.any(d != 0):
             raise ValidationError("direction: expected a non-zero spot direction, got a zero-length vector")
-        object.__setattr__(self, "direction", tuple((d / length).tolist()))
+        # its unit vector, for every finite non-zero length (1e308 and 1e-308 alike)
+        object.__setattr__(self, "direction", tuple(_normals.unit_rows(d[None])[0].tolist()))
         c = v.scalar("cutoff", self.cutoff)
         if not (0.0 <= c <= 90.0 or c == 180.0):
             raise ValidationError(f"cutoff: expected degrees in [0, 90] or exactly 180 (no cone), got {c:g}")
@@ -369,7 +380,14 @@ class Object:
 
 def check_lights(lights) -> tuple:
     """A light or a sequence of them, as a tuple of PointLight / SpotLight."""
-    lights = (lights,) if isinstance(lights, (PointLight, SpotLight)) else tuple(lights)
+    if isinstance(lights, (PointLight, SpotLight)):
+        lights = (lights,)
+    else:
+        try:
+            lights = tuple(lights)
+        except TypeError:
+            raise ValidationError(f"lights: expected a PointLight, a SpotLight or a sequence of them (may be "
+                                  f"empty), got {type(lights).__name__}") from None
     for i, light in enumerate(lights):
         if not isinstance(light, (PointLight, SpotLight)):
             raise ValidationError(f"lights[{i}]: expected a PointLight or SpotLight, got {type(light).__name__}")
@@ -385,7 +403,14 @@ class Scene:
     background: tuple = field(default=(0.0, 0.0, 0.0, 1.0))
 
     def __post_init__(self):
-        objs = (self.objects,) if isinstance(self.objects, Object) else tuple(self.objects)
+        if isinstance(self.objects, Object):
+            objs = (self.objects,)
+        else:
+            try:
+                objs = tuple(self.objects)
+            except TypeError:
+                raise ValidationError(f"objects: expected a clshade.Object or a sequence of them, got "
+                                      f"{type(self.objects).__name__}") from None
         if not objs:
             raise ValidationError("objects: expected at least one clshade.Object")
         for i, o in enumerate(objs):

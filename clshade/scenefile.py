@@ -73,7 +73,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import transforms
+from . import atomicio, transforms
 from . import validate as v
 from .errors import ValidationError
 from .scene import Camera, Material, Mesh, Object, PointLight, Scene, SpotLight
@@ -142,6 +142,14 @@ class SceneFile:
         v.choice("shading", self.shading, SHADINGS)
         v.choice("specular", self.specular, SPECULAR_MODELS)
         v.choice("precision", self.precision, PRECISIONS)
+        from .packing import toon_bands
+        if self.toon is None or isinstance(self.toon, (bool, np.bool_)):
+            if not self.toon:
+                raise ValidationError(f"toon: expected True (the lecture's bands) or a sequence of band "
+                                      f"edges, got {self.toon!r}")
+        else:        # band edges: checked now, not when save or render meets them
+            toon_bands(self.toon)
+            object.__setattr__(self, "toon", tuple(float(x) for x in np.asarray(self.toon, dtype=float)))
         meshes = tuple(self.meshes) or (None,) * len(self.scene.objects)
         if len(meshes) != len(self.scene.objects):
             raise ValidationError(f"meshes: expected one MeshRef (or None) per object, "
@@ -350,9 +358,13 @@ def _mesh_ref(where: str, t: dict, base_dir: Path) -> MeshRef:
     path = Path(spec).expanduser()
     if not path.is_absolute():
         path = base_dir / path
-    if not path.is_file():
+    if not path.exists() and not path.is_symlink():
         _fail(f"{where}.mesh", f"expected a built-in name ({', '.join(BUILTIN)}) or a mesh file path, "
                                f"got {spec!r} (no such file: {str(path)!r})")
+    try:
+        _check_file(f"{where}.mesh", path, "mesh file")
+    except FileNotFoundError as exc:
+        raise ValidationError(str(exc)) from None
     if "args" in t:
         _fail(f"{where}.args", f"applies to built-in meshes only, not to the file {spec!r}")
     return MeshRef(path=path.resolve(), keep_normals=keep, crease_angle=crease)
@@ -363,7 +375,10 @@ def load_mesh(ref: MeshRef, where: str = "mesh") -> Mesh:
     read), split at its crease angle if it has one."""
     from .shapes import BUILTIN
     if ref.name is not None:
-        mesh = BUILTIN[ref.name](**ref.args)
+        try:
+            mesh = BUILTIN[ref.name](**ref.args)
+        except ValidationError as exc:
+            raise ValidationError(f"{where.rsplit('.', 1)[0]}.args.{exc}") from None
     else:
         try:
             mesh = Mesh.read(ref.path, keep_normals=ref.keep_normals)
@@ -497,7 +512,28 @@ def loads(text: str, base_dir=".") -> SceneFile:
         doc = toml.loads(text)
     except toml.TOMLDecodeError as exc:
         raise ValidationError(f"scene file: invalid TOML: {exc}") from None
+    except RecursionError:      # tomllib parses nested arrays and inline tables recursively
+        raise ValidationError("scene file: invalid TOML: arrays or tables nested too deeply") from None
     return from_dict(doc, base_dir)
+
+
+#: Largest scene file read (a scene file holds settings, not data).
+MAX_SCENE_BYTES = 16 * 2 ** 20
+
+
+def _check_file(where: str, p: Path, what: str) -> None:
+    """Raise unless p is a regular file (through links): FileNotFoundError for
+    nothing there, ValidationError for a directory, a device or pipe (such as
+    /dev/zero, which would be read for ever) or a dangling link or loop."""
+    if p.is_symlink() and not p.exists():
+        raise ValidationError(f"{where}: {str(p)!r} is a symbolic link to nothing (dangling, or a loop)")
+    if not p.exists():
+        raise FileNotFoundError(f"{where}: no such {what}: {str(p)!r}")
+    if p.is_dir():
+        raise ValidationError(f"{where}: expected a {what}, got a directory: {str(p)!r}")
+    if not p.is_file():
+        raise ValidationError(f"{where}: expected a {what}, got {str(p)!r}, which is not a regular file "
+                              "(a device, pipe or socket)")
 
 
 def load(path) -> SceneFile:
@@ -505,15 +541,19 @@ def load(path) -> SceneFile:
     if not isinstance(path, (str, os.PathLike)):
         raise ValidationError(f"path: expected a file path, got {type(path).__name__}")
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"path: no such scene file: {str(p)!r}")
+    _check_file("path", p, "scene file")
     toml = _tomllib()
     try:
+        if p.stat().st_size > MAX_SCENE_BYTES:
+            raise ValidationError(f"path: {p.name} holds {p.stat().st_size} bytes; a scene file may hold "
+                                  f"{MAX_SCENE_BYTES} (meshes go in mesh files)")
         doc = toml.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
         raise ValidationError(f"path: {p.name} is not UTF-8 text ({exc.reason})") from None
     except toml.TOMLDecodeError as exc:
         raise ValidationError(f"{p.name}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ValidationError(f"{p.name}: invalid TOML: arrays or tables nested too deeply") from None
     sf = from_dict(doc, p.parent, p.resolve())
     return sf
 
@@ -523,8 +563,19 @@ def load(path) -> SceneFile:
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
+def _toml_string(text: str) -> str:
+    """text as a TOML basic string.  JSON's escapes are TOML's, but JSON leaves
+    U+007F (DEL) bare, which TOML forbids: it is escaped too.  Text that
+    UTF-8 cannot hold (a lone surrogate) is refused."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValidationError(f"value: {text!r} holds a lone surrogate, which a UTF-8 scene file cannot hold") from None
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
 def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.match(key) else json.dumps(key, ensure_ascii=False)
+    return key if _BARE_KEY.match(key) else _toml_string(key)
 
 
 def _toml_value(value) -> str:
@@ -538,9 +589,9 @@ def _toml_value(value) -> str:
             raise ValidationError(f"value: TOML scene files hold finite numbers only, got {x}")
         return repr(x)
     if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
+        return _toml_string(value)
     if isinstance(value, Path):
-        return json.dumps(value.as_posix(), ensure_ascii=False)
+        return _toml_string(value.as_posix())
     if isinstance(value, dict):
         return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in value.items()) + " }"
     if isinstance(value, (list, tuple, np.ndarray)):
@@ -655,14 +706,13 @@ def save(sf: SceneFile | Scene, path, **settings) -> Path:
         sf = SceneFile(sf, **settings)
     elif settings:
         raise ValidationError(f"settings: only for a Scene; got a SceneFile and {', '.join(settings)}")
-    p = Path(path)
-    if not p.parent.is_dir():
-        raise FileNotFoundError(f"path: folder does not exist: {str(p.parent)!r}")
-    mesh_paths = {}
-    for i, (obj, ref) in enumerate(zip(sf.scene.objects, sf.meshes)):
-        if ref is None:
-            target = p.with_name(f"{p.stem}-object{i}.vtp")
-            obj.mesh.to_pyvista().save(str(target))
-            mesh_paths[i] = target
-    p.write_text(dumps(sf, p.parent, mesh_paths), encoding="utf-8")
+    p = atomicio.check_target(path)
+    targets = {i: p.with_name(f"{p.stem}-object{i}.vtp") for i, ref in enumerate(sf.meshes) if ref is None}
+    for i, target in targets.items():
+        atomicio.check_target(target, f"objects[{i}]")
+    text = dumps(sf, p.parent, targets)     # everything checked before the first file is written
+    for i, target in targets.items():
+        with atomicio.replacing(target, f"objects[{i}]") as tmp:
+            sf.scene.objects[i].mesh.to_pyvista().save(str(tmp))
+    atomicio.write_text(p, text)
     return p
