@@ -17,11 +17,12 @@ from .frame import Frame
 from .render import Renderer
 from .settings import PRECISIONS, RASTERIZERS, SHADINGS, SPECULAR_MODELS
 from .scene import Camera, Material, Mesh, Object, PointLight, Scene, SpotLight
+from .target import Target
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Camera", "DeviceError", "Frame", "GBuffer", "KernelBuildError", "Material", "Mesh",
     "NoOpenCLError", "Object", "PointLight", "PRECISIONS", "PrecisionError", "RASTERIZERS", "Renderer",
-    "SHADINGS", "SPECULAR_MODELS", "Scene", "SpotLight", "ValidationError",
+    "SHADINGS", "SPECULAR_MODELS", "Scene", "SpotLight", "Target", "ValidationError",
 ]

@@ -207,16 +207,18 @@ def _view(args) -> int:
 
 def _devices(_args) -> int:
     from rich.table import Table
-    from .device import all_devices, find_device
-    import pyopencl as cl
+    from .device import all_devices, find_device, kind
+    from .target import Target
     default = find_device()
     table = Table(title="OpenCL devices (* = default)", title_justify="left")
-    for col in ("", "device", "type", "platform", "version", "units", "memory", "fp64"):
+    for col in ("", "device", "type", "platform", "version", "units", "memory", "fp64", "points/item, path"):
         table.add_column(col)
     for d in all_devices():
-        table.add_row("*" if d == default else "", d.name.strip(), cl.device_type.to_string(d.type),
+        t = Target.for_device(d)
+        table.add_row("*" if d == default else "", d.name.strip(), kind(d),
                       d.platform.name.strip(), d.platform.version.strip(), str(d.max_compute_units),
-                      f"{d.global_mem_size // 2**20} MiB", "yes" if d.double_fp_config else "no")
+                      f"{d.global_mem_size // 2**20} MiB", "yes" if t.fp64 else "no",
+                      f"{t.points_per_item}, {'portable' if t.portable else 'PoCL 3.0'}")
     console = _console()
     console.print(table)
     console.print("Choose another with --device NAME or CLSHADE_DEVICE=NAME (a substring of the "

@@ -3,7 +3,13 @@
 Order of preference: an explicit ``device`` argument (a ``pyopencl.Device`` or a
 substring of a platform or device name), then the ``CLSHADE_DEVICE``
 environment variable (the same substring), then pyopencl's own
-``PYOPENCL_CTX``, then PoCL's CPU device, then the first device found.
+``PYOPENCL_CTX``, then PoCL's CPU device, then the first device found that
+is not a simulator (Oclgrind checks every access, far too slowly to be a
+default), then any device.
+
+Importing this module registers Intel's CPU runtime from PyPI with the ICD
+loader when it is installed (clshade.icd: one environment variable, before
+the first platform enumeration).
 """
 from __future__ import annotations
 
@@ -12,6 +18,10 @@ import os
 import pyopencl as cl
 
 from .errors import NoOpenCLError
+from .icd import register_intel_cpu
+
+# before anything enumerates platforms: the ICD loader reads its environment once
+register_intel_cpu()
 
 HOW_TO_GET_OPENCL = (
     "Install an OpenCL platform: `pip install pocl-binary-distribution` (PoCL, a CPU "
@@ -43,10 +53,21 @@ def all_devices() -> list:
     return out
 
 
+def kind(device) -> str:
+    """The device's type in a word: simulator (Oclgrind, which reports every
+    type bit), CPU, GPU, accelerator or other."""
+    if is_simulator(device):
+        return "simulator"
+    for name in ("CPU", "GPU", "ACCELERATOR"):
+        if device.type & getattr(cl.device_type, name):
+            return name if name != "ACCELERATOR" else "accelerator"
+    return "other"
+
+
 def describe(device) -> str:
     """One line: device name, type, platform and driver version."""
-    kind = cl.device_type.to_string(device.type)
-    return (f"{device.name.strip()} [{kind}] on {device.platform.name.strip()} "
+    kind_ = kind(device)
+    return (f"{device.name.strip()} [{kind_}] on {device.platform.name.strip()} "
             f"({device.platform.version.strip()}; driver {device.driver_version.strip()})")
 
 
@@ -74,4 +95,9 @@ def find_device(device=None):
         return hits[0]
     pocl_cpu = [d for d in devices if "portable computing language" in d.platform.name.lower()
                 and d.type & cl.device_type.CPU]
-    return (pocl_cpu or devices)[0]
+    return (pocl_cpu or [d for d in devices if not is_simulator(d)] or devices)[0]
+
+
+def is_simulator(device) -> bool:
+    """Whether device is a simulator (Oclgrind), not hardware: never a default, never benchmarked."""
+    return "oclgrind" in device.platform.name.lower()

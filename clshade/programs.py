@@ -63,9 +63,12 @@ def build_options(precision: str = "float", specular: str = "blinn", toon: bool 
 class ProgramCache:
     """Built programs and their kernels for one context, shared by a Renderer."""
 
-    def __init__(self, context: cl.Context):
+    def __init__(self, context: cl.Context, target=None):
+        from .target import Target
         self.context = context
         self.device = context.devices[0]
+        # the device's paths (clshade.target): their options go into every build
+        self.target = Target.for_device(self.device) if target is None else target
         self._folder = kernel_dir()
         self._digest = _sources_digest(self._folder)
         self._kernels: dict = {}
@@ -73,7 +76,7 @@ class ProgramCache:
         self.builds = 0          # how many programs this cache compiled (the tests read it)
 
     def supports_double(self) -> bool:
-        return bool(self.device.double_fp_config) or "cl_khr_fp64" in self.device.extensions
+        return self.target.fp64
 
     def variants(self) -> list:
         """(source file, build options) of every variant built so far."""
@@ -97,7 +100,7 @@ class ProgramCache:
             raise PrecisionError(
                 f"precision='double' needs cl_khr_fp64, which {self.device.name.strip()} "
                 f"does not support; use precision='float'")
-        full = ("-I", str(self._folder), f"-DCLSHADE_SOURCES={self._digest}") + tuple(options)
+        full = ("-I", str(self._folder), f"-DCLSHADE_SOURCES={self._digest}") + self.target.options() + tuple(options)
         program = cl.Program(self.context, abi.header() + text)
         try:
             program.build(options=list(full))

@@ -33,6 +33,7 @@ from .scene import Scene
 from .settings import (DEFAULT_RASTERIZER, PRECISIONS, SHADINGS, SPECULAR_MODELS,  # noqa: F401 - re-exported
                        FrameSettings, check_rasterizer, frame_settings)
 from .shading import MODES, FrameJob, frame_lighting, lighting_args
+from .target import LAUNCH_MULTIPLE, Target
 
 #: Bytes per pixel a frame holds at once, in units of the real type's size:
 #: G-buffer planes (position, normal, barycentrics: 9), colour (4) on host and
@@ -45,9 +46,11 @@ real_dtype = abi.real_dtype
 
 
 def _launch_size(n: int) -> int:
-    """Global work size for n items: a multiple of 64, so the device can pick
-    full work-groups (kernels clamp or guard the excess)."""
-    return ((max(n, 1) + 63) // 64) * 64
+    """Global work size for n items: a multiple of 64 (LAUNCH_MULTIPLE), so
+    the device can pick full work-groups, and so can a target's work-group
+    size, a divisor of it (kernels clamp or guard the excess)."""
+    m = LAUNCH_MULTIPLE
+    return ((max(n, 1) + m - 1) // m) * m
 
 
 class _Stopwatch:
@@ -108,35 +111,45 @@ class Renderer:
     would otherwise lose its first-hit faces).
     rasterizer: the host rasterizer of every frame unless render() is told
     otherwise, one of clshade.settings.RASTERIZERS.
-    zero_copy: None (decide: yes on CPU devices), True or False: kernels use
-    the host arrays in place (CL_MEM_USE_HOST_PTR) instead of copies.
-    vector_width: None (decide, see vector_width()) or 1: points per
-    work-item of the lighting kernels; 1 forces the scalar build."""
+    target: how to drive the device (clshade.target.Target: zero-copy,
+    fp64, points per work-item, kernel path, work-group size, defines);
+    None: Target.for_device(device).
+    zero_copy: None (the target's), True or False: kernels use the host
+    arrays in place (CL_MEM_USE_HOST_PTR) instead of copies; shorthand for
+    target.replace(zero_copy=...).
+    vector_width: None (the target's, see vector_width()) or 1: points per
+    work-item of the lighting kernels; 1 forces the scalar build (shorthand
+    for target.replace(points_per_item=1))."""
 
-    def __init__(self, device=None, *, skip_hidden_faces: bool = True, rasterizer: str = DEFAULT_RASTERIZER,
-                 zero_copy: bool | None = None, vector_width: int | None = None):
+    def __init__(self, device=None, *, target: Target | None = None, skip_hidden_faces: bool = True,
+                 rasterizer: str = DEFAULT_RASTERIZER, zero_copy: bool | None = None,
+                 vector_width: int | None = None):
         self.skip_hidden_faces = bool(skip_hidden_faces)
         self.rasterizer = check_rasterizer(rasterizer)
         if zero_copy not in (None, True, False):
             raise ValidationError(f"zero_copy: expected None (decide), True or False, got {zero_copy!r}")
         if vector_width not in (None, 1):
             raise ValidationError(f"vector_width: expected None (decide) or 1 (scalar kernels), got {vector_width!r}")
-        self._forced_vector_width = vector_width
+        if target is not None and not isinstance(target, Target):
+            raise ValidationError(f"target: expected None or a clshade.Target, got {type(target).__name__}")
         self.device = find_device(device)
+        target = Target.for_device(self.device) if target is None else target
+        if zero_copy is not None:
+            target = target.replace(zero_copy=bool(zero_copy))
+        if vector_width is not None:
+            target = target.replace(points_per_item=vector_width)
+        self.target = target
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context,
                                      properties=cl.command_queue_properties.PROFILING_ENABLE)
-        self.programs = ProgramCache(self.context)
+        self.programs = ProgramCache(self.context, target)
         # kernels are shared by every frame: setting a kernel's arguments and
         # enqueueing it must not interleave with another thread's
         self._enqueue_lock = threading.Lock()
-        # A CPU device works on host memory: buffers then wrap the numpy arrays
-        # (CL_MEM_USE_HOST_PTR) instead of copying them in and out.
-        is_cpu = bool(self.device.type & cl.device_type.CPU)
-        self.memory = DeviceMemory(self.context, self.queue, is_cpu if zero_copy is None else zero_copy)
+        self.memory = DeviceMemory(self.context, self.queue, target.zero_copy)
 
     def __repr__(self) -> str:
-        return f"Renderer({describe(self.device)})"
+        return f"Renderer({describe(self.device)}; {self.target.describe()})"
 
     # -- the device ----------------------------------------------------------
     def enqueue(self, kernel, n: int, args: dict, events: list | None = None) -> cl.Event:
@@ -146,7 +159,8 @@ class Renderer:
         ordered = abi.ordered(kernel.function_name, args)
         with self._enqueue_lock:
             kernel.set_args(*ordered)
-            event = cl.enqueue_nd_range_kernel(self.queue, kernel, (_launch_size(n),), None)
+            local = None if self.target.work_group is None else (self.target.work_group,)
+            event = cl.enqueue_nd_range_kernel(self.queue, kernel, (_launch_size(n),), local)
         if events is not None:
             events.append(event)
         return event
@@ -179,17 +193,17 @@ class Renderer:
                                   + " and ".join(problems) + "; render a smaller image")
 
     def vector_width(self, n: int, precision: str, row: int | None = None) -> int:
-        """Points per work-item (lighting.h's VW): 8, explicit SIMD, on CPU
-        devices, whose OpenCL vectorisers give up on the lighting loop; 1 on
-        GPUs, which spread work-items over their lanes themselves.  1 also for
-        fewer than 8 points, for tiled shading when rows (of length row)
-        would split a work-item's pixels between tiles, for double precision
-        (PoCL 3.0's double8 pow() returns Inf and NaN), and when the
-        Renderer was made with vector_width=1."""
-        if (self._forced_vector_width == 1 or not self.device.type & cl.device_type.CPU or n < 8
-                or (row is not None and row % 8) or precision == "double"):
+        """Points per work-item (lighting.h's VW): the target's points_per_item
+        (8, explicit SIMD, on CPU devices whose OpenCL vectorisers give up on
+        the lighting loop; 1 on GPUs, which spread work-items over their
+        lanes themselves), but 1 for fewer than 8 points, for tiled shading
+        when rows (of length row) would split a work-item's pixels between
+        tiles, and for double precision (PoCL 3.0's double8 pow() returns
+        Inf and NaN)."""
+        vw = self.target.points_per_item
+        if vw == 1 or n < vw or (row is not None and row % vw) or precision == "double":
             return 1
-        return 8
+        return vw
 
     # -- public API --------------------------------------------------------
     def shade_points(self, positions, normals, material, lights, *, specular="blinn",

@@ -33,6 +33,13 @@
  *   TILED              (shade_pixels) range-limited lights come per screen tile
  *   VW                 points per work-item: 1, or 8 for explicit SIMD (CPU
  *                      devices: PoCL's own vectoriser gives up on this kernel)
+ * Device paths (clshade/target.py chooses them per device):
+ *   CLSHADE_PORTABLE   OpenCL's own sqrt, fabs, vload/vstore; without it, the
+ *                      PoCL 3.0 path: clang builtins and element loads, since
+ *                      PoCL 3.0's library versions are out-of-line calls
+ *   CLSHADE_POWR       float powers with OpenCL's powr() instead of clshade's
+ *                      own log2/exp2 polynomials
+ *   CLSHADE_NO_BUILTINS  no clang builtins (implied by CLSHADE_PORTABLE)
  *
  * Numerical contract (docs/design.md, section 3; the constants come from
  * clshade/abi.py, which clshade/reference.py shares):
@@ -97,6 +104,8 @@ typedef int8 intv;
  * registers around it. */
 #if VW == 1
 #define LOADV(p, off) ((p)[off])
+#elif defined(CLSHADE_PORTABLE)
+#define LOADV(p, off) vload8(0, (p) + (off))
 #else
 #define LOADV(p, off) clshade_loadv((p) + (off))
 CLSHADE_INLINE realv clshade_loadv(__global const real *p)
@@ -111,7 +120,7 @@ CLSHADE_INLINE realv clshade_loadv(__global const real *p)
  * each call spills every live vector register.  Vector code applies the
  * builtin per lane, which LLVM turns back into one vector instruction.
  * Same IEEE results either way. */
-#if defined(__clang__) && !defined(CLSHADE_NO_BUILTINS)
+#if defined(__clang__) && !defined(CLSHADE_NO_BUILTINS) && !defined(CLSHADE_PORTABLE)
 #ifdef CLSHADE_DOUBLE
 #define R_SQRT1(x) __builtin_sqrt(x)
 #define R_FABS1(x) __builtin_fabs(x)
@@ -235,7 +244,11 @@ CLSHADE_INLINE realv clshade_pow01(realv x, realv y)
      * below it; snap those to 1, or 1^1e4 would lose 0.1% */
     x = SEL(x >= 1.0f - 2e-7f, 1, x);
 #endif
+#ifdef CLSHADE_POWR
+    const realv p = powr(R_MAX(x, RV(1e-30f)), y);
+#else
     const realv p = clshade_exp2f(y * clshade_log2f(R_MAX(x, RV(1e-30f))));
+#endif
 #endif
     return SEL(y == 0, 1, SEL(x > 0, p, 0));
 }
@@ -450,14 +463,22 @@ CLSHADE_INLINE void clshade_light(realv px, realv py, realv pz,
  * vload4/vstore4 are out-of-line calls. */
 CLSHADE_INLINE real4 clshade_load_rgba(__global const real *colors, size_t i)
 {
+#ifdef CLSHADE_PORTABLE
+    return vload4(i, colors);
+#else
     __global const real *p = colors + 4 * i;
     return (real4)(p[0], p[1], p[2], p[3]);
+#endif
 }
 
 CLSHADE_INLINE void clshade_put_rgba(__global real *colors, size_t i, real4 c)
 {
+#ifdef CLSHADE_PORTABLE
+    vstore4(c, i, colors);
+#else
     __global real *p = colors + 4 * i;
     p[0] = c.x; p[1] = c.y; p[2] = c.z; p[3] = c.w;
+#endif
 }
 
 /* Store VW points' colours as RGBA interleaved (4 * VW reals from out). */
@@ -472,7 +493,6 @@ CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, rea
      * (points j and j + 4).  Written lane by lane, the same transpose took
      * twice the shuffles (one-light kernel 13% slower); general shuffle2()
      * calls cost about as much as the rest of that kernel. */
-    __global float4 *o = (__global float4 *)out;
     const float8 rg_lo = (float8)(r.s0, g.s0, r.s1, g.s1, r.s4, g.s4, r.s5, g.s5);
     const float8 rg_hi = (float8)(r.s2, g.s2, r.s3, g.s3, r.s6, g.s6, r.s7, g.s7);
     const float8 ba_lo = (float8)(b.s0, a.s0, b.s1, a.s1, b.s4, a.s4, b.s5, a.s5);
@@ -481,14 +501,25 @@ CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, rea
     const float8 p15 = (float8)(rg_lo.s23, ba_lo.s23, rg_lo.s67, ba_lo.s67);
     const float8 p26 = (float8)(rg_hi.s01, ba_hi.s01, rg_hi.s45, ba_hi.s45);
     const float8 p37 = (float8)(rg_hi.s23, ba_hi.s23, rg_hi.s67, ba_hi.s67);
+#ifdef CLSHADE_PORTABLE
+    vstore4(p04.lo, 0, out); vstore4(p15.lo, 1, out); vstore4(p26.lo, 2, out); vstore4(p37.lo, 3, out);
+    vstore4(p04.hi, 4, out); vstore4(p15.hi, 5, out); vstore4(p26.hi, 6, out); vstore4(p37.hi, 7, out);
+#else
+    __global float4 *o = (__global float4 *)out;
     o[0] = p04.lo; o[1] = p15.lo; o[2] = p26.lo; o[3] = p37.lo;
     o[4] = p04.hi; o[5] = p15.hi; o[6] = p26.hi; o[7] = p37.hi;
+#endif
 #else
     /* one 4-vector per point, from the lanes of the channel vectors */
-    __global double4 *o = (__global double4 *)out;
 #define RGBA4(j) ((double4)(r.s##j, g.s##j, b.s##j, a.s##j))
+#ifdef CLSHADE_PORTABLE
+    vstore4(RGBA4(0), 0, out); vstore4(RGBA4(1), 1, out); vstore4(RGBA4(2), 2, out); vstore4(RGBA4(3), 3, out);
+    vstore4(RGBA4(4), 4, out); vstore4(RGBA4(5), 5, out); vstore4(RGBA4(6), 6, out); vstore4(RGBA4(7), 7, out);
+#else
+    __global double4 *o = (__global double4 *)out;
     o[0] = RGBA4(0); o[1] = RGBA4(1); o[2] = RGBA4(2); o[3] = RGBA4(3);
     o[4] = RGBA4(4); o[5] = RGBA4(5); o[6] = RGBA4(6); o[7] = RGBA4(7);
+#endif
 #undef RGBA4
 #endif
 }

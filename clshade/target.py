@@ -1,0 +1,150 @@
+"""What differs between OpenCL devices, in one place: the target description.
+
+A :class:`Target` says how clshade drives one device: whether buffers wrap
+host memory, whether double precision is there, how many points a lighting
+work-item shades, which of the kernels' device paths to compile and the
+work-group size.  :meth:`Target.for_device` chooses it from the device;
+callers override any field (``Renderer(device, target=Target.for_device(d)
+.replace(points_per_item=1))``), and tests and the benchmark choose kernel
+paths only through it.
+
+Kernel paths (kernels/lighting.h):
+
+- ``portable=False``: the PoCL 3.0 path.  PoCL 3.0's library ``sqrt``,
+  ``fabs``, ``vload8``, ``vload4`` and ``vstore4`` are out-of-line calls that
+  spill every vector register, so the kernels use clang builtins and
+  element loads instead.
+- ``portable=True``: OpenCL's own ``sqrt``, ``fabs``, ``vload``/``vstore``
+  (``-DCLSHADE_PORTABLE``), for every other device.  Oclgrind needs it: it
+  cannot link the ``llvm.sqrt`` intrinsics the builtins become.
+- ``pow``: float powers with clshade's own log2/exp2 polynomials
+  (``"poly"``; PoCL's ``pow`` is a scalar library call, about 40 times
+  slower) or OpenCL's ``powr`` (``"powr"``, ``-DCLSHADE_POWR``).  Double
+  precision always uses ``pow``.
+
+The choices per device were made by measurement (bench/: the
+results file of each device records the target it ran with).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from .errors import ValidationError
+
+#: Points per lighting work-item the kernels are written for (lighting.h's VW).
+POINTS_PER_ITEM = (1, 8)
+#: Float power functions (see the module docstring).
+POWS = ("poly", "powr")
+#: Work-items a launch is rounded up to (whole work-groups of any size up to this divide it).
+LAUNCH_MULTIPLE = 64
+
+
+def runtime(device) -> str:
+    """Which OpenCL implementation runs device: 'pocl', 'intel-cpu', 'oclgrind' or 'other'."""
+    import pyopencl as cl
+    platform = device.platform.name.lower()
+    if "portable computing language" in platform or platform.startswith("pocl"):
+        return "pocl"
+    if "oclgrind" in platform:
+        return "oclgrind"
+    if "intel" in platform and device.type & cl.device_type.CPU:
+        return "intel-cpu"
+    return "other"
+
+
+@dataclass(frozen=True)
+class Target:
+    """How clshade drives one OpenCL device.
+
+    zero_copy: buffers wrap the host arrays (CL_MEM_USE_HOST_PTR) instead of
+    copying (right for CPU devices, which work on host memory).
+    fp64: the device runs double precision (precision='double').
+    points_per_item: 8 (explicit SIMD, float8; for devices whose vectoriser
+    gives up on the lighting loop) or 1 (scalar work-items, which the
+    device spreads over its lanes itself).  Small point sets, double
+    precision and tiled frames whose rows would split a work-item between
+    tiles use 1 regardless (Renderer.vector_width).
+    portable: OpenCL's own sqrt/fabs/vload/vstore (True) or the PoCL 3.0
+    path of clang builtins and element loads (False).
+    pow: "poly" (clshade's log2/exp2) or "powr" (OpenCL's powr) for float powers.
+    work_group: local work size of every launch, or None (the runtime decides).
+    defines: extra preprocessor defines ("NAME" or "NAME=VALUE") for every program.
+    name: what the description was made for (shown by describe())."""
+    zero_copy: bool = True
+    fp64: bool = True
+    points_per_item: int = 1
+    portable: bool = True
+    pow: str = "poly"
+    work_group: int | None = None
+    defines: tuple = ()
+    name: str = "custom"
+
+    def __post_init__(self):
+        for flag in ("zero_copy", "fp64", "portable"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValidationError(f"target.{flag}: expected True or False, got {getattr(self, flag)!r}")
+        if self.points_per_item not in POINTS_PER_ITEM:
+            raise ValidationError(f"target.points_per_item: expected one of {POINTS_PER_ITEM}, "
+                                  f"got {self.points_per_item!r}")
+        if self.pow not in POWS:
+            raise ValidationError(f"target.pow: expected one of {POWS}, got {self.pow!r}")
+        wg = self.work_group
+        if wg is not None and (not isinstance(wg, int) or isinstance(wg, bool) or wg < 1
+                               or LAUNCH_MULTIPLE % wg):
+            raise ValidationError(f"target.work_group: expected None or a divisor of {LAUNCH_MULTIPLE}, got {wg!r}")
+        if not isinstance(self.defines, tuple) or not all(
+                isinstance(d, str) and d and " " not in d and not d.startswith("-") for d in self.defines):
+            raise ValidationError(f"target.defines: expected a tuple of 'NAME' or 'NAME=VALUE' strings, "
+                                  f"got {self.defines!r}")
+
+    @classmethod
+    def for_device(cls, device) -> "Target":
+        """The description clshade uses for device unless told otherwise."""
+        import pyopencl as cl
+        is_cpu = bool(device.type & cl.device_type.CPU)
+        fp64 = bool(device.double_fp_config) or "cl_khr_fp64" in device.extensions
+        kind = runtime(device)
+        if kind == "pocl":
+            # PoCL 3.0: its vectoriser gives up on the lighting loop (explicit
+            # float8 instead), and its library calls spill (the PoCL 3.0 path)
+            return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=8 if is_cpu else 1, portable=False,
+                       name="pocl-cpu" if is_cpu else "pocl")
+        if kind == "intel-cpu":
+            # Intel's CPU runtime: explicit float8 is still faster than its own
+            # vectoriser on this kernel; its library functions are inline (the
+            # portable path), and powr is its vector SVML call (measured: see
+            # the results file of the Intel device in bench/results/)
+            return cls(zero_copy=True, fp64=fp64, points_per_item=8, portable=True, pow="poly",
+                       name="intel-cpu")
+        if kind == "oclgrind":
+            # a simulator: the portable path (it cannot link LLVM intrinsics),
+            # scalar work-items, copies (every access is checked either way)
+            return cls(zero_copy=False, fp64=fp64, points_per_item=1, portable=True, name="oclgrind")
+        return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=1, portable=True,
+                   name="cpu" if is_cpu else "gpu")
+
+    def replace(self, **changes) -> "Target":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def options(self) -> tuple:
+        """The compiler options every program is built with on this target."""
+        out = []
+        if self.portable:
+            out.append("-DCLSHADE_PORTABLE")
+        if self.pow == "powr":
+            out.append("-DCLSHADE_POWR")
+        return tuple(out) + tuple(f"-D{d}" for d in self.defines)
+
+    def describe(self) -> str:
+        """One line: the fields that matter."""
+        return (f"{self.name}: {self.points_per_item} point{'s' if self.points_per_item > 1 else ''} per "
+                f"work-item, {'portable' if self.portable else 'PoCL 3.0'} path, pow={self.pow}, "
+                f"work-group {self.work_group or 'runtime'}, {'zero-copy' if self.zero_copy else 'copies'}, "
+                f"fp64 {'yes' if self.fp64 else 'no'}"
+                + (f", defines {' '.join(self.defines)}" if self.defines else ""))
+
+    def as_dict(self) -> dict:
+        """The fields, for results files."""
+        return {**dataclasses.asdict(self), "defines": list(self.defines)}
