@@ -201,13 +201,15 @@ typedef int intv;
  * scalar library call that costs ~40x this. */
 CLSHADE_INLINE realv clshade_log2f(realv x)
 {
-    const intv bits = AS_INTV(x);
-    intv e = ((bits >> 23) & 0xff) - 127;
-    realv m = AS_REALV((bits & 0x007fffff) | 0x3f800000);      /* [1, 2) */
-    /* a true comparison is 1 in scalar code and -1 (all bits) in vector code */
-    const intv big = (VW == 1) ? (intv)(m > 1.41421356f) : -(intv)(m > 1.41421356f);
-    m = SEL(m > 1.41421356f, m * 0.5f, m);
-    e += big;
+    /* x = 2^e m with m in [sqrt(1/2), sqrt(2)), in integer arithmetic only:
+     * adding 0x3f800000 - 0x3f3504f4 carries into the exponent exactly when
+     * the mantissa of x is above sqrt(2) (as a float, 0x3fb504f3), and the
+     * low 23 bits plus 0x3f3504f4 are then m / 2.  No comparison is turned
+     * into an integer: Oclgrind 21.10 evaluates -(int8)(a > b), and the
+     * zero-extension clang makes of it, as 255 instead of 1 (docs/devices.md). */
+    const intv bits = AS_INTV(x) + (0x3f800000 - 0x3f3504f4);
+    const intv e = (bits >> 23) - 127;
+    const realv m = AS_REALV((bits & 0x007fffff) + 0x3f3504f4);
     const realv s = (m - 1.0f) / (m + 1.0f);
     const realv s2 = s * s;
     const realv series = s * (2.0f + s2 * (0.666666667f + s2 * (0.4f + s2 * (0.285714286f
