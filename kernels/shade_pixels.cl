@@ -45,7 +45,10 @@ __kernel void shade_pixels(SHADE_PIXELS_PARAMS)
     }
     int begin = 0, end = 0;
 #ifdef TILED
-    const int x = (int)(base % (size_t)image_width), y = (int)(base / (size_t)image_width);
+    /* x from y rather than with %: clang turns a / and % pair into an LLVM
+     * freeze instruction, which Oclgrind 21.10's uninitialised-value check
+     * cannot run (docs/devices.md) */
+    const int y = (int)(base / (size_t)image_width), x = (int)(base - (size_t)y * (size_t)image_width);
     const int tile = (y / TILE_SIZE) * tiles_x + x / TILE_SIZE;
     begin = tile_offsets[tile];
     end = tile_offsets[tile + 1];
