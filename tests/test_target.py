@@ -1,0 +1,130 @@
+"""The target description (clshade.target): chosen from the device,
+overridable, and the kernels' two paths (PoCL 3.0's and the portable one)
+agreeing within the float contract on the PoCL device."""
+from __future__ import annotations
+
+import numpy as np
+import pyopencl as cl
+import pytest
+
+import clshade
+from clshade import icd, reference
+from clshade.device import find_device, is_simulator
+from clshade.target import Target, runtime
+
+from conftest import DOUBLE_TOL, FAST_TOL, FLOAT_TOL, simple_scene
+
+
+def _scene():
+    lights = [clshade.PointLight((2, 3, 4), attenuation=(1, 0.05, 0.01)),
+              clshade.SpotLight((0, 3, 1), direction=(0, -1, -0.3), cutoff=35, exponent=4, ambient=(0, 0, 0)),
+              clshade.PointLight((-1, 0.5, 0.5, 0), diffuse=(0.2, 0.2, 0.3))]
+    return simple_scene(material=clshade.Material(specular=(0.8, 0.8, 0.8), shininess=37), lights=lights)
+
+
+def test_pocl_cpu_gets_the_pocl_path_8_wide_and_zero_copy(renderer):
+    if runtime(renderer.device) != "pocl" or not renderer.device.type & cl.device_type.CPU:
+        pytest.skip("the suite's device is not PoCL's CPU device")
+    t = renderer.target
+    assert (t.portable, t.points_per_item, t.zero_copy, t.pow) == (False, 8, True, "poly")
+    assert t == Target.for_device(renderer.device)
+    assert renderer.vector_width(1 << 20, "float") == 8
+    assert renderer.vector_width(7, "float") == 1            # fewer points than a work-item's
+    assert renderer.vector_width(1 << 20, "double") == 1
+    assert renderer.vector_width(1 << 20, "float", row=20) == 1   # rows would split a work-item's pixels
+
+
+def test_options_name_the_paths_and_defines():
+    assert Target(portable=False).options() == ()
+    assert Target(portable=True, pow="powr", defines=("A", "B=2")).options() == (
+        "-DCLSHADE_PORTABLE", "-DCLSHADE_POWR", "-DA", "-DB=2")
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"points_per_item": 4}, "points_per_item"), ({"pow": "native"}, "pow"), ({"zero_copy": 1}, "zero_copy"),
+    ({"work_group": 48}, "work_group"), ({"work_group": True}, "work_group"), ({"defines": ["X"]}, "defines"),
+    ({"defines": ("-DX",)}, "defines")])
+def test_bad_fields_are_refused_by_name(changes, field):
+    with pytest.raises(clshade.ValidationError, match=f"target.{field}"):
+        Target(**changes)
+
+
+def test_renderer_takes_a_target_and_the_shorthands_override_it(renderer):
+    t = Target.for_device(renderer.device).replace(points_per_item=1, zero_copy=False)
+    r = clshade.Renderer(renderer.device, target=t)
+    assert r.target is t and r.memory.zero_copy is False and r.vector_width(1 << 20, "float") == 1
+    assert r.programs.target is t
+    r2 = clshade.Renderer(renderer.device, target=t.replace(points_per_item=8), vector_width=1, zero_copy=True)
+    assert r2.target.points_per_item == 1 and r2.target.zero_copy is True
+    with pytest.raises(clshade.ValidationError, match="target"):
+        clshade.Renderer(renderer.device, target={"portable": True})
+
+
+@pytest.mark.parametrize("precision", clshade.PRECISIONS)
+@pytest.mark.parametrize("shading", clshade.SHADINGS)
+def test_portable_and_pocl_paths_agree_within_the_contract(renderer, shading, precision):
+    """The same frames from the PoCL 3.0 path (clang builtins, element loads),
+    the portable path (OpenCL's sqrt, fabs, vload/vstore) and the portable
+    path with OpenCL's powr, against each other and the float64 reference."""
+    scene = _scene()
+    base = Target.for_device(renderer.device)
+    tol = {"float": FLOAT_TOL, "fast": FAST_TOL, "double": DOUBLE_TOL}[precision]
+    want, _ = reference.render(scene, 48, 32, shading=shading)
+    frames = {}
+    for name, target in {"pocl": base.replace(portable=False), "portable": base.replace(portable=True),
+                         "powr": base.replace(portable=True, pow="powr")}.items():
+        r = clshade.Renderer(renderer.device, target=target)
+        frames[name] = r.render(scene, 48, 32, shading=shading, precision=precision).color
+        diff = np.abs(frames[name] - want)
+        if shading == "toon":     # pixels on a band edge may round either way
+            diff = np.sort(diff.reshape(-1))[: int(diff.size * 0.995)]
+        assert diff.max() <= tol, name
+    if precision != "fast":
+        # sqrt and fabs are IEEE either way, and the loads and stores move the same bits
+        np.testing.assert_array_equal(frames["pocl"], frames["portable"])
+    else:
+        assert np.abs(frames["pocl"] - frames["portable"]).max() <= FAST_TOL
+
+
+def test_a_work_group_size_gives_the_same_frame(renderer):
+    scene = _scene()
+    t = Target.for_device(renderer.device)
+    a = clshade.Renderer(renderer.device, target=t).render(scene, 40, 24).color
+    b = clshade.Renderer(renderer.device, target=t.replace(work_group=16)).render(scene, 40, 24).color
+    np.testing.assert_array_equal(a, b)
+
+
+def test_the_default_device_is_never_a_simulator(monkeypatch):
+    monkeypatch.delenv("CLSHADE_DEVICE", raising=False)
+    monkeypatch.delenv("PYOPENCL_CTX", raising=False)
+    assert not is_simulator(find_device())
+
+
+def test_intel_registration_adds_the_library_once_and_can_be_turned_off(monkeypatch, tmp_path):
+    lib = tmp_path / "libintelocl.so"
+    lib.write_bytes(b"")
+    monkeypatch.setattr(icd, "intel_cpu_library", lambda: lib)
+    monkeypatch.setattr(icd, "_vendor_folders", lambda: [tmp_path / "vendors"])
+    monkeypatch.setenv("OCL_ICD_FILENAMES", "/some/other/libfoo.so")
+    monkeypatch.setenv(icd.SWITCH, "0")
+    assert icd.register_intel_cpu() is None
+    monkeypatch.delenv(icd.SWITCH)
+    assert icd.register_intel_cpu() == lib
+    assert icd.register_intel_cpu() is None            # already listed
+    import os
+    assert os.environ["OCL_ICD_FILENAMES"] == f"/some/other/libfoo.so:{lib}"
+
+
+def test_intel_registration_leaves_a_runtime_the_loader_finds_alone(monkeypatch, tmp_path):
+    lib = tmp_path / "libintelocl.so"
+    lib.write_bytes(b"")
+    vendors = tmp_path / "vendors"
+    vendors.mkdir()
+    (vendors / "intel-cpu.icd").write_text(f"{lib}\n")
+    monkeypatch.setattr(icd, "intel_cpu_library", lambda: lib)
+    monkeypatch.setattr(icd, "_vendor_folders", lambda: [vendors])
+    monkeypatch.delenv("OCL_ICD_FILENAMES", raising=False)
+    assert icd.register_intel_cpu() is None
+    # the placeholder path intel-opencl-rt ships does not count
+    (vendors / "intel-cpu.icd").write_text("/opt/anaconda1anaconda2anaconda3/lib/libintelocl.so\n")
+    assert icd.register_intel_cpu() == lib
