@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean offscreen-gl
+.PHONY: demo test bench intel clean offscreen-gl
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,6 +20,11 @@ test: $(STAMP) offscreen-gl
 
 bench: $(STAMP)
 	$(PY) -m bench
+
+# Intel's oneAPI OpenCL CPU runtime from PyPI (clshade registers it with the ICD loader on import)
+intel: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,bench,intel]'
+	$(PY) -m clshade.cli devices
 
 # pyvista draws off screen (tests, `clshade compare`) through VTK's EGL or OSMesa
 # back end, which needs Mesa's libraries at run time; a bare machine may lack them.

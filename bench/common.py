@@ -72,6 +72,15 @@ def environment(device, argv=None, quick=False) -> dict:
     }
 
 
+def bench_devices(names=None) -> list:
+    """The devices --device names (substrings; None or "all": every device
+    found but simulators, whose timings mean nothing)."""
+    from clshade.device import all_devices, find_device, is_simulator
+    if not names or list(names) == ["all"]:
+        return [d for d in all_devices() if not is_simulator(d)]
+    return [find_device(n) for n in names]
+
+
 def device_slug(device) -> str:
     """File-name form of a device: platform and device name, lower case."""
     plat = device.platform.name.lower()

@@ -2,8 +2,9 @@
 
     python -m bench [--device NAME ...] [--suite NAME ...] [--quick] [--no-report]
 
---device   an OpenCL device or platform name substring (repeatable); default:
-           every OpenCL device found, one after the other
+--device   an OpenCL device or platform name substring (repeatable), or all;
+           default (and all): every OpenCL device found but simulators
+           (Oclgrind), one after the other
 --suite    accuracy, throughput, endtoend, scaling, stages, resources (repeatable);
            default: all
 --quick    small sizes and few repeats (the whole run in a few minutes
@@ -73,6 +74,7 @@ def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "imag
     from . import common
     renderer = common.KernelTimer(device)
     env = common.environment(device, argv, quick)
+    env["target"] = renderer.target.as_dict()      # the per-device choices the numbers were made with
     slug = common.device_slug(device)
     path = results / f"{slug}.json"
     data = load_results(path)
@@ -105,7 +107,8 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
     parser.add_argument("--device", action="append", default=None,
-                        help="OpenCL device or platform name substring (repeatable; default: every device)")
+                        help="OpenCL device or platform name substring, or all (repeatable; default: every "
+                             "device but simulators)")
     parser.add_argument("--suite", action="append", choices=SUITES, default=None,
                         help="suite to run (repeatable; default: all)")
     parser.add_argument("--quick", action="store_true", help="small sizes, few repeats (about 2 minutes)")
@@ -117,8 +120,8 @@ def main(argv=None) -> int:
     base = args.results.resolve() if args.results else HERE
     t0 = time.perf_counter()
     if not args.report_only:
-        from clshade.device import all_devices, find_device
-        devices = [find_device(d) for d in args.device] if args.device else all_devices()
+        from . import common
+        devices = common.bench_devices(args.device)
         suites = args.suite or list(SUITES)
         for device in devices:
             try:
