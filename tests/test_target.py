@@ -128,3 +128,20 @@ def test_intel_registration_leaves_a_runtime_the_loader_finds_alone(monkeypatch,
     # the placeholder path intel-opencl-rt ships does not count
     (vendors / "intel-cpu.icd").write_text("/opt/anaconda1anaconda2anaconda3/lib/libintelocl.so\n")
     assert icd.register_intel_cpu() == lib
+
+
+def _intel_cpu():
+    from clshade.device import all_devices
+    return [d for d in all_devices() if runtime(d) == "intel-cpu"]
+
+
+@pytest.mark.skipif(not _intel_cpu(), reason="Intel's CPU runtime is not installed (pip install clshade[intel])")
+@pytest.mark.parametrize("precision, tol", [("float", 1e-5), ("double", 1e-12)])
+def test_intel_cpu_gives_pocls_frames(renderer, precision, tol):
+    """The issue's contract across devices: float within 1e-5 of PoCL, double within 1e-12."""
+    scene = _scene()
+    intel = clshade.Renderer(_intel_cpu()[0])
+    assert intel.target.portable and intel.target.name == "intel-cpu"
+    want = renderer.render(scene, 32, 24, precision=precision).color
+    got = intel.render(scene, 32, 24, precision=precision).color
+    assert np.abs(got.astype(np.float64) - want).max() <= tol
