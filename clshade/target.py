@@ -111,10 +111,10 @@ class Target:
             return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=8 if is_cpu else 1, portable=False,
                        name="pocl-cpu" if is_cpu else "pocl")
         if kind == "intel-cpu":
-            # Intel's CPU runtime: explicit float8 is still faster than its own
-            # vectoriser on this kernel; its library functions are inline (the
-            # portable path), and powr is its vector SVML call (measured: see
-            # the results file of the Intel device in bench/results/)
+            # Intel's CPU runtime, measured (docs/devices.md): explicit float8 is
+            # 4x faster than scalar work-items, which its vectoriser leaves
+            # scalar here; the portable path is 2.8x faster than the PoCL 3.0
+            # one; powr 2x slower than the polynomial; no work-group size helps
             return cls(zero_copy=True, fp64=fp64, points_per_item=8, portable=True, pow="poly",
                        name="intel-cpu")
         if kind == "oclgrind":
