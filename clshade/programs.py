@@ -104,6 +104,9 @@ class ProgramCache:
         program = cl.Program(self.context, abi.header() + text)
         try:
             program.build(options=list(full))
+            # kernels are made here too: some runtimes link a kernel's calls
+            # only when it is created, and report failures then
+            kernels = program.all_kernels()
         except cl.Error as exc:
             try:
                 log = program.get_build_info(self.device, cl.program_build_info.LOG)
@@ -111,11 +114,13 @@ class ProgramCache:
                 log = str(exc)
             raise KernelBuildError(
                 f"building {name} for {self.device.name.strip()} failed\n"
-                f"options: {' '.join(full)}\nbuild log:\n{log.strip() or exc}") from None
+                f"options: {' '.join(full)}\nbuild log:\n{log.strip() or exc}\n"
+                f"(clshade.Target.for_device chose this device's kernel path; "
+                f"Renderer(target=...) overrides it)") from None
         self.builds += 1
         real = abi.real_dtype("double" if "-DCLSHADE_DOUBLE" in options else "float")
         found = {}
-        for kernel in program.all_kernels():
+        for kernel in kernels:
             if kernel.function_name in abi.KERNELS:
                 kernel.set_scalar_arg_dtypes(abi.scalar_dtypes(kernel.function_name, real))
             found[kernel.function_name] = kernel
