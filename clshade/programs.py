@@ -72,13 +72,18 @@ MAX_VARIANTS = 32
 class ProgramCache:
     """Built programs and their kernels for one context, shared by a Renderer.
 
-    max_variants: how many variants it keeps (settable); beyond, the least
-    recently used is dropped, and built again if it is asked for again
-    (PoCL's own disk cache then makes that quick)."""
+    target: the device's kernel paths (clshade.target.Target; None: chosen
+    from the device), whose options go into every build.  max_variants: how
+    many variants it keeps (settable); beyond, the least recently used is
+    dropped, and built again if it is asked for again (PoCL's own disk cache
+    then makes that quick)."""
 
-    def __init__(self, context: cl.Context, max_variants: int = MAX_VARIANTS):
+    def __init__(self, context: cl.Context, target=None, max_variants: int = MAX_VARIANTS):
+        from .target import Target
         self.context = context
         self.device = context.devices[0]
+        # the device's paths (clshade.target): their options go into every build
+        self.target = Target.for_device(self.device) if target is None else target
         self._folder = kernel_dir()
         self._digest = _sources_digest(self._folder)
         self._kernels: OrderedDict = OrderedDict()      # least recently used first
@@ -104,7 +109,7 @@ class ProgramCache:
             self._kernels.popitem(last=False)
 
     def supports_double(self) -> bool:
-        return bool(self.device.double_fp_config) or "cl_khr_fp64" in self.device.extensions
+        return self.target.fp64
 
     def variants(self) -> list:
         """(source file, build options) of every variant built so far."""
@@ -135,10 +140,14 @@ class ProgramCache:
         # 30 lights clang reports "loop not unrolled" for some, which is no
         # fault (the loop runs as a loop); CLSHADE_KERNEL_WARNINGS=1 shows them
         quiet = () if os.environ.get("CLSHADE_KERNEL_WARNINGS") else ("-w",)
-        full = ("-I", str(self._folder), f"-DCLSHADE_SOURCES={self._digest}") + quiet + tuple(options)
+        full = (("-I", str(self._folder), f"-DCLSHADE_SOURCES={self._digest}") + quiet + self.target.options()
+                + tuple(options))
         program = cl.Program(self.context, abi.header() + text)
         try:
             program.build(options=list(full))
+            # kernels are made here too: some runtimes link a kernel's calls
+            # only when it is created, and report failures then
+            kernels = program.all_kernels()
         except cl.Error as exc:
             try:
                 log = program.get_build_info(self.device, cl.program_build_info.LOG)
@@ -146,11 +155,13 @@ class ProgramCache:
                 log = str(exc)
             raise KernelBuildError(
                 f"building {name} for {self.device.name.strip()} failed\n"
-                f"options: {' '.join(full)}\nbuild log:\n{log.strip() or exc}") from None
+                f"options: {' '.join(full)}\nbuild log:\n{log.strip() or exc}\n"
+                f"(clshade.Target.for_device chose this device's kernel path; "
+                f"Renderer(target=...) overrides it)") from None
         self.builds += 1
         real = abi.real_dtype("double" if "-DCLSHADE_DOUBLE" in options else "float")
         found = {}
-        for kernel in program.all_kernels():
+        for kernel in kernels:
             if kernel.function_name in abi.KERNELS:
                 kernel.set_scalar_arg_dtypes(abi.scalar_dtypes(kernel.function_name, real))
             found[kernel.function_name] = kernel
