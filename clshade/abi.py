@@ -31,8 +31,17 @@ GEOM_EPS = 1e-30        # a vector whose largest component is <= this has no dir
 HALF_EPS = 1e-6         # |L + E| (largest component) below this: no half vector, no specular
 SPOT_EDGE_EPS = 1e-6    # within this (in cosine) of the cone's edge counts as inside
 ATT_MIN_DENOM = 1e-6    # attenuation denominator floor (finite light at d = 0)
+#: Shadow lookups (docs/design.md, "Shadows"): the slope-scaled depth bias is
+#: texel(d) * (SHADOW_BIAS_CONST + SHADOW_BIAS_SLOPE * (radius + 1) * min(tan(theta), SHADOW_MAX_SLOPE)),
+#: cos(theta) = N.L; a texel no surface covers holds SHADOW_FAR.
+SHADOW_BIAS_CONST = 1.0
+SHADOW_BIAS_SLOPE = 1.5
+SHADOW_MAX_SLOPE = 10.0
+SHADOW_FAR = 1e30
 CONTRACT = {"GEOM_EPS": GEOM_EPS, "HALF_EPS": HALF_EPS, "SPOT_EDGE_EPS": SPOT_EDGE_EPS,
-            "ATT_MIN_DENOM": ATT_MIN_DENOM}
+            "ATT_MIN_DENOM": ATT_MIN_DENOM, "SHADOW_BIAS_CONST": SHADOW_BIAS_CONST,
+            "SHADOW_BIAS_SLOPE": SHADOW_BIAS_SLOPE, "SHADOW_MAX_SLOPE": SHADOW_MAX_SLOPE,
+            "SHADOW_FAR": SHADOW_FAR}
 
 
 @dataclass(frozen=True)
@@ -104,7 +113,25 @@ MATERIAL = Record("MATERIAL", (
     ("ks", 3),
 ), stride=12)
 
-RECORDS = (LIGHT, MATERIAL)
+#: One light's shadow map(s), for the light at the same index of the
+#: kernel's lights array (a light without shadows has size 0).  A map holds,
+#: per texel, the depth along the map's axis (row 2 of its matrix) of the
+#: nearest surface, float; texel (x, y) of face f is at shadow_maps[offset
+#: + (f * size + y) * size + x], row 0 at the top as in the rasterizer.
+#: Each face's matrix takes eye-space points to (x, y, depth, w): x / w and
+#: y / w in [-1, 1] over the map (see clshade.shadows).
+SHADOW = Record("SHADOW", (
+    ("offset", 1),          # first texel in shadow_maps, divided by 256 (exact in float32)
+    ("size", 1),            # texels per side; 0: this light casts no shadows
+    ("faces", 1),           # 1 (spot, directional) or 6 (cube: +x -x +y -y +z -z of world space)
+    ("radius", 1),          # PCF radius in texels: 0 none, 1 pcf3, 2 pcf5
+    ("texel", 2),           # a texel's world size at depth d: texel[0] + texel[1] * d
+    ("to_world", 9),        # eye-to-world rotation, rows (picks a cube face)
+    ("centre", 3),          # eye-space light position (cube maps)
+    ("matrix", 96),         # per face, 4x4 rows: eye -> (x, y, depth, w)
+), stride=120)
+
+RECORDS = (LIGHT, MATERIAL, SHADOW)
 
 
 @dataclass(frozen=True)
@@ -150,6 +177,8 @@ LIGHTING = (
     _in("toon_bands"),              # band lower edges, ascending
     _scalar("n_extra", I32),        # range-limited lights for tiles
     _in("extra_lights"),            # n_extra * LIGHT_STRIDE
+    _in("shadows"),                 # n_lights * SHADOW_STRIDE (read only under SHADOWS)
+    _in("shadow_maps"),             # every shadow map, concatenated (read only under SHADOWS)
 )
 
 #: Every kernel's parameters, in order.  Planes are structure of arrays (x

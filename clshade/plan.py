@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import abi, culling
+from . import abi, culling, shadows as _shadows
 
 #: Per-pixel shading goes tiled from this many range-limited lights on (tiles
 #: cost a host pass over the G-buffer; below this brute force is cheaper).
@@ -58,6 +58,8 @@ class Plan:
     defines: tuple
     fold_attenuation: bool
     rasterizer: str | None = None
+    # per light of `lights`: its clshade.shadows.ShadowSpec, None where it casts no shadows
+    shadows: tuple = ()
 
     def feature(self, name: str) -> Feature:
         for f in self.features:
@@ -120,16 +122,30 @@ def _viewer_feature(viewer: str) -> Feature:
     return Feature("viewer at infinity", False, "perspective camera: local viewer, E = normalize(-p)")
 
 
+def _shadow_plan(lights, scene, shadow_map, shadow_filter) -> tuple:
+    """(specs per light of lights, the shadows Feature, defines): shadows are
+    compiled in (SHADOWS) only when some kept light casts them."""
+    specs = tuple(_shadows.spec_of(lt, shadow_map, shadow_filter) if scene is not None else None
+                  for lt in lights)
+    if not any(s is not None for s in specs):
+        reason = ("points without a scene: nothing casts shadows" if scene is None and
+                  any(getattr(lt, "shadows", False) for lt in lights) else "no light casts shadows")
+        return (), Feature("shadows", False, reason), ()
+    return specs, Feature("shadows", True, _shadows.describe(lights, specs)), ("SHADOWS",)
+
+
 def make_plan(lights, materials, *, shading: str = "phong", specular: str = "blinn", precision: str = "float",
               specialize: bool = True, tiled=None, scene=None, aspect: float = 1.0, viewer=None,
-              rasterizer=None) -> Plan:
+              rasterizer=None, shadow_map: int = _shadows.DEFAULT_MAP_SIZE,
+              shadow_filter: str = _shadows.DEFAULT_FILTER) -> Plan:
     """Plan a frame (scene given) or a point set (scene None: no culling).
 
     lights: the scene's lights; materials: every material in use; tiled: None
     (decide), True or False (only per-pixel shading can tile); viewer: "local"
     or "infinite" (None: from the scene's camera, local without a scene);
     rasterizer: the frame's host rasterizer, listed as a setting (None: not
-    listed)."""
+    listed); shadow_map, shadow_filter: the map size and filter of lights
+    casting shadows that do not set their own (clshade.shadows)."""
     raster = (Feature("rasterizer", None, rasterizer),) if rasterizer is not None else ()
     lights = tuple(lights)
     per_pixel = shading in ("phong", "toon")
@@ -149,8 +165,10 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
             Feature("tiled", False, "brute force: every pixel loops over every light"),
             _viewer_feature(viewer),
         ]
+        specs, shadow_feature, shadow_defines = _shadow_plan(lights, scene, shadow_map, shadow_filter)
         return Plan(shading, specular, precision, False, False, lights, tuple(range(len(lights))), (), (), (),
-                    lights, tuple(features) + raster, defines, False, rasterizer)
+                    lights, tuple(features) + (shadow_feature,) + raster, defines + shadow_defines, False,
+                    rasterizer, specs)
 
     view = scene.camera.view if scene is not None else np.eye(4)
     visible = frustum = None
@@ -177,10 +195,12 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
         tile_reason = "tiled=%s requested" % tiled + ("" if use_tiles or not tiled else
                                                       " but nothing to tile (no per-pixel range-limited light)")
     order = {kind: i for i, kind in enumerate(abi.LIGHT_KINDS)}
-    main = [i for i in kept if not (use_tiles and lights[i].range is not None)]
+    # lights casting shadows stay in the main loops, where the lookups are (kernels/shadow.h)
+    tiles_it = lambda i: use_tiles and lights[i].range is not None and not getattr(lights[i], "shadows", False)  # noqa: E731
+    main = [i for i in kept if not tiles_it(i)]
     main.sort(key=lambda i: order[lights[i].kind])
     # the same order as brute force would use, so that both sum the same terms in the same order
-    extra = sorted((i for i in kept if use_tiles and lights[i].range is not None),
+    extra = sorted((i for i in kept if tiles_it(i)),
                    key=lambda i: order[lights[i].kind])
     counts = {k: sum(lights[i].kind == k for i in main) for k in order}
     main_lights = tuple(lights[i] for i in main)
@@ -247,6 +267,9 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
     if use_tiles:
         defines.append("TILED")
     defines += viewer_defines
+    specs, shadow_feature, shadow_defines = _shadow_plan(main_lights, scene, shadow_map, shadow_filter)
+    features.append(shadow_feature)
+    defines += shadow_defines
     return Plan(shading, specular, precision, True, use_tiles, main_lights, tuple(main),
                 tuple(lights[i] for i in extra), tuple(extra), tuple(dropped), lights, tuple(features) + raster,
-                tuple(defines), not attenuation, rasterizer)
+                tuple(defines), not attenuation, rasterizer, specs)

@@ -33,6 +33,7 @@ from .scene import Scene
 from .settings import (DEFAULT_RASTERIZER, PRECISIONS, SHADINGS, SPECULAR_MODELS, VIEWERS,  # noqa: F401
                        FrameSettings, check_rasterizer, frame_settings)
 from .shading import MODES, FrameJob, frame_lighting, lighting_args
+from .shadows import ShadowCache
 
 #: Bytes per pixel a frame holds at once, in units of the real type's size:
 #: G-buffer planes (position, normal, barycentrics: 9), colour (4) on host and
@@ -134,6 +135,8 @@ class Renderer:
         # (CL_MEM_USE_HOST_PTR) instead of copying them in and out.
         is_cpu = bool(self.device.type & cl.device_type.CPU)
         self.memory = DeviceMemory(self.context, self.queue, is_cpu if zero_copy is None else zero_copy)
+        # shadow maps kept between frames: remade only when geometry or a light moves
+        self.shadow_maps = ShadowCache()
 
     def __repr__(self) -> str:
         return f"Renderer({describe(self.device)})"
@@ -265,30 +268,33 @@ class Renderer:
         return result
 
     def settings(self, *, shading="phong", specular="blinn", precision="float", toon=True, specialize=True,
-                 tiled=None, rasterizer=None) -> FrameSettings:
+                 tiled=None, rasterizer=None, shadow_map=None, shadow_filter=None) -> FrameSettings:
         """Every setting of a frame, validated (rasterizer None: the renderer's)."""
         return frame_settings(shading=shading, specular=specular, precision=precision, toon=toon,
                               specialize=specialize, tiled=tiled,
-                              rasterizer=self.rasterizer if rasterizer is None else rasterizer)
+                              rasterizer=self.rasterizer if rasterizer is None else rasterizer,
+                              shadow_map=shadow_map, shadow_filter=shadow_filter)
 
     def plan(self, scene: Scene, width: int = 1, height: int = 1, *, shading: str = "phong",
              specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None,
-             rasterizer=None) -> Plan:
+             rasterizer=None, shadow_map=None, shadow_filter=None) -> Plan:
         """What a render of scene would simulate, and why (see clshade.plan)."""
         width, height = _scene_and_size(scene, width, height)
         s = self.settings(shading=shading, specular=specular, precision=precision, specialize=specialize,
-                          tiled=tiled, rasterizer=rasterizer)
+                          tiled=tiled, rasterizer=rasterizer, shadow_map=shadow_map, shadow_filter=shadow_filter)
         return self._plan(scene, width, height, s)
 
     def _plan(self, scene: Scene, width: int, height: int, s: FrameSettings) -> Plan:
         return make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=s.shading,
                          specular=s.specular, precision=s.precision, specialize=s.specialize, tiled=s.tiled,
-                         scene=scene, aspect=width / height, rasterizer=s.rasterizer)
+                         scene=scene, aspect=width / height, rasterizer=s.rasterizer,
+                         shadow_map=s.shadow_map, shadow_filter=s.shadow_filter)
 
     def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
                specular: str = "blinn", precision: str = "float", toon=True, *,
                specialize: bool = True, tiled=None, gbuffer: GBuffer | None = None,
-               rasterizer: str | None = None) -> Frame:
+               rasterizer: str | None = None, shadow_map: int | None = None,
+               shadow_filter: str | None = None) -> Frame:
         """Render scene into a width x height Frame.
 
         shading: flat (lighting once per face, Newell normal at the centroid),
@@ -302,19 +308,27 @@ class Renderer:
         gbuffer: relight an earlier frame's G-buffer (frame.gbuffer) instead
         of rasterizing again; valid when the scene's geometry, camera and
         image size are unchanged (lights and materials may change).
-        rasterizer: the host rasterizer for this frame (None: the renderer's)."""
+        rasterizer: the host rasterizer for this frame (None: the renderer's).
+        shadow_map, shadow_filter: texels per side (a power of two) and
+        filter ("none", "pcf3", "pcf5") of the shadow maps of lights with
+        shadows=True that do not set their own (None: 2048, "pcf3"); the
+        maps are made in the tiles stage, or reused (clshade.shadows)."""
         clock = _Stopwatch()
         with clock.stage("plan"):
             job = self._plan_stage(scene, width, height, gbuffer, self.settings(
                 shading=shading, specular=specular, precision=precision, toon=toon, specialize=specialize,
-                tiled=tiled, rasterizer=rasterizer))
+                tiled=tiled, rasterizer=rasterizer, shadow_map=shadow_map, shadow_filter=shadow_filter))
         mode = MODES[job.settings.shading]
         with clock.stage("build"):            # first, so that a first frame's build time is reported on its own
             kernels = mode.build(self, job)
         with clock.stage("raster"):
             geometry, gb = self._raster_stage(job, mode)
         with clock.stage("tiles"):
-            lighting = frame_lighting(self.memory, job, gb)
+            shadow = None
+            if job.plan.shadows:
+                shadow = self.shadow_maps.frame(scene, job.plan.lights, job.plan.shadows, job.width / job.height,
+                                                job.settings.rasterizer, job.settings.real)
+            lighting = frame_lighting(self.memory, job, gb, shadow)
         color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock)
         timings = dict(clock.timings, total=time.perf_counter() - clock.start,
                        kernel=_event_seconds(events["kernel"]), interpolate=_event_seconds(events["interpolate"]))

@@ -167,6 +167,17 @@ def _range(value, directional: bool):
     return r
 
 
+def _shadow_fields(light) -> None:
+    """Check a light's shadows, shadow_map and shadow_filter (clshade.shadows
+    says what they mean); None leaves the size or filter to the render."""
+    from . import shadows
+    object.__setattr__(light, "shadows", shadows.check_switch("shadows", light.shadows))
+    if light.shadow_map is not None:
+        object.__setattr__(light, "shadow_map", shadows.check_map_size("shadow_map", light.shadow_map))
+    if light.shadow_filter is not None:
+        object.__setattr__(light, "shadow_filter", shadows.check_filter("shadow_filter", light.shadow_filter))
+
+
 @dataclass(frozen=True)
 class PointLight:
     """A point light (w = 1) or directional light (w = 0) in homogeneous world coordinates.
@@ -176,15 +187,23 @@ class PointLight:
     ignored for directional lights.  range: None (the light reaches
     everywhere) or a distance r > 0 beyond which the light, ambient included,
     contributes nothing; inside, it is weighted by the smooth window
-    clamp(1 - (d/r)^4, 0, 1)^2.  Range-limited lights can be culled per tile."""
+    clamp(1 - (d/r)^4, 0, 1)^2.  Range-limited lights can be culled per tile.
+    shadows: the light casts shadows (a cube map for a point light, an
+    orthographic map for a directional one; clshade.shadows); shadow_map
+    (texels per side, a power of two in [16, 8192]) and shadow_filter
+    ("none", "pcf3", "pcf5") override the render's, None takes them."""
     position: tuple
     ambient: tuple = (0.2, 0.2, 0.2, 1.0)
     diffuse: tuple = (1.0, 1.0, 1.0, 1.0)
     specular: tuple = (1.0, 1.0, 1.0, 1.0)
     attenuation: tuple = (1.0, 0.0, 0.0)
     range: float | None = None
+    shadows: bool = False
+    shadow_map: int | None = None
+    shadow_filter: str | None = None
 
     def __post_init__(self):
+        _shadow_fields(self)
         object.__setattr__(self, "position", tuple(_homogeneous("position", self.position).tolist()))
         for name in ("ambient", "diffuse", "specular"):
             object.__setattr__(self, name, tuple(v.rgba(name, getattr(self, name)).tolist()))
@@ -208,7 +227,9 @@ class SpotLight:
     position: 3 or 4 numbers (w must not be 0).  direction: the cone's axis
     (non-zero, normalised here).  cutoff: half-angle in degrees, in [0, 90], or
     180 for no cone (a plain point light).  exponent: alpha >= 0 of the
-    cos(phi)^alpha falloff inside the cone.  range: as for PointLight."""
+    cos(phi)^alpha falloff inside the cone.  range, shadows, shadow_map,
+    shadow_filter: as for PointLight (a spot's map is a perspective one over
+    its cone, or a cube map for a cone wider than clshade.shadows.MAX_SPOT_MAP_HALF_ANGLE)."""
     position: tuple
     direction: tuple
     cutoff: float
@@ -218,8 +239,12 @@ class SpotLight:
     specular: tuple = (1.0, 1.0, 1.0, 1.0)
     attenuation: tuple = (1.0, 0.0, 0.0)
     range: float | None = None
+    shadows: bool = False
+    shadow_map: int | None = None
+    shadow_filter: str | None = None
 
     def __post_init__(self):
+        _shadow_fields(self)
         object.__setattr__(self, "range", _range(self.range, False))
         pos = _homogeneous("position", self.position)
         if pos[3] == 0:

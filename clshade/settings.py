@@ -45,6 +45,9 @@ class FrameSettings:
     specialize: bool
     tiled: bool | None
     rasterizer: str
+    # size and filter of shadow maps for lights that do not set their own (clshade.shadows)
+    shadow_map: int = 2048
+    shadow_filter: str = "pcf3"
 
     @property
     def real(self):
@@ -67,11 +70,12 @@ def check_rasterizer(rasterizer: str) -> str:
 
 
 def frame_settings(*, shading="phong", specular="blinn", precision="float", toon=True, specialize=True,
-                   tiled=None, rasterizer=DEFAULT_RASTERIZER) -> FrameSettings:
+                   tiled=None, rasterizer=DEFAULT_RASTERIZER, shadow_map=None, shadow_filter=None) -> FrameSettings:
     """Check every setting of a frame; ValidationError names the first bad one.
 
     toon: True (the lecture's bands) or a sequence of band edges; read only
-    for shading='toon', which needs bands."""
+    for shading='toon', which needs bands.  shadow_map, shadow_filter: None
+    for clshade.shadows' defaults."""
     from .packing import toon_bands
     v.choice("shading", shading, SHADINGS)
     v.choice("specular", specular, SPECULAR_MODELS)
@@ -81,5 +85,9 @@ def frame_settings(*, shading="phong", specular="blinn", precision="float", toon
         raise ValidationError("toon: shading='toon' needs bands (True or a sequence), got None")
     if not isinstance(specialize, (bool, np.bool_)):
         raise ValidationError(f"specialize: expected True or False, got {specialize!r}")
+    from . import shadows
+    shadow_map = shadows.DEFAULT_MAP_SIZE if shadow_map is None else shadows.check_map_size("shadow_map", shadow_map)
+    shadow_filter = shadows.DEFAULT_FILTER if shadow_filter is None else \
+        shadows.check_filter("shadow_filter", shadow_filter)
     return FrameSettings(shading, specular, precision, bands, bool(specialize), check_tiled(tiled),
-                         check_rasterizer(rasterizer))
+                         check_rasterizer(rasterizer), shadow_map, shadow_filter)

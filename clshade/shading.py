@@ -107,11 +107,15 @@ def background(scene, real) -> dict:
     return {f"bg_{c}": real(value) for c, value in zip("rgba", scene.background)}
 
 
-def lighting_args(memory, plan, materials, view, bands, real, tile_records=None) -> dict:
+def lighting_args(memory, plan, materials, view, bands, real, tile_records=None, shadow=None) -> dict:
     """clshade.abi.LIGHTING by name, uploaded: plan's lights moved to eye space
     by view (4, 4), materials, the ambient sum, the toon bands (None: no
     toon) and the tiled lights (tile_records: plan.tile_lights already
-    packed, when the caller has them)."""
+    packed, when the caller has them) and the shadow records and maps
+    (shadow: clshade.shadows.ShadowCache.frame's pair; None: no light casts
+    shadows, and the kernel, built without SHADOWS, reads neither)."""
+    if shadow is None:
+        shadow = (np.zeros(1, real), np.zeros(1, real))
     if tile_records is None:
         tile_records = packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation)
     return {"n_lights": len(plan.lights),
@@ -121,17 +125,19 @@ def lighting_args(memory, plan, materials, view, bands, real, tile_records=None)
             "n_toon_bands": 0 if bands is None else bands.size,
             "toon_bands": memory.upload((np.zeros(1) if bands is None else bands).astype(real)),
             "n_extra": len(plan.tile_lights),
-            "extra_lights": memory.upload(tile_records.astype(real))}
+            "extra_lights": memory.upload(tile_records.astype(real)),
+            "shadows": memory.upload(shadow[0]), "shadow_maps": memory.upload(shadow[1])}
 
 
-def frame_lighting(memory, job: FrameJob, gbuffer) -> Lighting:
+def frame_lighting(memory, job: FrameJob, gbuffer, shadow=None) -> Lighting:
     """The lighting of a frame, with the per-tile light lists of a tiled plan
-    (culled with the G-buffer's position planes, on the host)."""
+    (culled with the G-buffer's position planes, on the host); shadow: as
+    for lighting_args."""
     plan, scene = job.plan, job.scene
     view = scene.camera.view
     tile_records = packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation)
     lighting = Lighting(lighting_args(memory, plan, tuple(o.material for o in scene.objects), view,
-                                      job.settings.bands, job.settings.real, tile_records))
+                                      job.settings.bands, job.settings.real, tile_records, shadow))
     if plan.tiled:
         # a spotlight without ambient lights nothing outside its cone, so its cone may cull it too
         cone_only = [not any(light.ambient[:3]) for light in plan.tile_lights]

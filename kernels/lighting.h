@@ -34,6 +34,9 @@
  *                      extra lights always have one)
  *   NO_AMBIENT         every ka * Ia is zero
  *   TILED              (shade_pixels) range-limited lights come per screen tile
+ *   SHADOWS            some light of the lights array casts shadows: its
+ *                      diffuse and specular are scaled by a shadow-map lookup
+ *                      (kernels/shadow.h; absent: not compiled at all)
  *   VW                 points per work-item: 1, or 8 for explicit SIMD (CPU
  *                      devices: PoCL's own vectoriser gives up on this kernel)
  *
@@ -386,6 +389,11 @@ CLSHADE_INLINE clshade_material clshade_load_material(__global const real *mater
     return m;
 }
 
+#ifdef SHADOWS
+/* shadow maps, looked up where each light is evaluated (kernels/shadow.h) */
+#include "shadow.h"
+#endif
+
 /* The lighting of VW eye-space points (px, py, pz) with normals (nx, ny, nz)
  * (any length) and materials m, by every light of `lights` and by the extra
  * lights extra_ids[extra_begin .. extra_end).  Writes R, G, B, A to out[0..3]. */
@@ -418,7 +426,10 @@ CLSHADE_INLINE void clshade_light(realv px, realv py, realv pz,
 #else
 #define MAIN_RANGE 1
 #endif
-#if defined(N_DIR) && defined(N_POINT) && defined(N_SPOT)
+#ifdef SHADOWS
+    clshade_shadowed_lights(px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess, n_lights, lights,
+                            n_toon_bands, toon_bands, shadows, shadow_maps, acc);
+#elif defined(N_DIR) && defined(N_POINT) && defined(N_SPOT)
 #pragma unroll
     for (int k = 0; k < N_DIR; ++k)
         clshade_light_term(KIND_DIRECTIONAL, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
