@@ -39,14 +39,65 @@ def _dot(a, b):
     return np.sum(a * b, axis=1)
 
 
+#: Ray-cast shadows: a hit closer to the point than this fraction of the
+#: way to a positional light (or than this distance, for a directional
+#: light) is the point's own surface, not an occluder.
+RAY_T_MIN = 1e-6
+#: Points and triangles tested at once (memory: about 100 bytes per pair).
+RAY_CHUNK = 1 << 20
+
+
+def ray_visibility(points, light, triangles) -> np.ndarray:
+    """(N,) bool: whether each point sees the light, by an exact ray cast.
+
+    points: (N, 3) float64; light: a PointLight or SpotLight in the same
+    space as points and triangles; triangles: (T, 3, 3) float64 corners.
+    A ray from the point towards the light (up to the light for a positional
+    one, without end for a directional one) is tested against every triangle,
+    both sides (Moeller-Trumbore in float64, brute force, chunked); hits
+    with t <= RAY_T_MIN are the point's own surface.  Only the light's
+    position matters here: the cone and the range are the lighting's."""
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    tri = np.asarray(triangles, np.float64).reshape(-1, 3, 3)
+    pos = np.asarray(light.position, np.float64)
+    directional = pos[3] == 0
+    lit = np.ones(p.shape[0], bool)
+    if tri.shape[0] == 0 or p.shape[0] == 0:
+        return lit
+    v0 = tri[:, 0]
+    e1 = tri[:, 1] - v0
+    e2 = tri[:, 2] - v0
+    scale = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1)
+    step = max(1, RAY_CHUNK // tri.shape[0])
+    for start in range(0, p.shape[0], step):
+        o = p[start:start + step]
+        d = np.broadcast_to(pos[:3] / np.linalg.norm(pos[:3]), o.shape) if directional else pos[:3] - o
+        h = np.cross(d[:, None, :], e2[None, :, :])                         # (P, T, 3)
+        det = np.einsum("ptk,tk->pt", h, e1)
+        ok = np.abs(det) > 1e-14 * scale[None, :] * np.linalg.norm(d, axis=1)[:, None]
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        svec = o[:, None, :] - v0[None, :, :]
+        u = np.einsum("ptk,ptk->pt", svec, h) * inv
+        q = np.cross(svec, e1[None, :, :])
+        w = np.einsum("ptk,ptk->pt", q, d[:, None, :]) * inv
+        t = np.einsum("ptk,tk->pt", q, e2) * inv
+        hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > RAY_T_MIN)
+        if not directional:
+            hit &= t < 1.0
+        lit[start:start + step] = ~hit.any(axis=1)
+    return lit
+
+
 def shade_points(positions, normals, material, lights, *, specular="blinn", toon=None,
-                 precision="float", viewer="local") -> np.ndarray:
+                 precision="float", viewer="local", visibility=None) -> np.ndarray:
     """Reference lighting at eye-space points; same signature as Renderer.shade_points.
 
     positions, normals: (N, 3); lights in eye space.  viewer: "local" (E =
     normalize(-p), perspective cameras) or "infinite" (E = (0, 0, 1),
-    orthographic cameras).  Always computes in float64 and returns (N, 4)
-    float64 (precision is accepted and ignored)."""
+    orthographic cameras).  visibility: None, or per light None or (N,)
+    weights in [0, 1] of its diffuse and specular (shadows; its ambient is
+    kept).  Always computes in float64 and returns (N, 4) float64
+    (precision is accepted and ignored)."""
     p = v.finite_array("positions", positions, (None, 3))
     n = v.finite_array("normals", normals, (p.shape[0], 3))
     material = check_material(material)
@@ -65,7 +116,7 @@ def shade_points(positions, normals, material, lights, *, specular="blinn", toon
         E = np.where((e_len > 0)[:, None], E, N)      # point at the eye: look along N
     ka, kd, ks = (np.asarray(c[:3]) for c in (material.ambient, material.diffuse, material.specular))
     rgb = np.zeros((p.shape[0], 3))
-    for light in lights:
+    for index, light in enumerate(lights):
         pos = np.asarray(light.position, dtype=np.float64)
         window = np.ones(p.shape[0])
         if pos[3] == 0:
@@ -102,6 +153,8 @@ def shade_points(positions, normals, material, lights, *, specular="blinn", toon
             spec = np.where(np.max(np.abs(h), axis=1) > HALF_EPS, spec, 0.0)
         spec = np.where(ldotn > 0, spec, 0.0)
         s = np.where(has_normal, att * spot * window, 0.0)[:, None]
+        if visibility is not None and visibility[index] is not None:
+            s = s * np.asarray(visibility[index], np.float64).reshape(-1, 1)
         rgb += s * (diffuse[:, None] * kd * np.asarray(light.diffuse[:3])
                     + spec[:, None] * ks * np.asarray(light.specular[:3]))
     alpha = np.full((p.shape[0], 1), material.diffuse[3])
@@ -114,7 +167,8 @@ def render(scene, width: int, height: int, shading: str = "phong", specular: str
 
     Returns (color (H, W, 4) float64, gbuffer).  Gouraud interpolates the
     reference vertex colours with the G-buffer barycentrics; flat looks up the
-    reference face colours by face id."""
+    reference face colours by face id.  Lights with shadows=True get exact
+    shadows at the lit points (ray_visibility against every triangle)."""
     from .geometry import eye_space_geometry
     from .raster import rasterize
 
@@ -131,22 +185,33 @@ def render(scene, width: int, height: int, shading: str = "phong", specular: str
     covered = gb.face_id >= 0
     face = gb.face_id[covered]
     mats = geom.face_material[face]
+    triangles = geom.vertices[geom.faces]
+
+    made = {}
+
+    def shadows(points):
+        # the mesh's points are the same for every material: cast their rays once
+        key = id(points)
+        if key not in made:
+            made[key] = (points, [ray_visibility(points, light, triangles).astype(np.float64)
+                                  if getattr(light, "shadows", False) else None for light in lights])
+        return made[key][1]
     for m_index, material in enumerate(geom.materials):
         sel = mats == m_index
         if shading in ("phong", "toon"):
             pts = gb.position[covered][sel]
             nrm = gb.normal[covered][sel]
             lit = shade_points(pts, nrm, material, lights, specular=specular,
-                               toon=toon if shading == "toon" else None, viewer=viewer)
+                               toon=toon if shading == "toon" else None, viewer=viewer, visibility=shadows(pts))
         elif shading == "gouraud":
             corners = geom.faces[face[sel]]
             vcol = shade_points(geom.vertices, geom.vertex_normals, material, lights, specular=specular,
-                               viewer=viewer)
+                               viewer=viewer, visibility=shadows(geom.vertices))
             bary = gb.barycentric[covered][sel]
             lit = np.einsum("ni,nij->nj", bary, vcol[corners])
         else:
             fcol = shade_points(geom.face_centroids, geom.face_normals, material, lights, specular=specular,
-                               viewer=viewer)
+                               viewer=viewer, visibility=shadows(geom.face_centroids))
             lit = fcol[face[sel]]
         block = color[covered]
         block[sel] = lit
