@@ -63,13 +63,19 @@ def _timings_table(rows: dict, title: str):
 
 def _load(args):
     from . import scenefile
-    return scenefile.load(args.scene)
+    sf = scenefile.load(args.scene)
+    if getattr(args, "shadows", False):          # --shadows: every light casts shadows
+        import dataclasses
+        scene = sf.scene
+        lights = tuple(dataclasses.replace(light, shadows=True) for light in scene.lights)
+        sf = dataclasses.replace(sf, scene=dataclasses.replace(scene, lights=lights))
+    return sf
 
 
 def _settings(sf, args) -> dict:
     """Render settings: the scene file's, overridden by the command line."""
     kwargs = sf.render_kwargs()
-    for key in ("shading", "specular", "precision", "rasterizer"):
+    for key in ("shading", "specular", "precision", "rasterizer", "shadow_map", "shadow_filter"):
         value = getattr(args, key, None)
         if value is not None:
             kwargs[key] = value
@@ -163,7 +169,7 @@ def _compare(args) -> int:
     diff = view.error_map(frames["gouraud"], frames["phong"])
     _save_error_map(diff, out / "gouraud_minus_phong.png")
     summary = {"scene": str(args.scene), "size": [width, height], "device": frames["phong"].device,
-               "settings": {k: (v if isinstance(v, (bool, str)) else list(v)) for k, v in kwargs.items()},
+               "settings": {k: (v if isinstance(v, (bool, str, int)) else list(v)) for k, v in kwargs.items()},
                "timings_s": rows,
                "gouraud_minus_phong": {"max": float(diff.max()), "mean": float(diff.mean())}}
     (out / "timings.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -192,6 +198,9 @@ def _view(args) -> int:
     from . import view
     sf = _load(args)
     kwargs = _settings(sf, args)
+    # the viewer renders with the default shadow-map size and filter (or the lights' own)
+    kwargs.pop("shadow_map", None)
+    kwargs.pop("shadow_filter", None)
     width, height = _size_of(sf, args)
     renderer = _renderer(args)
     off_screen = True if args.screenshot else None
@@ -266,6 +275,11 @@ def _add_scene_options(p, *, shading: bool = True, output: str | None = None) ->
     p.add_argument("--rasterizer", choices=RASTERIZERS,
                    help="host rasterizer of the G-buffer (default: the renderer's)")
     p.add_argument("--size", type=_size, metavar="WxH", help="image size, e.g. 1920x1080 (default: the scene file's)")
+    p.add_argument("--shadows", action="store_true", help="every light casts shadows (shadow maps)")
+    p.add_argument("--shadow-map", type=int, metavar="N", dest="shadow_map",
+                   help="shadow-map texels per side, a power of two (default: 2048, or the light's own)")
+    p.add_argument("--shadow-filter", choices=("none", "pcf3", "pcf5"), dest="shadow_filter",
+                   help="shadow-map filter (default: pcf3, or the light's own)")
     p.add_argument("--device", metavar="NAME", help="OpenCL device or platform name substring "
                                                     "(default: CLSHADE_DEVICE, else PoCL's CPU device)")
 

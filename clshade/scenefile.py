@@ -58,7 +58,10 @@ and says what was expected.  Example::
 Colours are RGB or RGBA lists (alpha 1 when left out); each light also takes
 ambient, diffuse and specular colours, and point and spot lights attenuation
 [kc, kl, kq] and, where the library has it, range (the distance beyond which
-the light contributes nothing).  Lights are in world space.
+the light contributes nothing).  Every light takes shadows = true (it casts
+shadows), shadow_map = 2048 (texels per side, a power of two) and
+shadow_filter = "none" | "pcf3" | "pcf5" (clshade.shadows).  Lights are in
+world space.
 """
 from __future__ import annotations
 
@@ -88,10 +91,12 @@ _CAMERA_KEYS = ("eye", "at", "up", "projection", "fov_y", "height", "near", "far
 _MATERIAL_KEYS = ("ambient", "diffuse", "specular", "shininess")
 _OBJECT_KEYS = ("mesh", "args", "keep_normals", "material", "model", "translate", "rotate", "scale")
 _COLOUR_KEYS = ("ambient", "diffuse", "specular")
+_SHADOW_KEYS = ("shadows", "shadow_map", "shadow_filter")
 _LIGHT_KEYS = {
-    "point": ("type", "position", *_COLOUR_KEYS, "attenuation", "range"),
-    "directional": ("type", "direction", *_COLOUR_KEYS),
-    "spot": ("type", "position", "direction", "cutoff", "exponent", *_COLOUR_KEYS, "attenuation", "range"),
+    "point": ("type", "position", *_COLOUR_KEYS, "attenuation", "range", *_SHADOW_KEYS),
+    "directional": ("type", "direction", *_COLOUR_KEYS, *_SHADOW_KEYS),
+    "spot": ("type", "position", "direction", "cutoff", "exponent", *_COLOUR_KEYS, "attenuation", "range",
+             *_SHADOW_KEYS),
 }
 
 
@@ -410,6 +415,21 @@ def _objects(doc: dict, materials: dict, base_dir: Path) -> tuple:
     return tuple(objects), tuple(refs)
 
 
+def _shadow_settings(where: str, t: dict) -> dict:
+    """A light table's shadows = true|false, shadow_map = <power of two>,
+    shadow_filter = "none"|"pcf3"|"pcf5" (clshade.shadows), checked here so
+    that errors name the key."""
+    from . import shadows
+    out = {}
+    if "shadows" in t:
+        out["shadows"] = shadows.check_switch(f"{where}.shadows", t["shadows"])
+    if "shadow_map" in t:
+        out["shadow_map"] = shadows.check_map_size(f"{where}.shadow_map", t["shadow_map"])
+    if "shadow_filter" in t:
+        out["shadow_filter"] = shadows.check_filter(f"{where}.shadow_filter", t["shadow_filter"])
+    return out
+
+
 def _light(where: str, t) -> PointLight | SpotLight:
     if not isinstance(t, dict):
         _fail(where, f"expected a table, got {_describe(t)}")
@@ -421,6 +441,7 @@ def _light(where: str, t) -> PointLight | SpotLight:
         kwargs["attenuation"] = _numbers(f"{where}.attenuation", t["attenuation"], (3,))
     if "range" in t:
         kwargs["range"] = _number(f"{where}.range", t["range"])
+    kwargs.update(_shadow_settings(where, t))
     if kind == "directional":
         d = _numbers(f"{where}.direction", _required(where, t, "direction", "an array of 3 numbers"), (3,))
         if not np.linalg.norm(d) > 0:
@@ -541,6 +562,12 @@ def _light_table(light) -> dict:
         t["attenuation"] = list(light.attenuation)
         if light.range is not None:
             t["range"] = float(light.range)
+    if light.shadows:
+        t["shadows"] = True
+    if light.shadow_map is not None:
+        t["shadow_map"] = light.shadow_map
+    if light.shadow_filter is not None:
+        t["shadow_filter"] = light.shadow_filter
     return t
 
 
