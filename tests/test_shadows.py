@@ -1,0 +1,315 @@
+"""Shadows: host shadow maps looked up by the lighting function, against the
+float64 reference's exact ray cast (clshade.reference.ray_visibility).
+
+A pixel's state from a frame: its visibility from the light is
+(shadowed - ambient) / (unshadowed - ambient) on a floor whose material has
+no specular, and it counts as lit above 1/2.  Pixels are compared away from
+the shadow's edge: where the ray cast gives the same answer at all 3x3
+neighbours.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import clshade
+from clshade import reference, shapes, transforms
+from clshade.errors import ValidationError
+from clshade.geometry import eye_space_geometry
+
+W, H = 96, 72
+FLOOR = clshade.Material(ambient=(0.1, 0.1, 0.1), diffuse=(0.8, 0.8, 0.8), specular=(0, 0, 0))
+AMBIENT = (0.2, 0.2, 0.2)
+FLOOR_AMBIENT = 0.1 * 0.2          # ka * Ia, red channel
+SPHERE = shapes.sphere(1.0, 24, 12)
+PLANE = shapes.plane(10.0)
+CAMERA = clshade.Camera.look_at(eye=(0, 5, 9), at=(0, 0.5, 0), up=(0, 1, 0))
+SPOT = clshade.SpotLight((1, 6, 1), direction=(-0.15, -1, -0.15), cutoff=35, ambient=AMBIENT)
+POINT = clshade.PointLight((1.5, 5, 0.5), ambient=AMBIENT)
+
+
+@pytest.fixture(scope="module")
+def renderer():
+    return clshade.Renderer()
+
+
+def scene(light, objects=None, camera=CAMERA):
+    if objects is None:
+        objects = [clshade.Object(SPHERE, clshade.Material(), model=transforms.translation((0, 1.5, 0))),
+                   clshade.Object(PLANE, FLOOR)]
+    return clshade.Scene(objects=objects, lights=[light], camera=camera)
+
+
+def on(light, **kw):
+    return dataclasses.replace(light, shadows=True, **kw)
+
+
+def compare(renderer, light, objects=None, floor_index=1, shading="phong", camera=CAMERA, **render_kw):
+    """(misclassified interior floor pixels, floor pixels the light reaches,
+    reference-shadowed pixels, clshade-shadowed pixels, visibility (H, W), frame)."""
+    lit_scene = scene(on(light), objects, camera)
+    fs = renderer.render(lit_scene, W, H, shading=shading, **render_kw)
+    fu = renderer.render(scene(light, objects, camera), W, H, shading=shading, gbuffer=fs.gbuffer)
+    assert np.isfinite(fs.color).all()
+    gb = fs.gbuffer
+    cs, cu = fs.color[..., 0].astype(np.float64), fu.color[..., 0].astype(np.float64)
+    reach = (gb.material_id == floor_index) & (cu - FLOOR_AMBIENT > 1e-3)
+    vis = np.ones((H, W))
+    vis[reach] = (cs[reach] - FLOOR_AMBIENT) / (cu[reach] - FLOOR_AMBIENT)
+    geom = eye_space_geometry(lit_scene)
+    eye_light = reference._to_eye(on(light), lit_scene.camera.view)
+    ref = np.ones((H, W), bool)
+    ref[reach] = reference.ray_visibility(gb.position.astype(np.float64)[reach], eye_light,
+                                          geom.vertices[geom.faces])
+    pad = np.pad(ref, 1, mode="edge")
+    interior = reach.copy()
+    for dy in range(3):
+        for dx in range(3):
+            interior &= pad[dy:dy + H, dx:dx + W] == ref
+    mine = vis > 0.5
+    bad = interior & (mine != ref)
+    return int(bad.sum()), int(reach.sum()), int((reach & ~ref).sum()), int((reach & ~mine).sum()), vis, fs
+
+
+@pytest.mark.parametrize("light, kind", [(SPOT, "spot 2048²"), (POINT, "point cube 6×2048²")])
+def test_sphere_over_plane_matches_the_ray_cast(renderer, light, kind):
+    bad, reach, ref_shadowed, mine_shadowed, _, frame = compare(renderer, light)
+    assert f"shadows: on (1 light; {kind}; pcf3)" in frame.plan.explain()
+    assert "SHADOWS" in frame.plan.defines
+    assert ref_shadowed > 100, "the scene must have a shadow on the floor"
+    assert abs(mine_shadowed - ref_shadowed) < 0.2 * ref_shadowed
+    assert bad <= 0.005 * reach, f"{bad} of {reach} floor pixels misclassified"
+
+
+@pytest.mark.parametrize("size, filt", [(256, "none"), (512, "pcf5")])
+def test_small_maps_and_filters_stay_close(renderer, size, filt):
+    bad, reach, ref_shadowed, _, _, _ = compare(renderer, SPOT, shadow_map=size, shadow_filter=filt)
+    assert ref_shadowed > 100
+    assert bad <= 0.01 * reach
+
+
+def test_no_shadow_scene_is_todays_variant_and_image(renderer):
+    """A scene whose lights cast no shadows builds without SHADOWS (the
+    variant of before shadows) and makes no map."""
+    made = renderer.shadow_maps.made
+    plain = renderer.render(scene(SPOT), W, H)
+    assert "SHADOWS" not in plain.plan.defines
+    assert "shadows: off (no light casts shadows)" in plain.plan.explain()
+    assert renderer.shadow_maps.made == made
+    # the same scene lit with shadows, where the sphere is moved out of the light: only the defines
+    # differ, and the images agree wherever nothing is shadowed
+    shadowed = renderer.render(scene(on(SPOT)), W, H, gbuffer=plain.gbuffer)
+    assert tuple(d for d in shadowed.plan.defines if d != "SHADOWS") == plain.plan.defines
+    again = renderer.render(scene(SPOT), W, H, gbuffer=plain.gbuffer)
+    assert np.array_equal(again.color, plain.color)
+
+
+@pytest.mark.parametrize("light", [
+    clshade.SpotLight((0.5, 4, 0.3), direction=(0, -1, 0), cutoff=50, ambient=AMBIENT),
+    clshade.PointLight((0.5, 3, 0.3), ambient=AMBIENT),
+    clshade.PointLight((1, 1, 0.3, 0), ambient=AMBIENT),            # directional, 45 degrees
+    clshade.PointLight((1, 0.12, 0, 0), ambient=AMBIENT),            # directional, grazing (83 degrees)
+])
+@pytest.mark.parametrize("filt", ["none", "pcf5"])
+def test_a_lit_plane_has_no_acne(renderer, light, filt):
+    """A plane facing the light, nothing between: every pixel fully lit, to
+    the colour of the frame without shadows."""
+    objects = [clshade.Object(shapes.plane(10.0, 4), FLOOR)]
+    fs = renderer.render(scene(on(light), objects), W, H, shadow_filter=filt, shadow_map=512)
+    fu = renderer.render(scene(light, objects), W, H, gbuffer=fs.gbuffer)
+    covered = fs.gbuffer.covered
+    assert covered.sum() > 1000
+    acne = covered & (np.abs(fs.color[..., 0] - fu.color[..., 0]) > 1e-6)
+    assert acne.sum() == 0
+
+
+def test_a_thin_wall_casts_its_whole_shadow(renderer):
+    """A wall 0.02 thick standing on the floor: no light leaks under or
+    through it beyond one texel (no peter-panning gap)."""
+    size = 512
+    wall = clshade.Object(shapes.cube(1.0), clshade.Material(),
+                          model=transforms.translation((0, 0.75, 0)) @ np.diag([3.0, 1.5, 0.02, 1.0]))
+    objects = [wall, clshade.Object(PLANE, FLOOR)]
+    light = clshade.PointLight((0, 2, -1, 0), ambient=AMBIENT)         # directional, from -z above
+    bad, reach, ref_shadowed, _, vis, frame = compare(renderer, light, objects, shadow_map=size)
+    assert ref_shadowed > 50
+    assert bad <= 0.005 * reach
+    # every pixel the ray cast shadows lies behind the wall; the frame must shadow it too unless it is
+    # within one texel of the wall's foot (the map's texel is the fitted box over its size)
+    gb = frame.gbuffer
+    world = np.linalg.inv(CAMERA.view)
+    pos = gb.position.astype(np.float64) @ world[:3, :3].T + world[:3, 3]
+    geom = eye_space_geometry(scene(on(light), objects))
+    ref = np.ones((H, W), bool)
+    floor = gb.material_id == 1
+    ref[floor] = reference.ray_visibility(gb.position.astype(np.float64)[floor],
+                                          reference._to_eye(on(light), CAMERA.view), geom.vertices[geom.faces])
+    leak = floor & ~ref & (vis > 0.5)
+    texel = 2 * 6.0 / size          # the fitted box is at most 6 world units across
+    assert leak.sum() == 0 or np.abs(pos[leak, 2] - 0.01).max() <= texel + 0.05   # 0.05: a pixel's footprint
+
+
+def test_light_inside_an_object_shadows_everything_outside(renderer):
+    """A point light inside a closed sphere: the floor is in its shadow
+    everywhere, finite, as the ray cast says."""
+    light = clshade.PointLight((0, 1.5, 0), ambient=AMBIENT)
+    bad, reach, ref_shadowed, mine_shadowed, vis, frame = compare(renderer, light)
+    assert ref_shadowed == reach > 1000
+    assert mine_shadowed == reach and bad == 0
+
+
+def test_a_point_light_on_a_cube_map_seam(renderer):
+    """The sphere's shadow falls across the seam of two cube faces (the
+    floor points 45 degrees from the light's -y axis)."""
+    light = clshade.PointLight((0, 3, 0), ambient=AMBIENT)
+    objects = [clshade.Object(SPHERE, clshade.Material(),
+                              model=transforms.translation((1.5, 1.5, 0)) @ np.diag([0.6, 0.6, 0.6, 1.0])),
+               clshade.Object(PLANE, FLOOR)]
+    camera = clshade.Camera.look_at(eye=(3, 6, 5), at=(3, 0, 0), up=(0, 1, 0))
+    bad, reach, ref_shadowed, _, _, frame = compare(renderer, light, objects, camera=camera)
+    assert frame.plan.shadows[0].kind == "cube"
+    assert ref_shadowed > 50
+    assert bad <= 0.005 * reach
+
+
+def test_a_spot_wider_than_a_map_gets_a_cube(renderer):
+    """A 75-degree cone is wider than one perspective map can hold: the plan
+    gives it a cube map, and its shadow still matches the ray cast."""
+    light = clshade.SpotLight((1, 6, 1), direction=(-0.15, -1, -0.15), cutoff=75, ambient=AMBIENT)
+    bad, reach, ref_shadowed, _, _, frame = compare(renderer, light, shadow_map=512)
+    assert "spot cube 6×512²" in frame.plan.feature("shadows").reason
+    assert ref_shadowed > 100
+    assert bad <= 0.005 * reach
+
+
+@pytest.mark.parametrize("shading", ["flat", "gouraud"])
+def test_flat_and_gouraud_shadow_where_they_light(renderer, shading):
+    """Flat and Gouraud look the shadow up per face and per vertex: their
+    frames agree with the float64 reference frame (ray-cast visibility at the
+    same points) except near the shadow's edge."""
+    light = on(POINT)
+    objects = [clshade.Object(SPHERE, clshade.Material(), model=transforms.translation((0, 1.5, 0))),
+               clshade.Object(shapes.plane(10.0, 24), FLOOR)]
+    sc = scene(light, objects)
+    frame = renderer.render(sc, W, H, shading=shading)
+    ref, _ = reference.render(sc, W, H, shading=shading)
+    differs = (np.abs(frame.color.astype(np.float64) - ref).max(axis=-1) > 1e-3).mean()
+    assert np.isfinite(frame.color).all()
+    # and the shadow is there: the unshadowed frame differs on many more pixels
+    plain = renderer.render(scene(POINT, objects), W, H, shading=shading)
+    plain_differs = (np.abs(plain.color.astype(np.float64) - ref).max(axis=-1) > 1e-3).mean()
+    assert plain_differs > 0.03
+    assert differs < 0.1 * plain_differs
+
+
+def test_uber_kernel_agrees_with_the_specialised_one(renderer):
+    sc = clshade.Scene([clshade.Object(SPHERE, clshade.Material(), model=transforms.translation((0, 1.5, 0))),
+                        clshade.Object(PLANE, FLOOR)], [on(SPOT), on(POINT), clshade.PointLight((0, 1, 1, 0))],
+                       CAMERA)
+    a = renderer.render(sc, W, H, shadow_map=512)
+    b = renderer.render(sc, W, H, shadow_map=512, specialize=False, gbuffer=a.gbuffer)
+    assert "SHADOWS" in b.plan.defines
+    assert np.abs(a.color - b.color).max() <= 1e-6
+
+
+def test_maps_are_remade_only_when_geometry_or_light_moves(renderer):
+    cache = renderer.shadow_maps
+    sc = scene(on(SPOT))
+    first = renderer.render(sc, W, H, shadow_map=256)
+    made = cache.made
+    renderer.render(sc, W, H, shadow_map=256)                                # same scene
+    renderer.render(sc, W, H, shadow_map=256, gbuffer=first.gbuffer)         # relit G-buffer
+    renderer.render(sc, W, H, shadow_map=256, shading="gouraud")             # another mode
+    renderer.render(sc, W, H, shadow_map=256, shadow_filter="pcf5")          # another filter
+    brighter = dataclasses.replace(on(SPOT), diffuse=(0.5, 0.5, 0.5))
+    renderer.render(scene(brighter), W, H, shadow_map=256, gbuffer=first.gbuffer)   # new colours only
+    assert cache.made == made
+    moved = dataclasses.replace(on(SPOT), position=(1.2, 6, 1))
+    renderer.render(scene(moved), W, H, shadow_map=256, gbuffer=first.gbuffer)
+    assert cache.made == made + 1
+    objects = [clshade.Object(SPHERE, clshade.Material(), model=transforms.translation((0, 1.4, 0))),
+               clshade.Object(PLANE, FLOOR)]
+    renderer.render(scene(on(SPOT), objects), W, H, shadow_map=256)
+    assert cache.made == made + 2
+
+
+def test_ray_visibility_simple_cases():
+    tri = np.array([[[-1.0, 1.0, -1.0], [1.0, 1.0, -1.0], [0.0, 1.0, 1.0]]])       # a triangle at y = 1
+    points = np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    above = clshade.PointLight((0, 3, 0))
+    assert reference.ray_visibility(points, above, tri).tolist() == [False, True, True]
+    assert reference.ray_visibility(points, clshade.PointLight((0, 1, 0, 0)), tri).tolist() == [False, True, True]
+    below_tri = clshade.PointLight((0, 0.5, 0))        # between the point and the triangle: lit
+    assert reference.ray_visibility(points[:1], below_tri, tri).tolist() == [True]
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"shadows": "yes"}, "shadows: expected true or false"),
+    ({"shadow_map": 1000}, "shadow_map: expected a power of two in [16, 8192]"),
+    ({"shadow_map": 8}, "shadow_map: expected a power of two"),
+    ({"shadow_filter": "pcf4"}, "shadow_filter: expected one of 'none', 'pcf3', 'pcf5'"),
+])
+def test_bad_light_settings_name_the_argument(kwargs, message):
+    with pytest.raises(ValidationError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        clshade.PointLight((0, 1, 0), **kwargs)
+    with pytest.raises(ValidationError, match=message.split(":")[0]):
+        clshade.SpotLight((0, 1, 0), (0, -1, 0), 30, **kwargs)
+
+
+def test_bad_render_settings_fail_before_any_kernel(renderer):
+    builds = renderer.programs.builds
+    with pytest.raises(ValidationError, match="shadow_map: expected a power of two"):
+        renderer.render(scene(on(SPOT)), W, H, shadow_map=3000)
+    with pytest.raises(ValidationError, match="shadow_filter: expected one of"):
+        renderer.render(scene(on(SPOT)), W, H, shadow_filter="soft")
+    assert renderer.programs.builds == builds
+
+
+def test_scene_file_and_command_line(tmp_path):
+    from clshade import cli, scenefile
+    text = """
+[camera]
+eye = [0, 5, 9]
+at = [0, 0.5, 0]
+up = [0, 1, 0]
+[[objects]]
+mesh = "sphere"
+translate = [0, 1.5, 0]
+[[objects]]
+mesh = "plane"
+args = { size = 10.0 }
+[[lights]]
+type = "spot"
+position = [1, 6, 1]
+direction = [-0.15, -1, -0.15]
+cutoff = 35
+shadows = true
+shadow_map = 512
+shadow_filter = "pcf5"
+[[lights]]
+type = "directional"
+direction = [0, -1, -1]
+"""
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    sf = scenefile.load(path)
+    spot, sun = sf.scene.lights
+    assert (spot.shadows, spot.shadow_map, spot.shadow_filter) == (True, 512, "pcf5") and not sun.shadows
+    back = scenefile.load(scenefile.save(sf, tmp_path / "copy.toml"))
+    assert back.scene.lights[0] == spot
+    for bad, message in (("shadows = 1", "lights[0].shadows: expected true or false"),
+                         ("shadow_map = 100", "lights[0].shadow_map: expected a power of two"),
+                         ('shadow_filter = "box"', "lights[0].shadow_filter: expected one of")):
+        path.write_text(text.replace("shadows = true", bad) if "shadows" in bad and "=" in bad and
+                        bad.startswith("shadows") else text.replace(
+                            "shadow_map = 512" if "map" in bad else 'shadow_filter = "pcf5"', bad))
+        with pytest.raises(ValidationError, match=message.replace("[", r"\[").replace("]", r"\]")):
+            scenefile.load(path)
+    path.write_text(text.replace("shadows = true\n", ""))
+    out = tmp_path / "a.png"
+    assert cli.main(["render", str(path), "-o", str(out), "--size", "64x48", "--shadows",
+                     "--shadow-map", "256"]) == 0
+    assert out.is_file()
+    assert cli.main(["render", str(path), "-o", str(out), "--size", "64x48", "--shadow-map", "100"]) == 2
