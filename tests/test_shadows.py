@@ -92,18 +92,37 @@ def test_small_maps_and_filters_stay_close(renderer, size, filt):
 
 def test_no_shadow_scene_is_todays_variant_and_image(renderer):
     """A scene whose lights cast no shadows builds without SHADOWS (the
-    variant of before shadows) and makes no map."""
+    variant of before shadows: the same defines as its shadowed twin less
+    SHADOWS) and makes no map; so does one whose only shadow-casting light
+    the plan drops, and its image is bit for bit the same."""
     made = renderer.shadow_maps.made
     plain = renderer.render(scene(SPOT), W, H)
     assert "SHADOWS" not in plain.plan.defines
     assert "shadows: off (no light casts shadows)" in plain.plan.explain()
+    shadowed_plan = renderer.plan(scene(on(SPOT)), W, H)
+    assert tuple(d for d in shadowed_plan.defines if d != "SHADOWS") == plain.plan.defines
+    # a spot aimed away from everything visible is dropped, and its shadows with it
+    away = clshade.SpotLight((1, 20, 1), direction=(0, 1, 0), cutoff=20, ambient=AMBIENT)
+    two = lambda a: clshade.Scene(scene(SPOT).objects, [SPOT, a], CAMERA)     # noqa: E731
+    a = renderer.render(two(away), W, H)
+    b = renderer.render(two(on(away)), W, H)
+    assert "SHADOWS" not in b.plan.defines and b.plan.defines == a.plan.defines
+    assert np.array_equal(a.color, b.color)
     assert renderer.shadow_maps.made == made
-    # the same scene lit with shadows, where the sphere is moved out of the light: only the defines
-    # differ, and the images agree wherever nothing is shadowed
-    shadowed = renderer.render(scene(on(SPOT)), W, H, gbuffer=plain.gbuffer)
-    assert tuple(d for d in shadowed.plan.defines if d != "SHADOWS") == plain.plan.defines
-    again = renderer.render(scene(SPOT), W, H, gbuffer=plain.gbuffer)
-    assert np.array_equal(again.color, plain.color)
+
+
+def test_shadowed_lights_stay_out_of_the_tiles(renderer):
+    """Tiled shading culls range-limited lights per tile; one that casts
+    shadows stays in the main loop (where the lookups are), and tiled and
+    brute-force frames agree."""
+    lights = [clshade.PointLight((x, 0.3, z), range=1.5, diffuse=(0.2, 0.2, 0.2), ambient=(0, 0, 0))
+              for x in np.linspace(-4, 4, 6) for z in np.linspace(-4, 4, 6)]
+    lights.append(clshade.PointLight((1.5, 5, 0.5), range=20.0, ambient=AMBIENT, shadows=True))
+    sc = clshade.Scene(scene(SPOT).objects, lights, CAMERA)
+    tiled = renderer.render(sc, W, H, tiled=True, shadow_map=256)
+    brute = renderer.render(sc, W, H, tiled=False, shadow_map=256, gbuffer=tiled.gbuffer)
+    assert tiled.plan.tiled and lights[-1] in tiled.plan.lights and lights[-1] not in tiled.plan.tile_lights
+    assert np.abs(tiled.color - brute.color).max() <= 1e-6
 
 
 @pytest.mark.parametrize("light", [

@@ -16,8 +16,6 @@ the map's memory.
 """
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 import clshade
@@ -63,8 +61,12 @@ def frame_costs(renderer, w: int, h: int, theta: int, phi: int, repeats: int, si
     reused) and of making the map, and their ratio."""
     plain = sphere_over_plane(theta, phi, False)
     lit = sphere_over_plane(theta, phi, True)
-    plain_t, _ = common.timed(lambda: renderer.render(plain, w, h), repeats)
-    shadow_t, frame = common.timed(lambda: renderer.render(lit, w, h, shadow_map=size), repeats)
+    # interleaved, so that a busy machine slows both alike
+    plain_t, shadow_t = [], []
+    for _ in range(repeats):
+        plain_t += common.timed(lambda: renderer.render(plain, w, h), 1)[0]
+        times, frame = common.timed(lambda: renderer.render(lit, w, h, shadow_map=size), 1)
+        shadow_t += times
 
     def fresh():
         renderer.shadow_maps = ShadowCache()
@@ -140,7 +142,8 @@ if __name__ == "__main__":      # python -m bench.suites.shadows [--quick]: the 
     quick = "--quick" in sys.argv
     r = clshade.Renderer()
     size, mesh = ((640, 360), (256, 128)) if quick else ((1920, 1080), (512, 512))
-    print(json.dumps(frame_costs(r, *size, *mesh, repeats=3), indent=1))
+    print(json.dumps(frame_costs(r, *size, *mesh, repeats=5), indent=1))
+    if "--target" in sys.argv:
+        sys.exit(0)
     for row in accuracy(r, 320, 180, SIZES[:2] if quick else SIZES, FILTERS):
         print(json.dumps(row))
-    _ = dataclasses
