@@ -332,3 +332,16 @@ direction = [0, -1, -1]
                      "--shadow-map", "256"]) == 0
     assert out.is_file()
     assert cli.main(["render", str(path), "-o", str(out), "--size", "64x48", "--shadow-map", "100"]) == 2
+
+
+def test_scalar_and_double_builds_agree(renderer):
+    """The 8-wide lookups (one lane at a time) and the scalar build (GPUs,
+    vector_width=1) give the same frame; double precision the same shadows."""
+    sc = scene(on(SPOT))
+    wide = renderer.render(sc, W, H, shadow_map=512)
+    scalar = clshade.Renderer(vector_width=1).render(sc, W, H, shadow_map=512, gbuffer=wide.gbuffer)
+    assert np.abs(wide.color - scalar.color).max() <= 2e-6
+    if renderer.programs.supports_double():
+        double = renderer.render(sc, W, H, shadow_map=512, precision="double")
+        assert np.isfinite(double.color).all()
+        assert (np.abs(double.color - wide.color).max(axis=-1) > 1e-3).mean() < 0.005
