@@ -211,13 +211,17 @@ def world_geometry(objects) -> SceneGeometry:
 def linear_depth(window: np.ndarray, covered: np.ndarray, face: _Face) -> np.ndarray:
     """The rasterizer's window depth (float32 in [0, 1]) as depth along the
     face's axis (world units), float32; SHADOW_FAR where nothing is covered."""
-    z = 2.0 * window.astype(np.float64) - 1.0
     n, f = face.near, face.far
-    if face.perspective:
-        d = 2.0 * f * n / ((f + n) - z * (f - n))
-    else:
-        d = 0.5 * (z * (f - n) + (f + n))
-    return np.where(covered, d, abi.SHADOW_FAR).astype(np.float32)
+    d = window.astype(np.float64)          # in place from here: maps have millions of texels
+    d *= f - n
+    if face.perspective:                   # window depth z_w = (z_ndc + 1) / 2: d = f n / (f - z_w (f - n))
+        np.subtract(f, d, out=d)
+        np.divide(f * n, d, out=d)
+    else:                                  # d = n + z_w (f - n)
+        d += n
+    out = d.astype(np.float32)
+    out[~covered] = abi.SHADOW_FAR
+    return out
 
 
 def render_map(geometry: SceneGeometry, faces: list, size: int, rasterizer: str) -> np.ndarray:

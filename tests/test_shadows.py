@@ -345,3 +345,20 @@ def test_scalar_and_double_builds_agree(renderer):
         double = renderer.render(sc, W, H, shadow_map=512, precision="double")
         assert np.isfinite(double.color).all()
         assert (np.abs(double.color - wide.color).max(axis=-1) > 1e-3).mean() < 0.005
+
+
+@pytest.mark.parametrize("perspective", [True, False])
+def test_window_depth_back_to_distance(perspective):
+    """The rasterizer's float32 window depth, made linear, is the distance
+    along the map's axis within float32's resolution of window depth."""
+    from clshade import shadows
+    n, f = 0.05, 20.0
+    proj = transforms.perspective(60, 1, n, f) if perspective else transforms.orthographic(1, 1, n, f)
+    d = np.array([0.1, 1.0, 5.0, 19.9])
+    clip = proj @ np.stack([np.zeros(4), np.zeros(4), -d, np.ones(4)])
+    window = ((clip[2] / clip[3] + 1) / 2).astype(np.float32)
+    face = shadows._Face(np.eye(4), proj, n, f, perspective)
+    got = shadows.linear_depth(window, np.array([True, True, True, False]), face)
+    assert got.dtype == np.float32
+    assert np.allclose(got[:3], d[:3], rtol=2e-5 if perspective else 1e-6, atol=1e-6)
+    assert got[3] == np.float32(1e30)
