@@ -37,6 +37,7 @@ from .scene import Scene
 from .settings import (DEFAULT_RASTERIZER, PRECISIONS, SHADINGS, SPECULAR_MODELS, VIEWERS,  # noqa: F401
                        FrameSettings, check_rasterizer, frame_settings)
 from .shading import MODES, FrameJob, Launch, frame_lighting, lighting_args
+from .shadows import ShadowCache
 from .target import LAUNCH_MULTIPLE, Target
 
 #: Bytes per pixel a frame holds at once, in units of the real type's size:
@@ -222,6 +223,8 @@ class Renderer:
         # enqueueing it must not interleave with another thread's
         self._enqueue_lock = threading.Lock()
         self.memory = DeviceMemory(self.context, self.queue, target.zero_copy)
+        # shadow maps kept between frames: remade only when geometry or a light moves
+        self.shadow_maps = ShadowCache()
 
     def __repr__(self) -> str:
         return f"Renderer({describe(self.device)}; {self.target.describe()})"
@@ -361,32 +364,36 @@ class Renderer:
         return result
 
     def settings(self, *, shading="phong", specular="blinn", precision="float", toon=True, specialize=True,
-                 tiled=None, rasterizer=None, outline=None) -> FrameSettings:
+                 tiled=None, rasterizer=None, outline=None, shadow_map=None, shadow_filter=None) -> FrameSettings:
         """Every setting of a frame, validated (rasterizer None: the renderer's)."""
         return frame_settings(shading=shading, specular=specular, precision=precision, toon=toon,
                               specialize=specialize, tiled=tiled,
-                              rasterizer=self.rasterizer if rasterizer is None else rasterizer, outline=outline)
+                              rasterizer=self.rasterizer if rasterizer is None else rasterizer, outline=outline,
+                              shadow_map=shadow_map, shadow_filter=shadow_filter)
 
     def plan(self, scene: Scene, width: int = 1, height: int = 1, *, shading: str = "phong",
              specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None,
-             rasterizer=None, outline=None) -> Plan:
+             rasterizer=None, outline=None, shadow_map=None, shadow_filter=None) -> Plan:
         """What a render of scene would simulate, and why (see clshade.plan)."""
         width, height = _scene_and_size(scene, width, height)
         s = self.settings(shading=shading, specular=specular, precision=precision, specialize=specialize,
-                          tiled=tiled, rasterizer=rasterizer, outline=outline)
+                          tiled=tiled, rasterizer=rasterizer, outline=outline, shadow_map=shadow_map,
+                          shadow_filter=shadow_filter)
         return self._plan(scene, width, height, s)
 
     def _plan(self, scene: Scene, width: int, height: int, s: FrameSettings) -> Plan:
         plan = make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=s.shading,
                          specular=s.specular, precision=s.precision, specialize=s.specialize, tiled=s.tiled,
-                         scene=scene, aspect=width / height, rasterizer=s.rasterizer)
+                         scene=scene, aspect=width / height, rasterizer=s.rasterizer,
+                         shadow_map=s.shadow_map, shadow_filter=s.shadow_filter)
         # the outline is its own kernel: a line of the plan, not a define of the lighting variant
         return replace(plan, features=plan.features + (_outline.feature(s.outline),))
 
     def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
                specular: str = "blinn", precision: str = "float", toon=True, *,
                specialize: bool = True, tiled=None, gbuffer: GBuffer | None = None,
-               rasterizer: str | None = None, outline=None) -> Frame:
+               rasterizer: str | None = None, outline=None, shadow_map: int | None = None,
+               shadow_filter: str | None = None) -> Frame:
         """Render scene into a width x height Frame.
 
         shading: flat (lighting once per face, Newell normal at the centroid),
@@ -403,12 +410,17 @@ class Renderer:
         rasterizer: the host rasterizer for this frame (None: the renderer's).
         outline: None, True (silhouettes and creases) or a table of
         clshade.outline's keys: toon outlines drawn after shading by one
-        kernel over the G-buffer (built and enqueued only when asked)."""
+        kernel over the G-buffer (built and enqueued only when asked).
+        shadow_map, shadow_filter: texels per side (a power of two) and
+        filter ("none", "pcf3", "pcf5") of the shadow maps of lights with
+        shadows=True that do not set their own (None: 2048, "pcf3"); the
+        maps are made in the tiles stage, or reused (clshade.shadows)."""
         clock = _Stopwatch()
         with clock.stage("plan"):
             job = self._plan_stage(scene, width, height, gbuffer, self.settings(
                 shading=shading, specular=specular, precision=precision, toon=toon, specialize=specialize,
-                tiled=tiled, rasterizer=rasterizer, outline=outline))
+                tiled=tiled, rasterizer=rasterizer, outline=outline, shadow_map=shadow_map,
+                shadow_filter=shadow_filter))
         mode = MODES[job.settings.shading]
         with clock.stage("build"):            # first, so that a first frame's build time is reported on its own
             kernels = mode.build(self, job)
@@ -417,7 +429,11 @@ class Renderer:
         with clock.stage("raster"):
             geometry, gb = self._raster_stage(job, mode)
         with clock.stage("tiles"):
-            lighting = frame_lighting(self.memory, job, gb)
+            shadow = None
+            if job.plan.shadows:
+                shadow = self.shadow_maps.frame(scene, job.plan.lights, job.plan.shadows, job.width / job.height,
+                                                job.settings.rasterizer, job.settings.real)
+            lighting = frame_lighting(self.memory, job, gb, shadow)
         color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock, outline_kernel)
         timings = dict(clock.timings, total=time.perf_counter() - clock.start,
                        kernel=_event_seconds(events["kernel"]), interpolate=_event_seconds(events["interpolate"]))
