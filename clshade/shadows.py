@@ -285,7 +285,7 @@ class ShadowCache:
         objects = scene.objects
         view = scene.camera.view
         spheres = world_spheres(objects)
-        frustum = culling.frustum_planes(scene.camera.projection_matrix(aspect))
+        frustum = culling.camera_frustum(scene.camera, aspect)
         visible = culling.spheres_in_frustum(culling.object_spheres(scene), frustum)
         receivers = spheres[visible]
         records = np.zeros((max(len(lights), 1), abi.SHADOW.stride))
