@@ -177,6 +177,11 @@ KERNELS = {
                             _in("vertex_position"),     # n_vertices * 3, eye space
                             _in("vertex_normal"),       # n_vertices * 3, eye space
                             _out("position"), _out("normal")),   # 3 planes of n_pixels each
+    "resolve_samples": (_scalar("n_pixels", I32),         # output pixels, width * height
+                        _scalar("width", I32),            # output pixels per row
+                        _scalar("factor", I32),           # k of the k x k sample grid
+                        _in("samples"),                   # (k H) * (k W) * 4, RGBA
+                        _out("color")),                   # n_pixels * 4, RGBA
 }
 
 

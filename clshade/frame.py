@@ -11,7 +11,7 @@ from .raster import GBuffer
 #: Frame.timings' stages, in the order a frame runs them; then total, and
 #: the device times (kernel, interpolate), which are parts of shade.
 STAGES = ("plan", "build", "raster", "tiles", "upload", "shade", "download")
-TIMINGS = STAGES + ("total", "kernel", "interpolate")
+TIMINGS = STAGES + ("total", "kernel", "interpolate", "resolve")
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,9 @@ class Frame:
     normal planes, part of shade, 0 when the host made them).  shading,
     specular, precision, rasterizer: how it was made (rasterizer: the
     setting; a relit G-buffer was not rasterized again); plan: what was
-    simulated and why (Plan.explain())."""
+    simulated and why (Plan.explain()).  samples: samples per pixel
+    (clshade.antialias); above 1 the gbuffer is the sample-resolution one and
+    timings' resolve is the device time of the box filter (0 otherwise)."""
     color: np.ndarray
     gbuffer: GBuffer
     timings: dict
@@ -39,6 +41,7 @@ class Frame:
     device: str = ""
     plan: Plan | None = None
     rasterizer: str = ""
+    samples: int = 1
 
     def to_uint8(self) -> np.ndarray:
         """(H, W, 4) uint8: colour clamped to [0, 1] and rounded."""

@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from contextlib import contextmanager
@@ -19,20 +20,20 @@ from contextlib import contextmanager
 import numpy as np
 import pyopencl as cl
 
-from . import abi, packing
+from . import abi, antialias, packing
 from . import validate as v
 from .device import describe, find_device
 from .errors import ValidationError
 from .frame import Frame  # noqa: F401 - Frame is part of this module's interface
 from .geometry import eye_space_geometry
 from .memory import DeviceMemory
-from .plan import Plan, make_plan
+from .plan import Feature, Plan, make_plan
 from .programs import ProgramCache, build_options
 from .raster import GBuffer, rasterize
 from .scene import Scene
 from .settings import (DEFAULT_RASTERIZER, PRECISIONS, SHADINGS, SPECULAR_MODELS, VIEWERS,  # noqa: F401
                        FrameSettings, check_rasterizer, frame_settings)
-from .shading import MODES, FrameJob, frame_lighting, lighting_args
+from .shading import MODES, FrameJob, Launch, frame_lighting, lighting_args
 
 #: Bytes per pixel a frame holds at once, in units of the real type's size:
 #: G-buffer planes (position, normal, barycentrics: 9), colour (4) on host and
@@ -288,7 +289,7 @@ class Renderer:
     def render(self, scene: Scene, width: int, height: int, shading: str = "phong",
                specular: str = "blinn", precision: str = "float", toon=True, *,
                specialize: bool = True, tiled=None, gbuffer: GBuffer | None = None,
-               rasterizer: str | None = None) -> Frame:
+               rasterizer: str | None = None, samples: int = 1) -> Frame:
         """Render scene into a width x height Frame.
 
         shading: flat (lighting once per face, Newell normal at the centroid),
@@ -302,25 +303,39 @@ class Renderer:
         gbuffer: relight an earlier frame's G-buffer (frame.gbuffer) instead
         of rasterizing again; valid when the scene's geometry, camera and
         image size are unchanged (lights and materials may change).
-        rasterizer: the host rasterizer for this frame (None: the renderer's)."""
+        rasterizer: the host rasterizer for this frame (None: the renderer's).
+        samples: samples per pixel, 1, 4, 9 or 16 (clshade.antialias): the
+        G-buffer is made and shaded on an ordered sqrt(N) x sqrt(N) grid per
+        pixel, then box-filtered on the device; Frame.gbuffer is then the
+        sample-resolution G-buffer (and a given gbuffer must be one)."""
         clock = _Stopwatch()
         with clock.stage("plan"):
-            job = self._plan_stage(scene, width, height, gbuffer, self.settings(
+            factor = antialias.grid_factor(samples)
+            out_size = _scene_and_size(scene, width, height)
+            job = self._plan_stage(scene, *antialias.sample_size(*out_size, samples), gbuffer, self.settings(
                 shading=shading, specular=specular, precision=precision, toon=toon, specialize=specialize,
                 tiled=tiled, rasterizer=rasterizer))
+            job = dataclasses.replace(job, plan=dataclasses.replace(job.plan, features=job.plan.features + (
+                Feature("antialiasing", factor > 1,
+                        antialias.reason(int(samples), *out_size, job.settings.precision)),)))
         mode = MODES[job.settings.shading]
         with clock.stage("build"):            # first, so that a first frame's build time is reported on its own
             kernels = mode.build(self, job)
+            resolve = None if factor == 1 else self.programs.kernels(
+                "resolve.cl", ("-DCLSHADE_DOUBLE",) if job.settings.precision == "double" else ())["resolve_samples"]
         with clock.stage("raster"):
             geometry, gb = self._raster_stage(job, mode)
         with clock.stage("tiles"):
             lighting = frame_lighting(self.memory, job, gb)
-        color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock)
+        color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock,
+                                          resolve=(resolve, factor))
         timings = dict(clock.timings, total=time.perf_counter() - clock.start,
-                       kernel=_event_seconds(events["kernel"]), interpolate=_event_seconds(events["interpolate"]))
+                       kernel=_event_seconds(events["kernel"]), interpolate=_event_seconds(events["interpolate"]),
+                       resolve=_event_seconds(events["resolve"]))
         s = job.settings
         return Frame(color=color, gbuffer=gb, timings=timings, shading=s.shading, specular=s.specular,
-                     precision=s.precision, device=describe(self.device), plan=job.plan, rasterizer=s.rasterizer)
+                     precision=s.precision, device=describe(self.device), plan=job.plan, rasterizer=s.rasterizer,
+                     samples=int(samples))
 
     # -- the stages of a frame ---------------------------------------------
     def _plan_stage(self, scene, width, height, gbuffer, settings: FrameSettings) -> FrameJob:
@@ -348,14 +363,28 @@ class Renderer:
                        backend=job.settings.rasterizer)
         return geometry, gb
 
-    def _shade_stage(self, job: FrameJob, mode, kernels, geometry, gb, lighting, clock) -> tuple:
+    def _shade_stage(self, job: FrameJob, mode, kernels, geometry, gb, lighting, clock,
+                     resolve=(None, 1)) -> tuple:
         """Upload, shade and download (each timed): the colour image and the
-        profiling events of the kernels, by Frame.timings entry."""
+        profiling events of the kernels, by Frame.timings entry.  resolve:
+        (the resolve_samples kernel, k) for a k x k supersampled job, whose
+        samples are shaded into a device buffer and box-filtered into the
+        (job.height / k, job.width / k) image; (None, 1) otherwise."""
+        resolve_kernel, k = resolve
+        real = job.settings.real
         with clock.stage("upload"):
-            color, out = self.memory.result((job.height, job.width, 4), job.settings.real)
-            shading = mode.upload(self.memory, job, kernels, geometry, gb, lighting, out)
+            color, out = self.memory.result((job.height // k, job.width // k, 4), real)
+            target = out
+            if k > 1:       # written by the shading kernels, read by the resolve
+                target = self.memory.intermediate(job.n_pixels * 4 * np.dtype(real).itemsize)
+            shading = mode.upload(self.memory, job, kernels, geometry, gb, lighting, target)
+            if k > 1:
+                n_out = (job.width // k) * (job.height // k)
+                shading.launches.append(Launch(resolve_kernel, n_out, {
+                    "n_pixels": n_out, "width": job.width // k, "factor": k, "samples": target, "color": out},
+                    timing="resolve"))
             self.queue.finish()
-        events = {"kernel": [], "interpolate": []}
+        events = {"kernel": [], "interpolate": [], "resolve": []}
         with clock.stage("shade"):
             for launch in shading.launches:
                 self.enqueue(launch.kernel, launch.items, launch.args, events[launch.timing])
