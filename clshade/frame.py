@@ -43,11 +43,39 @@ class Frame:
     rasterizer: str = ""
     samples: int = 1
 
-    def to_uint8(self) -> np.ndarray:
-        """(H, W, 4) uint8: colour clamped to [0, 1] and rounded."""
-        return np.floor(np.clip(self.color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    background: tuple = (0.0, 0.0, 0.0, 1.0)
 
-    def save(self, path) -> None:
-        """Write the frame as an RGBA PNG."""
-        from PIL import Image
-        Image.fromarray(self.to_uint8(), mode="RGBA").save(str(path))
+    def to_uint8(self, encoding=None, exposure=0.0) -> np.ndarray:
+        """(H, W, 4) uint8 for display: RGB times 2**exposure (stops), clamped to
+        [0, 1] and encoded (encoding: 'srgb', the default, or 'linear'; see
+        clshade.imageio_formats), rounded; alpha clamped and rounded."""
+        from .imageio_formats import display, quantize
+        return quantize(display(self.color, encoding, exposure))
+
+    def encode(self, path, *, encoding=None, exposure=0.0, bits: int = 8) -> bytes:
+        """The bytes of the image file path's extension asks for (PNG, JPEG,
+        BMP, WebP, TIFF, OpenEXR, .npy; see clshade.imageio_formats)."""
+        from .imageio_formats import encode
+        return encode(self.color, path, background=self.background, encoding=encoding, exposure=exposure,
+                      bits=bits)
+
+    def save(self, path, *, encoding=None, exposure=0.0, bits: int = 8) -> None:
+        """Write the frame in the format path's extension names: .png (RGBA,
+        bits=8 or 16), .jpg/.jpeg, .bmp, .webp (RGB over the background),
+        .tif/.tiff (RGBA), .exr or .npy (linear float RGBA).  encoding: 'srgb'
+        (default) or 'linear' for the integer formats; exposure: stops."""
+        from pathlib import Path
+        data = self.encode(path, encoding=encoding, exposure=exposure, bits=bits)
+        Path(path).write_bytes(data)
+
+    def __repr__(self) -> str:
+        h, w = self.color.shape[:2]
+        total = self.timings.get("total") if isinstance(self.timings, dict) else None
+        ms = f", {total * 1e3:.1f} ms" if isinstance(total, (int, float)) else ""
+        aa = f", {self.samples} samples" if self.samples != 1 else ""
+        return (f"Frame({w}x{h}, {self.shading}, specular={self.specular}, precision={self.precision}{aa}, "
+                f"device={self.device.split(' [')[0] or '?'}{ms})")
+
+    def _repr_png_(self) -> bytes:
+        """Jupyter's inline picture: the frame as an sRGB PNG."""
+        return self.encode("frame.png")

@@ -335,7 +335,7 @@ class Renderer:
         s = job.settings
         return Frame(color=color, gbuffer=gb, timings=timings, shading=s.shading, specular=s.specular,
                      precision=s.precision, device=describe(self.device), plan=job.plan, rasterizer=s.rasterizer,
-                     samples=int(samples))
+                     samples=int(samples), background=tuple(float(c) for c in job.scene.background))
 
     # -- the stages of a frame ---------------------------------------------
     def _plan_stage(self, scene, width, height, gbuffer, settings: FrameSettings) -> FrameJob:

@@ -312,11 +312,13 @@ def show_gouraud(mesh, material: Material | None = None, lights=None, camera: Ca
     size = _window_size("window_size", window_size, (800, 600))
     colors = vertex_colors(scene, renderer, specular=specular, precision=precision)
     plotter = _plotter(off_screen, screenshot, size, title="clshade gouraud")
-    plotter.set_background(scene.background[:3])
+    from .imageio_formats import display, quantize
+    # encoded as Frame.to_uint8 encodes (sRGB), so the window looks like the rendered frame
+    plotter.set_background(tuple(display(np.asarray(scene.background, np.float64)[None, None])[0, 0, :3]))
     for obj, rgba in zip(scene.objects, colors):
         pd = obj.mesh.to_pyvista(normals=False)
         pd = pd.transform(obj.model, inplace=False) if not np.array_equal(obj.model, np.eye(4)) else pd
-        pd.point_data["gouraud"] = np.floor(np.clip(rgba[:, :3], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        pd.point_data["gouraud"] = quantize(display(rgba[None]))[0, :, :3]
         plotter.add_mesh(pd, scalars="gouraud", rgb=True, lighting=False, interpolate_before_map=False,
                          show_scalar_bar=False)
     _apply_camera(plotter, scene.camera)

@@ -133,7 +133,7 @@ def test_golden_image(renderer, shading):
         img = np.floor(np.clip(color, 0, 1) * 255 + 0.5).astype(np.uint8)
         Image.fromarray(img, mode="RGBA").save(path)
     golden = np.asarray(Image.open(path).convert("RGBA")).astype(int)
-    got = renderer.render(scene, 96, 96, shading=shading).to_uint8().astype(int)
+    got = renderer.render(scene, 96, 96, shading=shading).to_uint8(encoding="linear").astype(int)
     diff = np.abs(got - golden)
     # float32 vs float64 may round a channel to the neighbouring 8-bit step;
     # toon band edges may flip a few pixels, each by at most one band step of

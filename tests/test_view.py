@@ -72,7 +72,8 @@ def test_show_gouraud_matches_the_gouraud_frame(renderer, scene, frames):
     img = view.show_gouraud(scene, renderer=renderer, window_size=(W, H), off_screen=True)
     ref = _rgb(frames["gouraud"])
     covered = frames["gouraud"].gbuffer.face_id >= 0
-    drawn = np.any(np.abs(img.astype(int) - np.array([51, 77, 102])) > 3, axis=-1)
+    background = ref[~covered][0]                            # encoded as the frame encodes it
+    drawn = np.any(np.abs(img.astype(int) - background) > 3, axis=-1)
     assert (covered & drawn).sum() / (covered | drawn).sum() > 0.9
     assert np.abs(img.astype(int) - ref)[covered & drawn].mean() < 12
     colors = view.vertex_colors(scene, renderer)
