@@ -308,6 +308,16 @@ class Camera:
         """Orthographic camera; height is the world-space height of the view volume."""
         return cls(eye, at, up, "orthographic", height=height, near=near, far=far)
 
+    @classmethod
+    def fit(cls, scene_or_objects, direction=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), fov_y=45.0, margin=1.1,
+            aspect=1.0, projection="perspective") -> "Camera":
+        """A camera looking along direction that frames the bounding sphere of
+        scene_or_objects (a Scene or Objects) whole, its radius times margin
+        fitting the view of a width/height = aspect image (clshade.framing)."""
+        from .framing import fit
+        return fit(scene_or_objects, direction=direction, up=up, fov_y=fov_y, margin=margin, aspect=aspect,
+                   projection=projection)
+
     @property
     def view(self) -> np.ndarray:
         """(4, 4) float64 world-to-eye matrix."""

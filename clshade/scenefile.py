@@ -15,6 +15,7 @@ and says what was expected.  Example::
     specular = "blinn"          # blinn | phong
     precision = "float"         # float | fast | double
     toon = true                 # true: the lecture's bands, or a list of band lower edges
+    samples = 1                 # antialiasing: 1, 4, 9 or 16 samples per pixel (clshade.antialias)
 
     [camera]
     eye = [0, 3, 6.5]
@@ -24,6 +25,8 @@ and says what was expected.  Example::
     fov_y = 45                  # degrees, vertical
     near = 0.1
     far = 100
+    # or: fit = true, with optional direction = [0, 0, -1], up, fov_y, margin = 1.1
+    # (Camera.fit: frames the objects' bounding sphere; no eye, at, near, far)
 
     [materials.gold]            # named materials; objects may also give an inline table
     ambient = [0.25, 0.2, 0.07]
@@ -83,8 +86,8 @@ LIGHT_TYPES = ("point", "directional", "spot")
 
 _TOP_KEYS = ("image", "render", "camera", "materials", "objects", "lights")
 _IMAGE_KEYS = ("width", "height", "background")
-_RENDER_KEYS = ("shading", "specular", "precision", "toon")
-_CAMERA_KEYS = ("eye", "at", "up", "projection", "fov_y", "height", "near", "far")
+_RENDER_KEYS = ("shading", "specular", "precision", "toon", "samples")
+_CAMERA_KEYS = ("eye", "at", "up", "projection", "fov_y", "height", "near", "far", "fit", "direction", "margin")
 _MATERIAL_KEYS = ("ambient", "diffuse", "specular", "shininess")
 _OBJECT_KEYS = ("mesh", "args", "keep_normals", "material", "model", "translate", "rotate", "scale")
 _COLOUR_KEYS = ("ambient", "diffuse", "specular")
@@ -127,6 +130,7 @@ class SceneFile:
     meshes: tuple = ()
     path: Path | None = None
     material_names: tuple = ()
+    samples: int = 1
 
     def __post_init__(self):
         if not isinstance(self.scene, Scene):
@@ -142,10 +146,13 @@ class SceneFile:
             raise ValidationError(f"meshes: expected one MeshRef (or None) per object, "
                                   f"{len(self.scene.objects)}, got {len(meshes)}")
         object.__setattr__(self, "meshes", meshes)
+        from .antialias import grid_factor
+        grid_factor(self.samples)
 
     def render_kwargs(self) -> dict:
         """Keyword arguments for Renderer.render(scene, width, height, **kwargs)."""
-        return dict(shading=self.shading, specular=self.specular, precision=self.precision, toon=self.toon)
+        return dict(shading=self.shading, specular=self.specular, precision=self.precision, toon=self.toon,
+                    samples=self.samples)
 
     def render(self, renderer=None, **overrides):
         """Render with the file's settings (overrides replace them); returns a clshade.Frame."""
@@ -256,13 +263,46 @@ def _render(doc: dict) -> dict:
     else:
         _fail("render.toon", f"expected true or an array of band edges in [0, 1], got {_describe(toon)}")
     out["toon"] = toon
+    if "samples" in t:
+        from .antialias import grid_factor
+        _wrap("render", grid_factor, t["samples"])
+        out["samples"] = int(t["samples"])
     return out
 
 
-def _camera(doc: dict) -> Camera:
+def _camera_fit(t: dict) -> dict:
+    """Camera.fit's keyword arguments of a [camera] table with fit = true: the
+    view direction is direction, or at - eye where both are given."""
+    kwargs = {"projection": _string("camera.projection", t.get("projection", "perspective"),
+                                    ("perspective", "orthographic"))}
+    for key in ("eye", "at", "near", "far", "height"):
+        if key in t:
+            _fail(f"camera.{key}", "not with fit = true (the fitted camera decides it); give direction instead")
+    if "direction" in t:
+        kwargs["direction"] = _numbers("camera.direction", t["direction"], (3,))
+    for key in ("up",):
+        if key in t:
+            kwargs[key] = _numbers(f"camera.{key}", t[key], (3,))
+    for key in ("fov_y", "margin"):
+        if key in t:
+            kwargs[key] = _number(f"camera.{key}", t[key])
+    return kwargs
+
+
+def _camera(doc: dict) -> Camera | dict:
+    """The [camera] table's Camera, or with fit = true Camera.fit's arguments
+    (the objects it frames are read later)."""
     if "camera" not in doc:
         _fail("camera", "missing table; expected [camera] with at least eye and at")
     t = _table("camera", doc["camera"], _CAMERA_KEYS)
+    fit = t.get("fit", False)
+    if not isinstance(fit, bool):
+        _fail("camera.fit", f"expected true or false, got {_describe(fit)}")
+    if fit:
+        return _camera_fit(t)
+    for key in ("direction", "margin"):
+        if key in t:
+            _fail(f"camera.{key}", "only with fit = true")
     kwargs = {}
     for key in ("eye", "at", "up"):
         if key == "up" and key not in t:
@@ -456,6 +496,8 @@ def from_dict(doc: dict, base_dir=".", path=None) -> SceneFile:
     materials = _materials(doc)
     objects, refs = _objects(doc, materials, base_dir)
     lights = _lights(doc)
+    if isinstance(camera, dict):           # [camera] fit = true: frame the objects' bounding sphere
+        camera = _wrap("camera", Camera.fit, objects, aspect=width / height, **camera)
     scene = Scene(objects, lights, camera, background)
     return SceneFile(scene, width, height, meshes=refs, path=path,
                      material_names=tuple((name, m) for name, m in materials.items()), **render)
@@ -564,6 +606,8 @@ def dumps(sf: SceneFile, base_dir=".", mesh_paths: dict | None = None) -> str:
     _toml_table(lines, "[image]", {"width": sf.width, "height": sf.height, "background": list(scene.background)})
     render = {"shading": sf.shading, "specular": sf.specular, "precision": sf.precision,
               "toon": sf.toon if isinstance(sf.toon, bool) else [float(x) for x in sf.toon]}
+    if sf.samples != 1:
+        render["samples"] = sf.samples
     _toml_table(lines, "[render]", render)
     cam = scene.camera
     camera = {"eye": list(cam.eye), "at": list(cam.at), "up": list(cam.up), "projection": cam.projection}
