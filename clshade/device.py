@@ -69,8 +69,10 @@ def find_device(device=None):
             raise TypeError(f"device: expected None, a pyopencl.Device or a name substring, got {type(device).__name__}")
         hits = [d for d in devices if _matches(d, device)]
         if not hits:
-            listing = "\n  ".join(describe(d) for d in devices)
-            raise NoOpenCLError(f"device: no OpenCL device matches {device!r}. Available:\n  {listing}")
+            # one line: the command line prints errors on one line
+            listing = "; ".join(f"{d.name.strip()!r} on {d.platform.name.strip()!r}" for d in devices)
+            raise NoOpenCLError(f"device: no OpenCL device or platform name contains {device!r}; "
+                                f"the devices here are {listing} (see `clshade devices`)")
         return hits[0]
     pocl_cpu = [d for d in devices if "portable computing language" in d.platform.name.lower()
                 and d.type & cl.device_type.CPU]

@@ -222,5 +222,6 @@ def read(cls, path, *, keep_normals: bool = False):
             msg = msg[len("polydata: "):]
         if msg.startswith("keep_normals: "):
             raise ValidationError(f"keep_normals: {p.name}: {msg[len('keep_normals: '):]}") from None
-        raise ValidationError(f"path: {str(p)!r} holds no usable mesh: {msg} "
-                              f"(is it a valid {p.suffix.lstrip('.').upper() or 'mesh'} file?)") from None
+        # the file parsed: bad values are the data's, not a sign of a wrong format
+        hint = "" if "finite" in msg else f" (is it a valid {p.suffix.lstrip('.').upper() or 'mesh'} file?)"
+        raise ValidationError(f"path: {str(p)!r} holds no usable mesh: {msg}{hint}") from None

@@ -7,7 +7,10 @@ Everything takes ``off_screen`` (pyvista's: draw without a window) and
 no ``off_screen`` given, nothing is shown and the file is written).  Off
 screen, or with a screenshot, the functions return the window's pixels as an
 (H, W, 3) uint8 array, so that tests and scripts can check what was drawn.
-Frames are shown as RGB; their alpha is ignored.
+Frames are shown as RGB; their alpha is ignored.  The pixels come back as a
+:class:`Pixels` array, which Jupyter shows inline.  Asking for a window where
+there is no display (no DISPLAY or WAYLAND_DISPLAY on Linux) raises
+:class:`NoDisplayError`, which says to draw off screen instead.
 """
 from __future__ import annotations
 
@@ -20,6 +23,40 @@ from .scene import Camera, Material, Mesh, Object, PointLight, Scene, SpotLight
 
 #: Largest window compare() opens by default (pixels); larger panels are scaled down.
 MAX_WINDOW = (2400, 1200)
+
+
+class NoDisplayError(RuntimeError):
+    """A window was asked for where there is no display to open it on."""
+
+
+class Pixels(np.ndarray):
+    """(H, W, 3) uint8 window pixels, as returned off screen: a numpy array
+    that Jupyter shows inline as a PNG (``_repr_png_``)."""
+
+    def _repr_png_(self) -> bytes:
+        import io
+        from PIL import Image
+        out = io.BytesIO()
+        Image.fromarray(np.ascontiguousarray(np.asarray(self, dtype=np.uint8)), mode="RGB").save(out, format="PNG")
+        return out.getvalue()
+
+
+def has_display() -> bool:
+    """Whether a window can open: on Linux and other X11/Wayland systems, DISPLAY
+    or WAYLAND_DISPLAY must be set (VTK would otherwise fall back to drawing
+    off screen and show nothing, silently); macOS and Windows always have one."""
+    import os
+    import sys
+    if sys.platform.startswith(("darwin", "win", "cygwin")):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _check_display(off_screen: bool) -> None:
+    if not off_screen and not has_display():
+        raise NoDisplayError("no display: a window cannot open here (neither DISPLAY nor WAYLAND_DISPLAY is set); "
+                             "draw off screen instead: `clshade view SCENE --screenshot PATH`, or in Python "
+                             "off_screen=True (returns the pixels) or screenshot=PATH")
 
 
 # -- images ----------------------------------------------------------------------
@@ -111,6 +148,7 @@ def _plotter(off_screen, screenshot, window_size, shape=(1, 1), title=None):
     _quiet_vtk_log()
     if off_screen is None:
         off_screen = True if screenshot is not None else pv.OFF_SCREEN
+    _check_display(bool(off_screen))        # before VTK makes a window it cannot show
     kwargs = dict(off_screen=bool(off_screen), window_size=[int(window_size[0]), int(window_size[1])],
                   shape=shape, border=False)
     if title:
@@ -125,7 +163,7 @@ def _finish(plotter, screenshot):
         plotter.render()
         img = plotter.screenshot(None if screenshot is None else str(screenshot), return_img=True)
         plotter.close()
-        return np.asarray(img)[..., :3].copy()
+        return np.ascontiguousarray(np.asarray(img)[..., :3]).view(Pixels)
     plotter.show(screenshot=None if screenshot is None else str(screenshot))
     return None
 
@@ -205,7 +243,8 @@ def compare(frames, titles=None, screenshot=None, *, off_screen: bool | None = N
     plotter = _plotter(off_screen, screenshot, size, shape=(1, n), title="clshade compare")
     for i, (image, title) in enumerate(zip(images, titles)):
         plotter.subplot(0, i)
-        _add_image(plotter, image, None if title is None else str(title), cmap=cmap)
+        # text sized and placed for the panel as drawn (the window's height), not the image's own height
+        _add_image(plotter, image, None if title is None else str(title), cmap=cmap, panel_height=size[1])
     for i, image in enumerate(images):     # fit once every subplot has its final size
         plotter.subplot(0, i)
         _fit(plotter, image.shape[1], image.shape[0])
@@ -334,7 +373,8 @@ class Viewer:
 
     scene: a clshade.Scene; renderer: a clshade.Renderer (default: a new one);
     shading, specular, precision, toon, rasterizer: as for Renderer.render
-    (per-pixel Phong by default; checked here, before any window opens); window_size: (W, H) in pixels; interactive_scale: the fraction
+    (per-pixel Phong by default; checked here, before any window opens); samples: samples per
+    pixel of the full-resolution frames (clshade.antialias; 1 while dragging); window_size: (W, H) in pixels; interactive_scale: the fraction
     of the window's resolution rendered while the mouse is dragging (the full
     resolution follows when it is released).
 
@@ -346,9 +386,12 @@ class Viewer:
 
     def __init__(self, scene: Scene, renderer=None, *, shading: str = "phong", specular: str = "blinn",
                  precision: str = "float", toon=True, rasterizer: str | None = None, window_size=(800, 600),
-                 off_screen: bool | None = None, interactive_scale: float = 0.5):
+                 off_screen: bool | None = None, interactive_scale: float = 0.5, samples: int = 1):
         from .render import Renderer
         from . import validate as v
+        from .antialias import grid_factor
+        grid_factor(samples)
+        self.samples = int(samples)         # antialiasing of the full-resolution frames
         if not isinstance(scene, Scene):
             raise ValidationError(f"scene: expected a clshade.Scene, got {type(scene).__name__}")
         self.interactive_scale = v.scalar("interactive_scale", interactive_scale, minimum=0.0,
@@ -428,7 +471,8 @@ class Viewer:
         w, h = self.plotter.window_size
         w, h = max(1, round(w * scale)), max(1, round(h * scale))
         scene = dataclasses.replace(self.scene, camera=self.camera())
-        frame = self.renderer.render(scene, w, h, **self.options)
+        # while dragging, one sample per pixel: the interactive frames are for speed
+        frame = self.renderer.render(scene, w, h, samples=self.samples if scale == 1.0 else 1, **self.options)
         rgb = frame.to_uint8()[::-1, :, :3]
         image = vtkImageData()
         image.SetDimensions(w, h, 1)

@@ -22,7 +22,7 @@ def test_env_substring_selects_and_unknown_lists_devices(monkeypatch):
     monkeypatch.setenv("CLSHADE_DEVICE", first.name[:6])
     assert devmod.find_device().name == first.name
     monkeypatch.setenv("CLSHADE_DEVICE", "no-such-device-xyz")
-    with pytest.raises(clshade.NoOpenCLError, match="no-such-device-xyz.*Available"):
+    with pytest.raises(clshade.NoOpenCLError, match="no-such-device-xyz.*the devices here are"):
         devmod.find_device()
 
 
