@@ -63,17 +63,57 @@ def _timings_table(rows: dict, title: str):
 
 def _load(args):
     from . import scenefile
-    return scenefile.load(args.scene)
+    sf = scenefile.load(args.scene)
+    if getattr(args, "fit", False):
+        sf = _fitted(sf, args)
+    return sf
+
+
+def _fitted(sf, args):
+    """The scene file with its camera replaced by Camera.fit along the file's
+    own view direction, up, field of view and projection (--fit)."""
+    import dataclasses
+    import numpy as np
+    from .scene import Camera
+    cam = sf.scene.camera
+    width, height = _size_of(sf, args)
+    fitted = Camera.fit(sf.scene, direction=tuple(np.subtract(cam.at, cam.eye)), up=cam.up, fov_y=cam.fov_y,
+                        aspect=width / height, projection=cam.projection)
+    return dataclasses.replace(sf, scene=dataclasses.replace(sf.scene, camera=fitted))
+
+
+def _toon_bands(text: str) -> tuple:
+    """--toon-bands: comma-separated band lower edges in [0, 1]."""
+    try:
+        edges = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers such as 0.25,0.5,0.75, got {text!r}") \
+            from None
+    from .packing import toon_bands
+    try:
+        toon_bands(edges)
+    except ValidationError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return edges
 
 
 def _settings(sf, args) -> dict:
     """Render settings: the scene file's, overridden by the command line."""
     kwargs = sf.render_kwargs()
-    for key in ("shading", "specular", "precision", "rasterizer"):
+    for key in ("shading", "specular", "precision", "rasterizer", "samples"):
         value = getattr(args, key, None)
         if value is not None:
             kwargs[key] = value
+    if getattr(args, "toon_bands", None) is not None:
+        kwargs["toon"] = args.toon_bands
     return kwargs
+
+
+def _picture(args) -> dict:
+    """Frame.save's encoding arguments from the command line, checked."""
+    from . import imageio_formats as fmt
+    return {"encoding": fmt.check_encoding(getattr(args, "encoding", None)),
+            "exposure": fmt.check_exposure(getattr(args, "exposure", 0.0))}
 
 
 def _size_of(sf, args) -> tuple[int, int]:
@@ -86,7 +126,10 @@ def _renderer(args):
 
 
 def _render(args) -> int:
+    from . import imageio_formats
     from .programs import build_options
+    imageio_formats.format_of(args.output, args.bits)     # a bad extension is refused before rendering
+    picture = _picture(args)
     sf = _load(args)
     width, height = _size_of(sf, args)
     kwargs = _settings(sf, args)
@@ -94,7 +137,7 @@ def _render(args) -> int:
     frame = renderer.render(sf.scene, width, height, **kwargs)
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    frame.save(out)
+    frame.save(out, bits=args.bits, **picture)
     console = _console()
     console.print(f"wrote {out} ({width}x{height}, {frame.shading}) in {frame.timings['total'] * 1e3:.1f} ms")
     if args.explain:
@@ -150,6 +193,7 @@ def _compare(args) -> int:
     width, height = _size_of(sf, args)
     kwargs = _settings(sf, args)
     kwargs.pop("shading")
+    picture = _picture(args)
     renderer = _renderer(args)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -157,13 +201,13 @@ def _compare(args) -> int:
     for shading in SHADINGS:
         first = renderer.render(sf.scene, width, height, shading=shading, **kwargs)
         frame = renderer.render(sf.scene, width, height, shading=shading, **kwargs)
-        frame.save(out / f"{shading}.png")
+        frame.save(out / f"{shading}.png", **picture)
         frames[shading] = frame
         rows[shading] = dict(frame.timings, build=first.timings["build"])
     diff = view.error_map(frames["gouraud"], frames["phong"])
     _save_error_map(diff, out / "gouraud_minus_phong.png")
     summary = {"scene": str(args.scene), "size": [width, height], "device": frames["phong"].device,
-               "settings": {k: (v if isinstance(v, (bool, str)) else list(v)) for k, v in kwargs.items()},
+               "settings": {k: (v if isinstance(v, (bool, str, int)) else list(v)) for k, v in kwargs.items()},
                "timings_s": rows,
                "gouraud_minus_phong": {"max": float(diff.max()), "mean": float(diff.mean())}}
     (out / "timings.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -191,6 +235,11 @@ def _compare(args) -> int:
 def _view(args) -> int:
     from . import view
     sf = _load(args)
+    if not args.screenshot and not view.has_display():
+        # VTK would draw off screen, show nothing and return: say so instead
+        print("clshade: error: no display to open a window on (neither DISPLAY nor WAYLAND_DISPLAY is set); "
+              "use --screenshot PATH to render off screen to an image", file=sys.stderr)
+        return 2
     kwargs = _settings(sf, args)
     width, height = _size_of(sf, args)
     renderer = _renderer(args)
@@ -255,7 +304,10 @@ def _demo(args) -> int:
 def _add_scene_options(p, *, shading: bool = True, output: str | None = None) -> None:
     p.add_argument("scene", metavar="SCENE.toml", help="the scene file (TOML)")
     if output == "file":
-        p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="the PNG to write")
+        from .imageio_formats import formats_text
+        p.add_argument("-o", "--output", required=True, metavar="OUT.png",
+                       help=f"the image to write; its extension picks the format: {formats_text()}")
+        p.add_argument("--bits", type=int, choices=(8, 16), default=8, help="bits per channel (16: .png only)")
     elif output == "dir":
         p.add_argument("-o", "--output", required=True, metavar="DIR", help="the folder to write to")
     if shading:
@@ -268,6 +320,31 @@ def _add_scene_options(p, *, shading: bool = True, output: str | None = None) ->
     p.add_argument("--size", type=_size, metavar="WxH", help="image size, e.g. 1920x1080 (default: the scene file's)")
     p.add_argument("--device", metavar="NAME", help="OpenCL device or platform name substring "
                                                     "(default: CLSHADE_DEVICE, else PoCL's CPU device)")
+    _add_picture_options(p, encoding=output is not None)
+
+
+def _add_picture_options(p, *, encoding: bool) -> None:
+    """Antialiasing, framing, toon bands and (for commands that write images)
+    the colour encoding."""
+    from .antialias import SAMPLE_COUNTS
+    from .imageio_formats import DEFAULT_ENCODING, ENCODINGS
+    p.add_argument("--samples", type=int, choices=SAMPLE_COUNTS,
+                   help="antialiasing: samples per pixel on an ordered grid (default: the scene file's, else 1)")
+    p.add_argument("--fit", action="store_true",
+                   help="replace the camera by one that frames the whole scene (Camera.fit), looking the same way")
+    p.add_argument("--toon-bands", type=_toon_bands, metavar="E1,E2,...",
+                   help="toon band lower edges of L.N in [0, 1], e.g. 0.25,0.5,0.75 (default: the lecture's "
+                        "0.75/0.5/0.25/0 table)")
+    if not encoding:
+        return
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--encoding", choices=ENCODINGS, default=None,
+                       help=f"colour encoding of 8- and 16-bit images (default: {DEFAULT_ENCODING})")
+    group.add_argument("--srgb", dest="encoding", action="store_const", const="srgb", help="same as --encoding srgb")
+    group.add_argument("--linear", dest="encoding", action="store_const", const="linear",
+                       help="same as --encoding linear: the lighting's values, clamped")
+    p.add_argument("--exposure", type=float, default=0.0, metavar="STOPS",
+                   help="scale the linear colour by 2**STOPS before encoding (default 0)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -277,8 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"clshade {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
 
-    p = sub.add_parser("render", help="render a scene file to a PNG",
-                       description="Render SCENE.toml to a PNG with one shading mode.")
+    p = sub.add_parser("render", help="render a scene file to an image",
+                       description="Render SCENE.toml to an image (PNG, JPEG, BMP, WebP, TIFF, OpenEXR, .npy) "
+                                   "with one shading mode.")
     _add_scene_options(p, output="file")
     p.add_argument("--explain", action="store_true",
                    help="print how the frame was made: scene, lights, kernel options, device, timings")
@@ -309,8 +387,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for the benchmark")
     p.set_defaults(func=_bench)
 
-    p = sub.add_parser("demo", help="render the demo scene in all modes (see python -m clshade.demo -h)")
-    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p = sub.add_parser("demo", help="render the demo scene in all modes (see python -m clshade.demo -h)",
+                       description="Render the demo scene in all four modes and Gouraud minus Phong; "
+                                   "the arguments go to python -m clshade.demo.")
+    p.add_argument("rest", nargs=argparse.REMAINDER, metavar="[--out DIR] [--size WxH] [--device NAME]",
+                   help="the demo's options: output folder (default out/demo), image size (default 800x600), "
+                        "OpenCL device name substring")
     p.set_defaults(func=_demo)
     return parser
 

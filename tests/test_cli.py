@@ -62,7 +62,7 @@ def test_render_writes_the_png(scene_file, tmp_path):
     assert result.returncode == 0, result.stderr
     img = np.asarray(Image.open(out))
     assert img.shape == (30, 40, 4)
-    assert np.all(img[0, 0, :3] == (26, 26, 51))           # the background
+    assert np.all(img[0, 0, :3] == (89, 89, 124))          # the background (0.1, 0.1, 0.2), sRGB-encoded
     assert "wrote" in result.stdout and "-DTOON" in result.stdout and "toon" in result.stdout
     assert "1 point" in result.stdout
 
@@ -109,7 +109,7 @@ BAD = [
     (["render", "{scene}", "-o", "x.png", "--size", "64by48"], "expected WIDTHxHEIGHT"),
     (["render", "{scene}", "-o", "x.png", "--shading", "wire"], "invalid choice: 'wire'"),
     (["render", "{scene}"], "-o/--output"),
-    (["compare", "{scene}", "-o", "d", "--device", "no-such-device-xyz"], "no OpenCL device matches"),
+    (["compare", "{scene}", "-o", "d", "--device", "no-such-device-xyz"], "no OpenCL device or platform name contains"),
     (["view", "{bad_toml}"], "invalid TOML"),
     (["frobnicate"], "invalid choice: 'frobnicate'"),
 ]
