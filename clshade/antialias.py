@@ -17,6 +17,7 @@ face (MSAA): that option is not implemented.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -24,6 +25,29 @@ from .errors import ValidationError
 
 #: Sample counts per pixel: ordered k x k grids, k = 1 .. 4.
 SAMPLE_COUNTS = (1, 4, 9, 16)
+
+
+class SampleScratch:
+    """The device buffer of a supersampled frame's sample colours, kept for the
+    next frame of the same size: on a CPU device a new buffer's first touch
+    costs page faults, about as much as the kernel that writes it.  Only the
+    latest size is kept; taking and giving back is thread-safe (two frames at
+    once get two buffers)."""
+
+    def __init__(self):
+        self._free: dict = {}
+        self._lock = threading.Lock()
+
+    def take(self, memory, nbytes: int):
+        """A READ_WRITE buffer of nbytes (memory: the frame's DeviceMemory)."""
+        with self._lock:
+            found = self._free.pop(nbytes, None)
+        return found if found is not None else memory.intermediate(nbytes)
+
+    def give(self, nbytes: int, buffer) -> None:
+        """Keep buffer (no kernel using it any more) for the next frame."""
+        with self._lock:
+            self._free = {nbytes: buffer}
 
 
 def grid_factor(samples) -> int:

@@ -135,6 +135,7 @@ class Renderer:
         # (CL_MEM_USE_HOST_PTR) instead of copying them in and out.
         is_cpu = bool(self.device.type & cl.device_type.CPU)
         self.memory = DeviceMemory(self.context, self.queue, is_cpu if zero_copy is None else zero_copy)
+        self.sample_scratch = antialias.SampleScratch()     # supersampled frames' sample colours
 
     def __repr__(self) -> str:
         return f"Renderer({describe(self.device)})"
@@ -375,8 +376,9 @@ class Renderer:
         with clock.stage("upload"):
             color, out = self.memory.result((job.height // k, job.width // k, 4), real)
             target = out
+            sample_bytes = job.n_pixels * 4 * np.dtype(real).itemsize
             if k > 1:       # written by the shading kernels, read by the resolve
-                target = self.memory.intermediate(job.n_pixels * 4 * np.dtype(real).itemsize)
+                target = self.sample_scratch.take(self.memory, sample_bytes)
             shading = mode.upload(self.memory, job, kernels, geometry, gb, lighting, target)
             if k > 1:
                 n_out = (job.width // k) * (job.height // k)
@@ -390,6 +392,8 @@ class Renderer:
                 self.enqueue(launch.kernel, launch.items, launch.args, events[launch.timing])
             self.queue.finish()
         shading.release()
+        if k > 1:
+            self.sample_scratch.give(sample_bytes, target)
         with clock.stage("download"):
             self.memory.fetch(color, out)
         return color, events
