@@ -11,6 +11,8 @@ Target: samples=4 at most half the edge error of samples=1, at a frame time of
 at most 4.5x."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from clshade import antialias
@@ -36,17 +38,25 @@ def run(ctx) -> dict:
         base = None
         for n in antialias.SAMPLE_COUNTS:
             ctx.renderer.render(scene, w, h, shading=shading, samples=n)               # warm-up (builds)
-            frames = [ctx.renderer.render(scene, w, h, shading=shading, samples=n) for _ in range(repeats)]
+            frames, cpu = [], []
+            for _ in range(repeats):
+                # process CPU time too (the rasterizer's and PoCL's threads are this process's): on a
+                # shared machine it moves far less with the load than the wall clock does
+                c0 = time.process_time()
+                frames.append(ctx.renderer.render(scene, w, h, shading=shading, samples=n))
+                cpu.append(time.process_time() - c0)
             frame_s = common.median([f.timings["total"] for f in frames])
+            cpu_s = min(cpu)
             error = antialias.edge_error(frames[-1].color, reference, edges)
             if base is None:
-                base = (frame_s, error)
+                base = (frame_s, error, cpu_s)
             per = antialias.bytes_per_sample(frames[-1].precision)
             rows.append({"shading": shading, "samples": n, "frame_ms": frame_s * 1e3,
                          "kernel_ms": common.median([f.timings["kernel"] for f in frames]) * 1e3,
                          "resolve_ms": common.median([f.timings["resolve"] for f in frames]) * 1e3,
                          "edge_rmse": error, "error_vs_1": error / base[1] if base[1] else float("nan"),
-                         "time_vs_1": frame_s / base[0], "bytes_per_sample": per,
+                         "time_vs_1": frame_s / base[0], "cpu_ms": cpu_s * 1e3, "cpu_vs_1": cpu_s / base[2],
+                         "bytes_per_sample": per,
                          "frame_mib": per * n * w * h / 2 ** 20})
             bar.advance(f"{shading} {n} samples")
     bar.close()
@@ -55,11 +65,12 @@ def run(ctx) -> dict:
 
 
 def markdown(rows) -> str:
-    lines = ["| shading | samples | frame ms | resolve ms | edge RMSE | error / 1 sample | time / 1 sample | "
-             "bytes per sample | MiB per frame |", "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['shading']} | {r['samples']} | {r['frame_ms']:.1f} | {r['resolve_ms']:.2f} | "
-              f"{r['edge_rmse']:.4f} | {r['error_vs_1']:.2f} | {r['time_vs_1']:.2f} | {r['bytes_per_sample']} | "
-              f"{r['frame_mib']:.1f} |" for r in rows]
+    lines = ["| shading | samples | frame ms | CPU ms (min) | resolve ms | edge RMSE | error / 1 sample | "
+             "time / 1 sample | CPU / 1 sample | bytes per sample | MiB per frame |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['shading']} | {r['samples']} | {r['frame_ms']:.1f} | {r['cpu_ms']:.1f} | {r['resolve_ms']:.2f} | "
+              f"{r['edge_rmse']:.4f} | {r['error_vs_1']:.2f} | {r['time_vs_1']:.2f} | {r['cpu_vs_1']:.2f} | "
+              f"{r['bytes_per_sample']} | {r['frame_mib']:.1f} |" for r in rows]
     return "\n".join(lines)
 
 
