@@ -83,3 +83,40 @@ def test_four_samples_halve_the_edge_error_against_64(renderer, scene, shading):
                    for n in (1, 4, 16))
     assert e4 <= 0.5 * e1
     assert e16 < e4
+
+
+SCENE_FILE = """
+[image]
+width = 32
+height = 24
+[render]
+samples = {samples}
+[camera]
+eye = [0, 0, 4]
+at = [0, 0, 0]
+[[objects]]
+mesh = "sphere"
+[[lights]]
+type = "point"
+position = [2, 3, 4]
+"""
+
+
+def test_scene_files_take_samples(renderer):
+    from clshade import scenefile
+    sf = scenefile.loads(SCENE_FILE.format(samples=4))
+    assert sf.samples == 4 and sf.render_kwargs()["samples"] == 4
+    frame = sf.render(renderer)
+    assert frame.samples == 4 and frame.gbuffer.face_id.shape == (48, 64)
+    assert scenefile.loads(scenefile.dumps(sf)).samples == 4
+    with pytest.raises(clshade.ValidationError, match=r"render.samples: expected one of 1, 4, 9, 16"):
+        scenefile.loads(SCENE_FILE.format(samples=3))
+
+
+def test_the_viewer_supersamples_its_full_frames(renderer, scene):
+    from clshade import view
+    viewer = view.Viewer(scene, renderer, window_size=(32, 24), off_screen=True, samples=4)
+    viewer.show()
+    assert viewer.last_frame.samples == 4
+    with pytest.raises(clshade.ValidationError, match="samples"):
+        view.Viewer(scene, renderer, off_screen=True, samples=2)
