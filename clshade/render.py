@@ -79,6 +79,12 @@ def _scene_and_size(scene, width, height) -> tuple[int, int]:
     return v.image_size(width, height)
 
 
+def _with_antialiasing(plan: Plan, samples: int, width: int, height: int, precision: str) -> Plan:
+    """plan with its antialiasing line (samples already checked; width x height: the frame's size)."""
+    line = Feature("antialiasing", int(samples) > 1, antialias.reason(int(samples), width, height, precision))
+    return dataclasses.replace(plan, features=plan.features + (line,))
+
+
 def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
     """Raise ValidationError unless gbuffer (None: rasterize) can be relit as
     a width x height frame of scene in the real dtype."""
@@ -275,12 +281,13 @@ class Renderer:
 
     def plan(self, scene: Scene, width: int = 1, height: int = 1, *, shading: str = "phong",
              specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None,
-             rasterizer=None) -> Plan:
+             rasterizer=None, samples: int = 1) -> Plan:
         """What a render of scene would simulate, and why (see clshade.plan)."""
         width, height = _scene_and_size(scene, width, height)
+        antialias.sample_size(width, height, samples)
         s = self.settings(shading=shading, specular=specular, precision=precision, specialize=specialize,
                           tiled=tiled, rasterizer=rasterizer)
-        return self._plan(scene, width, height, s)
+        return _with_antialiasing(self._plan(scene, width, height, s), samples, width, height, s.precision)
 
     def _plan(self, scene: Scene, width: int, height: int, s: FrameSettings) -> Plan:
         return make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=s.shading,
@@ -316,9 +323,8 @@ class Renderer:
             job = self._plan_stage(scene, *antialias.sample_size(*out_size, samples), gbuffer, self.settings(
                 shading=shading, specular=specular, precision=precision, toon=toon, specialize=specialize,
                 tiled=tiled, rasterizer=rasterizer))
-            job = dataclasses.replace(job, plan=dataclasses.replace(job.plan, features=job.plan.features + (
-                Feature("antialiasing", factor > 1,
-                        antialias.reason(int(samples), *out_size, job.settings.precision)),)))
+            job = dataclasses.replace(job, plan=_with_antialiasing(job.plan, samples, *out_size,
+                                                                   job.settings.precision))
         mode = MODES[job.settings.shading]
         with clock.stage("build"):            # first, so that a first frame's build time is reported on its own
             kernels = mode.build(self, job)

@@ -57,6 +57,9 @@ def test_the_plan_explains_the_samples_and_their_memory(renderer, scene):
     text = renderer.render(scene, 40, 30, samples=4).plan.explain()
     assert "antialiasing: on (4 samples per pixel, ordered 2x2 grid: G-buffer and shading at 80x60" in text
     assert "bytes per sample" in text
+    assert renderer.plan(scene, 40, 30, samples=4).explain() == text
+    with pytest.raises(clshade.ValidationError, match="samples"):
+        renderer.plan(scene, 40, 30, samples=5)
 
 
 def test_a_supersampled_gbuffer_relights_at_the_same_samples(renderer, scene):
