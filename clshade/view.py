@@ -374,7 +374,8 @@ class Viewer:
     scene: a clshade.Scene; renderer: a clshade.Renderer (default: a new one);
     shading, specular, precision, toon, rasterizer: as for Renderer.render
     (per-pixel Phong by default; checked here, before any window opens); samples: samples per
-    pixel of the full-resolution frames (clshade.antialias; 1 while dragging); window_size: (W, H) in pixels; interactive_scale: the fraction
+    pixel of the full-resolution frames (clshade.antialias; 1 while dragging);
+    window_size: (W, H) in pixels; interactive_scale: the fraction
     of the window's resolution rendered while the mouse is dragging (the full
     resolution follows when it is released).
 
