@@ -132,3 +132,19 @@ def test_repr_is_short_and_jupyter_gets_a_png(frame):
     assert "array" not in text
     png = frame._repr_png_()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_exposure_keeps_the_quick_start_from_saturating(renderer):
+    import re
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    quick_start = re.findall(r"^```python\n(.*?)^```", readme, flags=re.S | re.M)[0]
+    names: dict = {}
+    exec(quick_start.split("renderer = clshade.Renderer()")[0], names)       # the scene only
+    frame = renderer.render(names["scene"], 160, 120)
+    covered = frame.gbuffer.face_id >= 0
+
+    def saturated(exposure):
+        return (frame.to_uint8(exposure=exposure)[..., :3][covered] == 255).any(axis=1).mean()
+    assert saturated(0.0) > 0.3                 # three lights: most of the objects clip
+    assert saturated(-1.0) < 0.1                # a stop darker, as the README saves it
