@@ -218,6 +218,11 @@ KERNELS = {
                 _scalar("flags", I32),                  # 1 silhouette, 2 crease
                 _scalar("outline_r"), _scalar("outline_g"), _scalar("outline_b"), _scalar("outline_a"),
                 _out("color")),                         # RGBA interleaved, drawn on in place
+    "resolve_samples": (_scalar("n_pixels", I32),         # output pixels, width * height
+                        _scalar("width", I32),            # output pixels per row
+                        _scalar("factor", I32),           # k of the k x k sample grid
+                        _in("samples"),                   # (k H) * (k W) * 4, RGBA
+                        _out("color")),                   # n_pixels * 4, RGBA
 }
 
 

@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from contextlib import contextmanager
@@ -20,7 +21,7 @@ from dataclasses import replace
 import numpy as np
 import pyopencl as cl
 
-from . import abi, packing
+from . import abi, antialias, packing
 from . import outline as _outline
 from . import validate as v
 from .culling import object_spheres
@@ -30,7 +31,7 @@ from .frame import Frame  # noqa: F401 - Frame is part of this module's interfac
 from .geometry import eye_space_geometry
 from .memory import DeviceMemory
 from .normals import unit_rows
-from .plan import Plan, make_plan
+from .plan import Feature, Plan, make_plan
 from .programs import ProgramCache, build_options
 from .raster import GBuffer, rasterize
 from .scene import Scene
@@ -137,6 +138,12 @@ def _digest(mesh) -> bytes:
     return mesh if isinstance(mesh, bytes) else mesh.digest
 
 
+def _with_antialiasing(plan: Plan, samples: int, width: int, height: int, precision: str) -> Plan:
+    """plan with its antialiasing line (samples already checked; width x height: the frame's size)."""
+    line = Feature("antialiasing", int(samples) > 1, antialias.reason(int(samples), width, height, precision))
+    return dataclasses.replace(plan, features=plan.features + (line,))
+
+
 def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
     """Raise ValidationError unless gbuffer (None: rasterize) can be relit as
     a width x height frame of scene in the real dtype: its size and dtype,
@@ -225,6 +232,7 @@ class Renderer:
         self.memory = DeviceMemory(self.context, self.queue, target.zero_copy)
         # shadow maps kept between frames: remade only when geometry or a light moves
         self.shadow_maps = ShadowCache()
+        self.sample_scratch = antialias.SampleScratch()     # supersampled frames' sample colours
 
     def __repr__(self) -> str:
         return f"Renderer({describe(self.device)}; {self.target.describe()})"
@@ -373,13 +381,14 @@ class Renderer:
 
     def plan(self, scene: Scene, width: int = 1, height: int = 1, *, shading: str = "phong",
              specular: str = "blinn", precision: str = "float", specialize: bool = True, tiled=None,
-             rasterizer=None, outline=None, shadow_map=None, shadow_filter=None) -> Plan:
+             rasterizer=None, outline=None, shadow_map=None, shadow_filter=None, samples: int = 1) -> Plan:
         """What a render of scene would simulate, and why (see clshade.plan)."""
         width, height = _scene_and_size(scene, width, height)
+        antialias.sample_size(width, height, samples)
         s = self.settings(shading=shading, specular=specular, precision=precision, specialize=specialize,
                           tiled=tiled, rasterizer=rasterizer, outline=outline, shadow_map=shadow_map,
                           shadow_filter=shadow_filter)
-        return self._plan(scene, width, height, s)
+        return _with_antialiasing(self._plan(scene, width, height, s), samples, width, height, s.precision)
 
     def _plan(self, scene: Scene, width: int, height: int, s: FrameSettings) -> Plan:
         plan = make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=s.shading,
@@ -393,7 +402,7 @@ class Renderer:
                specular: str = "blinn", precision: str = "float", toon=True, *,
                specialize: bool = True, tiled=None, gbuffer: GBuffer | None = None,
                rasterizer: str | None = None, outline=None, shadow_map: int | None = None,
-               shadow_filter: str | None = None) -> Frame:
+               shadow_filter: str | None = None, samples: int = 1) -> Frame:
         """Render scene into a width x height Frame.
 
         shading: flat (lighting once per face, Newell normal at the centroid),
@@ -415,17 +424,27 @@ class Renderer:
         filter ("none", "pcf3", "pcf5") of the shadow maps of lights with
         shadows=True that do not set their own (None: 2048, "pcf3"); the
         maps are made in the tiles stage, or reused (clshade.shadows)."""
+        samples: samples per pixel, 1, 4, 9 or 16 (clshade.antialias): the
+        G-buffer is made and shaded on an ordered sqrt(N) x sqrt(N) grid per
+        pixel, then box-filtered on the device; Frame.gbuffer is then the
+        sample-resolution G-buffer (and a given gbuffer must be one)."""
         clock = _Stopwatch()
         with clock.stage("plan"):
-            job = self._plan_stage(scene, width, height, gbuffer, self.settings(
+            factor = antialias.grid_factor(samples)
+            out_size = _scene_and_size(scene, width, height)
+            job = self._plan_stage(scene, *antialias.sample_size(*out_size, samples), gbuffer, self.settings(
                 shading=shading, specular=specular, precision=precision, toon=toon, specialize=specialize,
                 tiled=tiled, rasterizer=rasterizer, outline=outline, shadow_map=shadow_map,
                 shadow_filter=shadow_filter))
+            job = dataclasses.replace(job, plan=_with_antialiasing(job.plan, samples, *out_size,
+                                                                   job.settings.precision))
         mode = MODES[job.settings.shading]
         with clock.stage("build"):            # first, so that a first frame's build time is reported on its own
             kernels = mode.build(self, job)
             outline_kernel = None if job.settings.outline is None else \
                 _outline.build(self.programs, job.settings.precision)
+            resolve = None if factor == 1 else self.programs.kernels(
+                "resolve.cl", ("-DCLSHADE_DOUBLE",) if job.settings.precision == "double" else ())["resolve_samples"]
         with clock.stage("raster"):
             geometry, gb = self._raster_stage(job, mode)
         with clock.stage("tiles"):
@@ -434,12 +453,15 @@ class Renderer:
                 shadow = self.shadow_maps.frame(scene, job.plan.lights, job.plan.shadows, job.width / job.height,
                                                 job.settings.rasterizer, job.settings.real)
             lighting = frame_lighting(self.memory, job, gb, shadow)
-        color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock, outline_kernel)
+        color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock, outline_kernel,
+                                          resolve=(resolve, factor))
         timings = dict(clock.timings, total=time.perf_counter() - clock.start,
-                       kernel=_event_seconds(events["kernel"]), interpolate=_event_seconds(events["interpolate"]))
+                       kernel=_event_seconds(events["kernel"]), interpolate=_event_seconds(events["interpolate"]),
+                       resolve=_event_seconds(events["resolve"]))
         s = job.settings
         return Frame(color=color, gbuffer=gb, timings=timings, shading=s.shading, specular=s.specular,
-                     precision=s.precision, device=describe(self.device), plan=job.plan, rasterizer=s.rasterizer)
+                     precision=s.precision, device=describe(self.device), plan=job.plan, rasterizer=s.rasterizer,
+                     samples=int(samples), background=tuple(float(c) for c in job.scene.background))
 
     # -- the stages of a frame ---------------------------------------------
     def _plan_stage(self, scene, width, height, gbuffer, settings: FrameSettings) -> FrameJob:
@@ -470,24 +492,42 @@ class Renderer:
         return geometry, gb
 
     def _shade_stage(self, job: FrameJob, mode, kernels, geometry, gb, lighting, clock,
-                     outline_kernel=None) -> tuple:
+                     outline_kernel=None, resolve=(None, 1)) -> tuple:
         """Upload, shade and download (each timed): the colour image and the
-        profiling events of the kernels, by Frame.timings entry; the outline
-        kernel, if any, last (its time counts as kernel time)."""
+        profiling events of the kernels, by Frame.timings entry.  The outline
+        kernel, if any, draws on the shaded samples (its time counts as
+        kernel time).  resolve: (the resolve_samples kernel, k) for a k x k
+        supersampled job, whose samples are shaded into a device buffer and
+        box-filtered into the (job.height / k, job.width / k) image, last;
+        (None, 1) otherwise."""
+        resolve_kernel, k = resolve
+        real = job.settings.real
         with clock.stage("upload"):
-            color, out = self.memory.result((job.height, job.width, 4), job.settings.real,
-                                            read_write=outline_kernel is not None)
-            shading = mode.upload(self.memory, job, kernels, geometry, gb, lighting, out)
+            # the outline kernel reads what it draws on: READ_WRITE when it draws on the result itself
+            color, out = self.memory.result((job.height // k, job.width // k, 4), real,
+                                            read_write=outline_kernel is not None and k == 1)
+            target = out
+            sample_bytes = job.n_pixels * 4 * np.dtype(real).itemsize
+            if k > 1:       # written by the shading kernels, read by the resolve
+                target = self.sample_scratch.take(self.memory, sample_bytes)
+            shading = mode.upload(self.memory, job, kernels, geometry, gb, lighting, target)
             if outline_kernel is not None:
                 shading.launches.append(Launch(outline_kernel, job.n_pixels,
-                                               _outline.launch_args(self.memory, job, geometry, gb, out)))
+                                               _outline.launch_args(self.memory, job, geometry, gb, target)))
+            if k > 1:
+                n_out = (job.width // k) * (job.height // k)
+                shading.launches.append(Launch(resolve_kernel, n_out, {
+                    "n_pixels": n_out, "width": job.width // k, "factor": k, "samples": target, "color": out},
+                    timing="resolve"))
             self.queue.finish()
-        events = {"kernel": [], "interpolate": []}
+        events = {"kernel": [], "interpolate": [], "resolve": []}
         with clock.stage("shade"):
             for launch in shading.launches:
                 self.enqueue(launch.kernel, launch.items, launch.args, events[launch.timing])
             self.queue.finish()
         shading.release()
+        if k > 1:
+            self.sample_scratch.give(sample_bytes, target)
         with clock.stage("download"):
             self.memory.fetch(color, out)
         return color, events

@@ -189,7 +189,7 @@ def vtk_comparison(renderer, scene, width, height, repeats) -> tuple:
            "clshade_first_s": clshade_first, "clshade_first_build_s": first_frame.timings["build"],
            "vtk_first_s": vtk_first, "vtk_settings": settings,
            "vtk_renders_per_frame": sorted(set(renders)),
-           "image_vs_clshade": _uint8_difference(frame.to_uint8(), img)}
+           "image_vs_clshade": _uint8_difference(frame.to_uint8(encoding="linear"), img)}
     out["vs_vtk"] = out["vtk"]["median"] / out["clshade"]["median"]
     out["vs_vtk_first"] = vtk_first / clshade_first
     return out, frame, img
@@ -309,7 +309,7 @@ def run(ctx) -> dict:
             row.update(vtk=vt, vtk_first_s=vt["vtk_first_s"], vtk_frame_s=vt["vtk"]["median"],
                        vtk_gl_renderer=vt["vtk_settings"]["gl_renderer"], vs_vtk=vt["vs_vtk"],
                        vs_vtk_first=vt["vs_vtk_first"], clshade_first_s=vt["clshade_first_s"])
-            images[label] = vframe.to_uint8()[..., :3]
+            images[label] = vframe.to_uint8(encoding="linear")[..., :3]
             images[label + "_vtk"] = img[..., :3]
         except Exception as exc:         # no OpenGL: say so, keep the rest
             row["vtk_error"] = f"{type(exc).__name__}: {exc}"
