@@ -423,7 +423,7 @@ class Renderer:
         shadow_map, shadow_filter: texels per side (a power of two) and
         filter ("none", "pcf3", "pcf5") of the shadow maps of lights with
         shadows=True that do not set their own (None: 2048, "pcf3"); the
-        maps are made in the tiles stage, or reused (clshade.shadows)."""
+        maps are made in the tiles stage, or reused (clshade.shadows).
         samples: samples per pixel, 1, 4, 9 or 16 (clshade.antialias): the
         G-buffer is made and shaded on an ordered sqrt(N) x sqrt(N) grid per
         pixel, then box-filtered on the device; Frame.gbuffer is then the
