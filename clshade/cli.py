@@ -137,12 +137,12 @@ def _renderer(args):
 def _render(args) -> int:
     from . import imageio_formats
     from .programs import build_options
-    imageio_formats.format_of(args.output, args.bits)     # a bad extension is refused before rendering
+    out = _output_file(args.output)
+    imageio_formats.format_of(args.output, args.bits, "-o")     # a bad extension is refused before rendering
     picture = _picture(args)
     sf = _load(args)
     width, height = _size_of(sf, args)
     kwargs = _settings(sf, args)
-    out = _output_file(args.output)
     renderer = _renderer(args)
     frame = renderer.render(sf.scene, width, height, **kwargs)
     out.parent.mkdir(parents=True, exist_ok=True)

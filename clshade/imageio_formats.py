@@ -76,15 +76,15 @@ def check_bits(bits) -> int:
     return int(bits)
 
 
-def format_of(path, bits: int = 8) -> str:
-    """The format name of path's extension (see FORMATS); ValidationError naming
-    the formats that exist for a missing or unknown one, or bits=16 where the
-    format has no 16-bit form."""
+def format_of(path, bits: int = 8, name: str = "output") -> str:
+    """The format name of path's extension (see FORMATS); ValidationError
+    (naming the argument: name) and the formats that exist for a missing or
+    unknown one, or bits=16 where the format has no 16-bit form."""
     suffix = Path(str(path)).suffix.lower()
     if not suffix:
-        raise ValidationError(f"output: {str(path)!r} has no extension; expected one of {formats_text()}")
+        raise ValidationError(f"{name}: {str(path)!r} has no extension; expected one of {formats_text()}")
     if suffix not in FORMATS:
-        raise ValidationError(f"output: unknown image format {suffix!r} in {str(path)!r}; expected one of "
+        raise ValidationError(f"{name}: unknown image format {suffix!r} in {str(path)!r}; expected one of "
                               f"{formats_text()}")
     name = FORMATS[suffix][0]
     if check_bits(bits) == 16 and name != "PNG":

@@ -49,7 +49,7 @@ def test_render_writes_linear_float_npy_and_16_bit_png(scene_file, tmp_path, cap
 def test_unknown_extensions_say_which_formats_exist(scene_file, tmp_path, capsys, name, message):
     code, _, err = main(capsys, "render", scene_file, "-o", tmp_path / name)
     assert code == 2
-    assert err.startswith("clshade: error: output:") and message in err and ".exr" in err and ".npy" in err
+    assert err.startswith("clshade: error: -o:") and message in err and ".exr" in err and ".npy" in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
