@@ -1,0 +1,393 @@
+"""Many frames: render a list of jobs on a local process pool or a Dask cluster.
+
+``render_many(jobs)`` yields one result per job, in job order: the Frame, or
+the Path written when the job names an output.  Each worker process keeps
+one Renderer (its OpenCL context, built kernels and scratch buffers) and a
+cache of the scene files it has read, reused by every job it runs: that reuse
+is what a batch gains over separate ``clshade render`` calls.
+
+Local pool: ``concurrent.futures.ProcessPoolExecutor`` with the ``spawn``
+start method.  Forking a process that holds an OpenCL context (PoCL's
+thread pool) or numba's threading layer is unsafe, and spawn is the start
+method every platform has; it costs one interpreter start and the imports
+per worker, once per batch.
+
+Dask: with ``client`` (a ``dask.distributed.Client``) the jobs are
+submitted to that cluster.  OpenCL contexts cannot be pickled, so no
+Renderer travels: each worker process makes its own on its first job
+(:func:`worker_renderer`, a per-process cache).  A worker that dies has its
+tasks rescheduled by Dask on the others; the frames do not change, since a
+frame depends only on its job.
+
+Memory stays bounded: at most ``window`` jobs (default twice the workers)
+are in flight or waiting in the reorder buffer at once, and each result is
+handed to the caller (or was written to disk by the worker) before more are
+submitted.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import threading
+import time
+import traceback
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import ValidationError
+
+#: What a failed job's slot holds with on_error="yield", and what BatchError lists.
+__all__ = ["Job", "JobError", "BatchError", "render_many", "run_job", "worker_renderer", "resolve"]
+
+
+@dataclass(frozen=True)
+class Job:
+    """One frame to render.
+
+    scene: a clshade.Scene, a scenefile.SceneFile, or the path of a scene
+    file (read by the worker, once per worker process, so that the job stays
+    small to send).  width, height: pixels (None: the scene file's; needed
+    for a bare Scene).  settings: keyword arguments of Renderer.render
+    (shading, specular, precision, toon, specialize, tiled, rasterizer),
+    over the scene file's [render] settings.  camera: a clshade.Camera that
+    replaces the scene's (orbits).  edits: (parameter, value) pairs applied
+    to the scene before rendering (clshade.animate.apply_edit: sweeps).
+    output: a PNG path; the worker writes the frame there (Frame.save) and
+    the job's result is that Path instead of the Frame."""
+    scene: object
+    width: int | None = None
+    height: int | None = None
+    settings: dict = field(default_factory=dict)
+    camera: object = None
+    edits: tuple = ()
+    output: object = None
+
+
+class JobError(Exception):
+    """A job that failed: index (its place in the batch), kind (the
+    exception's type name), message, and the worker's traceback text."""
+
+    def __init__(self, index: int, kind: str, message: str, details: str = ""):
+        super().__init__(f"job {index}: {kind}: {message}")
+        self.index, self.kind, self.message, self.details = index, kind, message, details
+
+    def __reduce__(self):
+        return (JobError, (self.index, self.kind, self.message, self.details))
+
+
+class BatchError(Exception):
+    """Raised after a batch in which jobs failed (every other job finished):
+    failures is the list of JobError, by index."""
+
+    def __init__(self, failures: list, total: int):
+        self.failures, self.total = list(failures), total
+        lines = "; ".join(str(f) for f in self.failures[:5])
+        more = f"; and {len(self.failures) - 5} more" if len(self.failures) > 5 else ""
+        super().__init__(f"{len(self.failures)} of {total} jobs failed: {lines}{more}")
+
+
+# -- what runs in a worker ---------------------------------------------------------
+_STATE_LOCK = threading.Lock()
+_RENDERERS: dict = {}          # device -> Renderer, one per worker process
+_SCENE_FILES: dict = {}        # (path, mtime_ns, size) -> SceneFile
+_SCENE_FILES_MAX = 16
+
+
+def worker_renderer(device=None):
+    """This process's Renderer for device (made on first use, then reused).
+
+    Dask runs tasks on a worker's threads; a Renderer may be shared by
+    threads (docs/design.md, section 5), so one per process suffices."""
+    with _STATE_LOCK:
+        renderer = _RENDERERS.get(device)
+        if renderer is None:
+            from .render import Renderer
+            renderer = _RENDERERS[device] = Renderer(device)
+        return renderer
+
+
+def _scene_file(path):
+    """scenefile.load(path), cached per process while the file is unchanged."""
+    from . import scenefile
+    p = Path(path).resolve()
+    try:
+        st = p.stat()
+    except OSError:
+        return scenefile.load(path)      # its own error, naming the path
+    key = (str(p), st.st_mtime_ns, st.st_size)
+    with _STATE_LOCK:
+        sf = _SCENE_FILES.get(key)
+    if sf is None:
+        sf = scenefile.load(p)
+        with _STATE_LOCK:
+            if len(_SCENE_FILES) >= _SCENE_FILES_MAX:
+                _SCENE_FILES.pop(next(iter(_SCENE_FILES)))
+            _SCENE_FILES[key] = sf
+    return sf
+
+
+def resolve(job: Job) -> tuple:
+    """(scene, width, height, render keyword arguments) of a job, with its
+    camera and edits applied; ValidationError names what is wrong."""
+    from . import scenefile
+    from .scene import Camera, Scene
+    if not isinstance(job, Job):
+        raise ValidationError(f"job: expected a clshade.batch.Job, got {type(job).__name__}")
+    source = job.scene
+    if isinstance(source, (str, os.PathLike)):
+        sf = _scene_file(source)
+    elif isinstance(source, scenefile.SceneFile):
+        sf = source
+    elif isinstance(source, Scene):
+        sf = None
+    else:
+        raise ValidationError(f"job.scene: expected a clshade.Scene, a SceneFile or a scene file path, "
+                              f"got {type(source).__name__}")
+    if sf is not None:
+        scene, kwargs = sf.scene, sf.render_kwargs()
+        width = sf.width if job.width is None else job.width
+        height = sf.height if job.height is None else job.height
+    else:
+        scene, kwargs, width, height = source, {}, job.width, job.height
+        if width is None or height is None:
+            raise ValidationError("job.width, job.height: a job with a bare Scene needs both (pixels)")
+    if not isinstance(job.settings, dict):
+        raise ValidationError(f"job.settings: expected a dict of Renderer.render arguments, "
+                              f"got {type(job.settings).__name__}")
+    kwargs.update(job.settings)
+    if job.camera is not None:
+        if not isinstance(job.camera, Camera):
+            raise ValidationError(f"job.camera: expected a clshade.Camera, got {type(job.camera).__name__}")
+        scene = dataclasses.replace(scene, camera=job.camera)
+    if job.edits:
+        from .animate import apply_edit
+        for parameter, value in job.edits:
+            scene, kwargs = apply_edit(scene, kwargs, parameter, value,
+                                       material_names=sf.material_names if sf is not None else ())
+    return scene, width, height, kwargs
+
+
+def run_job(job: Job, device=None, *, keep_gbuffer: bool = False):
+    """Render one job on this process's Renderer: the Frame (without its
+    G-buffer unless keep_gbuffer: its lazily made planes are closures, which
+    do not pickle, and are most of the bytes a worker would send back), or
+    the Path written when job.output is set."""
+    scene, width, height, kwargs = resolve(job)
+    frame = worker_renderer(device).render(scene, width, height, **kwargs)
+    if job.output is not None:
+        out = Path(job.output)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        frame.save(out)
+        return out
+    return frame if keep_gbuffer else dataclasses.replace(frame, gbuffer=None)
+
+
+def _task(index: int, job: Job, device, keep_gbuffer: bool):
+    """A worker's unit of work: (index, result) or (index, JobError); a job's
+    own error never fails the task, so that the other jobs go on."""
+    try:
+        return index, run_job(job, device, keep_gbuffer=keep_gbuffer)
+    except Exception as exc:
+        return index, JobError(index, type(exc).__name__, str(exc).strip(), traceback.format_exc())
+
+
+def _warm_up(device):
+    """Pool initializer: make the worker's Renderer before its first job."""
+    worker_renderer(device)
+
+
+# -- the driver ------------------------------------------------------------------------
+class _Bar:
+    """The rich progress bar: frames done of total, frames per second, time left."""
+
+    def __init__(self, total: int, enabled: bool, label: str = "frames"):
+        self.progress = None
+        if not enabled:
+            return
+        from rich.console import Console
+        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
+                                   TimeElapsedColumn, TimeRemainingColumn)
+        from rich.text import Text
+
+        class FramesPerSecond(ProgressColumn):
+            def render(self, task):
+                elapsed = task.elapsed or 0.0
+                rate = task.completed / elapsed if elapsed > 0 and task.completed else None
+                return Text(f"{rate:6.2f} fps" if rate else "   --- fps")
+
+        self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                 FramesPerSecond(), TimeElapsedColumn(), TextColumn("left"),
+                                 TimeRemainingColumn(), console=Console(stderr=True))
+        self.progress.start()
+        self.task = self.progress.add_task(label, total=total)
+
+    def advance(self):
+        if self.progress is not None:
+            self.progress.advance(self.task)
+
+    def close(self):
+        if self.progress is not None:
+            self.progress.stop()
+
+
+def _check_jobs(jobs) -> list:
+    if isinstance(jobs, (Job, str, os.PathLike)) or not isinstance(jobs, Iterable):
+        raise ValidationError(f"jobs: expected a sequence of clshade.batch.Job, got {type(jobs).__name__}")
+    jobs = list(jobs)
+    for i, job in enumerate(jobs):
+        if not isinstance(job, Job):
+            raise ValidationError(f"jobs[{i}]: expected a clshade.batch.Job, got {type(job).__name__}")
+    return jobs
+
+
+def _positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValidationError(f"{name}: expected a whole number >= 1, got {value!r}")
+    return value
+
+
+class _LocalPool:
+    """concurrent.futures' ProcessPoolExecutor (spawn), one Renderer per worker."""
+
+    def __init__(self, workers: int, device):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                        initializer=_warm_up, initargs=(device,))
+
+    def submit(self, *args):
+        return self.pool.submit(_task, *args)
+
+    @staticmethod
+    def wait(futures):
+        from concurrent.futures import FIRST_COMPLETED, wait
+        return wait(futures, return_when=FIRST_COMPLETED).done
+
+    def close(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _DaskPool:
+    """A dask.distributed Client's cluster; each worker process makes its Renderer on its first job."""
+
+    def __init__(self, client):
+        self.client = client
+
+    def submit(self, *args):
+        # pure=False: two equal jobs are two frames, not one cached task
+        return self.client.submit(_task, *args, pure=False)
+
+    @staticmethod
+    def wait(futures):
+        from distributed import wait
+        return wait(list(futures), return_when="FIRST_COMPLETED").done
+
+    def close(self):
+        pass
+
+
+def _outcome(index: int, future):
+    """(index, result or JobError) of a finished future, whatever went wrong
+    in getting it (a worker lost too often, the pool broken)."""
+    try:
+        got_index, result = future.result()
+        return got_index, result
+    except Exception as exc:
+        return index, JobError(index, type(exc).__name__, str(exc).strip(), traceback.format_exc())
+
+
+def render_many(jobs, *, client=None, workers: int | None = None, progress: bool = True, device=None,
+                window: int | None = None, on_error: str = "raise", keep_gbuffer: bool = False) -> Iterator:
+    """Render jobs, yielding one result per job in job order.
+
+    jobs: a sequence of Job.  client: None (a local process pool of workers
+    processes, default os.cpu_count()) or a dask.distributed.Client (then
+    workers is the cluster's).  progress: draw a rich progress bar on
+    stderr (frames done, frames per second, time left).  device: the
+    OpenCL device name every worker's Renderer uses (None: the default).
+    window: jobs in flight or waiting to be yielded at once (default twice
+    the workers): memory stays bounded by it.  keep_gbuffer: frames keep
+    their G-buffer (local pool: it is made picklable only for per-pixel
+    shading; mostly useful with workers=... and a thread-free caller).
+
+    Results: a Frame (colour (H, W, 4) float32, gbuffer None unless
+    keep_gbuffer) or, for jobs with an output, the Path written.  Frames
+    are bitwise equal to the same jobs rendered one by one on one Renderer.
+    on_error: "raise" (default): a failed job is skipped in the output and,
+    once every other job has finished, BatchError lists each failure with
+    its index; "yield": a failed job's slot holds its JobError.
+
+    Nothing runs until the result is iterated; list(render_many(...))
+    holds every frame at once."""
+    jobs = _check_jobs(jobs)
+    if on_error not in ("raise", "yield"):
+        raise ValidationError(f"on_error: expected 'raise' or 'yield', got {on_error!r}")
+    if client is not None and workers is not None:
+        raise ValidationError("workers: give workers (a local pool) or client (a Dask cluster), not both")
+    if workers is not None:
+        _positive_int("workers", workers)
+    if window is not None:
+        _positive_int("window", window)
+    if client is not None and not hasattr(client, "submit"):
+        raise ValidationError(f"client: expected a dask.distributed.Client, got {type(client).__name__}")
+    return _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer)
+
+
+def _dask_workers(client) -> int:
+    try:
+        return max(1, sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()))
+    except Exception:   # pragma: no cover - an unusual client: one at a time is still correct
+        return 1
+
+
+def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer):
+    total = len(jobs)
+    if total == 0:
+        return
+    if client is None:
+        n = min(workers or os.cpu_count() or 1, total)
+        pool = _LocalPool(n, device)
+    else:
+        n = _dask_workers(client)
+        pool = _DaskPool(client)
+    window = window or 2 * n
+    bar = _Bar(total, progress)
+    failures = []
+    in_flight: dict = {}         # future -> index
+    done: dict = {}              # index -> result, the reorder buffer
+    next_submit = next_yield = 0
+    try:
+        while next_yield < total:
+            # keep the window full: jobs in flight plus results waiting for their turn
+            while next_submit < total and len(in_flight) + len(done) < window:
+                future = pool.submit(next_submit, jobs[next_submit], device, keep_gbuffer)
+                in_flight[future] = next_submit
+                next_submit += 1
+            if next_yield not in done:
+                for future in pool.wait(in_flight):
+                    index, result = _outcome(in_flight.pop(future), future)
+                    done[index] = result
+                    bar.advance()
+                continue
+            result = done.pop(next_yield)
+            next_yield += 1
+            if isinstance(result, JobError):
+                failures.append(result)
+                if on_error == "raise":
+                    continue
+            yield result
+    finally:
+        for future in in_flight:
+            future.cancel()
+        pool.close()
+        bar.close()
+    if failures and on_error == "raise":
+        raise BatchError(failures, total)
+
+
+def timed(jobs, **kwargs) -> tuple[list, float]:
+    """(results, seconds): render_many(jobs, **kwargs) run to the end (bench)."""
+    t0 = time.perf_counter()
+    results = list(render_many(jobs, **kwargs))
+    return results, time.perf_counter() - t0
