@@ -6,10 +6,11 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test bench clean offscreen-gl
 
+# extras dask and animate: the tests of clshade.batch on a Dask LocalCluster and of the MP4/GIF writers
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,bench]'
+	$(PY) -m pip install --quiet -e '.[test,bench,dask,animate]'
 	touch $@
 
 demo: $(STAMP)

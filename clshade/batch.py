@@ -92,6 +92,9 @@ _STATE_LOCK = threading.Lock()
 _RENDERERS: dict = {}          # device -> Renderer, one per worker process
 _SCENE_FILES: dict = {}        # (path, mtime_ns, size) -> SceneFile
 _SCENE_FILES_MAX = 16
+#: Times a job is submitted again after the local worker running it died
+#: (Dask has its own setting: distributed.scheduler.allowed-failures).
+_MAX_LOST = 3
 
 
 def worker_renderer(device=None):
@@ -248,16 +251,39 @@ def _positive_int(name: str, value) -> int:
 
 
 class _LocalPool:
-    """concurrent.futures' ProcessPoolExecutor (spawn), one Renderer per worker."""
+    """concurrent.futures' ProcessPoolExecutor (spawn), one Renderer per worker.
+
+    A worker process that dies breaks the whole executor (every job in
+    flight fails with BrokenProcessPool); the driver then starts a new one
+    and submits those jobs again (restart), as Dask reschedules the tasks
+    of a lost worker."""
 
     def __init__(self, workers: int, device):
+        from concurrent.futures.process import BrokenProcessPool
+        self.workers, self.device, self.lost = workers, device, BrokenProcessPool
+        self.restarts = 0
+        self._start()
+
+    def _start(self):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                        initializer=_warm_up, initargs=(device,))
+        self.executor = ProcessPoolExecutor(max_workers=self.workers,
+                                            mp_context=multiprocessing.get_context("spawn"),
+                                            initializer=_warm_up, initargs=(self.device,))
 
     def submit(self, *args):
-        return self.pool.submit(_task, *args)
+        try:
+            return self.executor.submit(_task, *args)
+        except self.lost:
+            self.restart(self.executor)
+            return self.executor.submit(_task, *args)
+
+    def restart(self, broken):
+        """A new executor in place of broken (once per broken executor)."""
+        if broken is self.executor:
+            self.executor.shutdown(wait=False, cancel_futures=True)
+            self.restarts += 1
+            self._start()
 
     @staticmethod
     def wait(futures):
@@ -265,7 +291,7 @@ class _LocalPool:
         return wait(futures, return_when=FIRST_COMPLETED).done
 
     def close(self):
-        self.pool.shutdown(wait=True, cancel_futures=True)
+        self.executor.shutdown(wait=True, cancel_futures=True)
 
 
 class _DaskPool:
@@ -273,6 +299,8 @@ class _DaskPool:
 
     def __init__(self, client):
         self.client = client
+        self.lost = ()          # Dask itself reschedules the tasks of a lost worker
+        self.executor = client
 
     def submit(self, *args):
         # pure=False: two equal jobs are two frames, not one cached task
@@ -354,20 +382,30 @@ def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer
     window = window or 2 * n
     bar = _Bar(total, progress)
     failures = []
-    in_flight: dict = {}         # future -> index
+    in_flight: dict = {}         # future -> (index, the executor it went to)
     done: dict = {}              # index -> result, the reorder buffer
+    lost = [0] * total           # times each job's worker died under it
     next_submit = next_yield = 0
+
+    def submit(index):
+        future = pool.submit(index, jobs[index], device, keep_gbuffer)
+        in_flight[future] = (index, pool.executor)
+
     try:
         while next_yield < total:
             # keep the window full: jobs in flight plus results waiting for their turn
             while next_submit < total and len(in_flight) + len(done) < window:
-                future = pool.submit(next_submit, jobs[next_submit], device, keep_gbuffer)
-                in_flight[future] = next_submit
+                submit(next_submit)
                 next_submit += 1
             if next_yield not in done:
-                for future in pool.wait(in_flight):
-                    index, result = _outcome(in_flight.pop(future), future)
-                    done[index] = result
+                for future in pool.wait(list(in_flight)):
+                    index, executor = in_flight.pop(future)
+                    if pool.lost and isinstance(future.exception(), pool.lost) and lost[index] < _MAX_LOST:
+                        lost[index] += 1
+                        pool.restart(executor)
+                        submit(index)
+                        continue
+                    done[index] = _outcome(index, future)[1]
                     bar.advance()
                 continue
             result = done.pop(next_yield)

@@ -309,6 +309,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for the benchmark")
     p.set_defaults(func=_bench)
 
+    # animate and sweep: many frames through clshade.batch (clshade/cli_batch.py)
+    from .cli_batch import add_parsers as add_batch_parsers
+    add_batch_parsers(sub, _add_scene_options)
+
     p = sub.add_parser("demo", help="render the demo scene in all modes (see python -m clshade.demo -h)")
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p.set_defaults(func=_demo)
