@@ -101,7 +101,6 @@ def _settings(sf, args) -> dict:
 def _run(args, jobs, output, fps):
     from .animate import render_to
     from .batch import BatchError
-    from rich.console import Console
     client = _client(args)
     try:
         written = render_to(jobs, output, fps=fps, client=client, workers=args.workers, device=args.device,
@@ -116,7 +115,7 @@ def _run(args, jobs, output, fps):
             client.close()
     n = len(written) if isinstance(written, list) else len(jobs)
     where = f"{written[0].parent}/ ({n} PNG files)" if isinstance(written, list) else f"{written}"
-    Console(highlight=False).print(f"wrote {where}: {n} frames")
+    print(f"wrote {where}: {n} frames")
     return 0
 
 
