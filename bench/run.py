@@ -27,7 +27,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
-SUITES = ("accuracy", "throughput", "endtoend", "scaling", "raster", "stages", "resources", "specialize")
+SUITES = ("accuracy", "throughput", "endtoend", "scaling", "raster", "stages", "resources", "specialize", "batch")
 
 
 @dataclass

@@ -1,0 +1,134 @@
+"""Suite batch: frames per second of many frames (clshade.batch.render_many).
+
+separate:  the same frames as separate `clshade render` processes, one per
+           frame (a new interpreter, Renderer, kernel build and scene read
+           each time): the baseline a batch is compared with;
+pool:      render_many on a local process pool of 1 and of 2 workers;
+           fps over the whole run (worker start included) and in steady
+           state (from the first frame back to the last);
+dask:      the same on a Dask LocalCluster of 2 worker processes (one thread
+           each), when dask[distributed] is installed; overhead per frame =
+           steady-state seconds per frame on Dask minus the local pool's;
+bound:     one process's stage timings of a frame: the serial per-frame
+           Python (plan, tiles, upload, download and the rest of total)
+           against raster and shade, which already use both cores.
+The frames are orbit frames of scenes/demo.toml at 640x480 (Phong).
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "batch"
+ROOT = Path(__file__).resolve().parents[2]
+DEMO = ROOT / "scenes" / "demo.toml"
+FULL = {"frames": 120, "separate": 8, "size": (640, 480)}
+QUICK = {"frames": 24, "separate": 4, "size": (640, 480)}
+
+
+def _separate(n, size) -> dict:
+    """n separate `clshade render` processes, one after the other."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        for i in range(n):
+            subprocess.run([sys.executable, "-m", "clshade.cli", "render", str(DEMO), "-o",
+                            str(Path(tmp) / f"{i}.png"), "--size", f"{size[0]}x{size[1]}"],
+                           check=True, env=env, stdout=subprocess.DEVNULL)
+        seconds = time.perf_counter() - t0
+    return {"frames": n, "seconds": seconds, "fps": n / seconds}
+
+
+def _batch(jobs, **kwargs) -> dict:
+    """render_many over jobs: fps overall and in steady state (after the first frame)."""
+    from clshade.batch import render_many
+    t0 = time.perf_counter()
+    first = None
+    n = 0
+    for _ in render_many(jobs, progress=False, **kwargs):
+        n += 1
+        if first is None:
+            first = time.perf_counter()
+    end = time.perf_counter()
+    steady = (end - first) / (n - 1) if n > 1 else float("nan")
+    return {"frames": n, "seconds": end - t0, "fps": n / (end - t0), "first_frame_s": first - t0,
+            "steady_s_per_frame": steady, "steady_fps": 1.0 / steady}
+
+
+def _bound(renderer, jobs) -> dict:
+    """Median stage timings of frames in this process (after a warm-up)."""
+    from clshade.batch import resolve
+    frames = []
+    for job in jobs[:6]:
+        scene, w, h, kw = resolve(job)
+        frames.append(renderer.render(scene, w, h, **kw).timings)
+    t = {k: float(np.median([f[k] for f in frames[1:]])) for k in frames[0]}
+    parallel = t["raster"] + t["shade"]
+    return {"median_timings_s": t, "parallel_s": parallel, "serial_python_s": t["total"] - parallel,
+            "serial_fraction": (t["total"] - parallel) / t["total"],
+            "note": "raster (numba, threads) and shade (PoCL, all cores) are the parallel part; the rest of "
+                    "total is serial Python per frame"}
+
+
+def run(ctx) -> dict:
+    from clshade import animate
+    from clshade.render import Renderer
+    cfg = QUICK if ctx.quick else FULL
+    w, h = cfg["size"]
+    jobs = animate.orbit(str(DEMO), cfg["frames"], width=w, height=h)
+    bar = ctx.bar(5, NAME)
+    out = {"frames": cfg["frames"], "size": [w, h], "cpus": os.cpu_count(),
+           "caveat": "wall-clock times on a machine that may be shared with other work"}
+    out["bound"] = _bound(ctx.renderers.get("numba") or Renderer(), jobs)
+    bar.advance("bound")
+    out["separate"] = _separate(cfg["separate"], (w, h))
+    bar.advance("separate")
+    out["pool"] = {str(n): _batch(jobs, workers=n) for n in (1, 2)}
+    bar.advance("pool")
+    try:
+        import distributed
+    except ImportError:
+        out["dask"] = {"skipped": "dask[distributed] is not installed (pip install 'clshade[dask]')"}
+    else:
+        import logging
+        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+                distributed.Client(cluster) as client:
+            out["dask"] = _batch(jobs, client=client)
+        out["dask"]["overhead_ms_per_frame"] = 1e3 * (out["dask"]["steady_s_per_frame"]
+                                                     - out["pool"]["2"]["steady_s_per_frame"])
+    bar.advance("dask")
+    p1, p2 = out["pool"]["1"], out["pool"]["2"]
+    out["ratios"] = {"batch1_vs_separate": p1["fps"] / out["separate"]["fps"],
+                     "workers2_vs_1": p2["fps"] / p1["fps"],
+                     "workers2_vs_1_steady": p2["steady_fps"] / p1["steady_fps"]}
+    bar.advance("done")
+    bar.close()
+    return out
+
+
+if __name__ == "__main__":     # python -m bench.suites.batch [--quick]: this suite alone, printed
+    import json
+
+    class _Ctx:
+        quick = "--quick" in sys.argv
+        renderers: dict = {}
+
+        @staticmethod
+        def bar(total, label):
+            class B:
+                def advance(self, text=""):
+                    print(f"{label}: {text}", file=sys.stderr)
+
+                def close(self):
+                    pass
+            return B()
+
+    print(json.dumps(run(_Ctx()), indent=1))
