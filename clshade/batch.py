@@ -336,8 +336,9 @@ def render_many(jobs, *, client=None, workers: int | None = None, progress: bool
     OpenCL device name every worker's Renderer uses (None: the default).
     window: jobs in flight or waiting to be yielded at once (default twice
     the workers): memory stays bounded by it.  keep_gbuffer: frames keep
-    their G-buffer (local pool: it is made picklable only for per-pixel
-    shading; mostly useful with workers=... and a thread-free caller).
+    their G-buffer (many more bytes per frame; a G-buffer whose planes are
+    still to be made holds closures, which cannot be sent between
+    processes: such a job fails).
 
     Results: a Frame (colour (H, W, 4) float32, gbuffer None unless
     keep_gbuffer) or, for jobs with an output, the Path written.  Frames
