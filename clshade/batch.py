@@ -195,8 +195,16 @@ def _task(index: int, job: Job, device, keep_gbuffer: bool):
         return index, JobError(index, type(exc).__name__, str(exc).strip(), traceback.format_exc())
 
 
-def _warm_up(device):
-    """Pool initializer: make the worker's Renderer before its first job."""
+def _warm_up(device, threads):
+    """Pool initializer: cap the worker's threads, then make its Renderer
+    before its first job.  threads (None: leave the defaults) goes to the
+    rasterizer (CLSHADE_RASTER_THREADS) and to PoCL's CPU device
+    (POCL_MAX_PTHREAD_COUNT, read when the OpenCL platform starts, hence
+    before the Renderer): workers that each spread over every core would
+    contend for them.  Neither count changes a frame's pixels."""
+    if threads is not None:
+        os.environ["CLSHADE_RASTER_THREADS"] = str(threads)
+        os.environ["POCL_MAX_PTHREAD_COUNT"] = str(threads)
     worker_renderer(device)
 
 
@@ -258,9 +266,9 @@ class _LocalPool:
     and submits those jobs again (restart), as Dask reschedules the tasks
     of a lost worker."""
 
-    def __init__(self, workers: int, device):
+    def __init__(self, workers: int, device, threads):
         from concurrent.futures.process import BrokenProcessPool
-        self.workers, self.device, self.lost = workers, device, BrokenProcessPool
+        self.workers, self.device, self.threads, self.lost = workers, device, threads, BrokenProcessPool
         self.restarts = 0
         self._start()
 
@@ -269,7 +277,7 @@ class _LocalPool:
         from concurrent.futures import ProcessPoolExecutor
         self.executor = ProcessPoolExecutor(max_workers=self.workers,
                                             mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=_warm_up, initargs=(self.device,))
+                                            initializer=_warm_up, initargs=(self.device, self.threads))
 
     def submit(self, *args):
         try:
@@ -326,7 +334,8 @@ def _outcome(index: int, future):
 
 
 def render_many(jobs, *, client=None, workers: int | None = None, progress: bool = True, device=None,
-                window: int | None = None, on_error: str = "raise", keep_gbuffer: bool = False) -> Iterator:
+                window: int | None = None, on_error: str = "raise", keep_gbuffer: bool = False,
+                threads: int | None = None) -> Iterator:
     """Render jobs, yielding one result per job in job order.
 
     jobs: a sequence of Job.  client: None (a local process pool of workers
@@ -338,7 +347,10 @@ def render_many(jobs, *, client=None, workers: int | None = None, progress: bool
     the workers): memory stays bounded by it.  keep_gbuffer: frames keep
     their G-buffer (many more bytes per frame; a G-buffer whose planes are
     still to be made holds closures, which cannot be sent between
-    processes: such a job fails).
+    processes: such a job fails).  threads: threads of each local worker's
+    rasterizer and OpenCL CPU device (default: the CPUs shared out between
+    the workers, at least 1; a single worker keeps the defaults, every
+    core); Dask workers keep their own settings.
 
     Results: a Frame (colour (H, W, 4) float32, gbuffer None unless
     keep_gbuffer) or, for jobs with an output, the Path written.  Frames
@@ -358,9 +370,13 @@ def render_many(jobs, *, client=None, workers: int | None = None, progress: bool
         _positive_int("workers", workers)
     if window is not None:
         _positive_int("window", window)
+    if threads is not None:
+        _positive_int("threads", threads)
+        if client is not None:
+            raise ValidationError("threads: applies to the local pool; set a Dask worker's threads where it starts")
     if client is not None and not hasattr(client, "submit"):
         raise ValidationError(f"client: expected a dask.distributed.Client, got {type(client).__name__}")
-    return _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer)
+    return _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer, threads)
 
 
 def _dask_workers(client) -> int:
@@ -370,13 +386,15 @@ def _dask_workers(client) -> int:
         return 1
 
 
-def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer):
+def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer, threads):
     total = len(jobs)
     if total == 0:
         return
     if client is None:
         n = min(workers or os.cpu_count() or 1, total)
-        pool = _LocalPool(n, device)
+        if threads is None and n > 1:
+            threads = max(1, (os.cpu_count() or 1) // n)
+        pool = _LocalPool(n, device, threads)
     else:
         n = _dask_workers(client)
         pool = _DaskPool(client)

@@ -133,6 +133,7 @@ def test_window_bounds_jobs_in_flight(monkeypatch):
     ({"workers": 0}, "workers: expected a whole number >= 1"),
     ({"workers": 2.5}, "workers: expected a whole number"),
     ({"window": 0}, "window: expected"),
+    ({"threads": 0}, "threads: expected a whole number"),
     ({"on_error": "ignore"}, "on_error: expected 'raise' or 'yield'"),
     ({"client": object()}, "client: expected a dask.distributed.Client"),
 ])
@@ -172,3 +173,31 @@ def test_scene_file_cache_follows_changes(tmp_path):
     assert batch.resolve(batch.Job(str(path)))[0] is first[0]          # read once
     path.write_text(text.replace('shading = "flat"', 'shading = "toon"') + "\n")
     assert batch.resolve(batch.Job(str(path)))[3]["shading"] == "toon"  # changed: read again
+
+
+def _die_once(marker: str, path: str) -> str:
+    """Unpickled in a worker: the first time, kill that worker process
+    outright (as an out-of-memory kill would); afterwards, the scene path."""
+    if not os.path.exists(marker):
+        Path(marker).write_text("died")
+        os._exit(1)
+    return path
+
+
+class _DeadlyPath:
+    def __init__(self, marker, path):
+        self.marker, self.path = marker, path
+
+    def __reduce__(self):
+        return _die_once, (self.marker, self.path)
+
+
+def test_a_dead_local_worker_is_replaced_and_its_jobs_run_again(tmp_path, renderer):
+    marker = str(tmp_path / "died")
+    jobs = animate.orbit(str(DEMO), 4, width=48, height=36)
+    jobs[1] = batch.Job(_DeadlyPath(marker, str(DEMO)), 48, 36, camera=jobs[1].camera)
+    results = list(batch.render_many(jobs, workers=2, progress=False))
+    assert os.path.exists(marker)                     # a worker did die under job 1
+    assert len(results) == 4
+    for got, want in zip(results, serial(renderer, [batch.Job(str(DEMO), 48, 36, camera=j.camera) for j in jobs])):
+        assert np.array_equal(got.color, want)
