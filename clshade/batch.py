@@ -186,11 +186,61 @@ def run_job(job: Job, device=None, *, keep_gbuffer: bool = False):
     return frame if keep_gbuffer else dataclasses.replace(frame, gbuffer=None)
 
 
-def _task(index: int, job: Job, device, keep_gbuffer: bool):
-    """A worker's unit of work: (index, result) or (index, JobError); a job's
-    own error never fails the task, so that the other jobs go on."""
+@dataclass(frozen=True)
+class _SharedColor:
+    """Where a local worker left a frame's colour: a shared memory block's
+    name, the array's shape and dtype (numpy's str)."""
+    name: str
+    shape: tuple
+    dtype: str
+
+
+def _to_shared(frame):
+    """frame with its colour moved to a new shared memory block: the parent
+    copies it out once (_from_shared) instead of the colour being pickled
+    through the pool's pipe (about 20 ms for a 640x480 frame's 4.9 MB here,
+    in the parent's one result thread).  Where no block can be made, the
+    frame as it is."""
+    from multiprocessing import shared_memory
+    import numpy as np
+    color = frame.color
     try:
-        return index, run_job(job, device, keep_gbuffer=keep_gbuffer)
+        shm = shared_memory.SharedMemory(create=True, size=max(color.nbytes, 1))
+    except OSError:
+        return frame
+    try:
+        np.ndarray(color.shape, color.dtype, buffer=shm.buf)[...] = color
+    except BaseException:
+        shm.close()
+        shm.unlink()
+        raise
+    shm.close()
+    return dataclasses.replace(frame, color=_SharedColor(shm.name, color.shape, color.dtype.str))
+
+
+def _from_shared(frame):
+    """The frame with its colour copied out of its shared memory block, which is then freed."""
+    from multiprocessing import shared_memory
+    import numpy as np
+    ref = frame.color
+    shm = shared_memory.SharedMemory(name=ref.name)
+    try:
+        color = np.ndarray(ref.shape, np.dtype(ref.dtype), buffer=shm.buf).copy()
+    finally:
+        shm.close()
+        shm.unlink()
+    return dataclasses.replace(frame, color=color)
+
+
+def _task(index: int, job: Job, device, keep_gbuffer: bool, shared: bool = False):
+    """A worker's unit of work: (index, result) or (index, JobError); a job's
+    own error never fails the task, so that the other jobs go on.  shared:
+    hand a frame's colour back through shared memory (local pool)."""
+    try:
+        result = run_job(job, device, keep_gbuffer=keep_gbuffer)
+        if shared and not isinstance(result, Path):
+            result = _to_shared(result)
+        return index, result
     except Exception as exc:
         return index, JobError(index, type(exc).__name__, str(exc).strip(), traceback.format_exc())
 
@@ -281,10 +331,10 @@ class _LocalPool:
 
     def submit(self, *args):
         try:
-            return self.executor.submit(_task, *args)
+            return self.executor.submit(_task, *args, True)
         except self.lost:
             self.restart(self.executor)
-            return self.executor.submit(_task, *args)
+            return self.executor.submit(_task, *args, True)
 
     def restart(self, broken):
         """A new executor in place of broken (once per broken executor)."""
@@ -328,6 +378,8 @@ def _outcome(index: int, future):
     in getting it (a worker lost too often, the pool broken)."""
     try:
         got_index, result = future.result()
+        if isinstance(getattr(result, "color", None), _SharedColor):
+            result = _from_shared(result)
         return got_index, result
     except Exception as exc:
         return index, JobError(index, type(exc).__name__, str(exc).strip(), traceback.format_exc())
@@ -436,7 +488,9 @@ def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer
             yield result
     finally:
         for future in in_flight:
-            future.cancel()
+            # a finished frame not taken (the caller stopped early): free its shared memory
+            if not future.cancel() and future.done():
+                _outcome(in_flight[future][0], future)
         pool.close()
         bar.close()
     if failures and on_error == "raise":
