@@ -487,11 +487,12 @@ def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer
                     continue
             yield result
     finally:
-        for future in in_flight:
-            # a finished frame not taken (the caller stopped early): free its shared memory
-            if not future.cancel() and future.done():
+        running = [f for f in in_flight if not f.cancel()]
+        pool.close()                  # the local pool waits here for the jobs it could not cancel
+        for future in running:
+            # a frame finished but not taken (the caller stopped early): free its shared memory
+            if future.done():
                 _outcome(in_flight[future][0], future)
-        pool.close()
         bar.close()
     if failures and on_error == "raise":
         raise BatchError(failures, total)

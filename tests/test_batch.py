@@ -201,3 +201,15 @@ def test_a_dead_local_worker_is_replaced_and_its_jobs_run_again(tmp_path, render
     assert len(results) == 4
     for got, want in zip(results, serial(renderer, [batch.Job(str(DEMO), 48, 36, camera=j.camera) for j in jobs])):
         assert np.array_equal(got.color, want)
+
+
+@pytest.mark.skipif(not os.path.isdir("/dev/shm"), reason="shared memory blocks are listed in /dev/shm on Linux only")
+def test_shared_memory_freed_also_when_the_caller_stops_early():
+    before = {n for n in os.listdir("/dev/shm") if n.startswith("psm_")}
+    jobs = animate.orbit(str(DEMO), 6, width=64, height=48)
+    it = batch.render_many(jobs, workers=2, window=4, progress=False)
+    first = next(it)
+    assert first.color.shape == (48, 64, 4)
+    it.close()                                   # three or so frames were done or in flight
+    after = {n for n in os.listdir("/dev/shm") if n.startswith("psm_")}
+    assert after - before == set()
