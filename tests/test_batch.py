@@ -74,8 +74,9 @@ def test_outputs_are_written_by_the_workers(pool_run, renderer):
     assert results[8:] == [out / "f_00.png", out / "f_01.png"]
     want = serial(renderer, jobs[8:9])[0]
     got = np.asarray(Image.open(results[8]))
-    ref = np.floor(np.clip(want, 0, 1) * 255 + 0.5).astype(np.uint8)
-    assert np.array_equal(got, ref)
+    # what the serial frame's PNG holds (sRGB-encoded by default, as Frame.save writes it)
+    from clshade.imageio_formats import display, quantize
+    assert np.array_equal(got, quantize(display(want, None, 0.0)))
 
 
 def test_on_error_raise_lists_failures_after_the_rest(tmp_path):
