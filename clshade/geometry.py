@@ -37,7 +37,7 @@ class SceneGeometry:
 
     @cached_property
     def face_normals(self) -> np.ndarray:
-        parts = [normals.unit_rows(n @ nm.T) for n, nm in self.face_normal_sources]
+        parts = [normals.unit_rows(transforms.apply_linear(nm, n)) for n, nm in self.face_normal_sources]
         return np.concatenate(parts) if parts else np.zeros((0, 3))
 
     @cached_property
@@ -54,6 +54,12 @@ class SceneGeometry:
     @property
     def n_faces(self) -> int:
         return self.faces.shape[0]
+
+
+def _dot3(rows: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """(N,) float64 (x v0 + y v1) + z v2 of rows (N, 3): rows @ vector in a
+    fixed order, without BLAS (see clshade.transforms.apply_rows)."""
+    return transforms.apply_rows(np.asarray(vector, dtype=np.float64)[None, :], rows, 1, affine=False)[:, 0]
 
 
 def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, camera) -> np.ndarray | None:
@@ -81,11 +87,11 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     to_model = np.linalg.inv(model_view)
     if camera.projection == "perspective":
         eye = to_model[:3, 3]                            # eye-space origin
-        towards_view = offset - normal @ eye
+        towards_view = offset - _dot3(normal, eye)
         slack = size * (1.0 + np.linalg.norm(eye))
     else:
         direction = to_model[:3, :3] @ np.array([0.0, 0.0, -1.0])     # rays along -z in eye space
-        towards_view = normal @ direction
+        towards_view = _dot3(normal, direction)
         slack = size * np.linalg.norm(direction)
     # turned away from the viewer by more than rounding can explain
     return towards_view > 1e-9 * slack
@@ -105,7 +111,7 @@ def eye_space_geometry(scene, cull_hidden: bool = True) -> SceneGeometry:
         v.bounded_coordinates(f"objects[{index}] (eye-space vertices)", verts)
         parts.append((
             verts,
-            normals.unit_rows(obj.mesh.vertex_normals @ nm.T),
+            normals.unit_rows(transforms.apply_linear(nm, obj.mesh.vertex_normals)),
             obj.mesh.faces + offset if offset else obj.mesh.faces,
             np.full(obj.mesh.n_faces, index, dtype=np.int32),
             np.full(obj.mesh.n_vertices, index, dtype=np.int32),

@@ -46,6 +46,7 @@ from .clip import clip_triangles
 from .errors import ValidationError
 from .geometry import SceneGeometry
 from .settings import RASTERIZERS
+from .transforms import apply_rows
 
 SUBPIXEL = 256          # fixed-point steps per pixel (8 sub-pixel bits, as GPUs use)
 GUARD_BAND = 8.0        # NDC extent kept unclipped; beyond it triangles are clipped
@@ -451,8 +452,11 @@ class _Projected:
 
 
 def _clip_space(geometry: SceneGeometry, projection: np.ndarray) -> np.ndarray:
-    """(V, 4) float64 clip-space vertices (both back ends use this product)."""
-    return np.concatenate([geometry.vertices, np.ones((geometry.n_vertices, 1))], axis=1) @ projection.T
+    """(V, 4) float64 clip-space vertices: projection (4, 4) times (x, y, z, 1),
+    ((x p[r,0] + y p[r,1]) + z p[r,2]) + p[r,3] per component, every operation
+    rounded (clshade.transforms.apply_rows; raster_compiled.project_vertices
+    computes the same, in the same order)."""
+    return apply_rows(projection, geometry.vertices, 4, affine=True)
 
 
 def _project_vertices(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
@@ -762,15 +766,13 @@ def _warm_up(compiled, dtype, attributes: bool) -> None:
 
 def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
                         dtype, threads: int | None, attributes: bool, barycentrics: bool) -> GBuffer:
-    """rasterize(..., backend="numba"): this module's clip-space projection
-    and clipping (the numpy code's own results), clshade.raster_compiled's
-    kernels for the rest."""
+    """rasterize(..., backend="numba"): this module's clipping (the numpy
+    code's own results), clshade.raster_compiled's kernels for the rest."""
     threads = _thread_count(threads)
-    clip = _clip_space(geometry, projection)
     faces = np.ascontiguousarray(geometry.faces, dtype=np.int32)
     contiguous = lambda a, t=np.float64: np.ascontiguousarray(a, dtype=t)     # noqa: E731
 
-    def clip_faces(clipped):
+    def clip_faces(clip, clipped):
         pieces_clip, pieces_bary, pieces_face = _clip_pieces(clip[faces[clipped]], clipped)
         return (tuple(contiguous(a) for a in _project(pieces_clip, width, height)),
                 contiguous(pieces_face, np.int32), contiguous(pieces_bary))
@@ -783,7 +785,8 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
     vertex_attributes = (contiguous(geometry.vertices, dtype), contiguous(geometry.vertex_normals, dtype)) \
         if attributes else None
     with _pool(threads) as pool:
-        compiled.scan(clip, faces, None if geometry.hidden_faces is None else contiguous(geometry.hidden_faces, bool),
+        compiled.scan(contiguous(geometry.vertices), contiguous(projection), faces,
+                      None if geometry.hidden_faces is None else contiguous(geometry.hidden_faces, bool),
                       contiguous(geometry.face_material, np.int32), width, height, clip_faces, out,
                       vertex_attributes, lambda fn, items: _map(pool, fn, items), 1 if pool is None else 4 * threads)
     face_id = out["face_id"]

@@ -3,15 +3,17 @@ coordinates, triangle setup, span scan, depth test and G-buffer write, bit
 for bit what clshade.raster's numpy code computes.
 
 clshade.raster keeps the front end both back ends share where bit identity
-asks for it: the clip-space projection (a BLAS matrix product, whose
-rounding a loop need not reproduce) and the near-plane and guard-band
-clipping of the few faces that need it (clshade.clip).  It calls `scan` here.
+asks for it: the near-plane and guard-band clipping of the few faces that
+need it (clshade.clip).  It calls `scan` here.  The clip-space product is
+computed here, in clshade.transforms.apply_rows' order of operations (which
+raster._clip_space uses), so both back ends get the same clip-space
+vertices bit for bit.
 
 The kernels are compiled with nogil, and clshade.raster runs them on a
 thread pool.  Each repeats the numpy code's float64 operations in its order
 (fastmath stays off, so no multiply-add is fused):
-1. project_vertices, classify_faces: outcodes and window coordinates of the
-   vertices (raster._frustum_codes, _project), then the faces to scan as
+1. project_vertices, classify_faces: clip-space positions, outcodes and
+   window coordinates of the vertices (raster._frustum_codes, _project), then the faces to scan as
    they are and those to clip first (raster._classify, hidden faces skipped).
 2. setup_triangles: per triangle (the faces as they are, then the clipped
    pieces) the edge functions, pixel box, rows that can hold pixels, depth
@@ -78,13 +80,20 @@ def _ceil(x):
 
 
 @_jit
-def project_vertices(lo, hi, clip, width, height, codes, win_x, win_y, win_inv_w, win_z):
-    """Vertices lo..hi-1 of clip (V, 4) float64: outcodes into codes (V,)
-    uint8 (raster._frustum_codes) and window coordinates into win_* (V,)
+def project_vertices(lo, hi, vertices, projection, clip, width, height, codes, win_x, win_y, win_inv_w, win_z):
+    """Vertices lo..hi-1 of vertices (V, 3) float64 (eye space): clip-space
+    positions into clip (V, 4) float64 (raster._clip_space: projection (4, 4)
+    times (x, y, z, 1) in transforms.apply_rows' order), outcodes into codes
+    (V,) uint8 (raster._frustum_codes) and window coordinates into win_* (V,)
     float64 (raster._project: fixed-point X, Y; 1 / w; NDC z)."""
     half_w = 0.5 * width
     half_h = 0.5 * height
     for v in range(lo, hi):
+        ex = vertices[v, 0]
+        ey = vertices[v, 1]
+        ez = vertices[v, 2]
+        for r in range(4):
+            clip[v, r] = ((ex * projection[r, 0] + ey * projection[r, 1]) + ez * projection[r, 2]) + projection[r, 3]
         x = clip[v, 0]
         y = clip[v, 1]
         z = clip[v, 2]
@@ -469,13 +478,15 @@ def _ranges(n: int, n_tasks: int, least: int = 4096) -> list:
     return [(lo, min(lo + step, n)) for lo in range(0, n, step)] or [(0, 0)]
 
 
-def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes, map_tasks,
-         n_tasks):
+def scan(vertices, projection, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes,
+         map_tasks, n_tasks):
     """Rasterize into the G-buffer arrays `out`.
 
-    clip: (V, 4) float64 clip-space vertices; faces: (F, 3) int32; hidden:
-    (F,) bool faces not to scan, or None; face_material: (F,) int32.
-    clip_faces(clipped (C,) int32) -> ((X, Y, inv_w, z) (Q, 3) float64 each,
+    vertices: (V, 3) float64 eye-space vertices; projection: (4, 4) float64
+    eye to clip space; faces: (F, 3) int32; hidden: (F,) bool faces not to
+    scan, or None; face_material: (F,) int32.
+    clip_faces(clip (V, 4) float64 clip-space vertices, clipped (C,) int32)
+    -> ((X, Y, inv_w, z) (Q, 3) float64 each,
     (Q,) int32 original face ids, (Q, 3, 3) float64 corner barycentrics):
     the clipped pieces of those faces (clshade.raster's numpy clipping).
     out: face_id, material_id (H, W) int32, depth (H, W) float32, bary,
@@ -486,8 +497,8 @@ def scan(clip, faces, hidden, face_material, width, height, clip_faces, out, ver
     not; n_tasks: how many pieces of work to make of each pass."""
     buffers = []
     try:
-        _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes, map_tasks,
-              n_tasks, buffers)
+        _scan(vertices, projection, faces, hidden, face_material, width, height, clip_faces, out,
+              vertex_attributes, map_tasks, n_tasks, buffers)
     finally:
         for buf in buffers:
             _SCRATCH.give(buf)
@@ -501,17 +512,19 @@ def _scratch(buffers: list, specs) -> list:
     return _carve(buf, specs)
 
 
-def _scan(clip, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes, map_tasks,
-          n_tasks, buffers):
-    n_vertices = clip.shape[0]
-    codes, *window = _scratch(buffers, [((n_vertices,), np.uint8)] + [((n_vertices,), np.float64)] * 4)
+def _scan(vertices, projection, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes,
+          map_tasks, n_tasks, buffers):
+    n_vertices = vertices.shape[0]
+    clip, codes, *window = _scratch(buffers, [((n_vertices, 4), np.float64), ((n_vertices,), np.uint8)]
+                                    + [((n_vertices,), np.float64)] * 4)
     window = tuple(window)
-    map_tasks(lambda r: project_vertices(*r, clip, width, height, codes, *window), _ranges(n_vertices, n_tasks))
+    map_tasks(lambda r: project_vertices(*r, vertices, projection, clip, width, height, codes, *window),
+              _ranges(n_vertices, n_tasks))
     simple, clipped = _scratch(buffers, [((faces.shape[0],), np.int32)] * 2)
     n_simple, n_clipped = classify_faces(faces, codes, np.zeros(1, np.bool_) if hidden is None else hidden,
                                          hidden is not None, simple, clipped)
     simple, clipped = simple[:n_simple], clipped[:n_clipped]
-    (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clipped)
+    (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clip, clipped)
 
     n_simple = simple.shape[0]
     n_tri = n_simple + piece_face.shape[0]

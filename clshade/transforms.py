@@ -44,8 +44,43 @@ def orthographic(half_height: float, aspect: float, near: float, far: float) -> 
 
 
 def transform_points(m: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply an affine (4, 4) matrix to (N, 3) points; returns (N, 3) float64."""
-    return points @ m[:3, :3].T + m[:3, 3]
+    """Apply an affine (4, 4) matrix to (N, 3) points; returns (N, 3) float64.
+
+    Row r of the result is ((x m[r,0] + y m[r,1]) + z m[r,2]) + m[r,3], every
+    operation rounded (see apply_rows)."""
+    return apply_rows(m, points, 3, affine=True)
+
+
+def apply_linear(m: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """vectors (N, 3) times the (3, 3) matrix m (v @ m.T), (N, 3) float64:
+    ((x m[r,0] + y m[r,1]) + z m[r,2]), every operation rounded."""
+    return apply_rows(m, vectors, 3, affine=False)
+
+
+def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool) -> np.ndarray:
+    """(N, rows) float64: component r is ((x m[r,0] + y m[r,1]) + z m[r,2]),
+    plus m[r,3] when affine (a point with w = 1), for points (N, 3).
+
+    A fixed order of rounded operations, not a BLAS product: BLAS sums in an
+    order that depends on the machine and its thread count (so results could
+    differ by an ulp between them), and on a loaded machine its threads cost
+    far more than these few passes over the columns.  The compiled
+    rasterizer evaluates the clip-space product in this same order."""
+    p = np.asarray(points, dtype=np.float64)
+    m = np.asarray(m, dtype=np.float64)
+    n = p.shape[0]
+    out = np.empty((n, rows))
+    tmp = np.empty(n)
+    part = np.empty(n)
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    for r in range(rows):
+        np.multiply(x, m[r, 0], out=tmp)
+        tmp += np.multiply(y, m[r, 1], out=part)
+        tmp += np.multiply(z, m[r, 2], out=part)
+        if affine:
+            tmp += m[r, 3]
+        out[:, r] = tmp
+    return out
 
 
 def normal_matrix(model_view: np.ndarray) -> np.ndarray:
