@@ -14,6 +14,8 @@ import threading
 import numpy as np
 import pyopencl as cl
 
+from .arrays import ArrayPool
+
 _MF = cl.mem_flags
 
 
@@ -24,7 +26,10 @@ class DeviceMemory:
     copying them in and out: right for a CPU device, which works on host
     memory.  Scratch buffers (the interpolated G-buffer planes) are kept for
     the next frame of the same size; taking and giving them back is
-    thread-safe, so a Renderer may be shared by threads."""
+    thread-safe, so a Renderer may be shared by threads.  host: the pool
+    (clshade.arrays.ArrayPool) of host arrays of results and of the
+    renderer's G-buffers: arrays that nothing refers to any more (a frame
+    the caller let go) serve later frames of the same size."""
 
     def __init__(self, context: cl.Context, queue: cl.CommandQueue, zero_copy: bool):
         self.context = context
@@ -35,6 +40,7 @@ class DeviceMemory:
         # that fills it.
         self._scratch: dict = {}
         self._scratch_lock = threading.Lock()
+        self.host = ArrayPool()
 
     def upload(self, array: np.ndarray) -> cl.Buffer:
         """A READ_ONLY buffer holding array (on a zero-copy device, array itself)."""
@@ -65,8 +71,10 @@ class DeviceMemory:
 
     def result(self, shape, dtype) -> tuple[np.ndarray, cl.Buffer]:
         """A host array and the WRITE_ONLY buffer a kernel writes it through
-        (on a zero-copy device the same memory; read it with fetch)."""
-        array = np.empty(shape, dtype=dtype)
+        (on a zero-copy device the same memory; read it with fetch).  The
+        array comes from the host pool: uninitialised, every element is for
+        the kernels to write."""
+        array = self.host.empty(shape, dtype)
         if self.zero_copy and array.nbytes:
             return array, cl.Buffer(self.context, _MF.WRITE_ONLY | _MF.USE_HOST_PTR, hostbuf=array)
         return array, cl.Buffer(self.context, _MF.WRITE_ONLY, size=max(int(array.nbytes), 1))

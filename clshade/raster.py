@@ -36,12 +36,14 @@ from __future__ import annotations
 import os
 import threading
 import warnings
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import arrays as _arrays
 from .clip import clip_triangles
 from .errors import ValidationError
 from .geometry import SceneGeometry
@@ -653,7 +655,7 @@ def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_pl
 
 def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
               dtype=np.float32, threads: int | None = None, attributes: bool = True,
-              barycentrics: bool = True, backend: str = "numba") -> GBuffer:
+              barycentrics: bool = True, backend: str = "numba", arrays: _arrays.ArrayPool | None = None) -> GBuffer:
     """Rasterize eye-space geometry into a G-buffer.
 
     geometry: the scene in eye space; projection: (4, 4) float64 eye-to-clip;
@@ -670,30 +672,40 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     cached on disk; where numba cannot be used, one warning and "numpy") or
     "numpy" (this module's vectorised code, the readable reference).  Both
     give the same G-buffer, bit for bit.
+    arrays: where the G-buffer's arrays come from (None: clshade.arrays.DEFAULT):
+    arrays of earlier G-buffers that nothing refers to any more are reused,
+    which saves the page faults of fresh memory.
     """
     if backend not in BACKENDS:
         raise ValidationError(f"backend: expected one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
     if not barycentrics and attributes:
         raise ValueError("rasterize: attributes=True needs barycentrics=True")
+    arrays = _arrays.DEFAULT if arrays is None else arrays
     if backend == "numba":
         compiled = _compiled_backend(dtype if barycentrics else np.float32, attributes)
         if compiled is not None:
             return _rasterize_compiled(compiled, geometry, projection, width, height, dtype, threads,
-                                       attributes, barycentrics)
+                                       attributes, barycentrics, arrays)
     n_pix = width * height
+    empty = arrays.empty
+
+    def filled(shape, dtype, value):
+        a = empty(shape, dtype)
+        a.fill(value)
+        return a
     threads = _thread_count(threads)
     face_blocks = _face_blocks(geometry.n_faces, threads)
     with _pool(threads) as pool:
         blocks = _scan_blocks(geometry, projection, width, height, face_blocks, pool)
         # Depth test: the smallest (depth, face) key per pixel wins.  Equal keys
         # mean the same face, so every pixel has one winner, in one block.
-        zbuf = np.full(n_pix, np.iinfo(np.uint64).max, dtype=np.uint64)
+        zbuf = filled(n_pix, np.uint64, np.iinfo(np.uint64).max)
         for _, pix, key, _ in blocks:
             np.minimum.at(zbuf, pix, key)
-        out = {"face_id": np.full(n_pix, EMPTY, dtype=np.int32),
-               "material_id": np.full(n_pix, EMPTY, dtype=np.int32),
+        out = {"face_id": filled(n_pix, np.int32, EMPTY),
+               "material_id": filled(n_pix, np.int32, EMPTY),
                # position, normal, barycentric (the first two only when made now)
-               "planes": [np.zeros((3, n_pix), dtype=dtype) if attributes or (k == 2 and barycentrics) else None
+               "planes": [filled((3, n_pix), dtype, 0) if attributes or (k == 2 and barycentrics) else None
                           for k in range(3)],
                **(_attribute_columns(geometry, dtype) if attributes else {})}
 
@@ -710,7 +722,9 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         _map(pool, lambda batch: _write_winners(*batch, geometry, width, out, barycentrics=barycentrics,
                                                 attributes=attributes), batches)
     covered = out["face_id"] >= 0
-    depth = np.where(covered, (zbuf >> np.uint64(32)).astype(np.uint32).view(np.float32), np.float32(1))
+    depth = filled(n_pix, np.float32, 1)
+    np.copyto(depth, (zbuf >> np.uint64(32)).astype(np.uint32).view(np.float32), where=covered)
+    del zbuf                    # back to the pool
     planes = [None if plane is None else plane.reshape(3, height, width) for plane in out["planes"]]
     face_id = out["face_id"].reshape(height, width)
     later_bary = None if barycentrics else \
@@ -719,9 +733,28 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     gb = GBuffer(face_id=face_id, material_id=out["material_id"].reshape(height, width),
                  depth=depth.reshape(height, width), position_planes=planes[0],
                  normal_planes=planes[1], bary_planes=planes[2], dtype=dtype, barycentrics=later_bary,
-                 interpolate=None if attributes else
-                 (lambda: interpolate_attributes(geometry, face_id, gb.bary_planes, threads)))
+                 interpolate=None if attributes else _LaterAttributes(geometry, threads))
+    if not attributes:
+        gb._interpolate.gbuffer = weakref.ref(gb)
     return gb
+
+
+class _LaterAttributes:
+    """A G-buffer's `interpolate` callable: its position and normal planes
+    from its face ids and barycentric planes (interpolate_attributes), on
+    first use.  It refers to the G-buffer weakly (gbuffer: a weakref set
+    once the G-buffer is made): a G-buffer must not be part of a reference
+    cycle, so that its arrays go back to their pool (clshade.arrays) as soon
+    as the last reference to them goes, not at the next cyclic collection."""
+
+    def __init__(self, geometry: SceneGeometry, threads: int | None):
+        self.geometry = geometry
+        self.threads = threads
+        self.gbuffer = None
+
+    def __call__(self):
+        gb = self.gbuffer()
+        return interpolate_attributes(self.geometry, gb.face_id, gb.bary_planes, self.threads)
 
 
 # The compiled back end per planes' dtype name: clshade.raster_compiled once
@@ -761,11 +794,12 @@ def _warm_up(compiled, dtype, attributes: bool) -> None:
                              vertex_normals=np.array([[0.0, 0.0, 1.0]] * 3), faces=np.array([[0, 1, 2]], np.int32),
                              face_material=np.zeros(1, np.int32), vertex_material=np.zeros(3, np.int32),
                              materials=())
-    _rasterize_compiled(compiled, geometry, np.eye(4), 4, 4, dtype, 1, attributes, True)
+    _rasterize_compiled(compiled, geometry, np.eye(4), 4, 4, dtype, 1, attributes, True, _arrays.ArrayPool(0))
 
 
 def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
-                        dtype, threads: int | None, attributes: bool, barycentrics: bool) -> GBuffer:
+                        dtype, threads: int | None, attributes: bool, barycentrics: bool,
+                        arrays: _arrays.ArrayPool) -> GBuffer:
     """rasterize(..., backend="numba"): this module's clipping (the numpy
     code's own results), clshade.raster_compiled's kernels for the rest."""
     threads = _thread_count(threads)
@@ -777,11 +811,12 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
         return (tuple(contiguous(a) for a in _project(pieces_clip, width, height)),
                 contiguous(pieces_face, np.int32), contiguous(pieces_bary))
     # every pixel is written by the kernels: no fill passes here
-    out = {"face_id": np.empty((height, width), np.int32), "material_id": np.empty((height, width), np.int32),
-           "depth": np.empty((height, width), np.float32),
-           "bary": np.empty((3, height, width), dtype) if barycentrics else None,
-           "position": np.empty((3, height, width), dtype) if attributes else None,
-           "normal": np.empty((3, height, width), dtype) if attributes else None}
+    empty = arrays.empty
+    out = {"face_id": empty((height, width), np.int32), "material_id": empty((height, width), np.int32),
+           "depth": empty((height, width), np.float32),
+           "bary": empty((3, height, width), dtype) if barycentrics else None,
+           "position": empty((3, height, width), dtype) if attributes else None,
+           "normal": empty((3, height, width), dtype) if attributes else None}
     vertex_attributes = (contiguous(geometry.vertices, dtype), contiguous(geometry.vertex_normals, dtype)) \
         if attributes else None
     with _pool(threads) as pool:
@@ -789,12 +824,12 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
                       None if geometry.hidden_faces is None else contiguous(geometry.hidden_faces, bool),
                       contiguous(geometry.face_material, np.int32), width, height, clip_faces, out,
                       vertex_attributes, lambda fn, items: _map(pool, fn, items), 1 if pool is None else 4 * threads)
-    face_id = out["face_id"]
     later_bary = None if barycentrics else \
         (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False).bary_planes)
-    gb = GBuffer(face_id=face_id, material_id=out["material_id"], depth=out["depth"],
+    gb = GBuffer(face_id=out["face_id"], material_id=out["material_id"], depth=out["depth"],
                  position_planes=out["position"], normal_planes=out["normal"], bary_planes=out["bary"],
                  dtype=dtype, barycentrics=later_bary,
-                 interpolate=None if attributes else
-                 (lambda: interpolate_attributes(geometry, face_id, gb.bary_planes, threads)))
+                 interpolate=None if attributes else _LaterAttributes(geometry, threads))
+    if not attributes:
+        gb._interpolate.gbuffer = weakref.ref(gb)
     return gb

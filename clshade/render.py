@@ -345,7 +345,7 @@ class Renderer:
         needs = mode.raster_needs(job)
         gb = rasterize(geometry, scene.camera.projection_matrix(job.width / job.height), job.width, job.height,
                        dtype=job.settings.real, attributes=needs.attributes, barycentrics=needs.barycentrics,
-                       backend=job.settings.rasterizer)
+                       backend=job.settings.rasterizer, arrays=self.memory.host)
         return geometry, gb
 
     def _shade_stage(self, job: FrameJob, mode, kernels, geometry, gb, lighting, clock) -> tuple:

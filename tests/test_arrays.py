@@ -1,0 +1,141 @@
+"""clshade.arrays.ArrayPool: arrays are reused only once nothing refers to
+them; a G-buffer or Frame the caller holds (or any view of its arrays) is
+never overwritten by later frames."""
+import gc
+import threading
+
+import numpy as np
+import pytest
+
+import clshade
+from clshade import arrays, shapes
+from clshade.arrays import ArrayPool
+from clshade.geometry import eye_space_geometry
+from clshade.raster import rasterize
+
+from conftest import simple_scene
+
+
+def test_released_array_is_reused():
+    pool = ArrayPool()
+    a = pool.empty((4, 5), np.float32)
+    address = a.ctypes.data
+    del a
+    b = pool.empty((4, 5), np.float32)
+    assert b.ctypes.data == address and b.shape == (4, 5) and b.dtype == np.float32
+
+
+def test_held_array_or_view_is_never_handed_out_again():
+    pool = ArrayPool()
+    a = pool.empty(100, np.int32)
+    view = a[10:20]
+    del a
+    b = pool.empty(100, np.int32)               # the view keeps the first array in use
+    assert not np.shares_memory(b, view)
+    del view
+    c = pool.empty(100, np.int32)               # now it is free again
+    assert not np.shares_memory(c, b)
+    reshaped = c.reshape(10, 10).T              # a view of a view: its base is still the owner
+    del c
+    d = pool.empty(100, np.int32)
+    assert not np.shares_memory(d, reshaped) and not np.shares_memory(d, b)
+
+
+def test_other_shapes_and_dtypes_get_other_arrays():
+    pool = ArrayPool()
+    a = pool.empty((8, 8), np.float32)
+    address = a.ctypes.data
+    del a
+    b = pool.empty((8, 8), np.int32)
+    c = pool.empty((4, 16), np.float32)
+    assert b.ctypes.data != address and c.ctypes.data != address and c.shape == (4, 16)
+    assert pool.empty((8, 8), np.float32).ctypes.data == address
+
+
+def test_kept_bytes_are_bounded():
+    pool = ArrayPool(max_bytes=1000)
+    held = [pool.empty(100, np.float64) for _ in range(3)]     # 800 bytes each: one kept
+    assert pool.nbytes == 800
+    del held
+    big = pool.empty(2000, np.uint8)                            # over the bound: never kept
+    assert pool.nbytes <= 1000
+    del big
+    small = [pool.empty(50, np.float32) for _ in range(4)]      # 200 bytes each: the free 800 go first
+    assert pool.nbytes <= 1000 and len(small) == 4
+    assert ArrayPool(max_bytes=0).empty(10, np.uint8).size == 10 and ArrayPool(0).nbytes == 0
+
+
+def test_no_array_goes_to_two_threads_at_once():
+    pool = ArrayPool()
+    errors = []
+
+    def work(k):
+        for _ in range(200):
+            a = pool.empty(64, np.int64)
+            a.fill(k)
+            if not np.all(a == k):            # another thread wrote into the same array
+                errors.append(k)
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_held_gbuffer_is_not_overwritten_and_a_released_one_is_reused(backend):
+    pool = ArrayPool()
+    scene = simple_scene(mesh=shapes.torus())
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(64 / 48)
+    other = simple_scene(mesh=shapes.sphere(), camera=clshade.Camera.look_at((0, 0, 3), (0, 0, 0), (0, 1, 0)))
+    other_geom = eye_space_geometry(other)
+    kept = rasterize(geom, proj, 64, 48, attributes=False, backend=backend, arrays=pool)
+    copies = {f: getattr(kept, f).copy() for f in ("face_id", "material_id", "depth", "bary_planes")}
+    depth_view = kept.depth[::2]
+    for _ in range(3):
+        rasterize(other_geom, proj, 64, 48, backend=backend, arrays=pool)
+    for field, copy in copies.items():
+        assert np.array_equal(getattr(kept, field), copy), field
+    # the held G-buffer's lazy planes are still its own
+    ref = rasterize(geom, proj, 64, 48, backend="numpy", arrays=ArrayPool(0))
+    assert np.array_equal(kept.position_planes, ref.position_planes)
+    address = kept.face_id.ctypes.data
+    del kept, copies
+    gc.disable()                 # released by reference counting alone: a G-buffer is in no cycle
+    try:
+        again = rasterize(geom, proj, 64, 48, attributes=False, backend=backend, arrays=pool)
+        again2 = rasterize(geom, proj, 64, 48, attributes=False, backend=backend, arrays=pool)
+        addresses = {again.face_id.ctypes.data, again.material_id.ctypes.data,
+                     again2.face_id.ctypes.data, again2.material_id.ctypes.data}
+        assert address in addresses
+        # the depth plane is still held through a view: not reused
+        assert not np.shares_memory(depth_view, again.depth) and not np.shares_memory(depth_view, again2.depth)
+    finally:
+        gc.enable()
+
+
+def test_held_frames_are_never_overwritten(renderer):
+    scene = simple_scene(mesh=shapes.torus())
+    first = renderer.render(scene, 48, 32)
+    color = first.color.copy()
+    face = first.gbuffer.face_id.copy()
+    part = renderer.render(scene, 48, 32).color[4:8]            # a view of another frame's colour
+    part_copy = part.copy()
+    lit = simple_scene(mesh=shapes.sphere(), lights=[clshade.PointLight((-3, 2, 4), diffuse=(0.2, 0.9, 0.3))],
+                       background=(0.3, 0.1, 0.1, 1.0))
+    frames = [renderer.render(lit, 48, 32) for _ in range(4)]
+    assert np.array_equal(first.color, color) and np.array_equal(first.gbuffer.face_id, face)
+    assert np.array_equal(part, part_copy)
+    for f in frames:
+        assert not np.shares_memory(f.color, first.color) and not np.shares_memory(f.color, part)
+    assert np.array_equal(frames[0].color, frames[-1].color)
+
+
+def test_the_default_pool_serves_rasterize_calls_without_one():
+    assert isinstance(arrays.DEFAULT, ArrayPool)
+    scene = simple_scene()
+    geom = eye_space_geometry(scene)
+    gb = rasterize(geom, scene.camera.projection_matrix(1.0), 16, 16, backend="numpy")
+    assert any(o is gb.face_id.base for owners in arrays.DEFAULT._owners.values() for o in owners)
