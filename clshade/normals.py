@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 _CHUNK = 1 << 18        # faces per batch of the vectorised Newell sums
+_UNIT_CHUNK = 8192      # rows per batch of unit_rows
 
 
 def newell_face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -46,10 +47,16 @@ def unit_rows(v: np.ndarray, eps: float = 1e-300) -> np.ndarray:
     become zero.  The length is np.linalg.norm's, bit for bit
     (sqrt((x x + y y) + z z)), from the columns: a few times faster than
     norm(axis=1) on (N, 3)."""
-    x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    length = np.sqrt(x * x + y * y + z * z)
-    ok = length > eps
-    out = v / np.where(ok, length, 1.0)[:, None]
-    if not ok.all():
-        out[~ok] = 0.0
+    v = np.asarray(v, dtype=np.float64)
+    out = np.empty(v.shape)
+    # in chunks of _UNIT_CHUNK rows: the temporaries stay in cache (about twice as fast)
+    for start in range(0, v.shape[0], _UNIT_CHUNK):
+        c = v[start:start + _UNIT_CHUNK]
+        x, y, z = c[:, 0], c[:, 1], c[:, 2]
+        length = np.sqrt(x * x + y * y + z * z)
+        ok = length > eps
+        o = out[start:start + _UNIT_CHUNK]
+        np.divide(c, np.where(ok, length, 1.0)[:, None], out=o)
+        if not ok.all():
+            o[~ok] = 0.0
     return out

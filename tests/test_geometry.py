@@ -42,3 +42,20 @@ def test_face_centroids_and_normals_are_those_of_the_eye_space_triangles():
     cross = cross[big] / np.linalg.norm(cross[big], axis=1, keepdims=True)
     cos = np.sum(cross * geom.face_normals[big], axis=1)
     np.testing.assert_allclose(cos, 1.0, atol=1e-9)
+
+
+def test_transforms_are_a_fixed_order_of_rounded_operations():
+    # ((x m0 + y m1) + z m2) + m3 per component, whatever the number of rows
+    # (chunks): the same on every machine, unlike a BLAS product
+    rng = np.random.default_rng(7)
+    m = rng.normal(size=(4, 4))
+    for n in (0, 1, 5, 8192, 8193, 20000):
+        p = rng.normal(size=(n, 3)) * 10.0 ** rng.integers(-5, 5, size=(n, 1))
+        x, y, z = p[:, 0:1], p[:, 1:2], p[:, 2:3]
+        want = ((x * m[:, 0] + y * m[:, 1]) + z * m[:, 2]) + m[:, 3]
+        got = transforms.apply_rows(m, p, 4, affine=True)
+        assert got.shape == (n, 4) and np.array_equal(got.view(np.uint64), want.view(np.uint64))
+        assert np.array_equal(transforms.transform_points(m, p), want[:, :3])
+        assert np.array_equal(transforms.apply_linear(m[:3, :3], p), ((x * m[:3, 0] + y * m[:3, 1]) + z * m[:3, 2]))
+    big = rng.normal(size=(20000, 3))
+    assert np.array_equal(unit_rows(big)[8000:8400], unit_rows(big[8000:8400]))
