@@ -52,7 +52,9 @@ from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_N
 
 BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
 SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions)
-SCRATCH_KEEP = 64 << 20     # bytes of scratch buffers kept between frames (_ScratchPool)
+# bytes of scratch buffers kept between frames (_ScratchPool): about 300 bytes a
+# scanned triangle with its vertices, so that a 2M-triangle mesh (1M scanned) keeps its own
+SCRATCH_KEEP = 320 << 20
 
 # Columns of a triangle's float64 setup record (setup_triangles).
 _E0, _SX, _SY = 0, 3, 6         # edge functions at the box's first pixel centre (minus the bias); steps per pixel
