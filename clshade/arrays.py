@@ -36,9 +36,19 @@ KEEP_PER_KEY = 4            # owners kept per (shape, dtype)
 MAX_BYTES = 512 << 20       # bytes of owners kept per pool, in use or free
 
 
+def _refcount(owners: list, i: int) -> int:
+    return sys.getrefcount(owners[i])
+
+
+# What _refcount says of an array only a list refers to (the list's reference
+# and getrefcount's argument: 2 on CPython 3.11), measured rather than assumed,
+# since interpreters differ in the references they count on their own stack.
+_FREE = _refcount([np.empty(1)], 0)
+
+
 def _is_free(owners: list, i: int) -> bool:
-    # the references are the list's and getrefcount's argument: nobody else's
-    return sys.getrefcount(owners[i]) == 2
+    # no reference but the pool's: nobody holds the array or a view of it
+    return _refcount(owners, i) <= _FREE
 
 
 class ArrayPool:
