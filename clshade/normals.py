@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 _CHUNK = 1 << 18        # faces per batch of the vectorised Newell sums
+_UNIT_CHUNK = 8192      # rows per batch of unit_rows
 
 
 def newell_face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -49,19 +50,28 @@ def unit_rows(v: np.ndarray, eps: float = 0.0) -> np.ndarray:
     its largest component.  For the others the length is np.linalg.norm's,
     bit for bit (sqrt((x x + y y) + z z)), from the columns: a few times
     faster than norm(axis=1) on (N, 3)."""
-    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    v = np.asarray(v, dtype=np.float64)
+    out = np.empty(v.shape)
+    # in chunks of _UNIT_CHUNK rows: the temporaries stay in cache (about twice as fast)
+    for start in range(0, v.shape[0], _UNIT_CHUNK):
+        _unit_rows_into(v[start:start + _UNIT_CHUNK], out[start:start + _UNIT_CHUNK], eps)
+    return out
+
+
+def _unit_rows_into(c: np.ndarray, o: np.ndarray, eps: float) -> None:
+    """unit_rows of the rows c ((n, 3) float64), written into o (the same shape)."""
+    x, y, z = c[:, 0], c[:, 1], c[:, 2]
     with np.errstate(over="ignore", under="ignore"):
         length = np.sqrt(x * x + y * y + z * z)
     # lengths in this range came from squares that neither overflowed nor underflowed
     plain = (length > 1e-150) & (length < 1e150)
-    out = v / np.where(plain, length, 1.0)[:, None]
+    np.divide(c, np.where(plain, length, 1.0)[:, None], out=o)
     if not plain.all():
-        rows = v[~plain]
+        rows = c[~plain]
         largest = np.max(np.abs(rows), axis=1)
         scaled = rows / np.where(largest > 0, largest, 1.0)[:, None]
-        out[~plain] = scaled / np.maximum(np.linalg.norm(scaled, axis=1), 1.0)[:, None]
+        o[~plain] = scaled / np.maximum(np.linalg.norm(scaled, axis=1), 1.0)[:, None]
         length = length.copy()
         length[~plain] = largest            # for the eps test: the largest component
     if eps > 0 or not plain.all():
-        out[~(length > eps)] = 0.0
-    return out
+        o[~(length > eps)] = 0.0

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+_CHUNK = 8192         # rows per batch of apply_rows
+
 
 def look_at(eye: np.ndarray, at: np.ndarray, up: np.ndarray) -> np.ndarray:
     """View matrix (4, 4) float64 taking world points to eye space (eye at the origin)."""
@@ -44,8 +46,48 @@ def orthographic(half_height: float, aspect: float, near: float, far: float) -> 
 
 
 def transform_points(m: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply an affine (4, 4) matrix to (N, 3) points; returns (N, 3) float64."""
-    return points @ m[:3, :3].T + m[:3, 3]
+    """Apply an affine (4, 4) matrix to (N, 3) points; returns (N, 3) float64.
+
+    Row r of the result is ((x m[r,0] + y m[r,1]) + z m[r,2]) + m[r,3], every
+    operation rounded (see apply_rows)."""
+    return apply_rows(m, points, 3, affine=True)
+
+
+def apply_linear(m: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """vectors (N, 3) times the (3, 3) matrix m (v @ m.T), (N, 3) float64:
+    ((x m[r,0] + y m[r,1]) + z m[r,2]), every operation rounded."""
+    return apply_rows(m, vectors, 3, affine=False)
+
+
+def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool) -> np.ndarray:
+    """(N, rows) float64: component r is ((x m[r,0] + y m[r,1]) + z m[r,2]),
+    plus m[r,3] when affine (a point with w = 1), for points (N, 3).
+
+    A fixed order of rounded operations, not a BLAS product: BLAS sums in an
+    order that depends on the machine and its thread count (so results could
+    differ by an ulp between them), and on a loaded machine its threads cost
+    far more than these few passes over the columns.  The compiled
+    rasterizer evaluates the clip-space product in this same order."""
+    p = np.asarray(points, dtype=np.float64)
+    m = np.asarray(m, dtype=np.float64)
+    n = p.shape[0]
+    out = np.empty((n, rows))
+    # in chunks, so that the temporaries stay in cache (twice as fast as whole columns)
+    tmp = np.empty(min(n, _CHUNK))
+    part = np.empty(min(n, _CHUNK))
+    for start in range(0, n, _CHUNK):
+        q = p[start:start + _CHUNK]
+        k = q.shape[0]
+        t, pt = tmp[:k], part[:k]
+        x, y, z = q[:, 0], q[:, 1], q[:, 2]
+        for r in range(rows):
+            np.multiply(x, m[r, 0], out=t)
+            t += np.multiply(y, m[r, 1], out=pt)
+            t += np.multiply(z, m[r, 2], out=pt)
+            if affine:
+                t += m[r, 3]
+            out[start:start + k, r] = t
+    return out
 
 
 def normal_matrix(model_view: np.ndarray) -> np.ndarray:
