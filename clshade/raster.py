@@ -135,6 +135,14 @@ class GBuffer:
         self._lock = threading.RLock()
 
     @property
+    def pending(self) -> frozenset:
+        """The planes not made yet, which their first use will make: a subset
+        of {"position", "normal", "barycentric"} (empty when all are held)."""
+        with self._lock:
+            attributes = {"position", "normal"} if self._attributes is None else set()
+            return frozenset(attributes | ({"barycentric"} if self._bary is None else set()))
+
+    @property
     def position_planes(self) -> np.ndarray:
         return self._attribute_planes()[0]
 

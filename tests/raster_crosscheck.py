@@ -20,8 +20,8 @@ def _checked(original):
         if backend == "numba":
             ref = original(geometry, projection, width, height, *args, backend="numpy", **kwargs)
             for field in FIELDS:
-                if field not in ("face_id", "material_id", "depth") and (got._bary is None or (
-                        field != "bary_planes" and got._attributes is None)):
+                if field not in ("face_id", "material_id", "depth") and ("barycentric" in got.pending or (
+                        field != "bary_planes" and "position" in got.pending)):
                     continue        # left for the first use: not made here (that would change the test)
                 a, b = getattr(ref, field), getattr(got, field)
                 if a.dtype != b.dtype or not np.array_equal(np.ascontiguousarray(a).view(np.uint8),

@@ -54,7 +54,7 @@ def test_phong_frames_interpolate_on_the_device_and_leave_the_host_planes_lazy(r
     scene = simple_scene(mesh=shapes.torus())
     frame = renderer.render(scene, 64, 48)
     assert frame.timings["interpolate"] > 0
-    assert frame.gbuffer._attributes is None          # the host has not interpolated
+    assert {"position", "normal"} <= frame.gbuffer.pending          # the host has not interpolated
     # relighting with the host's planes (made now) gives the same image
     frame.gbuffer.position_planes
     again = renderer.render(scene, 64, 48, gbuffer=frame.gbuffer)

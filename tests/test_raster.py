@@ -238,7 +238,7 @@ def test_attribute_planes_made_later_match_those_made_now(dtype):
     # use; both are made from the stored barycentric planes in the planes'
     # dtype, so they agree bit for bit.
     _, _, now, later = torus_now_and_later(dtype, attributes=False)
-    assert later._attributes is None                      # nothing interpolated yet
+    assert later.pending == {"position", "normal"}                     # nothing interpolated yet
     assert np.array_equal(now.bary_planes, later.bary_planes) and np.array_equal(now.face_id, later.face_id)
     for field in ("position_planes", "normal_planes"):
         a, b = getattr(now, field), getattr(later, field)
@@ -282,7 +282,7 @@ def test_barycentrics_made_later_are_those_made_now(dtype):
     # flat frames leave the barycentric planes (and the attributes) to their
     # first use, which rasterizes again: the same planes, bit for bit
     geom, proj, now, later = torus_now_and_later(dtype, attributes=False, barycentrics=False)
-    assert later._bary is None and later.dtype == dtype
+    assert "barycentric" in later.pending and later.dtype == dtype
     for field in ("face_id", "material_id", "depth"):
         assert np.array_equal(getattr(now, field), getattr(later, field)), field
     for field in ("bary_planes", "position_planes", "normal_planes"):
@@ -306,6 +306,6 @@ def test_gbuffer_with_lazy_barycentrics_pickles_with_them():
 def test_a_flat_frame_relit_per_pixel_equals_a_phong_render(renderer):
     scene = simple_scene(mesh=shapes.torus())
     flat = renderer.render(scene, 64, 48, shading="flat")
-    assert flat.gbuffer._bary is None                      # flat shading read face ids only
+    assert "barycentric" in flat.gbuffer.pending                     # flat shading read face ids only
     relit = renderer.render(scene, 64, 48, shading="phong", gbuffer=flat.gbuffer)
     assert np.array_equal(relit.color, renderer.render(scene, 64, 48, shading="phong").color)

@@ -171,7 +171,7 @@ def test_planes_left_for_later_are_the_same(dtype):
     for later in ({"attributes": False}, {"attributes": False, "barycentrics": False}):
         ref = rasterize(geom, proj, 64, 48, dtype=dtype, backend="numpy", **later)
         got = rasterize(geom, proj, 64, 48, dtype=dtype, **later)
-        assert got._attributes is None and (got._bary is None) == ("barycentrics" in later)
+        assert "position" in got.pending and ("barycentric" in got.pending) == ("barycentrics" in later)
         assert_bitwise_equal(ref, got)          # the planes made on first use
         assert_bitwise_equal(now, got)
 
