@@ -119,9 +119,12 @@ def _stages_phong(data):
     if not st:
         return None, None
     tables = st.get("tables") or [{"rasterizer": "default", "rows": st.get("rows", [])}]
-    row = _row(tables[0]["rows"], shading="phong") or {}
+    # the default rasterizer's table: the one every other suite's frames are made with
+    default = (st.get("rasterizers") or {}).get("raster_default")
+    table = next((t for t in tables if t.get("rasterizer") == default), tables[0])
+    row = _row(table["rows"], shading="phong") or {}
     config = (tuple(st["size"]), st["triangles"])
-    return config, row.get("total")
+    return config, row.get("total"), table.get("rasterizer")
 
 
 def consistency(data) -> list:
@@ -140,11 +143,11 @@ def consistency(data) -> list:
     if not ee:
         return out
     sph = _row(ee["rows"], mesh="sphere") or {}
-    config, st_total = _stages_phong(data)
+    config, st_total, rasterizer = _stages_phong(data)
     m1 = _row(sph.get("moderngl_rows", []), lights=1) or {}
     if st_total and m1.get("clshade") and config == (tuple(ee["size"]), sph.get("triangles")):
         out.append(_pair(f"Phong (Blinn) frame, {config[0][0]}x{config[0][1]}, {config[1]}-triangle sphere, 1 light",
-                         "stages.tables[0].rows[phong].total", st_total,
+                         f"stages.tables[rasterizer={rasterizer}].rows[phong].total", st_total,
                          "endtoend.rows[sphere].moderngl_rows[lights=1].clshade", m1["clshade"]))
     if sph.get("clshade_phong") and sph.get("vtk"):
         out.append(_pair(f"Phong (reflect) frame, {ee['size'][0]}x{ee['size'][1]}, {sph['triangles']}-triangle sphere",
