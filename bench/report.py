@@ -769,10 +769,67 @@ def device_section(data, base: Path = HERE) -> str:
                           ratio(r.get("tiled_relight_vs_8"))] for r in sp["light_rows"]]))
         md.append("")
         _plot(md, lights_plot, sp, img, rel, "lights.png", "frame time against light count")
+    _shadows_section(md, _suite(data, "shadows"))
+    _antialias_section(md, _suite(data, "antialias"), rel)
+    _batch_section(md, _suite(data, "batch"))
     failed = [n for n, s in data.get("suites", {}).items() if isinstance(s, dict) and "error" in s]
     for n in failed:
         md += [f"Suite {n} failed: `{data['suites'][n]['error']}`", ""]
     return "\n".join(md)
+
+
+def _shadows_section(md: list, sh: dict | None) -> None:
+    """Section 9: the shadowed frame against the plain one, and the map size and filter axis."""
+    if not sh:
+        return
+    md += ["### 9. Shadows", "", sh.get("scene_note", ""), ""]
+    t = sh.get("target")
+    if t:
+        md.append(table(["frame", "ms", "÷ plain frame"],
+                        [["plain (no shadows)", f(t["plain_frame_s"] * 1e3), "1.00×"],
+                         [f"shadowed ({t['shadows']}), map reused", f(t["shadow_frame_s"] * 1e3), ratio(t["ratio"])],
+                         ["shadowed, map made in the frame", f(t["shadow_frame_new_map_s"] * 1e3),
+                          ratio(t["ratio_new_map"])]]))
+        md += ["", f"{t['triangles']}-triangle sphere over a plane, {t['size'][0]}x{t['size'][1]}; "
+               f"making the {t['map']}² map alone: {f(t['map_s'] * 1e3)} ms.", ""]
+    md.append(table(["map", "filter", "misclassified floor pixels", "of", "frame ms", "map MiB"],
+                    [[f"{r['map']}²", r["filter"], r["misclassified_px"], r["floor_px"], f(r["frame_s"] * 1e3),
+                      f(r["map_bytes"] / 2 ** 20)] for r in sh.get("rows", [])]))
+    md.append("")
+
+
+def _antialias_section(md: list, aa: dict | None, rel: str) -> None:
+    """Section 10: supersampling's edge error against 64 samples, with time and memory per sample count."""
+    if not aa:
+        return
+    md += ["### 10. Antialiasing", "",
+           f"{aa['size'][0]}x{aa['size'][1]}, median of {aa['repeats']} frames; edge RMSE over "
+           f"{aa['edge_pixels']} edge pixels against an 8x8 = 64-sample reference.", "", aa.get("markdown", ""), ""]
+    if aa.get("plot"):
+        md += [f"![edge error against frame time per sample count]({rel}/{aa['plot']})", ""]
+
+
+def _batch_section(md: list, b: dict | None) -> None:
+    """Section 11: many frames: separate processes, the local pool at 1 and 2 workers, Dask."""
+    if not b:
+        return
+    md += ["### 11. Many frames", "",
+           f"{b['frames']} orbit frames of the demo scene at {b['size'][0]}x{b['size'][1]}, {b['cpus']} CPUs "
+           f"({b.get('caveat', '')}).", ""]
+    rows = [["separate `clshade render` calls", b["separate"]["frames"], f(b["separate"]["fps"]), "–"]]
+    for n, pool in sorted(b.get("pool", {}).items()):
+        rows.append([f"render_many, {n} local worker(s)", pool["frames"], f(pool["fps"]), f(pool["steady_fps"])])
+    if b.get("dask"):
+        rows.append(["render_many on a Dask LocalCluster", b["dask"]["frames"], f(b["dask"]["fps"]),
+                     f(b["dask"]["steady_fps"])])
+    md.append(table(["how", "frames", "frames/s (whole run)", "frames/s (steady)"], rows))
+    r = b.get("ratios", {})
+    bound = b.get("bound", {})
+    md += ["", f"1 worker ÷ separate calls {ratio(r.get('batch1_vs_separate'))}; 2 workers ÷ 1 "
+           f"{ratio(r.get('workers2_vs_1'))} (steady {ratio(r.get('workers2_vs_1_steady'))}); Dask overhead "
+           f"{f((b.get('dask') or {}).get('overhead_ms_per_frame'))} ms per frame. The bound on 2 workers: a frame's "
+           f"serial Python is {f(bound.get('serial_fraction', float('nan')) * 100)}% of it, the rest (raster and "
+           "shade) already runs on both cores.", ""]
 
 
 def accuracy_summary(acc) -> list:
