@@ -19,12 +19,7 @@
  */
 #pragma OPENCL FP_CONTRACT OFF
 
-#ifdef CLSHADE_DOUBLE
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-typedef double real;
-#else
-typedef float real;
-#endif
+#include "real.h"
 
 /* parameters: clshade/abi.py KERNELS['interpolate_gbuffer'] (n_pixels, face_id,
  * bary: 3 planes of n_pixels, faces: n_faces * 3 vertex ids, vertex_position

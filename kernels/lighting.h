@@ -62,14 +62,7 @@
 #ifndef CLSHADE_LIGHTING_H
 #define CLSHADE_LIGHTING_H
 
-#ifdef CLSHADE_DOUBLE
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-typedef double real;
-typedef double4 real4;     /* one RGBA colour */
-#else
-typedef float real;
-typedef float4 real4;
-#endif
+#include "real.h"          /* real, real4 */
 
 #ifndef VW
 #define VW 1

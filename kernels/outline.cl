@@ -26,12 +26,7 @@
  *
  * Options: CLSHADE_DOUBLE (real = double).
  */
-#ifdef CLSHADE_DOUBLE
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-typedef double real;
-#else
-typedef float real;
-#endif
+#include "real.h"
 
 #define OUTLINE_SILHOUETTE 1
 #define OUTLINE_CREASE 2

@@ -8,12 +8,7 @@
  * Options: CLSHADE_DOUBLE (real = double).  Launch n_pixels = width * height
  * work-items or more (the excess returns).
  */
-#ifdef CLSHADE_DOUBLE
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-typedef double real;
-#else
-typedef float real;
-#endif
+#include "real.h"
 
 /* parameters: clshade/abi.py KERNELS['resolve_samples'] (n_pixels, width,
  * factor, samples: (height * factor) * (width * factor) * 4, color: n_pixels * 4) */
