@@ -16,9 +16,15 @@ TILE_SIZE = 16          # pixels per side of a shading tile (tiled deferred shad
 def object_spheres(scene) -> np.ndarray:
     """(n_objects, 4) float64 eye-space bounding spheres (cx, cy, cz, radius):
     the spheres around each mesh's transformed bounding box."""
-    view = scene.camera.view
-    out = np.zeros((len(scene.objects), 4))
-    for i, obj in enumerate(scene.objects):
+    return bounding_spheres(scene.objects, scene.camera.view)
+
+
+def bounding_spheres(objects, view: np.ndarray) -> np.ndarray:
+    """(n_objects, 4) float64 bounding spheres (cx, cy, cz, radius) around each
+    object's mesh bounding box moved by view @ model ((4, 4) view: the camera's
+    for eye space, the identity for world space)."""
+    out = np.zeros((len(objects), 4))
+    for i, obj in enumerate(objects):
         lo, hi = obj.mesh.bounds
         corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         eye = corners @ (view @ obj.model).T

@@ -129,16 +129,8 @@ class _Face:
 
 
 def world_spheres(objects) -> np.ndarray:
-    """(n, 4) float64 world-space bounding spheres of objects (as culling.object_spheres, in world space)."""
-    out = np.zeros((len(objects), 4))
-    for i, obj in enumerate(objects):
-        lo, hi = obj.mesh.bounds
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-        world = transforms.transform_points(obj.model, corners)
-        centre = world.mean(axis=0)
-        out[i, :3] = centre
-        out[i, 3] = np.max(np.linalg.norm(world - centre, axis=1))
-    return out
+    """(n, 4) float64 world-space bounding spheres of objects (culling.bounding_spheres, no view)."""
+    return culling.bounding_spheres(objects, np.eye(4))
 
 
 def _up_for(axis: np.ndarray) -> np.ndarray:
