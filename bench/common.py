@@ -15,7 +15,6 @@ Timing rules (the same in every suite):
 from __future__ import annotations
 
 import datetime
-import hashlib
 import os
 import platform
 import statistics
@@ -224,49 +223,6 @@ class KernelTimer(clshade.Renderer):
             times.append(frame.timings["kernel"])
         self.last_spread = spread(times)
         return median(times), {}, frame, "profiling events of repeated renders"
-
-
-class RasterMemo:
-    """`with memo:` makes Renderer.render reuse the G-buffer of an identical
-    earlier rasterization (same geometry, projection, size and dtype); the
-    cache outlives the block (two entries).  Used only for renders whose
-    time is not reported (warm-ups, specular-only and throughput frames):
-    a timed frame never runs inside it, so frame times include the raster."""
-
-    def __init__(self, entries: int = 2):
-        self.cache: dict = {}
-        self.entries = entries
-        self._original = None
-
-    def _rasterize(self, geom, projection, width, height, *args, **kwargs):
-        h = hashlib.sha1()
-        for a in (geom.vertices, geom.faces, geom.vertex_normals, geom.face_material, projection):
-            h.update(np.ascontiguousarray(a).tobytes())
-        key = (h.hexdigest(), width, height, repr(args), repr(sorted(kwargs.items())))
-        if key not in self.cache:
-            while len(self.cache) >= self.entries:
-                self.cache.pop(next(iter(self.cache)))
-            self.cache[key] = self._original(geom, projection, width, height, *args, **kwargs)
-        return self.cache[key]
-
-    def __enter__(self):
-        import clshade.render as render_module
-        self._original = getattr(render_module, "rasterize", None)
-        if self._original is not None:
-            render_module.rasterize = self._rasterize
-        return self
-
-    def __exit__(self, *exc):
-        import clshade.render as render_module
-        if self._original is not None:
-            render_module.rasterize = self._original
-        self._original = None
-        return False
-
-
-def memo_raster():
-    """A RasterMemo for one block."""
-    return RasterMemo()
 
 
 # -- scenes ---------------------------------------------------------------------

@@ -237,26 +237,40 @@ def _plt():
 
 
 def pareto_plot(acc, path):
+    """Error against time for every accuracy row: per shape, the interior
+    (shading) error against frame and kernel time, and the silhouette
+    (geometric: tessellation and samples per pixel) error against frame time;
+    antialiased rows are labelled with their samples per pixel."""
     plt = _plt()
     rows = acc["rows"]
     shapes = [s for s in ("sphere", "torus", "mesh") if any(r["shape"] == s for r in rows)]
-    fig, axes = plt.subplots(2, len(shapes), figsize=(5 * len(shapes), 8), squeeze=False)
+    fig, axes = plt.subplots(3, len(shapes), figsize=(5 * len(shapes), 12), squeeze=False)
     levels = acc.get("levels", {})
+    edge = acc.get("edge_subsamples")
     for col, shape in enumerate(shapes):
         sub = [r for r in rows if r["shape"] == shape]
         lv = levels.get(shape, sorted({r["level"] for r in sub}))
-        for row_i, key, label in ((0, "frame_ms", "frame time (ms, wall clock)"),
-                                  (1, "kernel_ms", "lighting kernel time (ms, profiling events)")):
+        # interior error where recorded: the shading's error, not the silhouette's aliasing
+        interior = "interior_rmse" if all(r.get("interior_rmse") is not None for r in sub) else "rmse"
+        panels = ((0, "frame_ms", interior, "frame time (ms, wall clock)"),
+                  (1, "kernel_ms", interior, "lighting kernel time (ms, profiling events)"),
+                  (2, "frame_ms", "silhouette_rmse", "frame time (ms, wall clock)"))
+        for row_i, key, err, label in panels:
             ax = axes[row_i][col]
-            # interior error where recorded: the shading's error, not the silhouette's aliasing
-            err = "interior_rmse" if all(r.get("interior_rmse") is not None for r in sub) else "rmse"
+            pts = []
             for r in sub:
+                if r.get(err) is None:
+                    continue
                 size = 18 + 30 * (lv.index(r["level"]) if r["level"] in lv else 0)
-                ax.scatter(r[key], max(r[err], 1e-6), s=size, c=SHADE_COLORS[r["shading"]],
+                y = max(r[err], 1e-6)
+                ax.scatter(r[key], y, s=size, c=SHADE_COLORS[r["shading"]],
                            marker=PREC_MARKERS[r["precision"]], alpha=0.8, edgecolors="k", linewidths=0.3)
-            pts = sorted((r[key], max(r[err], 1e-6)) for r in sub)
+                if r.get("samples", 1) > 1:
+                    ax.annotate(f"{r['samples']} spp", (r[key], y), textcoords="offset points", xytext=(4, 3),
+                                fontsize=7)
+                pts.append((r[key], y))
             front, best = [], float("inf")
-            for x, y in pts:
+            for x, y in sorted(pts):
                 if y < best:
                     front.append((x, y))
                     best = y
@@ -265,14 +279,19 @@ def pareto_plot(acc, path):
             ax.set_xscale("log")
             ax.set_yscale("log")
             ax.set_xlabel(label)
-            ax.set_ylabel(f"{'interior ' if err != 'rmse' else ''}RMSE vs reference (floored at 1e-6)")
-            ax.set_title(f"{shape}: levels {', '.join(lv)} (marker size)", fontsize=9)
+            if err == "silhouette_rmse":
+                ref = f" ({edge ** 2}-subsample reference)" if edge and shape == "sphere" else ""
+                ax.set_ylabel(f"silhouette RMSE{ref}")
+                ax.set_title(f"{shape}: geometric error, tessellation and samples per pixel", fontsize=9)
+            else:
+                ax.set_ylabel(f"{'interior ' if err != 'rmse' else ''}RMSE vs reference (floored at 1e-6)")
+                ax.set_title(f"{shape}: levels {', '.join(lv)} (marker size)", fontsize=9)
             ax.grid(True, which="both", alpha=0.2)
     handles = [plt.Line2D([], [], ls="", marker="o", c=c, label=s) for s, c in SHADE_COLORS.items()]
     handles += [plt.Line2D([], [], ls="", marker=m, c="k", mfc="none", label=p) for p, m in PREC_MARKERS.items()]
     handles += [plt.Line2D([], [], c="k", lw=0.8, label="Pareto front")]
     fig.legend(handles=handles, loc="upper center", ncol=8, fontsize=9)
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     fig.savefig(path, dpi=72)
     plt.close(fig)
 
@@ -552,12 +571,19 @@ def device_section(data, base: Path = HERE) -> str:
         for name in acc.get("heatmaps", []):
             md += [f"![Gouraud minus Phong]({rel}/{name})", ""]
         rows = sorted(acc["rows"], key=lambda r: (r["shape"], r["triangles"], list(SHADE_COLORS).index(r["shading"]),
-                                                   list(PREC_MARKERS).index(r["precision"])))
-        md.append(table(["shape", "level", "triangles", "shading", "precision", "reference", "frame ms",
-                         "frame IQR ms", "kernel ms", "RMSE", "interior RMSE", "silhouette RMSE", "max abs",
-                         "PSNR dB", "highlight lost", "highlight gained", "coverage px"],
-                        [[r["shape"], r["level"], r["triangles"], r["shading"], r["precision"],
-                          r.get("reference", "phong"), f(r["frame_ms"]),
+                                                   list(PREC_MARKERS).index(r["precision"]), r.get("samples", 1)))
+        if acc.get("antialiasing"):
+            aa = acc["antialiasing"]
+            md += [f"Antialiasing axis: the sphere at {', '.join(aa['levels'])} also at "
+                   f"{', '.join(map(str, aa['samples']))} samples per pixel ({aa['grid']}; {aa['precision']}, "
+                   f"{' and '.join(aa['shadings'])}); their silhouette RMSE is against the "
+                   f"{acc.get('edge_subsamples', 8) ** 2}-subsample reference, MiB = host memory of the frame's "
+                   "samples.", ""]
+        md.append(table(["shape", "level", "triangles", "shading", "precision", "samples", "MiB", "reference",
+                         "frame ms", "frame IQR ms", "kernel ms", "RMSE", "interior RMSE", "silhouette RMSE",
+                         "max abs", "PSNR dB", "highlight lost", "highlight gained", "coverage px"],
+                        [[r["shape"], r["level"], r["triangles"], r["shading"], r["precision"], r.get("samples", 1),
+                          f(r.get("frame_mib")), r.get("reference", "phong"), f(r["frame_ms"]),
                           f(r["frame"]["iqr"] * 1e3) if r.get("frame") else "–", f(r["kernel_ms"]),
                           f(r["rmse"]), f(r.get("interior_rmse")), f(r.get("silhouette_rmse")), f(r["max_abs"]),
                           f(r["psnr_db"]), f(r.get("highlight_lost", r.get("highlight_energy_lost"))),

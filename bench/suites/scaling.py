@@ -69,13 +69,12 @@ def run(ctx) -> dict:
                         "slopes": {s: slope([x["triangles"] for x in rows], [x[s] for x in rows]) for s in STAGES}}
     w, h = cfg["lights_size"]
     rows = []
-    with common.memo_raster():
-        for n_lights in cfg["lights"]:
-            sc = common.screen_filling_scene(n_lights)
-            t, _, frame, method = ctx.renderer.kernel_seconds(sc, w, h, max(r, 2), shading="phong")
-            rows.append({"lights": n_lights, "kernel": t, "kernel_spread": ctx.renderer.last_spread, "pixels": w * h,
-                         "mpix_light_per_s": w * h * n_lights / t / 1e6})
-            bar.advance(f"{n_lights} lights")
+    for n_lights in cfg["lights"]:
+        sc = common.screen_filling_scene(n_lights)
+        t, _, frame, method = ctx.renderer.kernel_seconds(sc, w, h, max(r, 2), shading="phong")
+        rows.append({"lights": n_lights, "kernel": t, "kernel_spread": ctx.renderer.last_spread, "pixels": w * h,
+                     "mpix_light_per_s": w * h * n_lights / t / 1e6})
+        bar.advance(f"{n_lights} lights")
     out["lights"] = {"size": [w, h], "rows": rows, "kernel_timing": method,
                      "slopes": {"kernel": slope([x["lights"] for x in rows], [x["kernel"] for x in rows])}}
     bar.close()

@@ -61,51 +61,50 @@ def run(ctx) -> dict:
     precisions = ("float", "fast")
     bar = ctx.bar(len(LIGHTS) * (len(precisions) + 1 + len(c_builds)) + 1, NAME)
     rows = []
-    with common.memo_raster():
-        for n_lights in LIGHTS:
-            scene = common.screen_filling_scene(n_lights)
-            lights, products, materials = _packed(scene)
-            row = {"lights": n_lights, "width": width, "height": height, "pixels": n}
-            for precision in precisions:
-                t, per_kernel, frame, method = ctx.renderer.kernel_seconds(
-                    scene, width, height, repeats, shading="phong", precision=precision)
-                key = "kernel" if precision == "float" else "kernel_fast"
-                row[f"{key}_s"] = t
-                row[f"{key}_spread"] = ctx.renderer.last_spread
-                row[f"{key}_frame_s"] = frame.timings["total"]
-                row["kernel_timing"] = method
-                if precision == "float":
-                    kernel_color = frame.color.reshape(-1, 4)
-                    gb = frame.gbuffer
-                    row["covered_fraction"] = float(np.mean(gb.face_id >= 0))
-                bar.advance(f"{n_lights} lights, kernel {precision}")
-            pos = np.ascontiguousarray(gb.position_planes, np.float32).reshape(3, -1)
-            nrm = np.ascontiguousarray(gb.normal_planes, np.float32).reshape(3, -1)
-            mat = np.ascontiguousarray(gb.material_id, np.int32).reshape(-1)
-            bg = scene.background
-            # numpy: on all pixels while that stays a few seconds a run, else on a
-            # leading slice of them (time scaled by pixels; recorded).
-            n_np = n if n * n_lights <= 16_000_000 else max(16_000_000 // n_lights, 1)
-            t_np, out_np = _time_peer(lambda: numpy_shade.shade(pos[:, :n_np], nrm[:, :n_np], mat[:n_np],
-                                                                 lights, products, materials, bg),
-                                      repeats=2 if n_np < n else max(repeats - 2, 1), record=row, key="numpy")
-            row["numpy_s"] = t_np * n / n_np
-            row["numpy_pixels_measured"] = n_np
-            row["numpy_max_abs_diff"] = float(np.max(np.abs(out_np - kernel_color[:n_np])))
-            bar.advance(f"{n_lights} lights, numpy")
-            if c_builds:
-                outs = {b: np.empty((n, 4), np.float32) for b in c_builds}
-                calls = {b: (lambda b=b, cfn=cfn: cfn(pos, nrm, mat, lights, products, materials, bg, outs[b]))
-                         for b, cfn in c_builds.items()}
-                # the builds in turns, so that load from elsewhere hits each alike
-                for build, (times, _) in common.interleaved(calls, repeats, warmup=1).items():
-                    row[f"{build}_spread"] = common.spread(times)
-                    row[f"{build}_s"] = common.median(times)
-                    row[f"{build}_max_abs_diff"] = float(np.max(np.abs(outs[build] - kernel_color)))
-                best = min(c_builds, key=lambda b: row[f"{b}_s"])
-                row.update(c_best=best, c_best_s=row[f"{best}_s"], c_best_spread=row[f"{best}_spread"])
-                bar.advance(f"{n_lights} lights, C builds", steps=len(c_builds))
-            rows.append(row)
+    for n_lights in LIGHTS:
+        scene = common.screen_filling_scene(n_lights)
+        lights, products, materials = _packed(scene)
+        row = {"lights": n_lights, "width": width, "height": height, "pixels": n}
+        for precision in precisions:
+            t, per_kernel, frame, method = ctx.renderer.kernel_seconds(
+                scene, width, height, repeats, shading="phong", precision=precision)
+            key = "kernel" if precision == "float" else "kernel_fast"
+            row[f"{key}_s"] = t
+            row[f"{key}_spread"] = ctx.renderer.last_spread
+            row[f"{key}_frame_s"] = frame.timings["total"]
+            row["kernel_timing"] = method
+            if precision == "float":
+                kernel_color = frame.color.reshape(-1, 4)
+                gb = frame.gbuffer
+                row["covered_fraction"] = float(np.mean(gb.face_id >= 0))
+            bar.advance(f"{n_lights} lights, kernel {precision}")
+        pos = np.ascontiguousarray(gb.position_planes, np.float32).reshape(3, -1)
+        nrm = np.ascontiguousarray(gb.normal_planes, np.float32).reshape(3, -1)
+        mat = np.ascontiguousarray(gb.material_id, np.int32).reshape(-1)
+        bg = scene.background
+        # numpy: on all pixels while that stays a few seconds a run, else on a
+        # leading slice of them (time scaled by pixels; recorded).
+        n_np = n if n * n_lights <= 16_000_000 else max(16_000_000 // n_lights, 1)
+        t_np, out_np = _time_peer(lambda: numpy_shade.shade(pos[:, :n_np], nrm[:, :n_np], mat[:n_np],
+                                                             lights, products, materials, bg),
+                                  repeats=2 if n_np < n else max(repeats - 2, 1), record=row, key="numpy")
+        row["numpy_s"] = t_np * n / n_np
+        row["numpy_pixels_measured"] = n_np
+        row["numpy_max_abs_diff"] = float(np.max(np.abs(out_np - kernel_color[:n_np])))
+        bar.advance(f"{n_lights} lights, numpy")
+        if c_builds:
+            outs = {b: np.empty((n, 4), np.float32) for b in c_builds}
+            calls = {b: (lambda b=b, cfn=cfn: cfn(pos, nrm, mat, lights, products, materials, bg, outs[b]))
+                     for b, cfn in c_builds.items()}
+            # the builds in turns, so that load from elsewhere hits each alike
+            for build, (times, _) in common.interleaved(calls, repeats, warmup=1).items():
+                row[f"{build}_spread"] = common.spread(times)
+                row[f"{build}_s"] = common.median(times)
+                row[f"{build}_max_abs_diff"] = float(np.max(np.abs(outs[build] - kernel_color)))
+            best = min(c_builds, key=lambda b: row[f"{b}_s"])
+            row.update(c_best=best, c_best_s=row[f"{best}_s"], c_best_spread=row[f"{best}_spread"])
+            bar.advance(f"{n_lights} lights, C builds", steps=len(c_builds))
+        rows.append(row)
     roof = roofline.measure(ctx.renderer.context, ctx.renderer.queue, n, repeats=repeats + 2)
     peak = roofline.compute_peak(ctx.renderer.context, ctx.renderer.queue, repeats=repeats)
     host_bw = roofline.host_copy_bandwidth(roofline.shading_bytes(n) // 2)
