@@ -163,6 +163,30 @@ def interleaved(fns: dict, repeats: int, warmup: int = 1, seconds=None):
     return {name: (times[name], last.get(name)) for name in names}
 
 
+class _Timings:
+    """What user_loop keeps of a frame once the next one is made: its timings."""
+    __slots__ = ("timings",)
+
+    def __init__(self, timings):
+        self.timings = dict(timings)
+
+
+def user_loop(render, repeats: int) -> list:
+    """repeats frames of render() made as a user's loop makes them
+    (`frame = renderer.render(...)`): only the latest frame and the one being
+    made are alive, so the renderer reuses its arrays as it would for that
+    user (a list of every frame would keep them all and time fresh
+    allocations instead).  Returns one entry per frame with its .timings;
+    the last entry is the last frame itself."""
+    out, frame = [], None
+    for _ in range(repeats):
+        frame = render()
+        out.append(_Timings(frame.timings))
+    if out:
+        out[-1] = frame
+    return out
+
+
 def event_seconds(event) -> float:
     return (event.profile.end - event.profile.start) * 1e-9
 

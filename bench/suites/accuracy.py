@@ -104,7 +104,7 @@ def run(ctx) -> dict:
         for precision, shading, samples in configs:
             args = dict(shading=shading, precision=precision, samples=samples)
             warm = ctx.renderer.render(scene, width, height, **args)       # warm-up: kernel build, caches
-            frames = [ctx.renderer.render(scene, width, height, **args) for _ in range(repeats)]
+            frames = common.user_loop(lambda: ctx.renderer.render(scene, width, height, **args), repeats)
             # the specular-only frame relights the warm-up's G-buffer (same geometry)
             spec = ctx.renderer.render(spec_scene, width, height, gbuffer=warm.gbuffer, **args).color
             del warm

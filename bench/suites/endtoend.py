@@ -201,7 +201,7 @@ def clshade_frames(renderer, scene, width, height, repeats, shading, specular="p
     moderngl one 'blinn'."""
     args = dict(shading=shading, specular=specular)
     renderer.render(scene, width, height, **args)          # warm-up (build)
-    frames = [renderer.render(scene, width, height, **args) for _ in range(repeats)]
+    frames = common.user_loop(lambda: renderer.render(scene, width, height, **args), repeats)
     stages = {k: common.median([f.timings[k] for f in frames]) for k in frames[0].timings}
     stages["outside"] = common.median([common.outside_raster_and_shade(f.timings) for f in frames])
     return stages, common.spread([f.timings["total"] for f in frames]), frames[-1]

@@ -40,7 +40,7 @@ def slope(xs, ys):
 
 def _frame_stages(renderer, scene, width, height, repeats):
     renderer.render(scene, width, height, shading="phong")
-    frames = [renderer.render(scene, width, height, shading="phong") for _ in range(repeats)]
+    frames = common.user_loop(lambda: renderer.render(scene, width, height, shading="phong"), repeats)
     return {**{k: common.median([f.timings[k] for f in frames]) for k in STAGES},
             "total_spread": common.spread([f.timings["total"] for f in frames])}
 

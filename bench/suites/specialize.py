@@ -70,8 +70,8 @@ def _time(renderer, scene, w, h, repeats, **kw):
     """Medians of (frame s, kernel s, tile lists s, relight s: the frame again
     on its own G-buffer, no rasterization) and the last frame."""
     first = renderer.render(scene, w, h, **kw)              # warm-up: build, caches
-    frames = [renderer.render(scene, w, h, **kw) for _ in range(repeats)]
-    relit = [renderer.render(scene, w, h, gbuffer=first.gbuffer, **kw) for _ in range(repeats)]
+    frames = common.user_loop(lambda: renderer.render(scene, w, h, **kw), repeats)
+    relit = common.user_loop(lambda: renderer.render(scene, w, h, gbuffer=first.gbuffer, **kw), repeats)
     return (common.spread([fr.timings["total"] for fr in frames]),
             common.median([fr.timings["kernel"] for fr in frames]),
             common.median([fr.timings.get("tiles", 0.0) for fr in frames]),

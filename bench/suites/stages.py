@@ -29,7 +29,8 @@ def _rows(renderer, render_args, scene, mesh, w, h, repeats, bar, label) -> list
     rows = []
     for shading in SHADINGS:
         renderer.render(scene, w, h, shading=shading, **render_args)          # warm-up
-        frames = [renderer.render(scene, w, h, shading=shading, **render_args) for _ in range(repeats)]
+        frames = common.user_loop(lambda: renderer.render(scene, w, h, shading=shading, **render_args),
+                                  repeats)
         t = {k: common.median([f.timings[k] for f in frames]) for k in frames[0].timings}
         outside = common.spread([common.outside_raster_and_shade(f.timings) for f in frames])
         covered = int(np.count_nonzero(frames[-1].gbuffer.face_id >= 0))
