@@ -2,12 +2,13 @@
 model-view, concatenated into one vertex and one face list."""
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
-from . import normals, transforms
+from . import normals, rows_compiled, transforms
 from . import validate as v
 
 
@@ -62,7 +63,8 @@ def _dot3(rows: np.ndarray, vector: np.ndarray) -> np.ndarray:
     return transforms.apply_rows(np.asarray(vector, dtype=np.float64)[None, :], rows, 1, affine=False)[:, 0]
 
 
-def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, camera) -> np.ndarray | None:
+def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, camera,
+                      arrays=None) -> np.ndarray | None:
     """(F,) bool: the faces of one object that cannot be seen, or None when
     that cannot be proven.
 
@@ -76,7 +78,8 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     checked: Renderer(skip_hidden_faces=False) for such meshes).
 
     eye_vertices: (N, 3) float64 the mesh's vertices in eye space; model_view:
-    (4, 4) the object's model-view matrix."""
+    (4, 4) the object's model-view matrix; arrays: an ArrayPool for the
+    result, or None."""
     planes = mesh.outward_planes
     if planes is None or eye_vertices[:, 2].max() > -camera.near * (1 + 1e-6):
         return None
@@ -85,40 +88,64 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     # transpose, so n_eye . v_eye = n . v_model): the eye for a perspective
     # camera, a point at infinity along the view direction for an orthographic one.
     to_model = np.linalg.inv(model_view)
-    if camera.projection == "perspective":
-        eye = to_model[:3, 3]                            # eye-space origin
-        towards_view = offset - _dot3(normal, eye)
-        slack = size * (1.0 + np.linalg.norm(eye))
+    perspective = camera.projection == "perspective"
+    if perspective:
+        point = to_model[:3, 3]                                        # the eye-space origin
+        scale = 1.0 + np.linalg.norm(point)
     else:
-        direction = to_model[:3, :3] @ np.array([0.0, 0.0, -1.0])     # rays along -z in eye space
-        towards_view = _dot3(normal, direction)
-        slack = size * np.linalg.norm(direction)
+        point = to_model[:3, :3] @ np.array([0.0, 0.0, -1.0])          # rays along -z in eye space
+        scale = np.linalg.norm(point)
+    compiled = rows_compiled.for_rows(normal.shape[0])
+    if compiled is not None:
+        out = np.empty(normal.shape[0], bool) if arrays is None else arrays.empty(normal.shape[0], bool)
+        compiled.turned_away(normal, offset, size, np.ascontiguousarray(point, np.float64), float(scale),
+                             perspective, out)
+        return out
+    towards_view = offset - _dot3(normal, point) if perspective else _dot3(normal, point)
     # turned away from the viewer by more than rounding can explain
-    return towards_view > 1e-9 * slack
+    return towards_view > 1e-9 * (size * scale)
 
 
-def eye_space_geometry(scene, cull_hidden: bool = True) -> SceneGeometry:
+@functools.lru_cache(maxsize=64)
+def _object_ids(n: int, index: int) -> np.ndarray:
+    """(n,) int32 filled with index, read-only: the per-face and per-vertex
+    object ids of a one-object scene are the same every frame, so they are
+    made once (a fresh array's first touch costs page faults every frame)."""
+    ids = np.full(n, index, dtype=np.int32)
+    ids.setflags(write=False)
+    return ids
+
+
+def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None) -> SceneGeometry:
     """Transform every object of scene into eye space (positions by model-view,
     normals by its inverse-transpose) and concatenate them.  cull_hidden:
-    mark the back faces that cannot be seen (hidden_back_faces)."""
+    mark the back faces that cannot be seen (hidden_back_faces).  arrays:
+    an ArrayPool (clshade.arrays) the per-vertex arrays come from, so that a
+    frame reuses the memory of a finished one, or None (new arrays)."""
     view = scene.camera.view
     parts, sources, centroid_sources, hidden = [], [], [], []
     offset = 0
+
+    def rows3(n):
+        return np.empty((n, 3)) if arrays is None or len(scene.objects) > 1 else arrays.empty((n, 3), np.float64)
+
     for index, obj in enumerate(scene.objects):
         mv = view @ obj.model
         nm = transforms.normal_matrix(mv)
-        verts = transforms.transform_points(mv, obj.mesh.vertices)
+        n = obj.mesh.n_vertices
+        verts = transforms.apply_rows(mv, obj.mesh.vertices, 3, True, out=rows3(n))
         v.bounded_coordinates(f"objects[{index}] (eye-space vertices)", verts)
+        eye_normals = transforms.apply_rows(nm, obj.mesh.vertex_normals, 3, False, out=rows3(n))
         parts.append((
             verts,
-            normals.unit_rows(transforms.apply_linear(nm, obj.mesh.vertex_normals)),
+            normals.unit_rows(eye_normals, out=eye_normals),
             obj.mesh.faces + offset if offset else obj.mesh.faces,
-            np.full(obj.mesh.n_faces, index, dtype=np.int32),
-            np.full(obj.mesh.n_vertices, index, dtype=np.int32),
+            _object_ids(obj.mesh.n_faces, index),
+            _object_ids(n, index),
         ))
         sources.append((obj.mesh.face_normals, nm))
         centroid_sources.append((obj.mesh.face_centroids, mv))
-        hidden.append(hidden_back_faces(obj.mesh, verts, mv, scene.camera) if cull_hidden else None)
+        hidden.append(hidden_back_faces(obj.mesh, verts, mv, scene.camera, arrays) if cull_hidden else None)
         offset += obj.mesh.n_vertices
     # one object (the common case): its arrays as they are, no copies
     cat = [column[0] if len(column) == 1 else np.concatenate(column) for column in zip(*parts)]

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import rows_compiled
+
 _CHUNK = 1 << 18        # faces per batch of the vectorised Newell sums
 _UNIT_CHUNK = 8192      # rows per batch of unit_rows
 
@@ -42,14 +44,38 @@ def vertex_normals(n_vertices: int, faces: np.ndarray, face_normals: np.ndarray)
     return unit_rows(acc)
 
 
-def unit_rows(v: np.ndarray, eps: float = 0.0) -> np.ndarray:
+def unit_rows(v: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
     """Rows of v ((N, 3) finite float64) scaled to unit length; rows no longer
     than eps (default: exactly zero rows) become zero.  Every other row, of
     any magnitude (1e300 or 1e-300 alike), becomes its direction: a row whose
     squares would overflow or lose digits to underflow is first divided by
     its largest component.  For the others the length is np.linalg.norm's,
     bit for bit (sqrt((x x + y y) + z z)), from the columns: a few times
-    faster than norm(axis=1) on (N, 3)."""
+    faster than norm(axis=1) on (N, 3).  Compiled (clshade.rows_compiled)
+    where numba is available, else unit_rows_numpy: the same result bit for bit.
+    out: a C-contiguous float64 array of v's shape to write (v itself too), or None."""
+    v = np.asarray(v, dtype=np.float64)
+    compiled = rows_compiled.for_rows(v.shape[0] if v.ndim else 0)
+    if compiled is None or v.ndim != 2 or v.shape[1] != 3:
+        result = unit_rows_numpy(v, eps)
+        if out is None:
+            return result
+        out[...] = result
+        return out
+    v = np.ascontiguousarray(v)
+    if out is None:
+        out = np.empty(v.shape)
+    left = np.empty(v.shape[0], bool)
+    if compiled.unit_rows(v, out, float(eps), left):
+        # rows whose squares would overflow or underflow: the numpy code's scaling (rare)
+        rows = np.empty((int(left.sum()), 3))
+        _unit_rows_into(v[left], rows, eps)
+        out[left] = rows
+    return out
+
+
+def unit_rows_numpy(v: np.ndarray, eps: float = 0.0) -> np.ndarray:
+    """unit_rows in numpy: the reference for the compiled pass, and its fallback."""
     v = np.asarray(v, dtype=np.float64)
     out = np.empty(v.shape)
     # in chunks of _UNIT_CHUNK rows: the temporaries stay in cache (about twice as fast)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import rows_compiled
+
 _CHUNK = 8192         # rows per batch of apply_rows
 
 
@@ -59,7 +61,7 @@ def apply_linear(m: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     return apply_rows(m, vectors, 3, affine=False)
 
 
-def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool) -> np.ndarray:
+def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool, out: np.ndarray | None = None) -> np.ndarray:
     """(N, rows) float64: component r is ((x m[r,0] + y m[r,1]) + z m[r,2]),
     plus m[r,3] when affine (a point with w = 1), for points (N, 3).
 
@@ -67,7 +69,27 @@ def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool) -> np
     order that depends on the machine and its thread count (so results could
     differ by an ulp between them), and on a loaded machine its threads cost
     far more than these few passes over the columns.  The compiled
-    rasterizer evaluates the clip-space product in this same order."""
+    rasterizer evaluates the clip-space product in this same order.
+    Compiled (clshade.rows_compiled) where numba is available, else
+    apply_rows_numpy: the same result bit for bit.  out: an (N, rows)
+    C-contiguous float64 array to write (e.g. from an ArrayPool), or None."""
+    compiled = rows_compiled.for_rows(len(points))
+    if compiled is None:
+        result = apply_rows_numpy(m, points, rows, affine)
+        if out is None:
+            return result
+        out[...] = result
+        return out
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    m = np.ascontiguousarray(m, dtype=np.float64)
+    if out is None:
+        out = np.empty((p.shape[0], rows))
+    compiled.apply_rows(m, p, out, rows, affine)
+    return out
+
+
+def apply_rows_numpy(m: np.ndarray, points: np.ndarray, rows: int, affine: bool) -> np.ndarray:
+    """apply_rows in numpy: the reference for the compiled pass, and its fallback."""
     p = np.asarray(points, dtype=np.float64)
     m = np.asarray(m, dtype=np.float64)
     n = p.shape[0]

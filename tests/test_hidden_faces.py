@@ -123,8 +123,8 @@ def test_renderer_can_draw_every_face(monkeypatch):
     seen = []
     original = render_module.eye_space_geometry
 
-    def spy(scene, cull_hidden=True):
-        geom = original(scene, cull_hidden)
+    def spy(scene, cull_hidden=True, **kwargs):
+        geom = original(scene, cull_hidden, **kwargs)
         seen.append(geom.hidden_faces is not None)
         return geom
     monkeypatch.setattr(render_module, "eye_space_geometry", spy)

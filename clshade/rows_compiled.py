@@ -1,0 +1,117 @@
+"""Compiled (numba) versions of the per-vertex row passes every frame makes
+before it rasterizes: clshade.transforms.apply_rows (eye-space positions and
+normals) and clshade.normals.unit_rows (renormalised normals).
+
+Each repeats the numpy code's float64 operations in its order, one rounded
+operation at a time (fastmath off, so no multiply-add is fused): the results
+are the numpy functions' bit for bit (tests/test_rows_compiled.py).  The
+numpy code stays as the reference and the fallback: `kernels()` is None when
+numba cannot be imported or cannot compile, and the callers then run it.
+
+Why: at 518k triangles (260k vertices) these passes took about a fifth of a
+1080p frame in numpy (temporaries per column and per chunk); compiled, they
+are one pass over the rows.
+"""
+from __future__ import annotations
+
+import threading
+import warnings
+from typing import NamedTuple
+
+#: Fewest rows for which the callers use the compiled passes: below it numpy
+#: takes well under a millisecond, and a mesh that small should not pay the
+#: compilation (about a second on a fresh install, before numba's cache holds it).
+MIN_ROWS = 32768
+
+_LOCK = threading.Lock()
+_STATE: dict = {}
+
+
+def _build():
+    import numba
+    import numpy as np
+
+    jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+    @jit
+    def apply_rows(m, p, out, rows, affine):
+        # component r: ((x m[r,0] + y m[r,1]) + z m[r,2]) (+ m[r,3]), as transforms.apply_rows
+        for i in range(p.shape[0]):
+            x, y, z = p[i, 0], p[i, 1], p[i, 2]
+            for r in range(rows):
+                t = x * m[r, 0]
+                t = t + y * m[r, 1]
+                t = t + z * m[r, 2]
+                if affine:
+                    t = t + m[r, 3]
+                out[i, r] = t
+
+    @jit
+    def unit_rows(c, o, eps, left):
+        # rows whose squares stay in range, as normals._unit_rows_into; the others
+        # (lengths outside (1e-150, 1e150)) are marked in left, untouched, for the
+        # numpy code; returns how many.  o may be c itself (each row is read first).
+        count = 0
+        for i in range(c.shape[0]):
+            x, y, z = c[i, 0], c[i, 1], c[i, 2]
+            length = np.sqrt(x * x + y * y + z * z)
+            plain = length > 1e-150 and length < 1e150
+            left[i] = not plain
+            if not plain:
+                count += 1
+            elif length > eps:
+                o[i, 0] = x / length
+                o[i, 1] = y / length
+                o[i, 2] = z / length
+            else:
+                o[i, 0] = 0.0
+                o[i, 1] = 0.0
+                o[i, 2] = 0.0
+        return count
+
+    @jit
+    def turned_away(normal, offset, size, point, scale, subtract, out):
+        # geometry.hidden_back_faces' test, row by row in its order of operations:
+        # towards = offset - n.point (perspective) or n.point (orthographic);
+        # turned away when towards > 1e-9 (size scale)
+        p0, p1, p2 = point[0], point[1], point[2]
+        for i in range(normal.shape[0]):
+            t = normal[i, 0] * p0
+            t = t + normal[i, 1] * p1
+            t = t + normal[i, 2] * p2
+            towards = offset[i] - t if subtract else t
+            out[i] = towards > 1e-9 * (size[i] * scale)
+
+    # compile (or load from numba's cache) now, for the one signature frames use
+    f64 = np.float64
+    apply_rows(np.eye(4), np.zeros((1, 3), f64), np.empty((1, 3), f64), 3, True)
+    unit_rows(np.ones((1, 3), f64), np.empty((1, 3), f64), 0.0, np.empty(1, np.bool_))
+    turned_away(np.ones((1, 3), f64), np.ones(1, f64), np.ones(1, f64), np.zeros(3, f64), 1.0, True,
+                np.empty(1, np.bool_))
+    return Kernels(apply_rows, unit_rows, turned_away)
+
+
+class Kernels(NamedTuple):
+    """The compiled passes (signatures as in _build)."""
+    apply_rows: object
+    unit_rows: object
+    turned_away: object
+
+
+def for_rows(n: int) -> Kernels | None:
+    """The compiled passes for n rows: kernels() from MIN_ROWS rows on, else None."""
+    return kernels() if n >= MIN_ROWS else None
+
+
+def kernels() -> Kernels | None:
+    """The compiled passes, or None (after one warning per process) where
+    numba cannot be imported or cannot compile them."""
+    with _LOCK:
+        if "kernels" not in _STATE:
+            try:
+                _STATE["kernels"] = _build()
+            except Exception as exc:      # ImportError, numba's errors, a cache it cannot use
+                _STATE["kernels"] = None
+                warnings.warn(f"clshade: compiled vertex transforms unavailable ({type(exc).__name__}: {exc}); "
+                              "using numpy (the same results, slower)", RuntimeWarning, stacklevel=3)
+        return _STATE["kernels"]

@@ -1,0 +1,102 @@
+"""The compiled vertex passes (clshade.rows_compiled) against their numpy
+references, bit for bit: clshade.transforms.apply_rows and
+clshade.normals.unit_rows give what apply_rows_numpy and unit_rows_numpy
+give, for any finite input (hypothesis), including rows whose squares
+overflow or underflow and exactly zero rows."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from hypothesis.extra import numpy as hnp
+
+from clshade import normals, rows_compiled, transforms
+
+pytestmark = pytest.mark.skipif(rows_compiled.kernels() is None, reason="numba unavailable")
+
+
+@pytest.fixture(autouse=True)
+def compiled_for_any_size(monkeypatch):
+    # the callers use the compiled passes from MIN_ROWS rows on; test them on small inputs too
+    monkeypatch.setattr(rows_compiled, "MIN_ROWS", 0)
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+moderate = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False, width=64)
+
+
+def _same(a, b):
+    assert a.dtype == b.dtype and a.shape == b.shape
+    assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), np.argwhere(a != b)[:5]
+
+
+@settings(max_examples=60, deadline=None)
+@given(m=hnp.arrays(np.float64, (4, 4), elements=moderate),
+       p=hnp.arrays(np.float64, st.tuples(st.integers(0, 40), st.just(3)), elements=moderate),
+       rows=st.sampled_from([1, 3, 4]), affine=st.booleans())
+def test_apply_rows_bitwise_equal_to_numpy(m, p, rows, affine):
+    _same(transforms.apply_rows(m, p, rows, affine), transforms.apply_rows_numpy(m, p, rows, affine))
+
+
+def test_apply_rows_large_and_strided_input():
+    rng = np.random.default_rng(7)
+    p = rng.normal(size=(50_000, 6))[:, ::2]            # not contiguous
+    m = rng.normal(size=(4, 4))
+    _same(transforms.transform_points(m, p), transforms.apply_rows_numpy(m, p, 3, True))
+
+
+@settings(max_examples=80, deadline=None)
+@given(v=hnp.arrays(np.float64, st.tuples(st.integers(0, 30), st.just(3)), elements=finite),
+       eps=st.sampled_from([0.0, 1e-12, 0.5]))
+def test_unit_rows_bitwise_equal_to_numpy(v, eps):
+    _same(normals.unit_rows(v, eps), normals.unit_rows_numpy(v, eps))
+
+
+def test_unit_rows_extremes():
+    v = np.array([[0.0, 0.0, 0.0], [1e300, 1e300, 0.0], [1e-300, 0.0, -1e-300], [3.0, 4.0, 0.0],
+                  [5e-324, 0.0, 0.0], [1e-7, 0.0, 0.0]])
+    for eps in (0.0, 1e-6):
+        got = normals.unit_rows(v, eps)
+        _same(got, normals.unit_rows_numpy(v, eps))
+    assert np.allclose(np.linalg.norm(normals.unit_rows(v)[1:], axis=1), 1.0)
+    assert not normals.unit_rows(v).any(axis=1)[0]
+    in_place = v.copy()                     # eye_space_geometry renormalises in place
+    normals.unit_rows(in_place, out=in_place)
+    _same(in_place, normals.unit_rows_numpy(v))
+
+
+def test_numpy_fallback_when_numba_cannot_compile(monkeypatch):
+    monkeypatch.setitem(rows_compiled._STATE, "kernels", None)       # as after a failed compile
+    rng = np.random.default_rng(3)
+    p, m = rng.normal(size=(100, 3)), rng.normal(size=(4, 4))
+    _same(transforms.apply_rows(m, p, 3, True), transforms.apply_rows_numpy(m, p, 3, True))
+    _same(normals.unit_rows(p), normals.unit_rows_numpy(p))
+
+
+def test_small_inputs_stay_in_numpy(monkeypatch):
+    monkeypatch.setattr(rows_compiled, "MIN_ROWS", 100)
+    assert rows_compiled.for_rows(99) is None and rows_compiled.for_rows(100) is not None
+
+
+@settings(max_examples=25, deadline=None)
+@given(eye=st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(-20, 20)),
+       ortho=st.booleans())
+def test_hidden_back_faces_same_as_numpy(eye, ortho):
+    import clshade
+    from clshade import geometry, shapes
+    if np.linalg.norm(eye) < 2.5:
+        eye = (0.0, 0.0, 5.0)
+    mesh = shapes.sphere(1.0, 24, 12)
+    up = (0, 1, 0) if abs(eye[0]) + abs(eye[2]) > 1e-3 else (1, 0, 0)
+    cam = (clshade.Camera.orthographic(eye, (0, 0, 0), up, height=3.0) if ortho
+           else clshade.Camera.look_at(eye, (0, 0, 0), up))
+    mv = cam.view
+    verts = transforms.transform_points(mv, mesh.vertices)
+    got = geometry.hidden_back_faces(mesh, verts, mv, cam)
+    saved = rows_compiled._STATE["kernels"]
+    rows_compiled._STATE["kernels"] = None
+    try:
+        want = geometry.hidden_back_faces(mesh, verts, mv, cam)
+    finally:
+        rows_compiled._STATE["kernels"] = saved
+    assert (got is None) == (want is None)
+    if got is not None:
+        assert got.dtype == bool and np.array_equal(got, want)
+        assert 0 < got.sum() < got.size
