@@ -38,15 +38,17 @@ class SceneGeometry:
 
     @cached_property
     def face_normals(self) -> np.ndarray:
-        parts = [normals.unit_rows(transforms.apply_linear(nm, n)) for n, nm in self.face_normal_sources]
-        return np.concatenate(parts) if parts else np.zeros((0, 3))
+        parts = []
+        for n, nm in self.face_normal_sources:
+            eye = transforms.apply_linear(nm, n)
+            parts.append(normals.unit_rows(eye, out=eye))
+        return _joined(parts)
 
     @cached_property
     def face_centroids(self) -> np.ndarray:
         # the model-space centroids (cached on the mesh) moved by model-view:
         # an affine map keeps centroids, and a frame then gathers no corners
-        parts = [transforms.transform_points(mv, c) for c, mv in self.face_centroid_sources]
-        return np.concatenate(parts) if parts else np.zeros((0, 3))
+        return _joined([transforms.transform_points(mv, c) for c, mv in self.face_centroid_sources])
 
     @property
     def n_vertices(self) -> int:
@@ -55,6 +57,13 @@ class SceneGeometry:
     @property
     def n_faces(self) -> int:
         return self.faces.shape[0]
+
+
+def _joined(parts: list) -> np.ndarray:
+    """(sum of N_k, 3) the parts (N_k, 3) one after the other; one part as it is (no copy)."""
+    if len(parts) == 1:
+        return parts[0]
+    return np.concatenate(parts) if parts else np.zeros((0, 3))
 
 
 def _dot3(rows: np.ndarray, vector: np.ndarray) -> np.ndarray:

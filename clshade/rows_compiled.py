@@ -18,6 +18,8 @@ import threading
 import warnings
 from typing import NamedTuple
 
+import numpy as np
+
 #: Fewest rows for which the callers use the compiled passes: below it numpy
 #: takes well under a millisecond, and a mesh that small should not pay the
 #: compilation (about a second on a fresh install, before numba's cache holds it).
@@ -29,7 +31,6 @@ _STATE: dict = {}
 
 def _build():
     import numba
-    import numpy as np
 
     jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -82,13 +83,23 @@ def _build():
             towards = offset[i] - t if subtract else t
             out[i] = towards > 1e-9 * (size[i] * scale)
 
-    # compile (or load from numba's cache) now, for the one signature frames use
+    @jit
+    def to_planes(rows, out):
+        # (N, 3) float64 rows -> (3, N) planes of out's dtype: rows.T.astype(out.dtype), one pass
+        for i in range(rows.shape[0]):
+            out[0, i] = rows[i, 0]
+            out[1, i] = rows[i, 1]
+            out[2, i] = rows[i, 2]
+
+    # compile (or load from numba's cache) now, for the signatures frames use
     f64 = np.float64
     apply_rows(np.eye(4), np.zeros((1, 3), f64), np.empty((1, 3), f64), 3, True)
     unit_rows(np.ones((1, 3), f64), np.empty((1, 3), f64), 0.0, np.empty(1, np.bool_))
     turned_away(np.ones((1, 3), f64), np.ones(1, f64), np.ones(1, f64), np.zeros(3, f64), 1.0, True,
                 np.empty(1, np.bool_))
-    return Kernels(apply_rows, unit_rows, turned_away)
+    for real in (np.float32, np.float64):
+        to_planes(np.zeros((1, 3), f64), np.empty((3, 1), real))
+    return Kernels(apply_rows, unit_rows, turned_away, to_planes)
 
 
 class Kernels(NamedTuple):
@@ -96,6 +107,21 @@ class Kernels(NamedTuple):
     apply_rows: object
     unit_rows: object
     turned_away: object
+    to_planes: object
+
+
+def planes(rows: np.ndarray, dtype, arrays=None) -> np.ndarray:
+    """(3, N) C-contiguous array of dtype (float32 or float64) holding
+    rows.T ((N, 3) float64): what a kernel reads per coordinate.  arrays: an
+    ArrayPool for the result, or None."""
+    dtype = np.dtype(dtype)
+    n = rows.shape[0]
+    compiled = for_rows(n)
+    if compiled is None or dtype not in (np.float32, np.float64):
+        return np.ascontiguousarray(rows.T, dtype=dtype)
+    out = np.empty((3, n), dtype) if arrays is None else arrays.empty((3, n), dtype)
+    compiled.to_planes(np.ascontiguousarray(rows, np.float64), out)
+    return out
 
 
 def for_rows(n: int) -> Kernels | None:

@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import packing
+from . import packing, rows_compiled
 from .culling import TILE_SIZE, tile_light_lists
 from .programs import build_options
 
@@ -247,8 +247,9 @@ class _PerPoint:
         # written by the lighting kernel, read by the resolve
         point_colors = memory.intermediate(count * 4 * np.dtype(real).itemsize)
         light = Launch(kernels.shade, -(-count // kernels.vector_width), {
-            "n_points": count, "position": memory.upload(positions.T.astype(real)),
-            "normal": memory.upload(normals.T.astype(real)), "material": memory.upload(materials),
+            "n_points": count, "position": memory.upload(rows_compiled.planes(positions, real, memory.host)),
+            "normal": memory.upload(rows_compiled.planes(normals, real, memory.host)),
+            "material": memory.upload(materials),
             **lighting.args, "color": point_colors})
         resolve = Launch(kernels.resolve, n, {
             "n_pixels": n, "face_id": memory.upload(gbuffer.face_id.reshape(-1)),

@@ -100,3 +100,13 @@ def test_hidden_back_faces_same_as_numpy(eye, ortho):
     if got is not None:
         assert got.dtype == bool and np.array_equal(got, want)
         assert 0 < got.sum() < got.size
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_planes_are_the_transposed_rows_rounded_once(dtype):
+    rng = np.random.default_rng(11)
+    rows = rng.normal(size=(1000, 3)) * 10.0 ** rng.integers(-30, 30, size=(1000, 1))
+    got = rows_compiled.planes(rows, dtype)
+    want = rows.T.astype(dtype)
+    assert got.flags.c_contiguous and got.dtype == dtype
+    assert np.array_equal(got, want)
