@@ -196,8 +196,8 @@ class PerPixel:
             launches.append(Launch(kernels.interpolate, n, {
                 "n_pixels": n, "face_id": memory.upload(gbuffer.face_id.reshape(-1)),
                 "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
-                "vertex_position": memory.upload(geometry.vertices.astype(real)),
-                "vertex_normal": memory.upload(geometry.vertex_normals.astype(real)),
+                "vertex_position": memory.upload(_as_real(geometry.vertices, real, memory.host)),
+                "vertex_normal": memory.upload(_as_real(geometry.vertex_normals, real, memory.host)),
                 "position": planes[0], "normal": planes[1]}, timing="interpolate"))
             release = lambda: memory.give_scratch(plane_bytes, planes)   # noqa: E731
         else:
@@ -210,6 +210,14 @@ class PerPixel:
             "tile_offsets": memory.upload(lighting.tile_offsets), "tile_lights": memory.upload(lighting.tile_ids),
             "color": color}))
         return ShadingPass(launches, release)
+
+
+def _as_real(array: np.ndarray, real, arrays) -> np.ndarray:
+    """array.astype(real) in an array of the pool `arrays` (rounded alike): a
+    fresh array per frame costs its page faults again."""
+    out = arrays.empty(array.shape, real)
+    np.copyto(out, array, casting="same_kind")
+    return out
 
 
 class _PerPoint:
