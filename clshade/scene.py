@@ -377,8 +377,13 @@ class Camera:
 
     @property
     def view(self) -> np.ndarray:
-        """(4, 4) float64 world-to-eye matrix."""
-        return transforms.look_at(np.array(self.eye), np.array(self.at), np.array(self.up))
+        """(4, 4) float64 world-to-eye matrix (a new array each time: the caller may change it)."""
+        # made once per camera (a frame asks for it several times); a camera never changes
+        cached = self.__dict__.get("_view")
+        if cached is None:
+            cached = transforms.look_at(np.array(self.eye), np.array(self.at), np.array(self.up))
+            object.__setattr__(self, "_view", cached)
+        return cached.copy()
 
     def projection_matrix(self, aspect: float) -> np.ndarray:
         """(4, 4) float64 eye-to-clip matrix for an image of the given width/height."""
