@@ -22,6 +22,7 @@ geometry reuses them.
 """
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -29,8 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import abi, culling, transforms
+from . import arrays as _arrays
 from .errors import ValidationError
-from .geometry import SceneGeometry
+from .geometry import SceneGeometry, _dot3
 
 #: shadow_filter names and their PCF radius in texels ((2r + 1)^2 samples).
 FILTERS = {"none": 0, "pcf3": 1, "pcf5": 2}
@@ -42,8 +44,11 @@ MIN_MAP_SIZE, MAX_MAP_SIZE = 16, 8192
 MAX_SPOT_MAP_HALF_ANGLE = 60.0
 #: Texels every map reaches beyond what it must cover (PCF5's radius and one more).
 MARGIN_TEXELS = 4
-#: Bytes of maps a ShadowCache keeps (least recently used go first).
+#: Bytes and number of maps a ShadowCache keeps (least recently used go first).
 CACHE_BYTES = 512 << 20
+CACHE_MAPS = 8
+#: Evicted maps a ShadowCache keeps for the memory of new ones.
+SPARE_MAPS = 2
 #: Face order of a cube map (abi.SHADOW "faces"): world axes +x -x +y -y +z -z.
 CUBE_AXES = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
 
@@ -200,6 +205,115 @@ def world_geometry(objects) -> SceneGeometry:
                          materials=())
 
 
+#: A mesh counts as flat when no vertex is farther than this times its
+#: bounding radius from its plane (rounding of the model matrix is far below).
+FLAT_TOLERANCE = 1e-9
+
+
+def flat_planes(objects, geometry: SceneGeometry) -> list:
+    """Per object, None or, where all its vertices lie in one world plane
+    (within FLAT_TOLERANCE), (unit normal (3,), offset, lo, hi): the plane
+    normal . x = offset and the least and greatest of normal . v - offset
+    over the other objects' vertices v (their faces lie between);
+    geometry: world_geometry(objects)."""
+    out, start, spans = [], 0, []
+    for obj in objects:
+        spans.append((start, start + obj.mesh.n_vertices))
+        start += obj.mesh.n_vertices
+    v_all = geometry.vertices
+    for k, (a, b) in enumerate(spans):
+        v = v_all[a:b]
+        centre = v.mean(axis=0)
+        d = v - centre
+        radius = float(np.sqrt((d * d).sum(axis=1).max()))
+        _, vectors = np.linalg.eigh(d.T @ d)
+        normal = vectors[:, 0]                      # the direction of least spread
+        if not radius > 0 or float(np.abs(d @ normal).max()) > FLAT_TOLERANCE * radius:
+            out.append(None)
+            continue
+        offset = float(normal @ centre)
+        others = np.concatenate([v_all[:a], v_all[b:]]) @ normal - offset
+        lo, hi = (float(others.min()), float(others.max())) if others.size else (0.0, 0.0)
+        out.append((normal, offset, lo, hi))
+    return out
+
+
+def _turned_away(normal, offset, size, viewpoint, directional: bool) -> np.ndarray:
+    """(M,) bool: faces (clshade.topology.outward_planes' normal (M, 3),
+    offset, size (M,)) turned away from a viewpoint by more than rounding
+    can explain: a point (3,), or for directional a direction of travel (3,)
+    (clshade.geometry.hidden_back_faces' tests).  Compiled where it can be
+    (the same float64 operations in the same order: the same answer)."""
+    scale = float(np.linalg.norm(viewpoint)) if directional else 1.0 + float(np.linalg.norm(viewpoint))
+    compiled = _compiled()
+    if compiled is not None:
+        out = np.empty(normal.shape[0], np.bool_)
+        compiled.turned_away(normal, offset, size, np.asarray(viewpoint, np.float64), scale, directional, out)
+        return out
+    dot = _dot3(normal, viewpoint)
+    return (dot if directional else offset - dot) > 1e-9 * size * scale
+
+
+def _compiled():
+    """clshade.raster_depth where the compiled rasterizer can be used, else None."""
+    from . import raster
+    if raster._compiled_backend(np.float32, False) is None:
+        return None
+    from . import raster_depth
+    return raster_depth
+
+
+def left_out_faces(objects, light, spheres: np.ndarray, faces: list, planes: list) -> np.ndarray | None:
+    """(F,) bool over world_geometry(objects)'s faces: those the maps of
+    light need not hold, or None where every face is needed.  Two kinds:
+
+    - faces turned away from the light of a mesh that bounds a solid
+      (Mesh.outward_planes), when the light is outside the solid and every
+      point of the object a map face sees lies beyond that face's near
+      plane: every ray from the light then meets a face of the solid turned
+      towards it before any turned away (clshade.geometry.hidden_back_faces'
+      argument, the light as the viewer), so the map's nearest depths are
+      those of the faces kept (up to an exact tie).  This halves a closed
+      mesh's triangles;
+    - every face of a flat object (planes: flat_planes) when the light is
+      off its plane and every other object's vertices lie on the light's
+      side of it (or on it): the object then stands between the light and
+      nothing, and casts no shadow (a floor under the scene).  Its own
+      points are lit where no other caster covers them, as before.
+
+    Neither depends on the camera: a map stays valid for every view.
+    spheres: (n, 4) world bounding spheres of objects; faces: the map's _Face list."""
+    masks, any_left = [], False
+    if light.directional:
+        travel = -np.asarray(light.position[:3], float)     # rays from the light, towards the scene
+    else:
+        position = np.asarray(light.position[:3], float)
+        # a point inside a face's view frustum at distance r from the light has depth >= r cos(diagonal)
+        diag = 1.0 / np.sqrt(1.0 + 2.0 * max(1.0 / f.projection[1, 1] for f in faces) ** 2)
+        near = max(f.near for f in faces)
+    for obj, sphere, plane in zip(objects, spheres, planes):
+        mask = None
+        if plane is not None:
+            normal, offset, lo, hi = plane
+            side = -float(normal @ travel) if light.directional else float(normal @ position) - offset
+            # touching the plane is fine: a point on it is not behind it
+            touch = FLAT_TOLERANCE * (sphere[3] + abs(offset))
+            if (side > touch and lo >= -touch) or (side < -touch and hi <= touch):
+                mask = np.ones(obj.mesh.n_faces, bool)
+        outward = obj.mesh.outward_planes
+        if mask is None and outward is not None:
+            normal, offset, size = outward
+            to_model = np.linalg.inv(obj.model)
+            if light.directional:
+                mask = _turned_away(normal, offset, size, to_model[:3, :3] @ travel, True)
+            elif (np.linalg.norm(sphere[:3] - position) - sphere[3]) * diag > near * (1.0 + 1e-6):
+                e = transforms.transform_points(to_model, position[None, :])[0]
+                mask = _turned_away(normal, offset, size, e, False)
+        any_left |= mask is not None
+        masks.append(np.zeros(obj.mesh.n_faces, bool) if mask is None else mask)
+    return np.concatenate(masks) if any_left else None
+
+
 def linear_depth(window: np.ndarray, covered: np.ndarray, face: _Face) -> np.ndarray:
     """The rasterizer's window depth (float32 in [0, 1]) as depth along the
     face's axis (world units), float32; SHADOW_FAR where nothing is covered."""
@@ -216,13 +330,29 @@ def linear_depth(window: np.ndarray, covered: np.ndarray, face: _Face) -> np.nda
     return out
 
 
-def render_map(geometry: SceneGeometry, faces: list, size: int, rasterizer: str) -> np.ndarray:
-    """(faces, size, size) float32 depth maps of world geometry, one per face."""
-    from .raster import rasterize
-    out = np.empty((len(faces), size, size), np.float32)
+def render_map(geometry: SceneGeometry, faces: list, size: int, rasterizer: str, hidden=None,
+               out: np.ndarray | None = None) -> np.ndarray:
+    """(faces, size, size) float32 depth maps of world geometry, one per
+    face (written into out where given); hidden: (F,) bool faces left out,
+    or None.  The compiled rasterizer's depth-only scan
+    (clshade.raster_depth) writes the maps directly; the numpy rasterizer
+    (or where numba cannot be used) makes G-buffers and linear_depth
+    converts them: the same maps, bit for bit."""
+    from . import raster
+    if out is None:
+        out = np.empty((len(faces), size, size), np.float32)
+    compiled = rasterizer == "numba" and raster._compiled_backend(np.float32, False) is not None
+    if compiled:
+        from . import raster_depth
     for i, face in enumerate(faces):
-        gb = rasterize(geometry, face.projection @ face.world_to_view, size, size,
-                       barycentrics=False, attributes=False, backend=rasterizer)
+        matrix = face.projection @ face.world_to_view
+        if compiled:
+            raster_depth.depth_map(geometry.vertices, matrix, geometry.faces, hidden, size, size, out[i],
+                                   raster_depth.PERSPECTIVE if face.perspective else raster_depth.ORTHOGRAPHIC,
+                                   face.near, face.far, abi.SHADOW_FAR)
+            continue
+        geom = geometry if hidden is None else dataclasses.replace(geometry, hidden_faces=hidden)
+        gb = raster.rasterize(geom, matrix, size, size, barycentrics=False, attributes=False, backend=rasterizer)
         out[i] = linear_depth(gb.depth, gb.face_id >= 0, face)
     return out
 
@@ -255,21 +385,29 @@ def _record(spec: ShadowSpec, faces: list, offset: int, view: np.ndarray, light)
 
 class ShadowCache:
     """Shadow maps kept between frames (thread-safe), made by the host
-    rasterizer where none fits.  made: maps rasterized so far (the tests read it)."""
+    rasterizer where none fits: at most max_maps maps and max_bytes bytes,
+    the least recently used going first.  A moving light makes a new map
+    every frame; its old ones are evicted soon, and a new map takes the
+    memory of an evicted one that nothing refers to any more (a fresh
+    array's first touch costs a page fault per page).  made: maps
+    rasterized so far (the tests read it)."""
 
-    def __init__(self, max_bytes: int = CACHE_BYTES):
+    def __init__(self, max_bytes: int = CACHE_BYTES, max_maps: int = CACHE_MAPS):
         self.max_bytes = int(max_bytes)
+        self.max_maps = max(1, int(max_maps))
         self._maps: OrderedDict = OrderedDict()
-        self._geometry = None           # (objects, SceneGeometry) of the last scene
+        self._world_cache = None        # (objects, SceneGeometry, flat_planes) of the last scene
+        self._spare: list = []          # evicted maps, for the memory of new ones
         self._lock = threading.Lock()
         self.made = 0
 
-    def _world(self, objects) -> SceneGeometry:
-        if self._geometry is not None and _same_objects(self._geometry[0], objects):
-            return self._geometry[1]
+    def _world(self, objects) -> tuple:
+        """(world_geometry(objects), flat_planes) of objects, kept for the next frame."""
+        if self._world_cache is not None and _same_objects(self._world_cache[0], objects):
+            return self._world_cache[1:]
         geometry = world_geometry(objects)
-        self._geometry = (objects, geometry)
-        return geometry
+        self._world_cache = (objects, geometry, flat_planes(objects, geometry))
+        return self._world_cache[1:]
 
     def frame(self, scene, lights, specs, aspect: float, rasterizer: str, real) -> tuple:
         """(records (max(n, 1), SHADOW.stride), maps (M,)), both in real, for
@@ -287,14 +425,14 @@ class ShadowCache:
                 if spec is None:
                     continue
                 faces = _faces(light, spec, spheres, receivers)
-                depth = self._map(objects, light, spec, faces, rasterizer)
+                depth = self._map(objects, light, spec, faces, rasterizer, spheres)
                 records[k] = _record(spec, faces, offset, view, light)
                 parts.append(depth.reshape(-1))
                 offset += depth.size
         maps = parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else np.zeros(1, np.float32)
         return records.astype(real), maps.astype(real, copy=False)
 
-    def _map(self, objects, light, spec, faces, rasterizer) -> np.ndarray:
+    def _map(self, objects, light, spec, faces, rasterizer, spheres) -> np.ndarray:
         key = (spec.kind, spec.size, rasterizer, light.position, getattr(light, "direction", None),
                getattr(light, "cutoff", None),
                tuple(np.concatenate([f.world_to_view.reshape(-1), f.projection.reshape(-1)]).tobytes()
@@ -303,14 +441,27 @@ class ShadowCache:
             if k[0] == key and _same_objects(objs, objects):
                 self._maps.move_to_end(k)
                 return depth
-        depth = render_map(self._world(objects), faces, spec.size, rasterizer)
+        geometry, planes = self._world(objects)
+        depth = render_map(geometry, faces, spec.size, rasterizer, left_out_faces(objects, light, spheres, faces, planes),
+                           out=self._buffer((len(faces), spec.size, spec.size)))
         self.made += 1
         self._maps[(key, id(depth))] = (objects, depth)
         total = sum(d.nbytes for _, d in self._maps.values())
-        while total > self.max_bytes and len(self._maps) > 1:
+        while (total > self.max_bytes or len(self._maps) > self.max_maps) and len(self._maps) > 1:
             _, (_, old) = self._maps.popitem(last=False)
             total -= old.nbytes
+            self._spare.append(old)
+        del self._spare[:-SPARE_MAPS]
         return depth
+
+    def _buffer(self, shape) -> np.ndarray:
+        """A (faces, size, size) float32 array for a new map: an evicted
+        map's that nobody holds any more (a frame may still: a zero-copy
+        device buffer wraps the array itself), or a new one."""
+        for i in range(len(self._spare)):
+            if self._spare[i].shape == shape and _arrays._is_free(self._spare, i):
+                return self._spare.pop(i)
+        return np.empty(shape, np.float32)
 
 
 def _same_objects(a, b) -> bool:
