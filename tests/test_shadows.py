@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import clshade
-from clshade import reference, shapes, transforms
+from clshade import abi, reference, shadows, shapes, transforms
 from clshade.errors import ValidationError
 from clshade.geometry import eye_space_geometry
 
@@ -135,8 +135,18 @@ def test_shadowed_lights_stay_out_of_the_tiles(renderer):
 def test_a_lit_plane_has_no_acne(renderer, light, filt):
     """A plane facing the light, nothing between: every pixel fully lit, to
     the colour of the frame without shadows."""
-    objects = [clshade.Object(shapes.plane(10.0, 4), FLOOR)]
-    fs = renderer.render(scene(on(light), objects), W, H, shadow_filter=filt, shadow_map=512)
+    # a box under the floor keeps the floor in the map (it stands between the light and the box:
+    # shadows.left_out_faces would leave out a floor with nothing behind it)
+    objects = [clshade.Object(shapes.plane(10.0, 4), FLOOR),
+               clshade.Object(shapes.cube(1.0), model=transforms.translation((0, -2, 0)))]
+    sc = scene(on(light), objects)
+    planes = shadows.flat_planes(sc.objects, shadows.world_geometry(sc.objects))
+    spheres = shadows.world_spheres(sc.objects)
+    spec = shadows.spec_of(sc.lights[0])
+    left_out = shadows.left_out_faces(sc.objects, sc.lights[0], spheres, shadows._faces(
+        sc.lights[0], spec, spheres, spheres), planes)
+    assert left_out is None or not left_out[:objects[0].mesh.n_faces].any()
+    fs = renderer.render(sc, W, H, shadow_filter=filt, shadow_map=512)
     fu = renderer.render(scene(light, objects), W, H, gbuffer=fs.gbuffer)
     covered = fs.gbuffer.covered
     assert covered.sum() > 1000
@@ -351,7 +361,6 @@ def test_scalar_and_double_builds_agree(renderer):
 def test_window_depth_back_to_distance(perspective):
     """The rasterizer's float32 window depth, made linear, is the distance
     along the map's axis within float32's resolution of window depth."""
-    from clshade import shadows
     n, f = 0.05, 20.0
     proj = transforms.perspective(60, 1, n, f) if perspective else transforms.orthographic(1, 1, n, f)
     d = np.array([0.1, 1.0, 5.0, 19.9])
@@ -362,3 +371,68 @@ def test_window_depth_back_to_distance(perspective):
     assert got.dtype == np.float32
     assert np.allclose(got[:3], d[:3], rtol=2e-5 if perspective else 1e-6, atol=1e-6)
     assert got[3] == np.float32(1e30)
+
+
+def _map_parts(sc, size=256):
+    objects, light = sc.objects, sc.lights[0]
+    geometry = shadows.world_geometry(objects)
+    spheres = shadows.world_spheres(objects)
+    faces = shadows._faces(light, shadows.spec_of(light, size), spheres, spheres)
+    left_out = shadows.left_out_faces(objects, light, spheres, faces, shadows.flat_planes(objects, geometry))
+    return geometry, faces, left_out
+
+
+@pytest.mark.parametrize("light", [SPOT, POINT, clshade.PointLight((1, 2, 0.3, 0))])
+def test_maps_leave_out_what_casts_no_shadow(light):
+    """Left out of a sphere-over-floor map: the sphere's faces turned away
+    from the light (about half) and the floor (nothing lies behind it).  The
+    map is the same wherever it holds the sphere, and empty where it held
+    only the floor; the numpy and the compiled rasterizer make the same map."""
+    sc = scene(on(light))
+    geometry, faces, left_out = _map_parts(sc)
+    n_sphere = SPHERE.n_faces
+    assert left_out[n_sphere:].all()
+    assert 0.4 < left_out[:n_sphere].mean() < 0.7
+    full = shadows.render_map(geometry, faces, 256, "numpy")
+    culled = shadows.render_map(geometry, faces, 256, "numba", left_out)
+    assert np.array_equal(culled, shadows.render_map(geometry, faces, 256, "numpy", left_out))
+    sphere_only = dataclasses.replace(geometry, hidden_faces=np.arange(geometry.n_faces) >= n_sphere)
+    held = shadows.render_map(sphere_only, faces, 256, "numpy", sphere_only.hidden_faces) < abi.SHADOW_FAR
+    assert held.sum() > 500
+    assert np.array_equal(culled[held], full[held])
+    assert np.all(culled[~held] == np.float32(abi.SHADOW_FAR)) and (full[~held] < abi.SHADOW_FAR).any()
+
+
+def test_what_may_lie_behind_stays_in_the_map():
+    """The floor stays when something lies below it or the light is under
+    it; a sphere round the light keeps all its faces."""
+    below = [clshade.Object(SPHERE, model=transforms.translation((0, 1.5, 0))), clshade.Object(PLANE, FLOOR),
+             clshade.Object(SPHERE, model=transforms.translation((2, -1.5, 0)))]
+    _, _, left_out = _map_parts(scene(on(SPOT), below))
+    assert not left_out[SPHERE.n_faces:SPHERE.n_faces + PLANE.n_faces].any()
+    under = clshade.PointLight((0.5, -3, 0.2), ambient=AMBIENT)
+    _, _, left_out = _map_parts(scene(on(under)))
+    assert not left_out[SPHERE.n_faces:].any()
+    inside = clshade.PointLight((0, 1.5, 0), ambient=AMBIENT)
+    _, _, left_out = _map_parts(scene(on(inside)))
+    assert not left_out[:SPHERE.n_faces].any() and left_out[SPHERE.n_faces:].all()
+
+
+def test_a_moving_light_reuses_the_memory_of_old_maps():
+    cache = shadows.ShadowCache(max_maps=1)
+    sc = scene(on(SPOT))
+    spec = shadows.spec_of(sc.lights[0], 128)
+    spheres = shadows.world_spheres(sc.objects)
+    addresses, kept = [], None
+    for x in (1.0, 1.1, 1.2, 1.3):
+        light = dataclasses.replace(sc.lights[0], position=(x, 6, 1))
+        faces = shadows._faces(light, spec, spheres, spheres)
+        depth = cache._map(sc.objects, light, spec, faces, "numba", spheres)
+        addresses.append(depth.__array_interface__["data"][0])
+        if x == 1.1:
+            kept = depth          # a frame still holding its map: that memory is not taken
+        del depth
+    assert cache.made == 4
+    assert addresses[2] == addresses[0] != addresses[1]     # the first map, held by nobody, is taken again
+    assert addresses[3] not in (addresses[1], addresses[2])  # the second is held, the third is in the cache
+    assert kept.__array_interface__["data"][0] == addresses[1]
