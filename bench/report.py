@@ -779,23 +779,44 @@ def device_section(data, base: Path = HERE) -> str:
 
 
 def _shadows_section(md: list, sh: dict | None) -> None:
-    """Section 9: the shadowed frame against the plain one, and the map size and filter axis."""
+    """Section 9: the shadowed frame (map reused, map remade) against the plain one, the map size and
+    filter axis, and the target's accuracy check."""
     if not sh:
         return
     md += ["### 9. Shadows", "", sh.get("scene_note", ""), ""]
     t = sh.get("target")
     if t:
-        md.append(table(["frame", "ms", "÷ plain frame"],
-                        [["plain (no shadows)", f(t["plain_frame_s"] * 1e3), "1.00×"],
-                         [f"shadowed ({t['shadows']}), map reused", f(t["shadow_frame_s"] * 1e3), ratio(t["ratio"])],
-                         ["shadowed, map made in the frame", f(t["shadow_frame_new_map_s"] * 1e3),
-                          ratio(t["ratio_new_map"])]]))
+        spread = lambda key: t.get(key, {}).get("iqr")       # noqa: E731
+        md.append(table(["frame", "ms", "IQR ms", "÷ plain frame", "÷ plain, per repeat"],
+                        [["plain (no shadows)", f(t["plain_frame_s"] * 1e3), f(_ms(spread("plain_spread"))),
+                          "1.00×", "1.00×"],
+                         [f"shadowed ({t['shadows']}), map reused", f(t["shadow_frame_s"] * 1e3),
+                          f(_ms(spread("reused_spread"))), ratio(t["ratio"]), ratio(t.get("ratio_pairs"))],
+                         ["shadowed, map remade every frame (the light moves)", f(t["shadow_frame_new_map_s"] * 1e3),
+                          f(_ms(spread("remade_spread"))), ratio(t["ratio_new_map"]),
+                          ratio(t.get("ratio_new_map_pairs"))]]))
         md += ["", f"{t['triangles']}-triangle sphere over a plane, {t['size'][0]}x{t['size'][1]}; "
-               f"making the {t['map']}² map alone: {f(t['map_s'] * 1e3)} ms.", ""]
-    md.append(table(["map", "filter", "misclassified floor pixels", "of", "frame ms", "map MiB"],
-                    [[f"{r['map']}²", r["filter"], r["misclassified_px"], r["floor_px"], f(r["frame_s"] * 1e3),
-                      f(r["map_bytes"] / 2 ** 20)] for r in sh.get("rows", [])]))
-    md.append("")
+               f"making the {t['map']}² map in the frame: {f(t['map_s'] * 1e3)} ms (tiles stage, remade less "
+               f"reused). Target: the remade-map frame at most 1.60× the plain one.", ""]
+    rows = sh.get("rows", [])
+    if rows:
+        md.append(table(["map", "filter", "misclassified floor pixels", "%", "of which lit (leaks)", "of",
+                         "frame ms", "map MiB"],
+                        [[f"{r['map']}²", r["filter"], r["misclassified_px"], f(100 * r["misclassified"]),
+                          r.get("leaks_px", "–"), r["floor_px"], f(r["frame_s"] * 1e3), f(r["map_bytes"] / 2 ** 20)]
+                         for r in rows]))
+        md.append("")
+    check = sh.get("check", [])
+    if check:
+        md.append(table(["target check", "map", "filter", "misclassified floor pixels", "%", "acne pixels", "of"],
+                        [[c["scene"], f"{c['map']}²", c["filter"], c.get("misclassified_px", "–"),
+                          f(100 * c["misclassified"]) if "misclassified" in c else "–", c.get("acne_px", "–"),
+                          c["floor_px"]] for c in check]))
+        md += ["", "Targets: at most 0.5 % of floor pixels misclassified at 2048², no acne pixel.", ""]
+
+
+def _ms(seconds):
+    return None if seconds is None else seconds * 1e3
 
 
 def _antialias_section(md: list, aa: dict | None, rel: str) -> None:
