@@ -1,8 +1,9 @@
 """Shadow maps: which lights cast shadows, their maps made on the host, packed for the kernels.
 
 A light with ``shadows=True`` gets, on the host and with the G-buffer's own
-rasterizer (depth only, both sides of every face, no hidden-face skipping:
-the light sees faces the camera does not):
+rasterizer (its depth-only scan, clshade.raster_depth; both sides of every
+face, none of the camera's hidden faces skipped: the light sees faces the
+camera does not; only what can cast no shadow is left out, left_out_faces):
 
 - a spot (cone half-angle up to MAX_SPOT_MAP_HALF_ANGLE): one perspective map
   over its cone (a few texels wider, for the filter);
@@ -18,7 +19,7 @@ nearest surface, float32; kernels/shadow.h compares a point's own depth with
 it, less a slope-scaled bias.  Maps are kept (ShadowCache) and remade only
 when the geometry (meshes, model matrices) or the light moves, or the size
 or the fitted box changes: relighting a G-buffer with the same lights and
-geometry reuses them.
+geometry reuses them.  A new map takes the memory of an evicted one.
 """
 from __future__ import annotations
 
