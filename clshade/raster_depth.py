@@ -35,7 +35,7 @@ WINDOW, PERSPECTIVE, ORTHOGRAPHIC = 0, 1, 2
 
 @_jit
 def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, real, ints, width, height,
-                     mode, near, far, empty_value, out, best):
+                     mode, near, far, empty_value, out, best, row_lo, row_hi):
     """Rasterize bands start, start + stride, ... of the triangles set up by
     raster_compiled.setup_triangles (real, ints; band b's triangles are
     items[offsets[b]:offsets[b + 1]]) into out (H, W) float32, every pixel
@@ -48,16 +48,22 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, real,
       (float64: far n / (far - d (far - n)), or n + d (far - n)), rounded to
       float32; empty_value where no fragment.
 
-    best: float32 scratch of 2**band_shift * W entries."""
+    Scratch: best (float32, 2**band_shift * W entries), row_lo, row_hi
+    (int64, 2**band_shift entries).  best holds +inf between bands: only
+    the columns triangles reached in a row (row_lo..row_hi, their boxes) are
+    read out and reset, and the rest of the row is written empty at once
+    (a shadow map is mostly empty)."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
     span = far - near
     fn = far * near
+    empty_window = np.float32(np.inf)
+    best[:] = np.inf
     for band in range(start, n_bands, stride):
         gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
-        n_pix = (gy1 - gy0 + 1) * width
-        best[:n_pix] = np.inf
+        row_lo[:] = width
+        row_hi[:] = -1
         for j in range(offsets[band], offsets[band + 1]):
             t = items[j]
             x0 = ints[t, rc._X0]
@@ -68,6 +74,10 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, real,
             zx = real[t, rc._ZX]
             zy = real[t, rc._ZY]
             bw = ints[t, rc._BW]
+            for row in range(row_a, row_b + 1):         # the box's columns, as far as the rows go
+                r = y0 + row - gy0
+                row_lo[r] = min(row_lo[r], x0)
+                row_hi[r] = max(row_hi[r], x0 + bw - 1)
             if bw <= small_box:
                 # raster_compiled.scan_bands' narrow boxes: each pixel's edge functions
                 e0 = real[t, rc._E0]
@@ -125,23 +135,31 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, real,
                         dz = np.float32((zc + 1.0) * 0.5)
                         if dz < best[base + c]:
                             best[base + c] = dz
+        blank = empty_window if mode == WINDOW else empty_value
         for y in range(gy0, gy1 + 1):
-            k0 = (y - gy0) * width
-            if mode == WINDOW:
-                for x in range(width):
-                    out[y, x] = best[k0 + x]
+            r = y - gy0
+            k0 = r * width
+            lo = max(row_lo[r], 0)
+            hi = min(row_hi[r], width - 1)
+            if hi < lo:
+                out[y, :] = blank
                 continue
-            for x in range(width):
+            out[y, :lo] = blank
+            out[y, hi + 1:] = blank
+            for x in range(lo, hi + 1):
                 b = best[k0 + x]
-                if b == np.inf:
+                best[k0 + x] = np.inf
+                if mode == WINDOW:
+                    out[y, x] = b
+                elif b == np.inf:
                     out[y, x] = empty_value
-                    continue
-                d = float(b) * span
-                if mode == PERSPECTIVE:
-                    d = fn / (far - d)
                 else:
-                    d = d + near
-                out[y, x] = np.float32(d)
+                    d = float(b) * span
+                    if mode == PERSPECTIVE:
+                        d = fn / (far - d)
+                    else:
+                        d = d + near
+                    out[y, x] = np.float32(d)
 
 
 @_jit
@@ -234,4 +252,5 @@ def _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, 
     stride = max(1, min(n_tasks, n_bands))
     map_tasks(lambda s: scan_depth_bands(s, stride, shift, rc.SMALL_BOX, offsets, items, real, ints, width, height,
                                          mode, float(near), float(far), np.float32(empty_value), out,
-                                         np.empty(width << shift, np.float32)), range(stride))
+                                         np.empty(width << shift, np.float32), np.empty(1 << shift, np.int64),
+                                         np.empty(1 << shift, np.int64)), range(stride))
