@@ -48,6 +48,8 @@ MARGIN_TEXELS = 4
 #: Bytes and number of maps a ShadowCache keeps (least recently used go first).
 CACHE_BYTES = 512 << 20
 CACHE_MAPS = 8
+#: Maps a ShadowCache keeps per light slot (a moving light's current and last).
+SLOT_MAPS = 2
 #: Evicted maps a ShadowCache keeps for the memory of new ones.
 SPARE_MAPS = 2
 #: Face order of a cube map (abi.SHADOW "faces"): world axes +x -x +y -y +z -z.
@@ -387,11 +389,13 @@ def _record(spec: ShadowSpec, faces: list, offset: int, view: np.ndarray, light)
 class ShadowCache:
     """Shadow maps kept between frames (thread-safe), made by the host
     rasterizer where none fits: at most max_maps maps and max_bytes bytes,
+    and SLOT_MAPS per light slot (the light's index in the frame's lights),
     the least recently used going first.  A moving light makes a new map
-    every frame; its old ones are evicted soon, and a new map takes the
-    memory of an evicted one that nothing refers to any more (a fresh
-    array's first touch costs a page fault per page).  made: maps
-    rasterized so far (the tests read it)."""
+    every frame: its slot's least recently used map is evicted before the
+    new one is made, whose memory it then gives where nothing refers to it
+    any more (a fresh array's first touch costs a page fault per page, which
+    on a virtual machine can cost more than rasterizing the map).  made:
+    maps rasterized so far (the tests read it)."""
 
     def __init__(self, max_bytes: int = CACHE_BYTES, max_maps: int = CACHE_MAPS):
         self.max_bytes = int(max_bytes)
@@ -426,33 +430,39 @@ class ShadowCache:
                 if spec is None:
                     continue
                 faces = _faces(light, spec, spheres, receivers)
-                depth = self._map(objects, light, spec, faces, rasterizer, spheres)
+                depth = self._map(objects, light, spec, faces, rasterizer, spheres, k)
                 records[k] = _record(spec, faces, offset, view, light)
                 parts.append(depth.reshape(-1))
                 offset += depth.size
         maps = parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else np.zeros(1, np.float32)
         return records.astype(real), maps.astype(real, copy=False)
 
-    def _map(self, objects, light, spec, faces, rasterizer, spheres) -> np.ndarray:
+    def _map(self, objects, light, spec, faces, rasterizer, spheres, slot: int = 0) -> np.ndarray:
         key = (spec.kind, spec.size, rasterizer, light.position, getattr(light, "direction", None),
                getattr(light, "cutoff", None),
                tuple(np.concatenate([f.world_to_view.reshape(-1), f.projection.reshape(-1)]).tobytes()
                      for f in faces))
-        for k, (objs, depth) in self._maps.items():
+        for k, (objs, depth, _) in self._maps.items():
             if k[0] == key and _same_objects(objs, objects):
                 self._maps.move_to_end(k)
                 return depth
-        geometry, planes = self._world(objects)
-        depth = render_map(geometry, faces, spec.size, rasterizer, left_out_faces(objects, light, spheres, faces, planes),
-                           out=self._buffer((len(faces), spec.size, spec.size)))
-        self.made += 1
-        self._maps[(key, id(depth))] = (objects, depth)
-        total = sum(d.nbytes for _, d in self._maps.values())
-        while (total > self.max_bytes or len(self._maps) > self.max_maps) and len(self._maps) > 1:
-            _, (_, old) = self._maps.popitem(last=False)
+        shape = (len(faces), spec.size, spec.size)
+        nbytes = 4 * int(np.prod(shape))
+        # room first, so that the new map can take the memory of one evicted now
+        same_slot = [k for k, entry in self._maps.items() if entry[2] == slot]
+        for k in same_slot[:max(len(same_slot) - (SLOT_MAPS - 1), 0)]:
+            self._spare.append(self._maps.pop(k)[1])
+        total = sum(entry[1].nbytes for entry in self._maps.values())
+        while self._maps and (total + nbytes > self.max_bytes or len(self._maps) >= self.max_maps):
+            _, (_, old, _) = self._maps.popitem(last=False)
             total -= old.nbytes
             self._spare.append(old)
+        geometry, planes = self._world(objects)
+        depth = render_map(geometry, faces, spec.size, rasterizer,
+                           left_out_faces(objects, light, spheres, faces, planes), out=self._buffer(shape))
         del self._spare[:-SPARE_MAPS]
+        self.made += 1
+        self._maps[(key, id(depth))] = (objects, depth, slot)
         return depth
 
     def _buffer(self, shape) -> np.ndarray:

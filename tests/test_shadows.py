@@ -419,20 +419,32 @@ def test_what_may_lie_behind_stays_in_the_map():
 
 
 def test_a_moving_light_reuses_the_memory_of_old_maps():
-    cache = shadows.ShadowCache(max_maps=1)
+    """A moving light keeps its current and its last map (SLOT_MAPS); the
+    one before is evicted before the next is made, which takes its memory
+    unless something still holds it.  Another light's map stays."""
+    cache = shadows.ShadowCache()
     sc = scene(on(SPOT))
     spec = shadows.spec_of(sc.lights[0], 128)
     spheres = shadows.world_spheres(sc.objects)
-    addresses, kept = [], None
+
+    def make(position, slot):
+        light = dataclasses.replace(sc.lights[0], position=position)
+        return cache._map(sc.objects, light, spec, shadows._faces(light, spec, spheres, spheres), "numba", spheres,
+                          slot)
+    addresses = [make((2, 6, 0), 1).__array_interface__["data"][0]]       # the other light's
+    kept = None
     for x in (1.0, 1.1, 1.2, 1.3):
-        light = dataclasses.replace(sc.lights[0], position=(x, 6, 1))
-        faces = shadows._faces(light, spec, spheres, spheres)
-        depth = cache._map(sc.objects, light, spec, faces, "numba", spheres)
+        depth = make((x, 6, 1), 0)
         addresses.append(depth.__array_interface__["data"][0])
         if x == 1.1:
             kept = depth          # a frame still holding its map: that memory is not taken
         del depth
-    assert cache.made == 4
-    assert addresses[2] == addresses[0] != addresses[1]     # the first map, held by nobody, is taken again
-    assert addresses[3] not in (addresses[1], addresses[2])  # the second is held, the third is in the cache
-    assert kept.__array_interface__["data"][0] == addresses[1]
+    assert cache.made == 5
+    a, b, c, d = addresses[1:]
+    assert c == a != b                  # the first map, evicted and held by nobody, is taken again
+    assert d not in (b, c)              # the second is held, the third is in the cache
+    assert kept.__array_interface__["data"][0] == b
+    make((2, 6, 0), 1)
+    make((1.3, 6, 1), 0)
+    make((1.2, 6, 1), 0)
+    assert cache.made == 5              # the other light's map, and this one's last two, were kept
