@@ -11,28 +11,35 @@ vertices bit for bit.
 
 The kernels are compiled with nogil, and clshade.raster runs them on a
 thread pool.  Each repeats the numpy code's float64 operations in its order
-(fastmath stays off, so no multiply-add is fused):
-1. project_vertices, classify_faces: clip-space positions, outcodes and
-   window coordinates of the vertices (raster._frustum_codes, _project), then the faces to scan as
-   they are and those to clip first (raster._classify, hidden faces skipped).
-2. setup_triangles: per triangle (the faces as they are, then the clipped
-   pieces) the edge functions, pixel box, rows that can hold pixels, depth
-   plane and barycentric weights (raster._setup, _span_bounds,
-   _barycentric_weights), and how many triangles reach each band of
-   2**BAND_SHIFT image rows.
-3. fill_bins: each band's triangles, in ascending order (a prefix sum over
-   the counts of step 2 says where each task writes; no atomics).
-4. scan_bands: each band owns its pixels: it scans its triangles' spans on
-   its rows (raster._spans), keeps the smallest (depth, face id) per pixel
-   in band-sized buffers, then writes face id, material id, depth and the
-   barycentric planes straight into the G-buffer arrays.  The result
-   depends neither on which thread runs which band nor on how many threads
-   there are.
-5. interpolate_rows (only when the position and normal planes are made
+(fastmath stays off, so no multiply-add is fused).  `scan` runs:
+1. project_window: outcodes and window coordinates of the vertices
+   (raster._clip_space, _frustum_codes, _project); the clip-space positions
+   are kept (clip_space) only when some face is clipped.
+2. bin_faces, bin_pieces: the faces to scan as they are and those to clip
+   first (raster._classify, hidden faces skipped), and the bands of
+   2**BAND_SHIFT image rows each triangle's pixel box reaches, counted per
+   band; then fill_band_items: each band's triangles, in ascending order (a
+   prefix sum over the counts says where each task writes; no atomics).
+   Faces come first, as face ids; the clipped pieces after them.
+3. scan_bands: each band owns its pixels.  It sets up each of its
+   triangles (raster._setup, _span_bounds, _barycentric_weights: edge
+   functions, box, rows, depth plane) from the window coordinates, scans
+   their spans on its rows (raster._spans), keeps the smallest
+   (depth, face id) per pixel in band-sized buffers, then writes face id,
+   material id, depth and the barycentric planes straight into the
+   G-buffer arrays.  A triangle reaching several bands is set up in each:
+   per-triangle records written once and read back cost more memory
+   traffic than the repeated setup.  The result depends neither on which
+   thread runs which band nor on how many threads there are.
+4. interpolate_rows (only when the position and normal planes are made
    now; compiled on first use): raster._interpolate_at.
 
-The per-vertex and per-triangle scratch arrays (about 200 bytes a
-triangle) come from a small pool kept between frames (_ScratchPool): first
+project_vertices, classify_faces, setup_triangles and fill_bins are the same
+steps with per-triangle records (real, ints: setup_triangles' columns
+below), for scans that want them.
+
+The per-vertex and per-face scratch arrays (about 50 bytes a vertex and
+20 a face) come from a small pool kept between frames (_ScratchPool): first
 touches of fresh memory cost more than the setup that fills it.
 
 Compiled functions are cached on disk by numba: in __pycache__ beside this
@@ -52,8 +59,8 @@ from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_N
 
 BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
 SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions)
-# bytes of scratch buffers kept between frames (_ScratchPool): about 300 bytes a
-# scanned triangle with its vertices, so that a 2M-triangle mesh (1M scanned) keeps its own
+# bytes of scratch buffers kept between frames (_ScratchPool): enough for a
+# 2M-triangle mesh's (and for the record pipeline's, about 300 bytes a scanned triangle)
 SCRATCH_KEEP = 320 << 20
 
 # Columns of a triangle's float64 setup record (setup_triangles).
@@ -258,55 +265,290 @@ def fill_bins(lo, hi, ints, band_start, items):
 
 
 @_jit
-def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints, tri_face, n_simple, piece_bary,
-               face_material, width, height, face_id, material_id, depth, want_bary, bary,
-               best_depth, best_face, best_tri):
-    """Rasterize bands start, start + stride, ... into the G-buffer arrays
-    (triangles at most small_box pixels wide test each pixel of their box):
+def project_window(lo, hi, vertices, projection, width, height, codes, win):
+    """project_vertices without the clip-space store: vertices lo..hi-1 of
+    vertices (V, 3) float64 (eye space) to outcodes codes (V,) uint8 and
+    window coordinates win (V, 4) float64 (fixed-point X, Y; 1 / w; NDC z),
+    the same operations in the same order (raster._clip_space,
+    _frustum_codes, _project)."""
+    half_w = 0.5 * width
+    half_h = 0.5 * height
+    p = projection
+    for v in range(lo, hi):
+        ex = vertices[v, 0]
+        ey = vertices[v, 1]
+        ez = vertices[v, 2]
+        x = ((ex * p[0, 0] + ey * p[0, 1]) + ez * p[0, 2]) + p[0, 3]
+        y = ((ex * p[1, 0] + ey * p[1, 1]) + ez * p[1, 2]) + p[1, 3]
+        z = ((ex * p[2, 0] + ey * p[2, 1]) + ez * p[2, 2]) + p[2, 3]
+        w = ((ex * p[3, 0] + ey * p[3, 1]) + ez * p[3, 2]) + p[3, 3]
+        limit = GUARD_BAND * w
+        code = 0
+        if x > w:
+            code |= OUT_RIGHT
+        if x < -w:
+            code |= OUT_LEFT
+        if y > w:
+            code |= OUT_TOP
+        if y < -w:
+            code |= OUT_BOTTOM
+        if z > w:
+            code |= OUT_FAR
+        if z < -w:
+            code |= OUT_NEAR
+        if abs(x) > limit or abs(y) > limit:
+            code |= OUT_GUARD
+        codes[v] = code
+        inv_w = 1.0 / w
+        win[v, 0] = np.rint((x * inv_w + 1.0) * half_w * SUBPIXEL)
+        win[v, 1] = np.rint((1.0 - y * inv_w) * half_h * SUBPIXEL)
+        win[v, 2] = inv_w
+        win[v, 3] = z * inv_w
+
+
+@_jit
+def clip_space(lo, hi, vertices, projection, clip):
+    """Clip-space positions clip (V, 4) float64 of vertices lo..hi-1 of
+    vertices (V, 3) float64, as project_vertices computes them."""
+    for v in range(lo, hi):
+        ex = vertices[v, 0]
+        ey = vertices[v, 1]
+        ez = vertices[v, 2]
+        for r in range(4):
+            clip[v, r] = ((ex * projection[r, 0] + ey * projection[r, 1]) + ez * projection[r, 2]) + projection[r, 3]
+
+
+@numba.njit(inline="always")
+def _band_range(X0, X1, X2, Y0, Y1, Y2, width, height, band_shift):
+    """The first and last band that a triangle's pixel box reaches (the box
+    and emptiness of setup_triangles); last < first for none.  A triangle's
+    rows that can hold pixels lie in its box, so binning by the box loses
+    none (the scan finds the exact rows)."""
+    half = SUBPIXEL // 2
+    area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
+    x0 = max(_ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0.0)
+    x1 = min(_floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1.0)
+    y0 = max(_ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0.0)
+    y1 = min(_floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1.0)
+    if area == 0 or x1 < x0 or y1 < y0:
+        return 0, -1
+    return int(y0) >> band_shift, int(y1) >> band_shift
+
+
+@_jit
+def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, band_shift, bands, band_counts,
+              clipped):
+    """Faces lo..hi-1 of faces (F, 3) int32, by their vertices' outcodes
+    codes (V,) uint8 (raster._classify) and window coordinates win (V, 4):
+    those to scan as they are get the first and last band their box reaches
+    in bands[f] (F,) int64 (first | last << 32) and count in band_counts
+    (B,) int64; the others get -1 there: hidden (hidden[f] (F,) bool, when
+    skip_hidden), outside the view volume, empty, or to be clipped first.
+    Those to clip go to clipped[lo:lo + n] (F,) int32, ascending; returns n."""
+    n_clipped = 0
+    for f in range(lo, hi):
+        bands[f] = -1
+        if skip_hidden and hidden[f]:
+            continue
+        v0 = faces[f, 0]
+        v1 = faces[f, 1]
+        v2 = faces[f, 2]
+        c0 = codes[v0]
+        c1 = codes[v1]
+        c2 = codes[v2]
+        if (c0 & c1 & c2 & OUT_VOLUME) != 0:
+            continue
+        if ((c0 | c1 | c2) & (OUT_NEAR | OUT_GUARD)) != 0:
+            clipped[lo + n_clipped] = f
+            n_clipped += 1
+            continue
+        b0, b1 = _band_range(win[v0, 0], win[v1, 0], win[v2, 0], win[v0, 1], win[v1, 1], win[v2, 1],
+                             width, height, band_shift)
+        if b1 < b0:
+            continue
+        bands[f] = b0 | (b1 << 32)
+        for b in range(b0, b1 + 1):
+            band_counts[b] += 1
+    return n_clipped
+
+
+@_jit
+def bin_pieces(piece_x, piece_y, width, height, band_shift, bands, band_counts):
+    """bin_faces for the clipped pieces: corners piece_x, piece_y (Q, 3)
+    float64 window coordinates; bands (Q,) int64, band_counts (B,) int64."""
+    for p in range(piece_x.shape[0]):
+        b0, b1 = _band_range(piece_x[p, 0], piece_x[p, 1], piece_x[p, 2], piece_y[p, 0], piece_y[p, 1],
+                             piece_y[p, 2], width, height, band_shift)
+        if b1 < b0:
+            bands[p] = -1
+            continue
+        bands[p] = b0 | (b1 << 32)
+        for b in range(b0, b1 + 1):
+            band_counts[b] += 1
+
+
+@_jit
+def fill_band_items(lo, hi, bands, first_id, band_start, items):
+    """Write entries lo..hi-1 of bands (bin_faces, bin_pieces) into the bands
+    they reach, as triangle first_id + i: band b's next slot is
+    items[band_start[b]] (band_start (B,) int64, advanced here)."""
+    for i in range(lo, hi):
+        r = bands[i]
+        if r < 0:
+            continue
+        for b in range(r & 0xFFFFFFFF, (r >> 32) + 1):
+            items[band_start[b]] = first_id + i
+            band_start[b] += 1
+
+
+@_jit
+def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, faces, win,
+               piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, width, height,
+               face_id, material_id, depth, want_bary, bary, best_depth, best_face, best_slot, coef, slot_tri):
+    """Rasterize bands start, start + stride, ... into the G-buffer arrays:
     face_id, material_id (H, W) int32, depth (H, W) float32 and, when
     want_bary, the barycentric planes bary (3, H, W) (float32 or float64).
     Every pixel of the bands is written (empty: -1, -1, 1, zeros).
-    Scratch: best_depth (float32), best_face, best_tri (int32), each of
-    2**band_shift * W entries.
 
-    Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_bins);
-    real, ints, tri_face: setup_triangles' records.  Triangles t >= n_simple
-    are clipped pieces whose corners have the original face's barycentrics
-    piece_bary[t - n_simple] (3, 3) float64."""
+    Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_band_items):
+    t < n_faces is face t, its corners' window coordinates win[faces[t]]
+    (win (V, 4) float64, faces (F, 3) int32); t >= n_faces is clipped piece
+    p = t - n_faces (piece_* (Q, 3) float64, piece_face (Q,) int32), whose
+    corners have the original face's barycentrics piece_bary[p] (3, 3).
+    Each triangle is set up here (setup_triangles' operations, in its
+    order) in every band it reaches, then scanned on the band's rows
+    (triangles at most small_box pixels wide test each pixel of their box).
+    Scratch, per band: best_depth (float32), best_face, best_slot (int32)
+    with 2**band_shift * W entries; coef (N, 12) float64 and slot_tri (N,)
+    int32 with N at least the band's triangle count: the barycentric
+    weights (E_i at pixel (0, 0), steps per pixel, 1 / (w_i A)) of the
+    band's triangles, for its winners."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
+    half = SUBPIXEL // 2
     for band in range(start, n_bands, stride):
         gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
         n_pix = (gy1 - gy0 + 1) * width
-        best_depth[:n_pix] = np.inf
-        best_face[:n_pix] = -1
-        best_tri[:n_pix] = -1
-        for j in range(offsets[band], offsets[band + 1]):
+        for k in range(n_pix):
+            best_depth[k] = np.inf
+            best_face[k] = -1
+        first_item = offsets[band]
+        for j in range(first_item, offsets[band + 1]):
             t = items[j]
-            x0 = ints[t, _X0]
-            y0 = ints[t, _Y0]
-            face = tri_face[t]
-            row_a = max(ints[t, _R0], gy0 - y0)
-            row_b = min(ints[t, _R0] + ints[t, _NR] - 1, gy1 - y0)
-            z0 = real[t, _Z0]
-            zx = real[t, _ZX]
-            zy = real[t, _ZY]
-            bw = ints[t, _BW]
-            last_col = bw - 1.0
+            slot = j - first_item
+            if t < n_faces:
+                face = t
+                v = faces[t, 0]
+                X0 = win[v, 0]
+                Y0 = win[v, 1]
+                w0 = win[v, 2]
+                d0 = win[v, 3]
+                v = faces[t, 1]
+                X1 = win[v, 0]
+                Y1 = win[v, 1]
+                w1 = win[v, 2]
+                d1 = win[v, 3]
+                v = faces[t, 2]
+                X2 = win[v, 0]
+                Y2 = win[v, 1]
+                w2 = win[v, 2]
+                d2 = win[v, 3]
+            else:
+                p = t - n_faces
+                face = piece_face[p]
+                X0 = piece_x[p, 0]
+                Y0 = piece_y[p, 0]
+                w0 = piece_inv_w[p, 0]
+                d0 = piece_z[p, 0]
+                X1 = piece_x[p, 1]
+                Y1 = piece_y[p, 1]
+                w1 = piece_inv_w[p, 1]
+                d1 = piece_z[p, 1]
+                X2 = piece_x[p, 2]
+                Y2 = piece_y[p, 2]
+                w2 = piece_inv_w[p, 2]
+                d2 = piece_z[p, 2]
+            # setup_triangles (raster._setup), in its order of operations: every fixed-point
+            # quantity is an integer below 2**53 (exact)
+            area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
+            sign = 1.0 if area > 0 else -1.0
+            bx0 = max(_ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0.0)
+            bx1 = min(_floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1.0)
+            by0 = max(_ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0.0)
+            by1 = min(_floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1.0)
+            if area == 0 or bx1 < bx0 or by1 < by0:
+                continue
+            ox = bx0 * SUBPIXEL + half
+            oy = by0 * SUBPIXEL + half
+            # edge i runs from corner (i + 1) % 3 to (i + 2) % 3; top-left rule
+            dx = (X2 - X1) * sign
+            dy = (Y2 - Y1) * sign
+            bias0 = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0
+            e0 = dy * (X1 - ox) - dx * (Y1 - oy) - bias0
+            sx0 = -dy * SUBPIXEL
+            sy0 = dx * SUBPIXEL
+            dx = (X0 - X2) * sign
+            dy = (Y0 - Y2) * sign
+            bias1 = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0
+            e1 = dy * (X2 - ox) - dx * (Y2 - oy) - bias1
+            sx1 = -dy * SUBPIXEL
+            sy1 = dx * SUBPIXEL
+            dx = (X1 - X0) * sign
+            dy = (Y1 - Y0) * sign
+            bias2 = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0
+            e2 = dy * (X0 - ox) - dx * (Y0 - oy) - bias2
+            sx2 = -dy * SUBPIXEL
+            sy2 = dx * SUBPIXEL
+            # raster._span_bounds: horizontal edges bound whole rows
+            first_row = 0.0
+            last_row = by1 - by0
+            if sx0 == 0:
+                if sy0 > 0:
+                    first_row = max(first_row, -_floor(e0 / sy0))
+                elif sy0 < 0:
+                    last_row = min(last_row, _floor(e0 / -sy0))
+            if sx1 == 0:
+                if sy1 > 0:
+                    first_row = max(first_row, -_floor(e1 / sy1))
+                elif sy1 < 0:
+                    last_row = min(last_row, _floor(e1 / -sy1))
+            if sx2 == 0:
+                if sy2 > 0:
+                    first_row = max(first_row, -_floor(e2 / sy2))
+                elif sy2 < 0:
+                    last_row = min(last_row, _floor(e2 / -sy2))
+            x0 = int(bx0)
+            y0 = int(by0)
+            row_a = max(int(first_row), gy0 - y0)
+            row_b = min(int(last_row), gy1 - y0)
+            if row_a > row_b:
+                continue
+            area = abs(area)
+            inv_area = 1.0 / area
+            # depth plane z = sum_i E_i z_i / A
+            z0 = ((e0 + bias0) * d0 + (e1 + bias1) * d1 + (e2 + bias2) * d2) * inv_area
+            zx = (sx0 * d0 + sx1 * d1 + sx2 * d2) * inv_area
+            zy = (sy0 * d0 + sy1 * d1 + sy2 * d2) * inv_area
+            # raster._barycentric_weights, for this band's winners
+            coef[slot, 0] = e0 + bias0 - sx0 * bx0 - sy0 * by0
+            coef[slot, 1] = e1 + bias1 - sx1 * bx0 - sy1 * by0
+            coef[slot, 2] = e2 + bias2 - sx2 * bx0 - sy2 * by0
+            coef[slot, 3] = sx0
+            coef[slot, 4] = sx1
+            coef[slot, 5] = sx2
+            coef[slot, 6] = sy0
+            coef[slot, 7] = sy1
+            coef[slot, 8] = sy2
+            coef[slot, 9] = w0 / area
+            coef[slot, 10] = w1 / area
+            coef[slot, 11] = w2 / area
+            slot_tri[slot] = t
+            bw = int(bx1 - bx0 + 1)
             if bw <= small_box:
                 # Narrow boxes: every pixel's edge functions, exactly (integers below 2**53).  A
                 # pixel is covered iff E_i >= 0 for all i, which is the span raster._spans makes
                 # (the depth along it still starts at its first pixel, as there).
-                e0 = real[t, _E0]
-                e1 = real[t, _E0 + 1]
-                e2 = real[t, _E0 + 2]
-                sx0 = real[t, _SX]
-                sx1 = real[t, _SX + 1]
-                sx2 = real[t, _SX + 2]
-                sy0 = real[t, _SY]
-                sy1 = real[t, _SY + 1]
-                sy2 = real[t, _SY + 2]
                 for row in range(row_a, row_b + 1):
                     row_f = float(row)
                     n0 = e0 + sy0 * row_f
@@ -329,25 +571,36 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
                             if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
                                 best_depth[k] = dz
                                 best_face[k] = face
-                                best_tri[k] = t
+                                best_slot[k] = slot
                 continue
+            last_col = bw - 1.0
             for row in range(row_a, row_b + 1):
                 # raster._spans: the covered local columns of this row, exactly
                 row_f = float(row)
                 lo = 0.0
                 hi = last_col
-                for i in range(3):
-                    sx = real[t, _SX + i]
-                    if sx != 0:
-                        f = _floor((real[t, _E0 + i] + real[t, _SY + i] * row_f) / abs(sx))
-                        if sx > 0:
-                            lo = max(lo, -f)
-                        else:
-                            hi = min(hi, f)
+                if sx0 != 0:
+                    f = _floor((e0 + sy0 * row_f) / abs(sx0))
+                    if sx0 > 0:
+                        lo = max(lo, -f)
+                    else:
+                        hi = min(hi, f)
+                if sx1 != 0:
+                    f = _floor((e1 + sy1 * row_f) / abs(sx1))
+                    if sx1 > 0:
+                        lo = max(lo, -f)
+                    else:
+                        hi = min(hi, f)
+                if sx2 != 0:
+                    f = _floor((e2 + sy2 * row_f) / abs(sx2))
+                    if sx2 > 0:
+                        lo = max(lo, -f)
+                    else:
+                        hi = min(hi, f)
                 if lo > hi:
                     continue
                 # raster._fragments: depth at the span's first pixel, then along it
-                z_first = (z0 + zy * float(row)) + zx * lo
+                z_first = (z0 + zy * row_f) + zx * lo
                 first = int(lo)
                 base = (y0 + row - gy0) * width + x0
                 for c in range(first, int(hi) + 1):
@@ -359,37 +612,39 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, real, ints,
                         if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
                             best_depth[k] = dz
                             best_face[k] = face
-                            best_tri[k] = t
+                            best_slot[k] = slot
         for y in range(gy0, gy1 + 1):
             k0 = (y - gy0) * width
             for x in range(width):
                 face_id[y, x] = best_face[k0 + x]                   # -1 where empty
                 depth[y, x] = min(best_depth[k0 + x], np.float32(1.0))   # inf where empty
+            py = float(y)
             for x in range(width):
-                t = best_tri[k0 + x]
-                if t < 0:
+                face = best_face[k0 + x]
+                if face < 0:
                     material_id[y, x] = -1
                     if want_bary:
-                        for i in range(3):
-                            bary[i, y, x] = 0.0
+                        bary[0, y, x] = 0.0
+                        bary[1, y, x] = 0.0
+                        bary[2, y, x] = 0.0
                     continue
-                face = best_face[k0 + x]
                 material_id[y, x] = face_material[face]
                 if not want_bary:
                     continue
                 # raster._write_winners: perspective-correct barycentrics, mapped to the original face
+                s = best_slot[k0 + x]
                 px = float(x)
-                py = float(y)
-                q0 = ((real[t, _EIMG] + real[t, _SX] * px) + real[t, _SY] * py) * real[t, _QS]
-                q1 = ((real[t, _EIMG + 1] + real[t, _SX + 1] * px) + real[t, _SY + 1] * py) * real[t, _QS + 1]
-                q2 = ((real[t, _EIMG + 2] + real[t, _SX + 2] * px) + real[t, _SY + 2] * py) * real[t, _QS + 2]
+                q0 = ((coef[s, 0] + coef[s, 3] * px) + coef[s, 6] * py) * coef[s, 9]
+                q1 = ((coef[s, 1] + coef[s, 4] * px) + coef[s, 7] * py) * coef[s, 10]
+                q2 = ((coef[s, 2] + coef[s, 5] * px) + coef[s, 8] * py) * coef[s, 11]
                 total = (q0 + q1) + q2
                 b0 = q0 / total
                 b1 = q1 / total
                 b2 = q2 / total
-                if t >= n_simple:
+                t = slot_tri[s]
+                if t >= n_faces:
                     # np.einsum("ni,nij->nj"): a sum from zero, corner by corner
-                    p = t - n_simple
+                    p = t - n_faces
                     c0 = ((0.0 + b0 * piece_bary[p, 0, 0]) + b1 * piece_bary[p, 1, 0]) + b2 * piece_bary[p, 2, 0]
                     c1 = ((0.0 + b0 * piece_bary[p, 0, 1]) + b1 * piece_bary[p, 1, 1]) + b2 * piece_bary[p, 2, 1]
                     c2 = ((0.0 + b0 * piece_bary[p, 0, 2]) + b1 * piece_bary[p, 1, 2]) + b2 * piece_bary[p, 2, 2]
@@ -517,42 +772,48 @@ def _scratch(buffers: list, specs) -> list:
 def _scan(vertices, projection, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes,
           map_tasks, n_tasks, buffers):
     n_vertices = vertices.shape[0]
-    clip, codes, *window = _scratch(buffers, [((n_vertices, 4), np.float64), ((n_vertices,), np.uint8)]
-                                    + [((n_vertices,), np.float64)] * 4)
-    window = tuple(window)
-    map_tasks(lambda r: project_vertices(*r, vertices, projection, clip, width, height, codes, *window),
+    n_faces = faces.shape[0]
+    codes, win, bands, clipped = _scratch(buffers, [((n_vertices,), np.uint8), ((n_vertices, 4), np.float64),
+                                                    ((n_faces,), np.int64), ((n_faces,), np.int32)])
+    map_tasks(lambda r: project_window(*r, vertices, projection, width, height, codes, win),
               _ranges(n_vertices, n_tasks))
-    simple, clipped = _scratch(buffers, [((faces.shape[0],), np.int32)] * 2)
-    n_simple, n_clipped = classify_faces(faces, codes, np.zeros(1, np.bool_) if hidden is None else hidden,
-                                         hidden is not None, simple, clipped)
-    simple, clipped = simple[:n_simple], clipped[:n_clipped]
-    (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clip, clipped)
-
-    n_simple = simple.shape[0]
-    n_tri = n_simple + piece_face.shape[0]
-    real, ints, tri_face = _scratch(buffers, [((n_tri, N_REAL), np.float64), ((n_tri, N_INT), np.int64),
-                                              ((n_tri,), np.int32)])
     shift = BAND_SHIFT
     n_bands = (height + (1 << shift) - 1) >> shift
-    ranges = _ranges(n_tri, n_tasks)
-    counts = np.zeros((len(ranges), n_bands), np.int64)      # per task and band: triangles
-    args = (*window, faces, simple, piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height, shift,
-            real, ints, tri_face)
-    map_tasks(lambda k: setup_triangles(*ranges[k], *args, counts[k], np.empty((5, 3))), range(len(ranges)))
+    ranges = _ranges(n_faces, n_tasks)
+    counts = np.zeros((len(ranges) + 1, n_bands), np.int64)     # per task and band: triangles; last: the pieces
+    hidden_or_none = np.zeros(1, np.bool_) if hidden is None else hidden
+    n_clipped = map_tasks(lambda k: bin_faces(*ranges[k], faces, codes, hidden_or_none, hidden is not None, win,
+                                              width, height, shift, bands, counts[k], clipped), range(len(ranges)))
+    if sum(n_clipped):
+        clipped = np.concatenate([clipped[lo:lo + n] for (lo, _), n in zip(ranges, n_clipped)])
+        clip, = _scratch(buffers, [((n_vertices, 4), np.float64)])
+        map_tasks(lambda r: clip_space(*r, vertices, projection, clip), _ranges(n_vertices, n_tasks))
+        (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clip, clipped)
+    else:
+        piece_x = piece_y = piece_inv_w = piece_z = np.zeros((0, 3))
+        piece_face, piece_bary = np.zeros(0, np.int32), np.zeros((0, 3, 3))
+    piece_bands = np.empty(piece_face.shape[0], np.int64)
+    bin_pieces(piece_x, piece_y, width, height, shift, piece_bands, counts[-1])
     # where each task's triangles go in each band: bands in order, tasks in order within a band
+    # (faces ascending, then the pieces: the order the numpy code scans them in)
+    per_band = counts.sum(axis=0)
     offsets = np.zeros(n_bands + 1, np.int64)
-    np.cumsum(counts.sum(axis=0), out=offsets[1:])
+    np.cumsum(per_band, out=offsets[1:])
     starts = offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
     items, = _scratch(buffers, [((int(offsets[-1]),), np.int32)])
-    map_tasks(lambda k: fill_bins(*ranges[k], ints, starts[k], items), range(len(ranges)))
+    map_tasks(lambda k: fill_band_items(*ranges[k], bands, 0, starts[k], items), range(len(ranges)))
+    fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, starts[-1], items)
 
     bary = out["bary"]
     stride = max(1, min(n_tasks, n_bands))
+    most = max(int(per_band.max(initial=0)), 1)
+    scratch = [_scratch(buffers, [((width << shift,), np.float32), ((width << shift,), np.int32),
+                                  ((width << shift,), np.int32), ((most, 12), np.float64), ((most,), np.int32)])
+               for _ in range(stride)]
     map_tasks(lambda start: scan_bands(
-        start, stride, shift, SMALL_BOX, offsets, items, real, ints, tri_face, n_simple, piece_bary, face_material,
-        width, height, out["face_id"], out["material_id"], out["depth"],
-        bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary,
-        np.empty(width << shift, np.float32), np.empty(width << shift, np.int32), np.empty(width << shift, np.int32)),
+        start, stride, shift, SMALL_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
+        piece_z, piece_face, piece_bary, face_material, width, height, out["face_id"], out["material_id"],
+        out["depth"], bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary, *scratch[start]),
         range(stride))
     if out["position"] is not None:
         map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],
