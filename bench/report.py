@@ -186,8 +186,14 @@ def targets(data) -> list:
         cold = rs.get("startup_cold", {})
         if "process_start_to_first_frame_s" in cold:
             out.append(("issue 12: first frame of a fresh install (empty PoCL and numba caches), from process start",
-                        f"{cold['process_start_to_first_frame_s']:.2f} s", "≤ 3 s",
-                        cold["process_start_to_first_frame_s"] <= 3))
+                        f"{cold['process_start_to_first_frame_s']:.2f} s"
+                        + (f" (raster by {cold['first_frame_rasterizer']})" if cold.get("first_frame_rasterizer")
+                           else ""), "≤ 3 s", cold["process_start_to_first_frame_s"] <= 3))
+            if "process_start_to_compiled_raster_s" in cold:
+                out.append(("issue 12: fresh install, process start until frames use the compiled rasterizer",
+                            f"{cold['process_start_to_compiled_raster_s']:.2f} s "
+                            f"({cold['frames_before_compiled_raster']} frames by numpy meanwhile)", "documented",
+                            None))
         warm = rs.get("startup_warm_cache", {})
         if "process_start_to_first_frame_s" in warm:
             out.append(("issue 12: first frame of a later process (caches filled), from process start",
@@ -733,6 +739,13 @@ def device_section(data, base: Path = HERE) -> str:
                 if "numba_loaded_by_first_frame" in s:
                     numba_txt = (f"; numba {s['numba']} in use" if s["numba_loaded_by_first_frame"]
                                  else "; numba not loaded by clshade")
+                if s.get("first_frame_rasterizer"):
+                    raster_txt += f" by {s['first_frame_rasterizer']}"
+                if "process_start_to_compiled_raster_s" in s:
+                    numba_txt += (f"; compiled rasterizer in use {s['process_start_to_compiled_raster_s']:.2f} s "
+                                  f"after process start ({s['frames_before_compiled_raster']} frames by numpy "
+                                  f"before it), its frame {s['compiled_raster_frame_s'] * 1e3:.1f} ms (raster "
+                                  f"{s['compiled_raster_frame_raster_s'] * 1e3:.1f} ms)")
                 md.append(f"- start-up, {label}: import {s['import_s']:.2f} s, Renderer() {s['renderer_s']:.2f} s, "
                           f"first 640x360 Phong frame {s['first_frame_s']:.2f} s (build {s['first_frame_build_s']:.2f} s"
                           f"{raster_txt}), process start to first frame "

@@ -85,10 +85,13 @@ class GBuffer:
     use: Gouraud and flat shading do not read them, and per-pixel shading
     interpolates on the device.  The barycentric planes may be left to
     `barycentrics` (a callable returning them) in the same way: flat shading
-    reads only face ids.  dtype: the planes' float type."""
+    reads only face ids.  dtype: the planes' float type.  rasterizer: the
+    backend that made it ("numba", "numpy"; "" when not made by rasterize):
+    a "numba" call rasterizes with numpy while the compiled kernels are
+    still compiling (the same G-buffer, bit for bit)."""
 
     def __init__(self, face_id, material_id, depth, position_planes=None, normal_planes=None,
-                 bary_planes=None, *, interpolate=None, barycentrics=None, dtype=None):
+                 bary_planes=None, *, interpolate=None, barycentrics=None, dtype=None, rasterizer: str = ""):
         if bary_planes is None and barycentrics is None:
             raise TypeError("GBuffer: give bary_planes, or barycentrics")
         if (position_planes is None) != (normal_planes is None) or (position_planes is None and interpolate is None):
@@ -103,6 +106,7 @@ class GBuffer:
         self._barycentrics = barycentrics
         self._attributes = None if position_planes is None else (position_planes, normal_planes)
         self._interpolate = interpolate
+        self.rasterizer = rasterizer
         self._lock = threading.RLock()          # the attributes' interpolation reads bary_planes
 
     @property
@@ -677,7 +681,9 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     attributes) to the first use too, which rasterizes again: the G-buffer
     is deterministic, so they are the planes this call would have made.
     backend: "numba" (the default: clshade.raster_compiled, compiled once and
-    cached on disk; where numba cannot be used, one warning and "numpy") or
+    cached on disk, on a thread of its own: until it is ready, "numpy"; where
+    numba cannot be used, one warning and "numpy"; GBuffer.rasterizer says
+    which made it) or
     "numpy" (this module's vectorised code, the readable reference).  Both
     give the same G-buffer, bit for bit.
     arrays: where the G-buffer's arrays come from (None: clshade.arrays.DEFAULT):
@@ -741,7 +747,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     gb = GBuffer(face_id=face_id, material_id=out["material_id"].reshape(height, width),
                  depth=depth.reshape(height, width), position_planes=planes[0],
                  normal_planes=planes[1], bary_planes=planes[2], dtype=dtype, barycentrics=later_bary,
-                 interpolate=None if attributes else _LaterAttributes(geometry, threads))
+                 interpolate=None if attributes else _LaterAttributes(geometry, threads), rasterizer="numpy")
     if not attributes:
         gb._interpolate.gbuffer = weakref.ref(gb)
     return gb
@@ -765,34 +771,96 @@ class _LaterAttributes:
         return interpolate_attributes(self.geometry, gb.face_id, gb.bary_planes, self.threads)
 
 
-# The compiled back end per planes' dtype name: clshade.raster_compiled once
-# its kernels compiled (or loaded from numba's cache), None where they cannot.
+# The compiled back end per (planes' dtype name, attributes): clshade.raster_compiled
+# once its kernels are compiled (or loaded from numba's cache), None where they
+# cannot be, or a _Compiling while a thread compiles them.
 _COMPILED: dict = {}
 _COMPILED_LOCK = threading.Lock()
 _FALLBACK_WARNED = False
+# How long the call that starts the kernels' compilation waits for them where
+# numba's on-disk cache holds them (a load: a few tenths of a second) before it
+# rasterizes with numpy instead; a compilation from scratch (seconds) is not
+# waited for.  None: wait for either, whatever it takes.
+COMPILE_WAIT_S: float | None = 2.0
+
+
+class _Compiling:
+    """A compilation of the compiled back end's kernels in progress, on a
+    thread of its own: `done` is set once `module` (the ready module, or
+    None) and `error` (why not) are."""
+
+    def __init__(self):
+        self.done = threading.Event()
+        self.module = None
+        self.error: Exception | None = None
+
+    def run(self, compiled, dtype, attributes: bool) -> None:
+        try:
+            _warm_up(compiled, dtype, attributes)
+            self.module = compiled
+        except Exception as exc:        # numba's errors, or a cache it cannot write or read
+            self.error = exc
+        finally:
+            self.done.set()
 
 
 def _compiled_backend(dtype, attributes: bool = False):
     """clshade.raster_compiled with its kernels ready for planes of dtype,
-    with or without the position and normal planes (compiled on first use,
-    by rasterizing one triangle), or None after one warning (per process)
-    where numba cannot be imported or cannot compile."""
-    global _FALLBACK_WARNED
+    with or without the position and normal planes, or None: while they
+    compile, and after one warning (per process) where numba cannot be
+    imported or cannot compile.
+
+    The kernels compile on a thread of their own (a fresh install takes
+    seconds; a later process loads numba's cache), started by the first
+    call for them, which waits up to COMPILE_WAIT_S for a load from the
+    cache and not at all for a compilation; until they are ready, rasterize
+    uses the numpy code, which gives the same G-buffer bit for bit.
+    The thread is not a daemon: a program that ends sooner still leaves the
+    cache filled for the next one."""
     key = (np.dtype(dtype).name, attributes)
+    wait = 0.0
     with _COMPILED_LOCK:
-        if key not in _COMPILED:
+        state = _COMPILED.get(key, _Compiling)
+        if state is _Compiling:                 # not started yet
             try:
-                from . import raster_compiled
-                _warm_up(raster_compiled, dtype, attributes)
-                _COMPILED[key] = raster_compiled
-            except Exception as exc:    # ImportError, numba's errors, or a cache it cannot write or read
+                from . import raster_compiled       # numba missing, or nowhere to cache: raised here
+            except Exception as exc:
                 _COMPILED[key] = None
-                if not _FALLBACK_WARNED:
-                    _FALLBACK_WARNED = True
-                    warnings.warn(f"clshade.raster: the compiled rasterizer cannot be used "
-                                  f"({type(exc).__name__}: {exc}); using backend=\"numpy\" instead",
-                                  RuntimeWarning, stacklevel=3)
-        return _COMPILED[key]
+                _warn_fallback(exc)
+                return None
+            state = _COMPILED[key] = _Compiling()
+            threading.Thread(target=state.run, args=(raster_compiled, dtype, attributes),
+                             name="clshade-raster-compile").start()
+            wait = COMPILE_WAIT_S if COMPILE_WAIT_S is None or _in_numba_cache(raster_compiled) else 0.0
+    if not isinstance(state, _Compiling):
+        return state
+    if not state.done.wait(wait):
+        return None                             # still compiling: the numpy code this time
+    with _COMPILED_LOCK:
+        if _COMPILED.get(key) is state:
+            _COMPILED[key] = state.module
+            if state.module is None:
+                _warn_fallback(state.error)
+    return state.module
+
+
+def _in_numba_cache(compiled) -> bool:
+    """Whether numba's on-disk cache holds the scan kernel of this source (its
+    index, which numba keeps per source file and function); False where numba
+    keeps it otherwise (this reads numba's own record)."""
+    try:
+        return bool(compiled.scan_bands._cache._cache_file._load_index())
+    except Exception:
+        return False
+
+
+def _warn_fallback(exc: Exception) -> None:
+    global _FALLBACK_WARNED
+    if not _FALLBACK_WARNED:
+        _FALLBACK_WARNED = True
+        warnings.warn(f"clshade.raster: the compiled rasterizer cannot be used "
+                      f"({type(exc).__name__}: {exc}); using backend=\"numpy\" instead",
+                      RuntimeWarning, stacklevel=4)
 
 
 def _warm_up(compiled, dtype, attributes: bool) -> None:
@@ -837,7 +905,7 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
     gb = GBuffer(face_id=out["face_id"], material_id=out["material_id"], depth=out["depth"],
                  position_planes=out["position"], normal_planes=out["normal"], bary_planes=out["bary"],
                  dtype=dtype, barycentrics=later_bary,
-                 interpolate=None if attributes else _LaterAttributes(geometry, threads))
+                 interpolate=None if attributes else _LaterAttributes(geometry, threads), rasterizer="numba")
     if not attributes:
         gb._interpolate.gbuffer = weakref.ref(gb)
     return gb

@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 
 import clshade
-from clshade import shapes
+from clshade import raster, shapes
+
+# The compiled rasterizer compiles on a thread of its own, and rasterize uses
+# the numpy code until it is ready; the suite waits for it instead, so that a
+# "numba" G-buffer is the compiled one (test_raster_compiled.py tests the wait).
+raster.COMPILE_WAIT_S = None
 
 FLOAT_TOL = 1e-5
 FAST_TOL = 5e-5

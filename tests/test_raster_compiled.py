@@ -40,6 +40,7 @@ def both_backends(scene, w, h, dtype=np.float32, cull_hidden=True, **kw):
     proj = scene.camera.projection_matrix(w / h)
     ref = rasterize(geom, proj, w, h, dtype=dtype, backend="numpy", **kw)
     got = rasterize(geom, proj, w, h, dtype=dtype, backend="numba", **kw)
+    assert (ref.rasterizer, got.rasterizer) == ("numpy", "numba")
     assert_bitwise_equal(ref, got)
     return ref, got
 
@@ -327,6 +328,43 @@ def run_python(code: str, env: dict, cwd) -> str:
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     return result.stdout
+
+
+WHILE_COMPILING = """
+import os, sys, time, numpy as np
+import clshade
+from clshade import shapes
+from clshade.geometry import eye_space_geometry
+from clshade.raster import rasterize
+scene = clshade.Scene([clshade.Object(shapes.torus())], [], clshade.Camera.look_at((0, 1, 4), (0, 0, 0), (0, 1, 0)))
+geom = eye_space_geometry(scene)
+proj = scene.camera.projection_matrix(1.0)
+ref = rasterize(geom, proj, 48, 48, backend="numpy")
+same = lambda gb: all(np.array_equal(getattr(gb, f), getattr(ref, f))
+                      for f in ("face_id", "material_id", "depth", "bary_planes", "position_planes"))
+made = [rasterize(geom, proj, 48, 48)]
+t0 = time.perf_counter()
+while made[-1].rasterizer != "numba" and time.perf_counter() - t0 < 240:
+    time.sleep(0.05)
+    made.append(rasterize(geom, proj, 48, 48))
+print("FIRST", made[0].rasterizer, "LAST", made[-1].rasterizer, "SAME", all(same(gb) for gb in made))
+"""
+
+
+def test_frames_use_numpy_while_the_kernels_compile(tmp_path):
+    # A fresh install (an empty numba cache): the first call does not wait for
+    # the compilation (seconds) but rasterizes with numpy, the same G-buffer;
+    # later calls use the compiled kernels once they are ready, and the
+    # compilation fills the cache even where the program ends first.
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    out = run_python(WHILE_COMPILING, env, tmp_path)
+    assert "FIRST numpy LAST numba SAME True" in out, out
+    assert list((tmp_path / "cache").rglob("*.nbi")), "nothing cached"
+    quick = WHILE_COMPILING.replace("made = [rasterize(geom, proj, 48, 48)]",
+                                    "made = [rasterize(geom, proj, 48, 48)]; sys.exit(0)")
+    cache = tmp_path / "cache2"
+    run_python(quick, dict(os.environ, NUMBA_CACHE_DIR=str(cache)), tmp_path)
+    assert list(cache.rglob("*.nbi")), "a program that ended during the compilation left no cache"
 
 
 def test_falls_back_when_numba_cannot_be_imported(tmp_path):

@@ -11,8 +11,12 @@ start-up: a fresh install, with empty caches: PoCL's kernel cache
           (POCL_CACHE_DIR) and numba's (NUMBA_CACHE_DIR) in new temporary
           folders, only to isolate the measurement from caches an earlier
           run filled; import, Renderer(), first Phong frame (its kernel build
-          and its raster time, numba's compilation included, reported by
-          the frame), then a first Gouraud frame (another variant); then a
+          and its raster time, reported by the frame, with the rasterizer
+          that made it: numba compiles on a thread of its own, and frames use
+          the numpy rasterizer until it is ready), then a first Gouraud frame
+          (another variant), then frames until one is rasterized by numba
+          (the time from process start until then is the compilation's cost
+          to a program, and the frame after it is timed); then a
           second process on the now filled caches (what every later program
           start sees); and in-process, the build time of a variant already
           built (0 by the cache).  Where numba is absent or clshade does not
@@ -88,6 +92,16 @@ again = r.render(scene, 640, 360, shading="phong")
 t3 = time.perf_counter()
 other = r.render(scene, 640, 360, shading="gouraud")
 t_other = time.perf_counter() - t3
+# The compiled rasterizer compiles on a thread of its own (a fresh install)
+# while frames use the numpy one: Phong frames until one is rasterized by it,
+# then one more, timed.
+frames_before = 0
+last = again
+while getattr(last.gbuffer, "rasterizer", "numba") != "numba" and time.perf_counter() - t0 < 120:
+    last = r.render(scene, 640, 360, shading="phong")
+    frames_before += 1
+t_ready = time.perf_counter() - t0
+ready = r.render(scene, 640, 360, shading="phong")
 numba = sys.modules.get("numba")
 print(json.dumps({"import_s": t_import, "renderer_s": t_renderer, "first_frame_s": t_first,
                   "first_frame_build_s": first.timings["build"], "first_frame_raster_s": first.timings["raster"],
@@ -97,7 +111,14 @@ print(json.dumps({"import_s": t_import, "renderer_s": t_renderer, "first_frame_s
                   "second_frame_s": again.timings["total"],
                   "second_frame_build_s": again.timings["build"],
                   "other_variant_frame_s": t_other, "other_variant_build_s": other.timings["build"],
-                  "process_start_to_first_frame_s": t_import + t_renderer + t_first}))
+                  "process_start_to_first_frame_s": t_import + t_renderer + t_first,
+                  "first_frame_rasterizer": getattr(first.gbuffer, "rasterizer", None),
+                  "second_frame_rasterizer": getattr(again.gbuffer, "rasterizer", None),
+                  "frames_before_compiled_raster": frames_before,
+                  "process_start_to_compiled_raster_s": t_ready,
+                  "compiled_raster_frame_s": ready.timings["total"],
+                  "compiled_raster_frame_raster_s": ready.timings["raster"],
+                  "compiled_raster_frame_rasterizer": getattr(ready.gbuffer, "rasterizer", None)}))
 """
 
 
