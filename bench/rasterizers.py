@@ -15,6 +15,9 @@ from __future__ import annotations
 
 import functools
 import inspect
+import time
+
+import numpy as np
 
 import clshade
 from clshade import raster
@@ -49,10 +52,37 @@ def raster_backends() -> tuple:
     for name in CANDIDATES:
         try:
             raster.rasterize(geom, proj, 16, 16, backend=name)
-            ok.append(name)
+            why_not = _ready(name, geom, proj)
         except Exception as exc:          # numba not installed, backend refused: say why
-            missing[name] = f"{type(exc).__name__}: {exc}"
+            why_not = f"{type(exc).__name__}: {exc}"
+        if why_not:
+            missing[name] = why_not
+        else:
+            ok.append(name)
     return tuple(ok), missing
+
+
+READY_TIMEOUT_S = 600
+
+
+def _ready(name, geom, proj) -> str | None:
+    """None once `name` makes G-buffers itself in every configuration the
+    suites time (float and double planes, with and without the attributes
+    made on the host), or why not.  A compiled backend compiles on a thread
+    of its own while rasterize answers with numpy (GBuffer.rasterizer says
+    which made a G-buffer): timed calls must not be those."""
+    t0 = time.perf_counter()
+    for dtype in (np.float32, np.float64):
+        for attributes in (False, True):
+            while True:
+                gb = raster.rasterize(geom, proj, 16, 16, dtype=dtype, attributes=attributes, backend=name)
+                made_by = getattr(gb, "rasterizer", name) or name    # an older clshade does not say
+                if made_by == name:
+                    break
+                if time.perf_counter() - t0 > READY_TIMEOUT_S:
+                    return f"still rasterized by {made_by} after {READY_TIMEOUT_S} s"
+                time.sleep(0.05)
+    return None
 
 
 def default_backend() -> str:

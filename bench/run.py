@@ -92,6 +92,8 @@ def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "imag
     data.setdefault("suites", {})
     ctx = Context(renderer=renderer, device=device, quick=quick, env=env,
                   image_dir=images / slug)
+    from . import rasterizers
+    rasterizers.raster_backends()       # compiled backends ready before anything is timed
     print(f"== {env['device']} on {env['platform']} ({env['platform_version']}; driver "
           f"{env['driver_version']}), {'quick' if quick else 'full'} run", file=sys.stderr)
     for name in suites:
