@@ -523,15 +523,34 @@ def _thread_count(threads: int | None) -> int:
     return raster_threads() if threads is None else max(1, int(threads))
 
 
+# Thread pools kept between calls, per worker count (starting the threads of a
+# new pool costs about half a millisecond a call): {threads: (process id, pool)}.
+_POOLS: dict = {}
+_POOLS_LOCK = threading.Lock()
+_WORKER_PREFIX = "clshade-raster"
+
+
 @contextmanager
 def _pool(threads: int, tasks: int = 2):
     """A thread pool of `threads` workers while the block runs, or None where
-    it would not help (one thread, or fewer than two tasks)."""
+    it would not help (one thread, or fewer than two tasks).  The pool is
+    shared by every call (concurrent ones too: their tasks never wait on
+    other tasks), except from a task of that pool itself, which gets one of
+    its own (waiting on the shared one there could wait for ever), and after
+    a fork (the child has none of the parent's threads)."""
     if threads <= 1 or tasks <= 1:
         yield None
         return
-    with ThreadPoolExecutor(threads) as pool:
-        yield pool
+    if threading.current_thread().name.startswith(_WORKER_PREFIX):
+        with ThreadPoolExecutor(threads) as pool:
+            yield pool
+        return
+    with _POOLS_LOCK:
+        pid, pool = _POOLS.get(threads, (None, None))
+        if pid != os.getpid():
+            pool = ThreadPoolExecutor(threads, thread_name_prefix=_WORKER_PREFIX)
+            _POOLS[threads] = (os.getpid(), pool)
+    yield pool
 
 
 def _map(pool: ThreadPoolExecutor | None, fn, items) -> list:

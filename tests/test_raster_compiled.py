@@ -213,6 +213,23 @@ def test_concurrent_calls_from_several_threads():
         assert_bitwise_equal(refs[k % 4], got)
 
 
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here")
+def test_forked_child_rasterizes_with_threads():
+    # the thread pool kept between calls is the parent's: a forked child,
+    # which has none of its threads, makes its own (else it would wait for ever)
+    import multiprocessing
+    scene, w, h = scenes()["torus"]
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(w / h)
+    ref = rasterize(geom, proj, w, h, backend="numpy", threads=2)
+    rasterize(geom, proj, w, h, threads=2)
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        for backend in ("numpy", "numba"):
+            got = pool.apply_async(rasterize, (geom, proj, w, h), {"threads": 2, "backend": backend}).get(timeout=120)
+            assert_bitwise_equal(ref, got)
+
+
 def test_scratch_buffers_reused_across_sizes(monkeypatch):
     # kept scratch buffers serve later, smaller and larger frames: what a
     # buffer held before never shows in a G-buffer; no more than SCRATCH_KEEP is kept
