@@ -883,11 +883,14 @@ def _warn_fallback(exc: Exception) -> None:
 
 
 def _warm_up(compiled, dtype, attributes: bool) -> None:
-    """Compile (or load) the kernels for dtype planes: rasterize one
-    triangle through the same calls as a frame."""
-    geometry = SceneGeometry(vertices=np.array([[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.5, 0.0]]),
-                             vertex_normals=np.array([[0.0, 0.0, 1.0]] * 3), faces=np.array([[0, 1, 2]], np.int32),
-                             face_material=np.zeros(1, np.int32), vertex_material=np.zeros(3, np.int32),
+    """Compile (or load) the kernels for dtype planes: rasterize two
+    triangles through the same calls as a frame, one of them clipped by the
+    near plane (so that the clipping's kernels are ready too)."""
+    geometry = SceneGeometry(vertices=np.array([[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.5, 0.0],
+                                                [0.0, 0.5, -2.0]]),
+                             vertex_normals=np.array([[0.0, 0.0, 1.0]] * 4),
+                             faces=np.array([[0, 1, 2], [0, 1, 3]], np.int32),
+                             face_material=np.zeros(2, np.int32), vertex_material=np.zeros(4, np.int32),
                              materials=())
     _rasterize_compiled(compiled, geometry, np.eye(4), 4, 4, dtype, 1, attributes, True, _arrays.ArrayPool(0))
 
