@@ -280,16 +280,22 @@ class Renderer:
 
     def vector_width(self, n: int, precision: str, row: int | None = None) -> int:
         """Points per work-item (lighting.h's VW): the target's points_per_item
-        (8, explicit SIMD, on CPU devices whose OpenCL vectorisers give up on
-        the lighting loop; 1 on GPUs, which spread work-items over their
-        lanes themselves), but 1 for fewer than 8 points, for tiled shading
-        when rows (of length row) would split a work-item's pixels between
-        tiles, and for double precision (PoCL 3.0's double8 pow() returns
-        Inf and NaN)."""
+        (8 or 16, explicit SIMD, on CPU devices whose OpenCL vectorisers give
+        up on the lighting loop or do worse with it; 1 on GPUs, which spread
+        work-items over their lanes themselves).  Where that width does not
+        fit, 8 if it does (a target of 16), else 1: for fewer points than a
+        work-item's, for tiled shading when rows (of length row) would split
+        a work-item's pixels between tiles; and 1 for double precision
+        (PoCL 3.0's double8 pow() returns Inf and NaN)."""
         vw = self.target.points_per_item
-        if vw == 1 or n < vw or (row is not None and row % vw) or precision == "double":
+        if vw == 1 or precision == "double":
             return 1
-        return vw
+        # the target's width, then 8 (the other wide build every CPU target was
+        # measured with), never a width between the target's and 8 nor 4
+        for width in (vw, 8) if vw > 8 else (vw,):
+            if n >= width and (row is None or row % width == 0):
+                return width
+        return 1
 
     # -- public API --------------------------------------------------------
     def shade_points(self, positions, normals, material, lights, *, specular="blinn",

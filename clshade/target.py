@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from .errors import ValidationError
 
 #: Points per lighting work-item the kernels are written for (lighting.h's VW).
-POINTS_PER_ITEM = (1, 8)
+POINTS_PER_ITEM = (1, 4, 8, 16)
 #: Float power functions (see the module docstring).
 POWS = ("poly", "powr")
 #: Work-items a launch is rounded up to (whole work-groups of any size up to this divide it).
@@ -60,11 +60,12 @@ class Target:
     zero_copy: buffers wrap the host arrays (CL_MEM_USE_HOST_PTR) instead of
     copying (right for CPU devices, which work on host memory).
     fp64: the device runs double precision (precision='double').
-    points_per_item: 8 (explicit SIMD, float8; for devices whose vectoriser
-    gives up on the lighting loop) or 1 (scalar work-items, which the
-    device spreads over its lanes itself).  Small point sets, double
-    precision and tiled frames whose rows would split a work-item between
-    tiles use 1 regardless (Renderer.vector_width).
+    points_per_item: 4, 8 or 16 (explicit SIMD, float4/8/16; for CPU
+    devices whose vectoriser gives up on the lighting loop or does worse
+    with it than with explicit vectors) or 1 (scalar work-items, which the
+    device spreads over its lanes itself).  Small point sets and tiled
+    frames whose rows would split a work-item between tiles use 8 (a
+    target of 16) or 1 instead, double precision 1 (Renderer.vector_width).
     portable: OpenCL's own sqrt/fabs/vload/vstore (True) or the PoCL 3.0
     path of clang builtins and element loads (False).
     pow: "poly" (clshade's log2/exp2) or "powr" (OpenCL's powr) for float powers.
@@ -111,11 +112,14 @@ class Target:
             return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=8 if is_cpu else 1, portable=False,
                        name="pocl-cpu" if is_cpu else "pocl")
         if kind == "intel-cpu":
-            # Intel's CPU runtime, measured (docs/devices.md): explicit float8 is
-            # 4x faster than scalar work-items, which its vectoriser leaves
-            # scalar here; the portable path is 2.8x faster than the PoCL 3.0
-            # one; powr 2x slower than the polynomial; no work-group size helps
-            return cls(zero_copy=True, fp64=fp64, points_per_item=8, portable=True, pow="poly",
+            # Intel's CPU runtime, measured (docs/devices.md; bench/tuning.py
+            # measures it again on every bench run): 16 points per work-item
+            # (float16, 512-bit vectors on AVX-512 machines) light 8 lights in
+            # about 0.8x the time of 8 points and 0.7x that of scalar
+            # work-items (which it vectorises 16 wide itself); the portable
+            # path is about 3x faster than the PoCL 3.0 one at that width,
+            # powr about 1.4x slower than the polynomial; no work-group size helps
+            return cls(zero_copy=True, fp64=fp64, points_per_item=16, portable=True, pow="poly",
                        name="intel-cpu")
         if kind == "oclgrind":
             # a simulator: the portable path (it cannot link LLVM intrinsics),

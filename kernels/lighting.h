@@ -37,8 +37,9 @@
  *   SHADOWS            some light of the lights array casts shadows: its
  *                      diffuse and specular are scaled by a shadow-map lookup
  *                      (kernels/shadow.h; absent: not compiled at all)
- *   VW                 points per work-item: 1, or 8 for explicit SIMD (CPU
- *                      devices: PoCL's own vectoriser gives up on this kernel)
+ *   VW                 points per work-item: 1, or 4, 8 or 16 for explicit
+ *                      SIMD (CPU devices: PoCL's own vectoriser gives up on
+ *                      this kernel; Intel's does better with float16)
  * Device paths (clshade/target.py chooses them per device):
  *   CLSHADE_PORTABLE   OpenCL's own sqrt, fabs, vload/vstore; without it, the
  *                      PoCL 3.0 path: clang builtins and element loads, since
@@ -69,23 +70,34 @@
 #endif
 
 /* realv: VW points at once.  The model below is written once, in terms of
- * realv; with VW = 1 it is plain scalar code, with VW = 8 every operation is
- * an 8-wide SIMD operation (conditionals are selects, never branches).
- * Lights are uniform: their parameters are scalars, broadcast. */
+ * realv; with VW = 1 it is plain scalar code, with VW = 4, 8 or 16 every
+ * operation is a VW-wide SIMD operation (conditionals are selects, never
+ * branches).  Lights are uniform: their parameters are scalars, broadcast. */
+#define CLSHADE_CAT_(a, b) a##b
+#define CLSHADE_CAT(a, b) CLSHADE_CAT_(a, b)
 #if VW == 1
 typedef real realv;
 #define RV(x) ((real)(x))
-#elif VW == 8
+#elif VW == 4 || VW == 8 || VW == 16
 #ifdef CLSHADE_DOUBLE
-typedef double8 realv;
+typedef CLSHADE_CAT(double, VW) realv;
 #else
-typedef float8 realv;
-typedef int8 intv;
+typedef CLSHADE_CAT(float, VW) realv;
+typedef CLSHADE_CAT(int, VW) intv;
 #endif
 #define RV(x) ((realv)(x))
 #else
-#error "VW must be 1 or 8"
+#error "VW must be 1, 4, 8 or 16"
 #endif
+
+/* The VW lanes of a vector literal from a per-lane expression L(j, a)
+ * (j = 0 .. VW-1, a literal; a passed through): the element lists of the
+ * loads, gathers, per-lane builtins and masks, written once for every VW. */
+#define CLSHADE_LANES4(L, a) L(0, a), L(1, a), L(2, a), L(3, a)
+#define CLSHADE_LANES8(L, a) CLSHADE_LANES4(L, a), L(4, a), L(5, a), L(6, a), L(7, a)
+#define CLSHADE_LANES16(L, a) CLSHADE_LANES8(L, a), L(8, a), L(9, a), L(10, a), L(11, a), \
+                              L(12, a), L(13, a), L(14, a), L(15, a)
+#define CLSHADE_LANES(L, a) CLSHADE_CAT(CLSHADE_LANES, VW)(L, a)
 
 /* Everything is forced inline: no call may stay in the loop PoCL builds
  * around the work-items. */
@@ -104,12 +116,14 @@ typedef int8 intv;
 #if VW == 1
 #define LOADV(p, off) ((p)[off])
 #elif defined(CLSHADE_PORTABLE)
-#define LOADV(p, off) vload8(0, (p) + (off))
+#define LOADV(p, off) CLSHADE_CAT(vload, VW)(0, (p) + (off))
 #else
 #define LOADV(p, off) clshade_loadv((p) + (off))
 CLSHADE_INLINE realv clshade_loadv(__global const real *p)
 {
-    return (realv)(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]);
+#define CLSHADE_ELEMENT(j, q) q[j]
+    return (realv)(CLSHADE_LANES(CLSHADE_ELEMENT, p));
+#undef CLSHADE_ELEMENT
 }
 #endif
 
@@ -131,10 +145,27 @@ CLSHADE_INLINE realv clshade_loadv(__global const real *p)
 #define R_SQRT(x) R_SQRT1(x)
 #define R_FABS(x) R_FABS1(x)
 #else
-#define PER_LANE(f, v) ((realv)(f((v).s0), f((v).s1), f((v).s2), f((v).s3), \
-                                f((v).s4), f((v).s5), f((v).s6), f((v).s7)))
-CLSHADE_INLINE realv clshade_sqrtv(realv x) { return PER_LANE(R_SQRT1, x); }
-CLSHADE_INLINE realv clshade_fabsv(realv x) { return PER_LANE(R_FABS1, x); }
+/* lane j of a vector x, for literal j: x.s0 .. x.sf */
+#define CLSHADE_S0(x) (x).s0
+#define CLSHADE_S1(x) (x).s1
+#define CLSHADE_S2(x) (x).s2
+#define CLSHADE_S3(x) (x).s3
+#define CLSHADE_S4(x) (x).s4
+#define CLSHADE_S5(x) (x).s5
+#define CLSHADE_S6(x) (x).s6
+#define CLSHADE_S7(x) (x).s7
+#define CLSHADE_S8(x) (x).s8
+#define CLSHADE_S9(x) (x).s9
+#define CLSHADE_S10(x) (x).sa
+#define CLSHADE_S11(x) (x).sb
+#define CLSHADE_S12(x) (x).sc
+#define CLSHADE_S13(x) (x).sd
+#define CLSHADE_S14(x) (x).se
+#define CLSHADE_S15(x) (x).sf
+#define CLSHADE_SQRT_LANE(j, v) R_SQRT1(CLSHADE_S##j(v))
+#define CLSHADE_FABS_LANE(j, v) R_FABS1(CLSHADE_S##j(v))
+CLSHADE_INLINE realv clshade_sqrtv(realv x) { return (realv)(CLSHADE_LANES(CLSHADE_SQRT_LANE, x)); }
+CLSHADE_INLINE realv clshade_fabsv(realv x) { return (realv)(CLSHADE_LANES(CLSHADE_FABS_LANE, x)); }
 #define R_SQRT(x) clshade_sqrtv(x)
 #define R_FABS(x) clshade_fabsv(x)
 #endif
@@ -185,14 +216,17 @@ CLSHADE_INLINE realv clshade_unit3(realv x, realv y, realv z, realv *ux, realv *
 #if VW == 1
 #define AS_INTV as_int
 #define AS_REALV as_float
-#define TO_REALV convert_float
-#define TO_INTV convert_int
+/* casts, not convert_float/convert_int (the same conversions: to nearest
+ * and toward zero): Intel's CPU compiler, vectorising scalar work-items,
+ * has no vector form of those builtins and runs them lane by lane */
+#define TO_REALV(x) ((float)(x))
+#define TO_INTV(x) ((int)(x))
 typedef int intv;
 #else
-#define AS_INTV as_int8
-#define AS_REALV as_float8
-#define TO_REALV convert_float8
-#define TO_INTV convert_int8
+#define AS_INTV CLSHADE_CAT(as_int, VW)
+#define AS_REALV CLSHADE_CAT(as_float, VW)
+#define TO_REALV CLSHADE_CAT(convert_float, VW)
+#define TO_INTV CLSHADE_CAT(convert_int, VW)
 #endif
 /* log2(x) for x > 0 (float): exponent from the bits, and for the mantissa m
  * in [sqrt(1/2), sqrt(2)) the series log(m) = 2 atanh(s), s = (m-1)/(m+1),
@@ -383,7 +417,8 @@ CLSHADE_INLINE clshade_material clshade_load_material(__global const real *mater
 #if VW == 1
 #define LANES(c) (v[0][c])
 #else
-#define LANES(c) ((realv)(v[0][c], v[1][c], v[2][c], v[3][c], v[4][c], v[5][c], v[6][c], v[7][c]))
+#define CLSHADE_GATHER_LANE(j, c) v[j][c]
+#define LANES(c) ((realv)(CLSHADE_LANES(CLSHADE_GATHER_LANE, c)))
 #endif
     m.shininess = LANES(MATERIAL_SHININESS);
     m.alpha = LANES(MATERIAL_ALPHA);
@@ -496,12 +531,11 @@ CLSHADE_INLINE void clshade_put_rgba(__global real *colors, size_t i, real4 c)
 #endif
 }
 
-/* Store VW points' colours as RGBA interleaved (4 * VW reals from out). */
-CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, realv b, realv a)
+#if VW >= 8
+/* Store 8 points' colours as RGBA interleaved (32 reals from out). */
+#ifndef CLSHADE_DOUBLE
+CLSHADE_INLINE void clshade_store_rgba8(__global real *out, float8 r, float8 g, float8 b, float8 a)
 {
-#if VW == 1
-    clshade_put_rgba(out, 0, (real4)(r, g, b, a));
-#elif !defined(CLSHADE_DOUBLE)
     /* The 4 x 8 -> 8 x 4 transpose in two rounds of swizzles that stay within
      * 128-bit halves, which LLVM emits as unpack and shuffle instructions:
      * first (r, g) and (b, a) pairs, then whole pixels, two per 8-vector
@@ -524,7 +558,10 @@ CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, rea
     o[0] = p04.lo; o[1] = p15.lo; o[2] = p26.lo; o[3] = p37.lo;
     o[4] = p04.hi; o[5] = p15.hi; o[6] = p26.hi; o[7] = p37.hi;
 #endif
+}
 #else
+CLSHADE_INLINE void clshade_store_rgba8(__global real *out, double8 r, double8 g, double8 b, double8 a)
+{
     /* one 4-vector per point, from the lanes of the channel vectors */
 #define RGBA4(j) ((double4)(r.s##j, g.s##j, b.s##j, a.s##j))
 #ifdef CLSHADE_PORTABLE
@@ -536,6 +573,26 @@ CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, rea
     o[4] = RGBA4(4); o[5] = RGBA4(5); o[6] = RGBA4(6); o[7] = RGBA4(7);
 #endif
 #undef RGBA4
+}
+#endif
+#endif
+
+/* Store VW points' colours as RGBA interleaved (4 * VW reals from out). */
+CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, realv b, realv a)
+{
+#if VW == 1
+    clshade_put_rgba(out, 0, (real4)(r, g, b, a));
+#elif VW == 4
+    clshade_put_rgba(out, 0, (real4)(r.s0, g.s0, b.s0, a.s0));
+    clshade_put_rgba(out, 1, (real4)(r.s1, g.s1, b.s1, a.s1));
+    clshade_put_rgba(out, 2, (real4)(r.s2, g.s2, b.s2, a.s2));
+    clshade_put_rgba(out, 3, (real4)(r.s3, g.s3, b.s3, a.s3));
+#elif VW == 8
+    clshade_store_rgba8(out, r, g, b, a);
+#else
+    /* two 8-point halves */
+    clshade_store_rgba8(out, r.lo, g.lo, b.lo, a.lo);
+    clshade_store_rgba8(out + 32, r.hi, g.hi, b.hi, a.hi);
 #endif
 }
 

@@ -14,8 +14,8 @@
  * With TILED, the range-limited lights (extra_lights) are culled per screen
  * tile of TILE_SIZE x TILE_SIZE pixels on the host: tile t's lights are
  * tile_lights[tile_offsets[t] .. tile_offsets[t + 1]).  A work-item's VW
- * pixels must then lie in one tile (the host uses VW = 1 unless the image
- * width is a multiple of VW).
+ * pixels must then lie in one tile (the host uses a narrower VW, 8 or 1,
+ * unless the image width is a multiple of VW).
  */
 #include "lighting.h"
 
@@ -63,7 +63,9 @@ __kernel void shade_pixels(SHADE_PIXELS_PARAMS)
 #if VW == 1
     const int lit_v = lit[0];
 #else
-    const intv lit_v = (intv)(lit[0], lit[1], lit[2], lit[3], lit[4], lit[5], lit[6], lit[7]) != 0;
+#define CLSHADE_LIT_LANE(j, l) l[j]
+    const intv lit_v = (intv)(CLSHADE_LANES(CLSHADE_LIT_LANE, lit)) != 0;
+#undef CLSHADE_LIT_LANE
 #endif
     /* background lanes take the background colour */
     clshade_store_rgba(color + 4 * base, lit_v ? c[0] : RV(bg_r), lit_v ? c[1] : RV(bg_g),

@@ -41,7 +41,8 @@ def test_options_name_the_paths_and_defines():
 
 
 @pytest.mark.parametrize("changes, field", [
-    ({"points_per_item": 4}, "points_per_item"), ({"pow": "native"}, "pow"), ({"zero_copy": 1}, "zero_copy"),
+    ({"points_per_item": 2}, "points_per_item"), ({"points_per_item": 32}, "points_per_item"),
+    ({"pow": "native"}, "pow"), ({"zero_copy": 1}, "zero_copy"),
     ({"work_group": 48}, "work_group"), ({"work_group": True}, "work_group"), ({"defines": ["X"]}, "defines"),
     ({"defines": ("-DX",)}, "defines")])
 def test_bad_fields_are_refused_by_name(changes, field):
@@ -84,6 +85,62 @@ def test_portable_and_pocl_paths_agree_within_the_contract(renderer, shading, pr
         np.testing.assert_array_equal(frames["pocl"], frames["portable"])
     else:
         assert np.abs(frames["pocl"] - frames["portable"]).max() <= FAST_TOL
+
+
+def _ranged_scene():
+    """_scene() plus range-limited point lights: what tiled shading culls per tile."""
+    sc = _scene()
+    extra = [clshade.PointLight((x, 0.5, 1.0), diffuse=(0.3, 0.2, 0.1), range=1.5) for x in (-1.0, 0.0, 1.0)]
+    return clshade.Scene(sc.objects, list(sc.lights) + extra, sc.camera, sc.background)
+
+
+@pytest.mark.parametrize("width", [4, 8, 16])
+@pytest.mark.parametrize("shading", clshade.SHADINGS)
+def test_every_points_per_item_gives_the_scalar_frame(renderer, width, shading):
+    """4, 8 and 16 points per work-item are the one model in wider vectors:
+    the frames agree with scalar work-items within docs/design.md's 2e-6,
+    tiled (rows of 64, a multiple of every width) and brute force alike, and
+    are checked against the float64 reference as well."""
+    base = Target.for_device(renderer.device)
+    wide = clshade.Renderer(renderer.device, target=base.replace(points_per_item=width))
+    scalar = clshade.Renderer(renderer.device, target=base.replace(points_per_item=1))
+    assert wide.vector_width(64 * 40, "float", row=64) == width
+    for scene, tiled in ((_scene(), False), (_ranged_scene(), True)):
+        if tiled and shading not in ("phong", "toon"):
+            continue
+        got = wide.render(scene, 64, 40, shading=shading, tiled=tiled).color
+        want = scalar.render(scene, 64, 40, shading=shading, tiled=tiled).color
+        assert np.abs(got - want).max() <= 2e-6, (width, tiled)
+    ref, _ = reference.render(_scene(), 64, 40, shading=shading)
+    diff = np.abs(wide.render(_scene(), 64, 40, shading=shading).color - ref)
+    if shading == "toon":     # pixels on a band edge may round either way
+        diff = np.sort(diff.reshape(-1))[: int(diff.size * 0.995)]
+    assert diff.max() <= FLOAT_TOL
+
+
+@pytest.mark.parametrize("n", [7, 8, 15, 16, 17, 31, 33])
+def test_16_points_per_item_shades_every_point_count(renderer, n):
+    """shade_points with a 16-wide target around its widths: fewer than 16
+    points fall back to 8 or 1, the last work-item shifts back; every point
+    against the float64 reference."""
+    r = clshade.Renderer(renderer.device, target=Target.for_device(renderer.device).replace(points_per_item=16))
+    assert r.vector_width(n, "float") == (16 if n >= 16 else 8 if n >= 8 else 1)
+    rng = np.random.default_rng(n)
+    p = rng.normal(size=(n, 3)) - [0, 0, 3]
+    nn = rng.normal(size=(n, 3))
+    lights = [clshade.PointLight((2, 3, 4), attenuation=(1, 0.05, 0.01))]
+    got = r.shade_points(p, nn, clshade.Material(shininess=40), lights)
+    want = reference.shade_points(p, nn, clshade.Material(shininess=40), lights)
+    np.testing.assert_allclose(got, want, atol=FLOAT_TOL)
+
+
+def test_a_16_wide_target_falls_back_to_8_then_1(renderer):
+    r = clshade.Renderer(renderer.device, target=Target.for_device(renderer.device).replace(points_per_item=16))
+    assert r.vector_width(1 << 20, "float") == 16
+    assert r.vector_width(1 << 20, "float", row=40) == 8      # rows of 40 would split 16-point work-items
+    assert r.vector_width(1 << 20, "float", row=20) == 1
+    assert r.vector_width(12, "float") == 8
+    assert r.vector_width(1 << 20, "double") == 1
 
 
 def test_a_work_group_size_gives_the_same_frame(renderer):
@@ -135,13 +192,38 @@ def _intel_cpu():
     return [d for d in all_devices() if runtime(d) == "intel-cpu"]
 
 
-@pytest.mark.skipif(not _intel_cpu(), reason="Intel's CPU runtime is not installed (pip install clshade[intel])")
-@pytest.mark.parametrize("precision, tol", [("float", 1e-5), ("double", 1e-12)])
-def test_intel_cpu_gives_pocls_frames(renderer, precision, tol):
-    """The issue's contract across devices: float within 1e-5 of PoCL, double within 1e-12."""
-    scene = _scene()
+NO_INTEL = "Intel's CPU runtime is not installed (pip install clshade[intel])"
+
+
+@pytest.mark.skipif(not _intel_cpu(), reason=NO_INTEL)
+def test_intel_cpu_default_target_is_the_measured_one():
+    """What a plain clshade.Renderer gets on Intel's CPU runtime: 16 points per
+    work-item, the portable path, the polynomial pow, the runtime's work-group
+    size, zero-copy (the choices docs/devices.md measured)."""
+    dev = _intel_cpu()[0]
+    t = Target.for_device(dev)
+    assert (t.name, t.points_per_item, t.portable, t.pow, t.work_group, t.zero_copy) == (
+        "intel-cpu", 16, True, "poly", None, True)
+    r = clshade.Renderer(dev)
+    assert r.target == t
+    assert r.vector_width(1920 * 1080, "float", row=1920) == 16
+
+
+@pytest.mark.skipif(not _intel_cpu(), reason=NO_INTEL)
+@pytest.mark.parametrize("shading", clshade.SHADINGS)
+@pytest.mark.parametrize("precision, tol", [("float", 1e-5), ("fast", FAST_TOL), ("double", 1e-12)])
+def test_intel_cpu_gives_pocls_frames(renderer, shading, precision, tol):
+    """The issue's contract across devices, with Intel's default (16-wide)
+    target: float within 1e-5 of PoCL, double within 1e-12; tiled too."""
+    if runtime(renderer.device) != "pocl":
+        pytest.skip("the suite's device is not PoCL")
     intel = clshade.Renderer(_intel_cpu()[0])
-    assert intel.target.portable and intel.target.name == "intel-cpu"
-    want = renderer.render(scene, 32, 24, precision=precision).color
-    got = intel.render(scene, 32, 24, precision=precision).color
-    assert np.abs(got.astype(np.float64) - want).max() <= tol
+    for scene, tiled in ((_scene(), False), (_ranged_scene(), True)):
+        if tiled and shading not in ("phong", "toon"):
+            continue
+        want = renderer.render(scene, 64, 40, shading=shading, precision=precision, tiled=tiled).color
+        got = intel.render(scene, 64, 40, shading=shading, precision=precision, tiled=tiled).color
+        diff = np.abs(got.astype(np.float64) - want)
+        if shading == "toon" and precision == "fast":   # a pixel on a band edge may round either way
+            diff = np.sort(diff.reshape(-1))[: int(diff.size * 0.995)]
+        assert diff.max() <= tol, tiled
