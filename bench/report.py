@@ -228,6 +228,167 @@ def _env(data):
     return {}
 
 
+# -- across devices ------------------------------------------------------------------------
+def _is_pocl(data) -> bool:
+    return str(data.get("slug", "")).startswith("pocl")
+
+
+def device_order(all_data) -> list:
+    """The results files, PoCL's (the default device) first, then by name."""
+    return sorted(all_data, key=lambda d: (not _is_pocl(d), str(d.get("slug", ""))))
+
+
+def _target_text(t) -> str:
+    if not t:
+        return "–"
+    wg = t.get("work_group") or "runtime"
+    return (f"{t.get('points_per_item')}/item, {'portable' if t.get('portable') else 'PoCL 3.0'}, "
+            f"pow {t.get('pow')}, wg {wg}")
+
+
+def _tuning_text(data) -> str:
+    tn = data.get("tuning") or {}
+    if not tn or tn.get("error") or not tn.get("choice"):
+        return tn.get("error", "not run") if tn else "not run"
+    if tn.get("default_is_choice"):
+        return "default is fastest"
+    return f"{tn['choice']} {ratio(tn.get('choice_vs_default'))} of default"
+
+
+DEVICES_HEADER = ["device", "runtime", "target (library default)", "kernel 1 light", "kernel 8 lights",
+                  "kernel 64 lights", "Mpix·light/s, 8 lights", "8 lights vs PoCL", "Phong frame (stages)",
+                  "tuning (8 lights)"]
+
+
+def device_rows(all_data) -> list:
+    """One row per device: the library default target it ran with, the
+    throughput suite's float kernel at 1, 8 and 64 lights, the 8-light
+    kernel against PoCL's (PoCL's time over this one: above 1 is faster),
+    the stages suite's Phong frame, and what the tuning measured."""
+    ordered = device_order(all_data)
+    pocl = next((d for d in ordered if _is_pocl(d)), None)
+    pocl_row = _row((_suite(pocl, "throughput") or {}).get("rows", []), lights=8) if pocl else None
+    rows = []
+    for data in ordered:
+        env = _env(data)
+        tp = _suite(data, "throughput") or {}
+        by = {r["lights"]: r for r in tp.get("rows", [])}
+        k = [_spread_text(by[n].get("kernel_spread")) if n in by else "–" for n in (1, 8, 64)]
+        r8 = by.get(8, {})
+        vs = (pocl_row["kernel_s"] / r8["kernel_s"]) if pocl_row and r8.get("kernel_s") else None
+        st = _suite(data, "stages")
+        frame = "–"
+        if st:
+            name, ph = _outside_row(st)
+            if ph:
+                frame = (f"{f(ph['total_s'] * 1e3)} ms: raster {f(ph['raster_s'] * 1e3)}, shade "
+                         f"{f(ph['shade_s'] * 1e3)} ({name})")
+        quick = " (quick)" if env.get("quick") else ""
+        version = " ".join(str(env.get("platform_version", "")).split(",")[0].split())
+        rows.append([f"{env.get('device', data.get('device'))}{quick}",
+                     f"{env.get('platform', '?')}: {version}"[:80],
+                     _target_text(env.get("target")), *k, f(r8.get("mpix_light_per_s")), ratio(vs), frame,
+                     _tuning_text(data)])
+    return rows
+
+
+def devices_plot(all_data, path) -> bool:
+    """Kernel throughput against light count (throughput suite, float) and
+    the Phong frame's stages (stages suite), one line and one bar per
+    device.  False when no results file has either suite."""
+    ordered = [d for d in device_order(all_data) if _suite(d, "throughput") or _suite(d, "stages")]
+    if not ordered:
+        return False
+    plt = _plt()
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 3.8))
+    for data in ordered:
+        label = _env(data).get("device", data.get("slug"))
+        label = f"{data.get('slug', label).split('-')[0]}: {label}"[:48]
+        tp = _suite(data, "throughput")
+        if tp:
+            rows = sorted(tp["rows"], key=lambda r: r["lights"])
+            ax.plot([r["lights"] for r in rows], [r["mpix_light_per_s"] for r in rows], marker="o", label=label)
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("point lights")
+    ax.set_ylabel("Mpix·light/s (float kernel)")
+    ax.set_title("per-pixel kernel throughput", fontsize=9)
+    ax.grid(True, which="both", alpha=0.2)
+    ax.legend(fontsize=7)
+    names, left = [], []
+    staged = [(d, _outside_row(_suite(d, "stages"))[1]) for d in ordered if _suite(d, "stages")]
+    staged = [(d, r) for d, r in staged if r]
+    parts = ("raster", "upload", "shade", "download")
+    if staged:
+        names = [f"{d.get('slug', '?').split('-')[0]}" for d, _ in staged]
+        left = [0.0] * len(staged)
+        for part in parts:
+            vals = [r[f"{part}_s"] * 1e3 for _, r in staged]
+            bx.barh(names, vals, left=left, label=part)
+            left = [a + b for a, b in zip(left, vals)]
+        other = [max(r["total_s"] * 1e3 - sum(r[f"{p}_s"] * 1e3 for p in parts), 0.0) for _, r in staged]
+        bx.barh(names, other, left=left, label="other")
+        st = _suite(staged[0][0], "stages")
+        bx.set_title(f"Phong frame, {st['size'][0]}x{st['size'][1]}, {st['triangles']} triangles", fontsize=9)
+        bx.set_xlabel("ms (median)")
+        bx.legend(fontsize=7, ncol=5)
+    fig.tight_layout()
+    fig.savefig(path, dpi=72)
+    plt.close(fig)
+    return True
+
+
+def devices_section(all_data, base: Path, image_rel: str = "images") -> list:
+    """The one-row-per-device table and the cross-device plot (markdown lines)."""
+    rows = device_rows(all_data)
+    if not rows:
+        return []
+    tp = next((_suite(d, "throughput") for d in all_data if _suite(d, "throughput")), None)
+    st = next((_suite(d, "stages") for d in all_data if _suite(d, "stages")), None)
+    size = f"{tp['size'][0]}x{tp['size'][1]}" if tp else "–"
+    frame = f"{st['size'][0]}x{st['size'][1]}, {st['triangles']} triangles" if st else "–"
+    md = ["## Devices", "",
+          "One row per device, each with the target `clshade.Renderer(device)` gives it (the library default; "
+          "`tuning` says whether the per-device measurement before the suites found a faster one, "
+          "bench/tuning.py). Kernel: the throughput suite's float kernel on a covered "
+          f"{size} G-buffer, device time (median, IQR, min–max, n); `vs PoCL`: PoCL's 8-light kernel time over "
+          f"this device's (above 1: faster). Frame: the stages suite's Phong frame ({frame}), wall clock, "
+          "the default rasterizer.", "", table(DEVICES_HEADER, rows), ""]
+    (base / "images").mkdir(parents=True, exist_ok=True)
+    try:
+        if devices_plot(all_data, base / "images" / "devices.png"):
+            md += [f"![kernel throughput against light count, and frame stages, per device]({image_rel}/devices.png)",
+                   ""]
+    except Exception as exc:        # a plot must not lose the tables
+        md += [f"(devices plot failed: {type(exc).__name__}: {exc})", ""]
+    return md
+
+
+def tuning_section(data) -> list:
+    """The per-device choices, measured (bench/tuning.py), as markdown lines."""
+    tn = data.get("tuning")
+    if not tn:
+        return []
+    md = ["### Per-device choices, measured", ""]
+    if tn.get("error"):
+        return md + [f"The tuning measurement failed: `{tn['error']}`.", ""]
+    md += [f"{tn['scene']}, {tn['size'][0]}x{tn['size'][1]}; {tn['timing']}; {tn['rounds']} rounds. Each "
+           f"candidate is the library default with one field changed; a candidate whose frame differs from the "
+           f"default's by more than {tn['max_abs_diff_allowed']:g} is not eligible. {tn['note']}.", ""]
+    rows = []
+    for r in tn["candidates"]:
+        rows.append([r["name"] + (" (chosen)" if r["name"] == tn.get("choice") else ""),
+                     _target_text(r.get("target")),
+                     _spread_text(r.get("spread")) if r.get("spread") else r.get("error", "–"),
+                     ratio(r.get("vs_default")),
+                     f(r.get("max_abs_diff_vs_default"))])
+    md += [table(["candidate", "target", "kernel (median, IQR, min–max, n)", "vs default", "max abs diff vs default"],
+                 rows), ""]
+    md += [("The library default was the fastest candidate." if tn.get("default_is_choice") else
+            f"Fastest: {tn.get('choice')} ({ratio(tn.get('choice_vs_default'))} of the default's time); the suites "
+            "above still use the library default."), ""]
+    return md
+
+
 # -- plots ---------------------------------------------------------------------------
 def _plt():
     import matplotlib
@@ -538,6 +699,8 @@ def device_section(data, base: Path = HERE) -> str:
         md += ["### Performance targets, same run", "",
                table(["target", "measured", "goal", "met"],
                      [[a, b, c, "–" if d is None else ("yes" if d else "**no**")] for a, b, c, d in tg]), ""]
+
+    md += tuning_section(data)
 
     acc = _suite(data, "accuracy")
     if acc:
@@ -906,6 +1069,7 @@ def write_all(base: Path = HERE, readme: bool = True) -> int:
             all_data.append(json.loads(path.read_text()))
         except ValueError:
             continue
+    all_data = device_order(all_data)
     md = ["# clshade benchmark report", "",
           "Generated by `python -m bench` (`make bench`) from `bench/results/*.json`; do not edit by hand. "
           "Times are medians of repeated runs after a warm-up; frame times are wall clock, kernel times OpenCL "
@@ -914,6 +1078,7 @@ def write_all(base: Path = HERE, readme: bool = True) -> int:
     if any(_env(d).get("quick") for d in all_data):
         md += ["**Some results below are from a `--quick` run** (smaller sizes, fewer repeats; each section "
                "says what changed).", ""]
+    md += devices_section(all_data, base)
     md += ["## Headline", "", table(HEADLINE_HEADER, headline_rows(all_data)), ""]
     check, bad = consistency_section(all_data)
     md += check
@@ -935,8 +1100,15 @@ def _write_readme(all_data) -> None:
             "roofline (copy bandwidth and FMA peak), a whole frame against VTK and moderngl, and the rasterizer "
             "backends; results per device in `bench/results/`, the full report with every table and plot in "
             "[bench/REPORT.md](bench/REPORT.md). Each headline names its peer, the peer's settings and the "
-            "JSON record it comes from.", "", NOISE_CAVEAT, "",
-            table(HEADLINE_HEADER, headline_rows(all_data)), ""]
+            "JSON record it comes from.", "", NOISE_CAVEAT, ""]
+    rows = device_rows(all_data)
+    if rows:
+        body += ["One row per device (library default targets; `python -m bench --device all`):", "",
+                 table(DEVICES_HEADER, rows), ""]
+        if (HERE / "images" / "devices.png").exists():
+            body += ["![kernel throughput against light count, and frame stages, per device]"
+                     "(bench/images/devices.png)", ""]
+    body += [table(HEADLINE_HEADER, headline_rows(all_data)), ""]
     first = next((d for d in all_data if _suite(d, "accuracy")), None)
     if first:
         acc = _suite(first, "accuracy")

@@ -1,6 +1,7 @@
 """The benchmark harness: `python -m bench` (or `make bench`).
 
     python -m bench [--device NAME ...] [--suite NAME ...] [--quick] [--runs N] [--strict] [--no-report]
+                    [--no-tuning] [--results DIR]
 
 --device   an OpenCL device or platform name substring (repeatable), or all;
            default (and all): every OpenCL device found but simulators
@@ -14,6 +15,9 @@
            adds each headline's run-to-run spread
 --strict   exit 1 when one configuration measured by two suites differs by
            more than 10 % (bench/headlines.py); without it, the report flags it
+--no-tuning  skip the per-device tuning measurement that runs before a
+           device's suites (bench/tuning.py: the library default target
+           against alternatives one field away; recorded as "tuning")
 --results  a folder for the results, their images and a REPORT.md of them
            (default: bench/; README.md is then left alone): for trial runs
            that must not replace the committed results
@@ -79,7 +83,7 @@ def load_results(path: Path) -> dict:
         return {}
 
 
-def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "images") -> Path:
+def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "images", tune=True) -> Path:
     from . import common
     renderer = common.KernelTimer(device)
     env = common.environment(device, argv, quick)
@@ -94,6 +98,22 @@ def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "imag
                   image_dir=images / slug)
     print(f"== {env['device']} on {env['platform']} ({env['platform_version']}; driver "
           f"{env['driver_version']}), {'quick' if quick else 'full'} run", file=sys.stderr)
+    if tune:
+        # the per-device choices, measured (bench/tuning.py); the suites keep the library default
+        from . import tuning
+        t0 = time.perf_counter()
+        try:
+            data["tuning"] = tuning.tune(device, quick)
+        except Exception as exc:
+            traceback.print_exc()
+            data["tuning"] = {"error": f"{type(exc).__name__}: {exc}"}
+        data["tuning"]["env"] = env
+        data["tuning"]["seconds"] = time.perf_counter() - t0
+        env["tuning_choice"] = data["tuning"].get("choice")
+        results.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(data, indent=1, default=_json_default, allow_nan=True) + "\n")
+        print(f"   tuning: {data['tuning'].get('choice') or data['tuning'].get('error')} fastest "
+              f"in {data['tuning']['seconds']:.1f} s", file=sys.stderr)
     for name in suites:
         t0 = time.perf_counter()
         try:
@@ -122,6 +142,8 @@ def main(argv=None) -> int:
                         help="suite to run (repeatable; default: all)")
     parser.add_argument("--quick", action="store_true", help="small sizes, few repeats (about 2 minutes)")
     parser.add_argument("--no-report", action="store_true", help="do not regenerate REPORT.md and README")
+    parser.add_argument("--no-tuning", action="store_true",
+                        help="skip the per-device tuning measurement (bench/tuning.py)")
     parser.add_argument("--report-only", action="store_true", help="only regenerate the report from results/")
     parser.add_argument("--runs", type=int, default=1,
                         help="repeat the whole bench N times; the report shows the run-to-run spread")
@@ -144,7 +166,8 @@ def main(argv=None) -> int:
                 print(f"== run {k} of {runs}", file=sys.stderr)
             for device in devices:
                 try:
-                    path = run_device(device, suites, args.quick, argv, folder / "results", folder / "images")
+                    path = run_device(device, suites, args.quick, argv, folder / "results", folder / "images",
+                                      tune=not args.no_tuning)
                     if runs > 1 and k == runs:
                         import shutil
                         (base / "runs" / str(k) / "results").mkdir(parents=True, exist_ok=True)

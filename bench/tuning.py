@@ -1,0 +1,138 @@
+"""The per-device choices, measured: before the suites of a device run, the
+8-light per-pixel kernel of the throughput suite's scene is timed with the
+library's default target for that device (clshade.Target.for_device) and
+with a few alternatives, each one field away from it: the other points per
+work-item (1, 8, 16), the other float power (polynomial or powr), the other
+kernel path (portable or PoCL 3.0) and a fixed work-group size.
+
+Every candidate renders the same G-buffer (one rasterization, shared), its
+frame is checked against the default's (within the float contract, 1e-5),
+and its lighting kernel is re-enqueued on that frame's own buffers: one
+launch per candidate per round, the candidates in turns (the order rotating
+each round), so that load from elsewhere hits them alike.  The time is the
+launch's device time (OpenCL profiling event); the record keeps each
+candidate's spread (bench.common.spread) and the fastest candidate that
+keeps the frame.
+
+The suites still run with the library default, the target a user gets from
+a plain ``clshade.Renderer(device)``: the tuning table shows whether that
+default is the measured best on this machine, and by how much the
+alternatives differ.  It does not change what is measured elsewhere."""
+from __future__ import annotations
+
+import numpy as np
+
+import clshade
+from clshade.target import Target
+
+from . import common
+from .progress import bar as progress_bar
+
+LIGHTS = 8
+#: Frames within this of the default's keep the maths (the float contract).
+MAX_ABS_DIFF = 1e-5
+
+
+class _Replay(clshade.Renderer):
+    """A Renderer that keeps the last lighting launch of a render (kernel,
+    size, arguments) so that it can be enqueued again on the same buffers.
+    Renderer.enqueue is the one place a frame's kernels are enqueued (the
+    hook bench.common.KernelTimer uses too)."""
+
+    def __init__(self, device, target):
+        super().__init__(device, target=target)
+        self.launch = None
+
+    def enqueue(self, kernel, n, args, events=None):     # noqa: D401 - hook
+        event = super().enqueue(kernel, n, args, events)
+        if kernel.function_name == "shade_pixels":
+            self.launch = (kernel, n, args)
+        return event
+
+    def once(self) -> float:
+        """Device seconds of one more launch of the kept lighting kernel."""
+        kernel, n, args = self.launch
+        events = []
+        super().enqueue(kernel, n, args, events)
+        self.queue.finish()
+        return common.event_seconds(events[0])
+
+
+def candidates(default: Target) -> dict:
+    """{name: changes} of the targets measured: the default and each
+    alternative one field away from it."""
+    out = {"library default": {}}
+    for width in (1, 8, 16):
+        if width != default.points_per_item:
+            out[f"{width} point{'s' if width > 1 else ''} per work-item"] = {"points_per_item": width}
+    out["powr" if default.pow == "poly" else "polynomial pow"] = {"pow": "powr" if default.pow == "poly" else "poly"}
+    out["PoCL 3.0 path" if default.portable else "portable path"] = {"portable": not default.portable}
+    out["work-group 64" if default.work_group is None else "runtime's work-group"] = {
+        "work_group": 64 if default.work_group is None else None}
+    return out
+
+
+def tune(device, quick: bool = False) -> dict:
+    """Measure the candidates on device; the record the results file keeps."""
+    width, height = (480, 270) if quick else (960, 540)
+    rounds = 7 if quick else 15
+    scene = common.screen_filling_scene(LIGHTS)
+    default = Target.for_device(device)
+    cands = candidates(default)
+    bar = progress_bar(len(cands) + rounds, "tuning")
+    rows, renderers, frames = [], {}, {}
+    with common.memo_raster():               # one rasterization for every candidate
+        for name, changes in cands.items():
+            target = default.replace(**changes)
+            row = {"name": name, "changes": changes, "target": target.as_dict(), "describe": target.describe()}
+            try:
+                r = _Replay(device, target)
+                frame = r.render(scene, width, height, shading="phong")
+                if r.launch is None:
+                    raise RuntimeError("no shade_pixels launch in the frame")
+                r.once()                    # warm-up launch, not counted
+                renderers[name], frames[name] = r, frame.color
+            except Exception as exc:         # a path this device cannot build loses its own row only
+                row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+            rows.append(row)
+            bar.advance(name)
+        names = list(renderers)
+        times = {name: [] for name in names}
+        for k in range(rounds):
+            order = names[k % len(names):] + names[: k % len(names)]
+            for name in order:
+                times[name].append(renderers[name].once())
+            bar.advance(f"round {k + 1}")
+    bar.close()
+    base = frames.get("library default")
+    for row in rows:
+        name = row["name"]
+        if name not in times:
+            continue
+        row["spread"] = common.spread(times[name])
+        row["median_s"] = row["spread"]["median"]
+        if base is not None:
+            row["max_abs_diff_vs_default"] = float(np.max(np.abs(frames[name].astype(np.float64) - base)))
+            row["keeps_the_frame"] = row["max_abs_diff_vs_default"] <= MAX_ABS_DIFF
+    default_row = next((r for r in rows if r["name"] == "library default" and "median_s" in r), None)
+    for row in rows:
+        if default_row and "median_s" in row:
+            row["vs_default"] = row["median_s"] / default_row["median_s"]
+    eligible = [r for r in rows if "median_s" in r and r.get("keeps_the_frame", True)]
+    best = min(eligible, key=lambda r: r["median_s"]) if eligible else None
+    return {
+        "scene": f"the throughput suite's scene: UV sphere 256x128 covering every pixel, {LIGHTS} point lights "
+                 "with attenuation, Blinn-Phong, float",
+        "size": [width, height], "lights": LIGHTS, "rounds": rounds,
+        "timing": "device time of one shade_pixels launch (profiling event) on the frame's own buffers; "
+                  "candidates in turns, the order rotating each round; one warm-up launch each",
+        "max_abs_diff_allowed": MAX_ABS_DIFF,
+        "library_default": default.as_dict(),
+        "candidates": rows,
+        "choice": best["name"] if best else None,
+        "choice_target": best["target"] if best else None,
+        "default_is_choice": bool(best and best["name"] == "library default"),
+        "choice_vs_default": best.get("vs_default") if best else None,
+        "note": "The suites run with the library default (what clshade.Renderer(device) gives); "
+                "'choice' is the fastest candidate on this machine in this run",
+    }

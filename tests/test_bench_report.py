@@ -1,0 +1,83 @@
+"""The benchmark report across devices (bench/report.py) and the tuning's
+candidates (bench/tuning.py), on results files written here by hand: one
+row per device, PoCL's first, ratios taken against PoCL's kernel, the
+cross-device plot written, the tuning table naming the fastest candidate."""
+from __future__ import annotations
+
+import pytest
+
+from clshade.target import Target
+
+report = pytest.importorskip("bench.report")
+tuning = pytest.importorskip("bench.tuning")
+
+
+def _spread(seconds):
+    return {"n": 7, "median": seconds, "iqr": seconds / 10, "q1": seconds, "q3": seconds, "min": seconds,
+            "max": seconds, "samples": [seconds] * 7}
+
+
+def _results(slug, device, kernel_8, target, tuning_record=None):
+    env = {"device": device, "platform": slug.split("-")[0], "platform_version": "1.0", "target": target,
+           "quick": False}
+    rows = [{"lights": n, "width": 1920, "height": 1080, "pixels": 1920 * 1080, "kernel_s": kernel_8 * n / 8,
+             "kernel_spread": _spread(kernel_8 * n / 8), "mpix_light_per_s": 1920 * 1080 * n / (kernel_8 * n / 8) / 1e6}
+            for n in (1, 8, 64)]
+    stage = {"shading": "phong", "total_s": 0.1, "raster_s": 0.05, "upload_s": 0.01, "shade_s": 0.03,
+             "download_s": 0.005}
+    data = {"slug": slug, "device": device,
+            "suites": {"throughput": {"env": env, "size": [1920, 1080], "rows": rows},
+                       "stages": {"env": env, "size": [1920, 1080], "triangles": 518396,
+                                  "rows": [stage], "tables": [{"rasterizer": "numba", "rows": [stage]}]}}}
+    if tuning_record:
+        data["tuning"] = tuning_record
+    return data
+
+
+def _tuning(default_ms, other_ms):
+    t = Target(points_per_item=16).as_dict()
+    return {"scene": "s", "size": [960, 540], "timing": "t", "rounds": 7, "max_abs_diff_allowed": 1e-5,
+            "note": "n", "choice": "8 points per work-item" if other_ms < default_ms else "library default",
+            "default_is_choice": other_ms >= default_ms, "choice_vs_default": min(other_ms / default_ms, 1.0),
+            "candidates": [{"name": "library default", "target": t, "spread": _spread(default_ms / 1e3),
+                            "vs_default": 1.0, "max_abs_diff_vs_default": 0.0},
+                           {"name": "8 points per work-item", "target": {**t, "points_per_item": 8},
+                            "spread": _spread(other_ms / 1e3), "vs_default": other_ms / default_ms,
+                            "max_abs_diff_vs_default": 0.0}]}
+
+
+def test_one_row_per_device_pocl_first_and_its_ratio(tmp_path):
+    pocl = _results("pocl-cpu", "PoCL CPU", 0.020, Target(points_per_item=8, portable=False).as_dict())
+    intel = _results("intel-r-cpu", "Intel CPU", 0.025, Target(points_per_item=16).as_dict(), _tuning(25, 24))
+    rows = report.device_rows([intel, pocl])
+    assert [r[0] for r in rows] == ["PoCL CPU", "Intel CPU"]
+    col = report.DEVICES_HEADER.index("8 lights vs PoCL")
+    assert rows[0][col] == "1.00×" and rows[1][col] == "0.80×"          # 20 ms / 25 ms
+    assert "16/item, portable" in rows[1][report.DEVICES_HEADER.index("target (library default)")]
+    assert "8 points per work-item" in rows[1][-1] and rows[0][-1] == "not run"
+    assert report.devices_plot([intel, pocl], tmp_path / "devices.png")
+    assert (tmp_path / "devices.png").stat().st_size > 1000
+
+
+def test_the_devices_section_and_the_tuning_table(tmp_path):
+    pocl = _results("pocl-cpu", "PoCL CPU", 0.020, Target(portable=False).as_dict())
+    intel = _results("intel-r-cpu", "Intel CPU", 0.025, Target(points_per_item=16).as_dict(), _tuning(25, 30))
+    md = "\n".join(report.devices_section([intel, pocl], tmp_path))
+    assert "## Devices" in md and "images/devices.png" in md and (tmp_path / "images" / "devices.png").exists()
+    assert md.index("| PoCL CPU") < md.index("| Intel CPU")
+    tn = "\n".join(report.tuning_section(intel))
+    assert "library default (chosen)" in tn and "1.20×" in tn        # 30 ms / 25 ms
+    assert "The library default was the fastest candidate." in tn
+    assert report.tuning_section(pocl) == []
+
+
+def test_tuning_candidates_are_one_field_from_the_default():
+    default = Target(points_per_item=16, portable=True, pow="poly")
+    cands = tuning.candidates(default)
+    assert cands["library default"] == {}
+    assert {tuple(c) for name, c in cands.items() if name != "library default"} == {
+        ("points_per_item",), ("pow",), ("portable",), ("work_group",)}
+    widths = sorted(c["points_per_item"] for c in cands.values() if "points_per_item" in c)
+    assert widths == [1, 8]
+    for changes in cands.values():
+        default.replace(**changes)        # every candidate is a valid target
