@@ -22,8 +22,11 @@ Kernel paths (kernels/lighting.h):
   slower) or OpenCL's ``powr`` (``"powr"``, ``-DCLSHADE_POWR``).  Double
   precision always uses ``pow``.
 
-The choices per device were made by measurement (bench/: the
-results file of each device records the target it ran with).
+The choices per device were made by measurement (docs/devices.md).
+``python -m bench`` measures them again on each device before its suites
+(bench/tuning.py: the default against alternatives one field away) and
+records the candidates' times, the fastest and the target the suites ran
+with in the device's results file.
 """
 from __future__ import annotations
 
