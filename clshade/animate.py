@@ -15,7 +15,8 @@ Sweep parameters are dotted paths into a scene file's structure:
 material of every object that uses it), ``objects[I].material.FIELD``,
 ``lights[I].FIELD`` (any field of the light: position, diffuse,
 attenuation, cutoff, ...), ``camera.FIELD`` and ``render.KEY`` (shading,
-specular, precision, toon, specialize, tiled, rasterizer).
+specular, precision, toon, specialize, tiled, rasterizer, outline,
+shadow_map, shadow_filter, samples: Renderer.render's settings).
 """
 from __future__ import annotations
 
@@ -34,7 +35,10 @@ from .errors import ValidationError
 #: Video containers written by write_video (with imageio; MP4 through imageio-ffmpeg).
 VIDEO_SUFFIXES = (".mp4", ".gif")
 #: Renderer.render's keyword arguments a sweep may vary as render.KEY.
-RENDER_KEYS = ("shading", "specular", "precision", "toon", "specialize", "tiled", "rasterizer")
+RENDER_KEYS = ("shading", "specular", "precision", "toon", "specialize", "tiled", "rasterizer", "outline",
+               "shadow_map", "shadow_filter", "samples")
+#: Of those, the ones clshade.settings.frame_settings checks (samples is clshade.antialias's).
+_FRAME_SETTINGS = RENDER_KEYS[:-1]
 MATERIAL_FIELDS = ("ambient", "diffuse", "specular", "shininess")
 
 _PARAM = re.compile(r"^(?P<head>[A-Za-z_]\w*)(?:\[(?P<index>\d+)\])?(?P<rest>(?:\.[A-Za-z_]\w*)*)$")
@@ -212,10 +216,13 @@ def apply_edit(scene, kwargs: dict, parameter: str, value, *, material_names=())
         if parts[0] not in RENDER_KEYS:
             raise ValidationError(f"{where}: expected render.KEY with KEY one of {', '.join(RENDER_KEYS)} "
                                   f"(this renderer has no {parts[0]!r} setting)")
+        from .antialias import grid_factor
         from .settings import frame_settings
         new = dict(kwargs, **{parts[0]: value})
         try:   # every setting checked now, not in a worker
-            frame_settings(**{k: new[k] for k in RENDER_KEYS if k in new})
+            frame_settings(**{k: new[k] for k in _FRAME_SETTINGS if k in new})
+            if "samples" in new:
+                grid_factor(new["samples"])
         except ValidationError as exc:
             raise ValidationError(f"{where}: {exc}") from None
         return scene, new

@@ -187,75 +187,235 @@ def run_job(job: Job, device=None, *, keep_gbuffer: bool = False):
 
 
 @dataclass(frozen=True)
-class _SharedColor:
-    """Where a local worker left a frame's colour: a shared memory block's
-    name, the array's shape and dtype (numpy's str)."""
+class _Slot:
+    """A shared memory block the driver lends a job for its frame's colour:
+    the block's name, its usable bytes (after the header) and the random
+    nonce of this loan, written in the block's header, by which a worker
+    knows that the block it opened by that name is this driver's, lent to
+    this job (a Dask worker on another machine, or in another IPC
+    namespace, finds no such block, or one with other bytes)."""
     name: str
+    nbytes: int
+    nonce: bytes
+
+
+@dataclass(frozen=True)
+class _SharedColor:
+    """What a worker returns in place of a frame's colour written into its
+    job's slot: the array's shape and dtype (numpy's str)."""
     shape: tuple
     dtype: str
 
 
-def _to_shared(frame):
-    """frame with its colour moved to a new shared memory block: the parent
-    copies it out once (_from_shared) instead of the colour being pickled
-    through the pool's pipe (about 20 ms for a 640x480 frame's 4.9 MB here,
-    in the parent's one result thread).  Where no block can be made, the
-    frame as it is."""
-    from multiprocessing import shared_memory
+#: Bytes before a slot's pixels: the nonce, padded so that the pixels stay 64-byte aligned.
+_HEADER = 64
+_NONCE = 16
+
+
+def _open_block(name: str, size: int):
+    """(a writable buffer of the first size bytes of the existing shared
+    memory block name, the function that closes it) for a worker to write
+    into, or None where there is no such block of that size.
+
+    Not multiprocessing.shared_memory.SharedMemory on POSIX: before Python
+    3.13, opening a block with it registers the block with the worker's
+    resource tracker, which then unlinks it, or warns of a leak, when that
+    tracker ends, although the block is the driver's (a Dask worker's
+    tracker is its nanny's).  MAP_POPULATE maps every page in one call:
+    the pages are resident already (the driver made them), and faulting
+    them in one by one cost more than the copy."""
+    import mmap
+    if os.name == "nt":                # no resource tracker on Windows
+        from multiprocessing import shared_memory
+        try:
+            block = shared_memory.SharedMemory(name=name)
+        except OSError:
+            return None
+        if block.size < size:
+            block.close()
+            return None
+        return block.buf, block.close
+    try:
+        import _posixshmem
+    except ImportError:                # pragma: no cover - a POSIX Python without shm_open
+        return None
+    try:
+        fd = _posixshmem.shm_open("/" + name, os.O_RDWR, mode=0o600)
+    except OSError:
+        return None
+    try:
+        if os.fstat(fd).st_size < size:
+            return None
+        mapped = mmap.mmap(fd, size, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0))
+    finally:
+        os.close(fd)
+    return mapped, mapped.close
+
+
+def _write_slot(frame, slot: _Slot):
+    """frame with its colour written into slot (and replaced by a
+    _SharedColor), or the frame as it is where the slot cannot take it
+    (too small, not found, not this driver's): its colour then travels
+    pickled, and the driver makes its slots big enough from then on."""
     import numpy as np
     color = frame.color
-    try:
-        shm = shared_memory.SharedMemory(create=True, size=max(color.nbytes, 1))
-    except OSError:
+    if color.nbytes > slot.nbytes or not color.flags.c_contiguous:
         return frame
+    opened = _open_block(slot.name, _HEADER + color.nbytes)
+    if opened is None:
+        return frame
+    buffer, close = opened
     try:
-        np.ndarray(color.shape, color.dtype, buffer=shm.buf)[...] = color
-    except BaseException:
-        shm.close()
-        shm.unlink()
-        raise
-    shm.close()
-    return dataclasses.replace(frame, color=_SharedColor(shm.name, color.shape, color.dtype.str))
-
-
-def _from_shared(frame):
-    """The frame with its colour copied out of its shared memory block, which is then freed."""
-    from multiprocessing import shared_memory
-    import numpy as np
-    ref = frame.color
-    shm = shared_memory.SharedMemory(name=ref.name)
-    try:
-        color = np.ndarray(ref.shape, np.dtype(ref.dtype), buffer=shm.buf).copy()
+        with memoryview(buffer) as buf:
+            if bytes(buf[:_NONCE]) != slot.nonce:
+                return frame
+            pixels = np.frombuffer(buf, np.uint8, color.nbytes, _HEADER)
+            pixels[...] = color.reshape(-1).view(np.uint8)
+            del pixels                 # its export of buf ends before buf is released
     finally:
-        shm.close()
-        shm.unlink()
-    return dataclasses.replace(frame, color=color)
+        close()
+    return dataclasses.replace(frame, color=_SharedColor(color.shape, color.dtype.str))
 
 
-def _task(index: int, job: Job, device, keep_gbuffer: bool, shared: bool = False):
+class _Slots:
+    """The driver's shared memory blocks, one per job in flight, reused
+    from job to job (a block made for each frame cost its pages' faults on
+    both sides, about 3 ms a 640x480 frame).  nbytes: a slot's size,
+    learnt from the first frame that came back pickled (None before: the
+    first jobs get no slot)."""
+
+    def __init__(self):
+        self.nbytes = None
+        self.free: list = []
+        self.blocks: dict = {}       # name -> (SharedMemory, _Slot)
+        self.failed = False
+
+    def take(self):
+        """A free slot, a new one, or None (size not known yet, or no block can be made)."""
+        if self.nbytes is None or self.failed:
+            return None
+        block = None
+        while self.free and block is None:
+            slot = self.free.pop()
+            if slot.nbytes >= self.nbytes:
+                block = self.blocks[slot.name][0]
+            else:
+                self._drop(slot)
+        if block is None:
+            from multiprocessing import shared_memory
+            try:
+                block = shared_memory.SharedMemory(create=True, size=_HEADER + self.nbytes)
+            except OSError:
+                self.failed = True
+                return None
+        # a new nonce for each loan: a worker still writing for an earlier
+        # loan of the block (one Dask gave up for lost) finds it changed
+        slot = _Slot(block.name, self.nbytes, os.urandom(_NONCE))
+        block.buf[:_NONCE] = slot.nonce
+        self.blocks[slot.name] = (block, slot)
+        return slot
+
+    def give_back(self, slot):
+        if slot is not None:
+            self.free.append(slot)
+
+    def learn(self, nbytes: int):
+        """A frame of nbytes came back without a slot that fits: slots are that big from now on."""
+        if self.nbytes is None or nbytes > self.nbytes:
+            self.nbytes = nbytes
+
+    def read(self, result, slot):
+        """result with its colour copied out of slot (when the worker wrote it there)."""
+        import numpy as np
+        ref = getattr(result, "color", None)
+        if isinstance(ref, _SharedColor):
+            dtype = np.dtype(ref.dtype)
+            count = int(np.prod(ref.shape, dtype=np.int64))
+            block = self.blocks[slot.name][0]
+            color = np.frombuffer(block.buf, dtype, count, _HEADER).reshape(ref.shape).copy()
+            return dataclasses.replace(result, color=color)
+        if isinstance(getattr(result, "color", None), np.ndarray):
+            self.learn(result.color.nbytes)
+        return result
+
+    def _drop(self, slot):
+        block, _ = self.blocks.pop(slot.name)
+        block.close()
+        block.unlink()
+
+    def close(self):
+        """Free every block (no job may still write into one)."""
+        for name in list(self.blocks):
+            self._drop(self.blocks[name][1])
+        self.free.clear()
+
+
+def _task(index: int, job: Job, device, keep_gbuffer: bool, slot: _Slot | None = None, share=None):
     """A worker's unit of work: (index, result) or (index, JobError); a job's
-    own error never fails the task, so that the other jobs go on.  shared:
-    hand a frame's colour back through shared memory (local pool)."""
+    own error never fails the task, so that the other jobs go on.  slot:
+    where to leave a frame's colour (_write_slot), instead of pickling it.
+    share: a Dask worker's CPU share (_dask_share)."""
     try:
+        _dask_share(share)
         result = run_job(job, device, keep_gbuffer=keep_gbuffer)
-        if shared and not isinstance(result, Path):
-            result = _to_shared(result)
+        if slot is not None and not isinstance(result, Path):
+            result = _write_slot(result, slot)
         return index, result
     except Exception as exc:
         return index, JobError(index, type(exc).__name__, str(exc).strip(), traceback.format_exc())
 
 
-def _warm_up(device, threads):
-    """Pool initializer: cap the worker's threads, then make its Renderer
-    before its first job.  threads (None: leave the defaults) goes to the
-    rasterizer (CLSHADE_RASTER_THREADS) and to PoCL's CPU device
-    (POCL_MAX_PTHREAD_COUNT, read when the OpenCL platform starts, hence
-    before the Renderer): workers that each spread over every core would
-    contend for them.  Neither count changes a frame's pixels."""
-    if threads is not None:
-        os.environ["CLSHADE_RASTER_THREADS"] = str(threads)
-        os.environ["POCL_MAX_PTHREAD_COUNT"] = str(threads)
+def _cpus() -> int:
+    """The CPUs this process may run on (its affinity where the OS has one:
+    a container's or taskset's share, not the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:              # not on Linux
+        return os.cpu_count() or 1
+
+
+def _cap_threads(raster: int | None, opencl: int | None, force: bool):
+    """Set this process's rasterizer threads (CLSHADE_RASTER_THREADS) and
+    PoCL's CPU device threads (POCL_MAX_PTHREAD_COUNT, read when the OpenCL
+    platform starts, hence before the first Renderer).  Workers that each
+    spread over every core contend for them: on 2 cores, 2 workers with 2
+    threads each rendered 30-50 % fewer frames per second than with 1.
+    force: override what the environment already says (an explicit
+    threads=); otherwise only fill in what it leaves unset.  Neither count
+    changes a frame's pixels."""
+    for name, value in (("CLSHADE_RASTER_THREADS", raster), ("POCL_MAX_PTHREAD_COUNT", opencl)):
+        if value is not None and (force or not os.environ.get(name, "").strip()):
+            os.environ[name] = str(value)
+
+
+def _warm_up(device, threads, force=True):
+    """Local pool initializer: cap the worker's threads (None: leave the
+    defaults; see _cap_threads), then make its Renderer before its first job."""
+    _cap_threads(threads, threads, force)
     worker_renderer(device)
+
+
+def _dask_share(share):
+    """On a Dask worker, before its first Renderer: share out the host's
+    CPUs.  share: {worker address: (task threads, worker processes) on
+    that worker's host}, from the scheduler.  Each task's rasterizer gets
+    the CPUs // the task threads on the host, each process's PoCL device
+    the CPUs // the processes; where the environment sets them already, or
+    this process has made its Renderer (OpenCL has started), nothing
+    changes."""
+    if not share:
+        return
+    with _STATE_LOCK:
+        if _RENDERERS:
+            return
+    try:
+        from distributed import get_worker
+        tasks, processes = share[get_worker().address]
+    except (ImportError, ValueError, KeyError):      # not on a worker, or one that joined later
+        return
+    cpus = _cpus()
+    if processes > 1 or tasks > 1:
+        _cap_threads(max(1, cpus // tasks), max(1, cpus // processes), force=False)
 
 
 # -- the driver ------------------------------------------------------------------------
@@ -316,9 +476,10 @@ class _LocalPool:
     and submits those jobs again (restart), as Dask reschedules the tasks
     of a lost worker."""
 
-    def __init__(self, workers: int, device, threads):
+    def __init__(self, workers: int, device, threads, force: bool = True):
         from concurrent.futures.process import BrokenProcessPool
         self.workers, self.device, self.threads, self.lost = workers, device, threads, BrokenProcessPool
+        self.force = force
         self.restarts = 0
         self._start()
 
@@ -327,14 +488,14 @@ class _LocalPool:
         from concurrent.futures import ProcessPoolExecutor
         self.executor = ProcessPoolExecutor(max_workers=self.workers,
                                             mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=_warm_up, initargs=(self.device, self.threads))
+                                            initializer=_warm_up, initargs=(self.device, self.threads, self.force))
 
     def submit(self, *args):
         try:
-            return self.executor.submit(_task, *args, True)
+            return self.executor.submit(_task, *args)
         except self.lost:
             self.restart(self.executor)
-            return self.executor.submit(_task, *args, True)
+            return self.executor.submit(_task, *args)
 
     def restart(self, broken):
         """A new executor in place of broken (once per broken executor)."""
@@ -348,39 +509,73 @@ class _LocalPool:
         from concurrent.futures import FIRST_COMPLETED, wait
         return wait(futures, return_when=FIRST_COMPLETED).done
 
-    def close(self):
-        self.executor.shutdown(wait=True, cancel_futures=True)
+    @staticmethod
+    def result(future):
+        return future.result()
+
+    def close(self, wait: bool = True):
+        self.executor.shutdown(wait=wait, cancel_futures=True)
 
 
 class _DaskPool:
-    """A dask.distributed Client's cluster; each worker process makes its Renderer on its first job."""
+    """A dask.distributed Client's cluster; each worker process makes its Renderer on its first job.
+
+    Finished tasks are collected by distributed.as_completed with their
+    results, fetched on the client's event loop as each task ends, instead
+    of a wait over every future in flight and then a gather per result
+    (two round trips through the client's loop per frame)."""
 
     def __init__(self, client):
+        from distributed import as_completed
         self.client = client
         self.lost = ()          # Dask itself reschedules the tasks of a lost worker
         self.executor = client
+        self.share = _dask_hosts(client)
+        self.finished = as_completed(loop=client.loop, with_results=True, raise_errors=False)
+        self.results: dict = {}
 
     def submit(self, *args):
         # pure=False: two equal jobs are two frames, not one cached task
-        return self.client.submit(_task, *args, pure=False)
+        future = self.client.submit(_task, *args, self.share, pure=False)
+        self.finished.add(future)
+        return future
 
-    @staticmethod
-    def wait(futures):
-        from distributed import wait
-        return wait(list(futures), return_when="FIRST_COMPLETED").done
+    def wait(self, futures):
+        for future, result in self.finished.next_batch(block=True):
+            self.results[future] = result
+        return [f for f in futures if f in self.results]
 
-    def close(self):
-        pass
+    def result(self, future):
+        result = self.results.pop(future)
+        if future.status == "error":     # result is (type, exception, traceback)
+            raise result[1].with_traceback(result[2])
+        return result
+
+    def close(self, wait: bool = True):
+        self.results.clear()      # cancelled tasks still pass through finished, and are dropped with it
 
 
-def _outcome(index: int, future):
-    """(index, result or JobError) of a finished future, whatever went wrong
-    in getting it (a worker lost too often, the pool broken)."""
+def _dask_hosts(client) -> dict:
+    """{worker address: (task threads, worker processes) on its host} of the cluster now."""
     try:
-        got_index, result = future.result()
-        if isinstance(getattr(result, "color", None), _SharedColor):
-            result = _from_shared(result)
-        return got_index, result
+        workers = client.scheduler_info()["workers"]
+    except Exception:   # pragma: no cover - an unusual client: leave the workers' settings
+        return {}
+    hosts: dict = {}
+    for info in workers.values():
+        tasks, processes = hosts.get(info.get("host"), (0, 0))
+        hosts[info.get("host")] = (tasks + int(info.get("nthreads", 1)), processes + 1)
+    return {address: hosts[info.get("host")] for address, info in workers.items()}
+
+
+def _outcome(index: int, result, slots: _Slots, slot):
+    """(index, result or JobError) of a finished future, whatever went wrong
+    in getting it (a worker lost too often, the pool broken), with the
+    frame's colour read out of its slot.  result: a function giving the
+    future's result."""
+    try:
+        got_index, result = result()
+        return got_index, slots.read(result, slot)
     except Exception as exc:
         return index, JobError(index, type(exc).__name__, str(exc).strip(), traceback.format_exc())
 
@@ -443,40 +638,44 @@ def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer
     if total == 0:
         return
     if client is None:
-        n = min(workers or os.cpu_count() or 1, total)
+        n = min(workers or _cpus(), total)
+        force = threads is not None
         if threads is None and n > 1:
-            threads = max(1, (os.cpu_count() or 1) // n)
-        pool = _LocalPool(n, device, threads)
+            threads = max(1, _cpus() // n)
+        pool = _LocalPool(n, device, threads, force)
     else:
         n = _dask_workers(client)
         pool = _DaskPool(client)
     window = window or 2 * n
     bar = _Bar(total, progress)
+    slots = _Slots()
     failures = []
-    in_flight: dict = {}         # future -> (index, the executor it went to)
+    in_flight: dict = {}         # future -> (index, the executor it went to, its slot)
     done: dict = {}              # index -> result, the reorder buffer
     lost = [0] * total           # times each job's worker died under it
     next_submit = next_yield = 0
+    finished = False
 
-    def submit(index):
-        future = pool.submit(index, jobs[index], device, keep_gbuffer)
-        in_flight[future] = (index, pool.executor)
+    def submit(index, slot):
+        future = pool.submit(index, jobs[index], device, keep_gbuffer, slot)
+        in_flight[future] = (index, pool.executor, slot)
 
     try:
         while next_yield < total:
             # keep the window full: jobs in flight plus results waiting for their turn
             while next_submit < total and len(in_flight) + len(done) < window:
-                submit(next_submit)
+                submit(next_submit, slots.take())
                 next_submit += 1
             if next_yield not in done:
                 for future in pool.wait(list(in_flight)):
-                    index, executor = in_flight.pop(future)
+                    index, executor, slot = in_flight.pop(future)
                     if pool.lost and isinstance(future.exception(), pool.lost) and lost[index] < _MAX_LOST:
                         lost[index] += 1
                         pool.restart(executor)
-                        submit(index)
+                        submit(index, slot)
                         continue
-                    done[index] = _outcome(index, future)[1]
+                    done[index] = _outcome(index, lambda: pool.result(future), slots, slot)[1]
+                    slots.give_back(slot)
                     bar.advance()
                 continue
             result = done.pop(next_yield)
@@ -486,13 +685,16 @@ def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer
                 if on_error == "raise":
                     continue
             yield result
+        finished = True
     finally:
-        running = [f for f in in_flight if not f.cancel()]
-        pool.close()                  # the local pool waits here for the jobs it could not cancel
-        for future in running:
-            # a frame finished but not taken (the caller stopped early): free its shared memory
-            if future.done():
-                _outcome(in_flight[future][0], future)
+        for future in in_flight:
+            future.cancel()
+        # Every frame taken: nothing is left to wait for, and the workers'
+        # exit (interpreter and OpenCL teardown, 0.3 to 0.9 s here) goes on
+        # while the caller carries on.  Stopped early: the local pool waits
+        # for the jobs it could not cancel, which may still write into slots.
+        pool.close(wait=not finished)
+        slots.close()
         bar.close()
     if failures and on_error == "raise":
         raise BatchError(failures, total)

@@ -104,7 +104,7 @@ def test_window_bounds_jobs_in_flight(monkeypatch):
             self.outstanding = 0
             self.peak = 0
 
-        def submit(self, index, job, device, keep):
+        def submit(self, index, job, device, keep, slot):
             f = Future()
             f.set_result((index, index))
             self.outstanding += 1
@@ -115,7 +115,11 @@ def test_window_bounds_jobs_in_flight(monkeypatch):
         def wait(futures):
             return set(list(futures)[:1])
 
-        def close(self):
+        @staticmethod
+        def result(future):
+            return future.result()
+
+        def close(self, wait=True):
             pass
 
     made = []
@@ -212,5 +216,77 @@ def test_shared_memory_freed_also_when_the_caller_stops_early():
     first = next(it)
     assert first.color.shape == (48, 64, 4)
     it.close()                                   # three or so frames were done or in flight
+    after = {n for n in os.listdir("/dev/shm") if n.startswith("psm_")}
+    assert after - before == set()
+
+
+def test_samples_sweep_renders_each_count_as_serial(renderer):
+    """sweep(scene, 'render.samples', [1, 4, 9]): one frame per count, each
+    bitwise equal to Renderer.render(..., samples=N) of the same scene; more
+    samples change only pixels (the frame keeps its size)."""
+    jobs = animate.sweep(str(DEMO), "render.samples", [1, 4, 9], width=SIZE[0], height=SIZE[1])
+    results = list(batch.render_many(jobs, workers=2, progress=False))
+    scene = clshade.scenefile.load(DEMO)
+    kwargs = {k: v for k, v in scene.render_kwargs().items() if k != "samples"}
+    frames = {n: renderer.render(scene.scene, *SIZE, samples=n, **kwargs).color for n in (1, 4, 9)}
+    for got, n in zip(results, (1, 4, 9)):
+        assert got.color.shape == (SIZE[1], SIZE[0], 4)
+        assert np.array_equal(got.color, frames[n]), f"samples={n}"
+    # the counts did reach the renderer: antialiased edges differ from the one-sample frame
+    assert not np.array_equal(frames[4], frames[1]) and not np.array_equal(frames[9], frames[4])
+
+
+def test_a_frame_travels_through_its_slot_and_only_into_its_own():
+    """_task writes a frame's colour into the shared memory slot it was lent
+    (the driver reads the same bytes back); a slot with another nonce, one
+    too small, or one that is gone leaves the colour in the frame instead."""
+    import dataclasses
+    job = animate.orbit(str(DEMO), 3, width=40, height=30)[1]
+    slots = batch._Slots()
+    try:
+        assert slots.take() is None                    # size not known before the first frame
+        _, plain = batch._task(0, job, None, False)
+        assert isinstance(plain.color, np.ndarray)
+        slots.read(plain, None)                        # learns the size from it
+        slot = slots.take()
+        assert slot is not None and slot.nbytes == plain.color.nbytes
+        _, sent = batch._task(0, job, None, False, slot)
+        assert isinstance(sent.color, batch._SharedColor)
+        got = slots.read(sent, slot)
+        assert got.color.dtype == plain.color.dtype and np.array_equal(got.color, plain.color)
+        # the copy is the caller's: the slot's next frame does not change it
+        slots.give_back(slot)
+        again = slots.take()
+        assert again.name == slot.name and again.nonce != slot.nonce    # the same block, a new loan
+        other = batch._task(0, animate.orbit(str(DEMO), 3, width=40, height=30)[2], None, False, again)[1]
+        assert np.array_equal(got.color, plain.color) and isinstance(other.color, batch._SharedColor)
+        # a stale loan (old nonce), a block too small, a block that is gone: the colour stays in the frame
+        for bad in (slot, dataclasses.replace(again, nbytes=again.nbytes - 1),
+                    dataclasses.replace(again, name=again.name + "x")):
+            _, back = batch._task(0, job, None, False, bad)
+            assert isinstance(back.color, np.ndarray) and np.array_equal(back.color, plain.color)
+    finally:
+        slots.close()
+    assert slots.blocks == {}
+
+
+@pytest.mark.skipif(not os.path.isdir("/dev/shm"), reason="shared memory blocks are listed in /dev/shm on Linux only")
+def test_slots_are_reused_and_freed_after_a_batch():
+    """A batch makes about one slot per job in flight (window), not one per frame, and frees them all."""
+    before = {n for n in os.listdir("/dev/shm") if n.startswith("psm_")}
+    made = []
+    real = batch._Slots.take
+
+    def take(self):
+        slot = real(self)
+        if slot is not None and slot.name not in made:
+            made.append(slot.name)
+        return slot
+
+    jobs = animate.orbit(str(DEMO), 12, width=64, height=48)
+    import unittest.mock
+    with unittest.mock.patch.object(batch._Slots, "take", take):
+        results = list(batch.render_many(jobs, workers=2, window=3, progress=False))
+    assert len(results) == 12 and 1 <= len(made) <= 3
     after = {n for n in os.listdir("/dev/shm") if n.startswith("psm_")}
     assert after - before == set()
