@@ -52,7 +52,8 @@ def _source(scene):
     from . import scenefile
     from .scene import Scene
     if isinstance(scene, (str, os.PathLike)):
-        sf = scenefile.load(scene)
+        from .batch import _scene_file
+        sf = _scene_file(scene)        # cached: render_many hands it to its local workers
         return str(scene), sf, sf.scene
     if isinstance(scene, scenefile.SceneFile):
         return scene, scene, scene.scene

@@ -110,24 +110,48 @@ def worker_renderer(device=None):
         return renderer
 
 
-def _scene_file(path):
-    """scenefile.load(path), cached per process while the file is unchanged."""
-    from . import scenefile
+def _scene_key(path):
+    """(resolved path, mtime_ns, size) of a scene file, or None where it cannot be read."""
     p = Path(path).resolve()
     try:
         st = p.stat()
     except OSError:
+        return None
+    return (str(p), st.st_mtime_ns, st.st_size)
+
+
+def _scene_file(path):
+    """scenefile.load(path), cached per process while the file is unchanged."""
+    from . import scenefile
+    key = _scene_key(path)
+    if key is None:
         return scenefile.load(path)      # its own error, naming the path
-    key = (str(p), st.st_mtime_ns, st.st_size)
     with _STATE_LOCK:
         sf = _SCENE_FILES.get(key)
     if sf is None:
-        sf = scenefile.load(p)
-        with _STATE_LOCK:
-            if len(_SCENE_FILES) >= _SCENE_FILES_MAX:
+        sf = scenefile.load(key[0])
+        _seed_scene_files({key: sf})
+    return sf
+
+
+def _seed_scene_files(files: dict):
+    """Put {key: SceneFile} into this process's scene file cache."""
+    with _STATE_LOCK:
+        for key, sf in files.items():
+            if key not in _SCENE_FILES and len(_SCENE_FILES) >= _SCENE_FILES_MAX:
                 _SCENE_FILES.pop(next(iter(_SCENE_FILES)))
             _SCENE_FILES[key] = sf
-    return sf
+
+
+def _read_scene_files(jobs) -> dict:
+    """{key: SceneFile} of the jobs' scene file paths that this process has
+    read already and that are unchanged since: the driver hands them to each
+    local worker as it starts, which then neither reads nor parses them
+    (the demo scene's bundled mesh alone cost a worker pyvista's import,
+    0.4 s or more, before its first frame)."""
+    keys = {_scene_key(j.scene) for j in jobs if isinstance(j.scene, (str, os.PathLike))}
+    with _STATE_LOCK:
+        return {k: _SCENE_FILES[k] for k in keys if k in _SCENE_FILES}
 
 
 def resolve(job: Job) -> tuple:
@@ -388,11 +412,34 @@ def _cap_threads(raster: int | None, opencl: int | None, force: bool):
             os.environ[name] = str(value)
 
 
-def _warm_up(device, threads, force=True):
+def _warm_up(device, threads, force=True, scene_files=None):
     """Local pool initializer: cap the worker's threads (None: leave the
-    defaults; see _cap_threads), then make its Renderer before its first job."""
+    defaults; see _cap_threads), take the scene files the driver has read,
+    make the worker's Renderer before its first job, and have the worker
+    end without the interpreter's teardown (_exit_quickly)."""
+    import atexit
+    atexit.register(_exit_quickly)
     _cap_threads(threads, threads, force)
+    if scene_files:
+        _seed_scene_files(scene_files)
     worker_renderer(device)
+
+
+def _exit_quickly():
+    """A local worker's last exit handler: flush its output and end the
+    process there, as multiprocessing's fork start method ends its children,
+    instead of the spawn method's full interpreter teardown (every module,
+    the OpenCL context, numba and, where a scene needed it, VTK: 0.6 to 1 s
+    of CPU per worker here, which the next batch or the caller's own work
+    would compete with).  Registered first in the worker, it runs after
+    the handlers registered later (atexit runs them last in, first out)."""
+    import sys
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:
+            pass
+    os._exit(0)
 
 
 def _dask_share(share):
@@ -476,10 +523,10 @@ class _LocalPool:
     and submits those jobs again (restart), as Dask reschedules the tasks
     of a lost worker."""
 
-    def __init__(self, workers: int, device, threads, force: bool = True):
+    def __init__(self, workers: int, device, threads, force: bool = True, scene_files=None):
         from concurrent.futures.process import BrokenProcessPool
         self.workers, self.device, self.threads, self.lost = workers, device, threads, BrokenProcessPool
-        self.force = force
+        self.force, self.scene_files = force, scene_files
         self.restarts = 0
         self._start()
 
@@ -488,7 +535,8 @@ class _LocalPool:
         from concurrent.futures import ProcessPoolExecutor
         self.executor = ProcessPoolExecutor(max_workers=self.workers,
                                             mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=_warm_up, initargs=(self.device, self.threads, self.force))
+                                            initializer=_warm_up,
+                                            initargs=(self.device, self.threads, self.force, self.scene_files))
 
     def submit(self, *args):
         try:
@@ -642,7 +690,7 @@ def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer
         force = threads is not None
         if threads is None and n > 1:
             threads = max(1, _cpus() // n)
-        pool = _LocalPool(n, device, threads, force)
+        pool = _LocalPool(n, device, threads, force, _read_scene_files(jobs))
     else:
         n = _dask_workers(client)
         pool = _DaskPool(client)
