@@ -412,13 +412,44 @@ def _cap_threads(raster: int | None, opencl: int | None, force: bool):
             os.environ[name] = str(value)
 
 
-def _warm_up(device, threads, force=True, scene_files=None):
-    """Local pool initializer: cap the worker's threads (None: leave the
+def _pool_context():
+    """The local pool's start method: the fork server where there is one
+    (POSIX), preloading clshade._batch_preload, else spawn.
+
+    Forking the caller itself is unsafe (its OpenCL context, PoCL's and
+    numba's threads), and spawn makes every worker of every batch import
+    numpy, pyopencl and numba and load the rasterizer's kernels again: on 2
+    cores, 0.7 s of CPU per worker before its first frame, which 2 workers
+    starting together spend twice.  The fork server is one fresh interpreter
+    per calling process that does that once; its workers fork from it
+    ready.  It is multiprocessing's own, shared with the caller's other
+    users of it: the preload is added to the list it already has, and
+    applies only if the server has not started yet."""
+    import multiprocessing
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    try:
+        from multiprocessing import forkserver
+        preload = list(getattr(forkserver._forkserver, "_preload_modules", ["__main__"]))
+    except Exception:                  # pragma: no cover - another multiprocessing
+        preload = ["__main__"]
+    if "clshade._batch_preload" not in preload:
+        context.set_forkserver_preload(preload + ["clshade._batch_preload"])
+    return context
+
+
+def _warm_up(device, threads, force=True, scene_files=None, env=None):
+    """Local pool initializer: take the caller's environment (env; None:
+    the worker has it already), cap the worker's threads (None: leave the
     defaults; see _cap_threads), take the scene files the driver has read,
     make the worker's Renderer before its first job, and have the worker
     end without the interpreter's teardown (_exit_quickly)."""
     import atexit
     atexit.register(_exit_quickly)
+    if env is not None:
+        os.environ.clear()
+        os.environ.update(env)
     _cap_threads(threads, threads, force)
     if scene_files:
         _seed_scene_files(scene_files)
@@ -531,12 +562,13 @@ class _LocalPool:
         self._start()
 
     def _start(self):
-        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
-        self.executor = ProcessPoolExecutor(max_workers=self.workers,
-                                            mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=_warm_up,
-                                            initargs=(self.device, self.threads, self.force, self.scene_files))
+        context = _pool_context()
+        # a forked worker has the fork server's environment: it takes the caller's as it is now
+        env = dict(os.environ) if context.get_start_method() == "forkserver" else None
+        self.executor = ProcessPoolExecutor(max_workers=self.workers, mp_context=context, initializer=_warm_up,
+                                            initargs=(self.device, self.threads, self.force, self.scene_files,
+                                                      env))
 
     def submit(self, *args):
         try:
