@@ -825,11 +825,20 @@ def _batch_section(md: list, b: dict | None) -> None:
     md.append(table(["how", "frames", "frames/s (whole run)", "frames/s (steady)"], rows))
     r = b.get("ratios", {})
     bound = b.get("bound", {})
+    spread = b.get("ratio_ranges", {})
+    dask_spread = (b.get("dask") or {}).get("overhead_ms_per_frame_range")
+
+    def span(d, fmt):
+        return f" (range {fmt(d['min'])}–{fmt(d['max'])})" if d else ""
+    if b.get("repeats"):
+        md += ["", f"Local pool at 1 and 2 workers and Dask interleaved, {b['repeats']} runs each: medians; "
+               "each ratio and the overhead are the medians of the runs' own."]
     md += ["", f"1 worker ÷ separate calls {ratio(r.get('batch1_vs_separate'))}; 2 workers ÷ 1 "
-           f"{ratio(r.get('workers2_vs_1'))} (steady {ratio(r.get('workers2_vs_1_steady'))}); Dask overhead "
-           f"{f((b.get('dask') or {}).get('overhead_ms_per_frame'))} ms per frame. The bound on 2 workers: a frame's "
-           f"serial Python is {f(bound.get('serial_fraction', float('nan')) * 100)}% of it, the rest (raster and "
-           "shade) already runs on both cores.", ""]
+           f"{ratio(r.get('workers2_vs_1'))}{span(spread.get('workers2_vs_1'), ratio)} (steady "
+           f"{ratio(r.get('workers2_vs_1_steady'))}{span(spread.get('workers2_vs_1_steady'), ratio)}); Dask overhead "
+           f"{f((b.get('dask') or {}).get('overhead_ms_per_frame'))} ms per frame{span(dask_spread, f)}. The bound on "
+           f"2 workers: a frame's serial Python is {f(bound.get('serial_fraction', float('nan')) * 100)}% of it, the "
+           "rest (raster and shade) already runs on both cores.", ""]
 
 
 def accuracy_summary(acc) -> list:

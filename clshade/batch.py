@@ -6,18 +6,30 @@ one Renderer (its OpenCL context, built kernels and scratch buffers) and a
 cache of the scene files it has read, reused by every job it runs: that reuse
 is what a batch gains over separate ``clshade render`` calls.
 
-Local pool: ``concurrent.futures.ProcessPoolExecutor`` with the ``spawn``
-start method.  Forking a process that holds an OpenCL context (PoCL's
-thread pool) or numba's threading layer is unsafe, and spawn is the start
-method every platform has; it costs one interpreter start and the imports
-per worker, once per batch.
+Local pool: ``concurrent.futures.ProcessPoolExecutor``.  Forking the
+caller, which may hold an OpenCL context (PoCL's thread pool) or numba's
+threads, is unsafe; the workers fork instead from multiprocessing's fork
+server, a fresh interpreter that imports clshade and loads the
+rasterizer's compiled kernels once per calling process (clshade._batch_preload,
+no OpenCL), so that a worker starts ready and a second batch starts in a
+fraction of a second; where there is no fork server (Windows), spawn.  The
+driver hands each worker the scene files it has read already.  The CPUs
+are shared out: each of N workers gets CPUs // N rasterizer threads and PoCL
+threads (workers that each spread over every core contend for them).
+
+Frames come back through shared memory: the driver lends each job in flight
+a block (a slot, reused from job to job), the worker writes the colour
+there, and only the frame's small fields are pickled.  A worker that cannot
+open the block (a Dask worker on another machine) pickles the colour.
 
 Dask: with ``client`` (a ``dask.distributed.Client``) the jobs are
 submitted to that cluster.  OpenCL contexts cannot be pickled, so no
 Renderer travels: each worker process makes its own on its first job
-(:func:`worker_renderer`, a per-process cache).  A worker that dies has its
-tasks rescheduled by Dask on the others; the frames do not change, since a
-frame depends only on its job.
+(:func:`worker_renderer`, a per-process cache), with the CPUs of its host
+shared out between the task threads on that host where the environment
+does not set them.  A worker that dies has its tasks rescheduled by Dask
+on the others; the frames do not change, since a frame depends only on its
+job.
 
 Memory stays bounded: at most ``window`` jobs (default twice the workers)
 are in flight or waiting in the reorder buffer at once, and each result is
@@ -675,9 +687,12 @@ def render_many(jobs, *, client=None, workers: int | None = None, progress: bool
     their G-buffer (many more bytes per frame; a G-buffer whose planes are
     still to be made holds closures, which cannot be sent between
     processes: such a job fails).  threads: threads of each local worker's
-    rasterizer and OpenCL CPU device (default: the CPUs shared out between
-    the workers, at least 1; a single worker keeps the defaults, every
-    core); Dask workers keep their own settings.
+    rasterizer and OpenCL CPU device (default: the CPUs this process may
+    use shared out between the workers, at least 1, where the environment
+    does not set CLSHADE_RASTER_THREADS or POCL_MAX_PTHREAD_COUNT; a single
+    worker keeps the defaults, every core).  On Dask, each worker process
+    shares out its host's CPUs between the task threads there, again unless
+    its environment sets them.
 
     Results: a Frame (colour (H, W, 4) float32, gbuffer None unless
     keep_gbuffer) or, for jobs with an output, the Path written.  Frames

@@ -120,9 +120,9 @@ def _run(args, jobs, output, fps):
 
 
 def _animate(args) -> int:
-    from . import scenefile
     from .animate import orbit
-    sf = scenefile.load(args.scene)
+    from .batch import _scene_file
+    sf = _scene_file(args.scene)       # read once: orbit and the local workers take it from the same cache
     width, height = args.size if args.size is not None else (sf.width, sf.height)
     jobs = orbit(args.scene, args.frames, axis=args.axis, elevation=args.elevation,
                  center="bounds" if args.center_bounds else "camera", degrees=args.degrees,
@@ -131,9 +131,9 @@ def _animate(args) -> int:
 
 
 def _sweep(args) -> int:
-    from . import scenefile
     from .animate import sweep
-    sf = scenefile.load(args.scene)
+    from .batch import _scene_file
+    sf = _scene_file(args.scene)       # read once: sweep and the local workers take it from the same cache
     width, height = args.size if args.size is not None else (sf.width, sf.height)
     name, values = parse_param(args.param)
     jobs = sweep(args.scene, name, values, width=width, height=height, settings=_settings(sf, args))

@@ -9,6 +9,11 @@ pool:      render_many on a local process pool of 1 and of 2 workers;
 dask:      the same on a Dask LocalCluster of 2 worker processes (one thread
            each), when dask[distributed] is installed; overhead per frame =
            steady-state seconds per frame on Dask minus the local pool's;
+           the pool's 1 and 2 workers and Dask run interleaved, repeats
+           times each (the cluster made once, before the first): each value
+           is the median over the repeats, each ratio and the overhead the
+           median of the repeats' own (a shared machine's load changes from
+           one run to the next), with its range;
 bound:     one process's stage timings of a frame: the serial per-frame
            Python (plan, tiles, upload, download and the rest of total)
            against raster and shade, which already use both cores.
@@ -28,8 +33,8 @@ import numpy as np
 NAME = "batch"
 ROOT = Path(__file__).resolve().parents[2]
 DEMO = ROOT / "scenes" / "demo.toml"
-FULL = {"frames": 120, "separate": 8, "size": (640, 480)}
-QUICK = {"frames": 24, "separate": 4, "size": (640, 480)}
+FULL = {"frames": 120, "separate": 8, "size": (640, 480), "repeats": 5}
+QUICK = {"frames": 24, "separate": 4, "size": (640, 480), "repeats": 2}
 
 
 def _separate(n, size) -> dict:
@@ -77,38 +82,71 @@ def _bound(renderer, jobs) -> dict:
                     "total is serial Python per frame"}
 
 
+def _median_run(runs: list) -> dict:
+    """One run's fields as medians over runs (same keys), with the runs themselves."""
+    out = {k: float(np.median([r[k] for r in runs])) for k in runs[0] if k != "frames"}
+    out["frames"] = runs[0]["frames"]
+    out["repeats"] = len(runs)
+    out["fps_range"] = [min(r["fps"] for r in runs), max(r["fps"] for r in runs)]
+    out["runs"] = runs
+    return out
+
+
+def _paired(values: list) -> dict:
+    """Median and range of per-repeat values."""
+    return {"median": float(np.median(values)), "min": float(min(values)), "max": float(max(values)),
+            "values": [float(v) for v in values]}
+
+
 def run(ctx) -> dict:
+    import contextlib
     from clshade import animate
     from clshade.render import Renderer
     cfg = QUICK if ctx.quick else FULL
     w, h = cfg["size"]
     jobs = animate.orbit(str(DEMO), cfg["frames"], width=w, height=h)
-    bar = ctx.bar(5, NAME)
-    out = {"frames": cfg["frames"], "size": [w, h], "cpus": os.cpu_count(),
+    bar = ctx.bar(4 + cfg["repeats"], NAME)
+    out = {"frames": cfg["frames"], "size": [w, h], "cpus": os.cpu_count(), "repeats": cfg["repeats"],
            "caveat": "wall-clock times on a machine that may be shared with other work"}
     out["bound"] = _bound(ctx.renderers.get("numba") or Renderer(), jobs)
     bar.advance("bound")
     out["separate"] = _separate(cfg["separate"], (w, h))
     bar.advance("separate")
-    out["pool"] = {str(n): _batch(jobs, workers=n) for n in (1, 2)}
-    bar.advance("pool")
     try:
         import distributed
     except ImportError:
+        distributed = None
         out["dask"] = {"skipped": "dask[distributed] is not installed (pip install 'clshade[dask]')"}
-    else:
-        import logging
-        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
-                distributed.Client(cluster) as client:
-            out["dask"] = _batch(jobs, client=client)
-        out["dask"]["overhead_ms_per_frame"] = 1e3 * (out["dask"]["steady_s_per_frame"]
-                                                     - out["pool"]["2"]["steady_s_per_frame"])
+    runs = {"1": [], "2": [], "dask": []}
+    with contextlib.ExitStack() as stack:
+        client = None
+        if distributed is not None:
+            import logging
+            cluster = stack.enter_context(distributed.LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                silence_logs=logging.ERROR))
+            client = stack.enter_context(distributed.Client(cluster))
+        for rep in range(cfg["repeats"]):
+            runs["1"].append(_batch(jobs, workers=1))
+            runs["2"].append(_batch(jobs, workers=2))
+            if client is not None:
+                runs["dask"].append(_batch(jobs, client=client))
+            bar.advance(f"repeat {rep + 1}")
+    out["pool"] = {n: _median_run(runs[n]) for n in ("1", "2")}
+    p1, p2 = runs["1"], runs["2"]
+    out["ratios"] = {"batch1_vs_separate": out["pool"]["1"]["fps"] / out["separate"]["fps"],
+                     "workers2_vs_1": float(np.median([b["fps"] / a["fps"] for a, b in zip(p1, p2)])),
+                     "workers2_vs_1_steady": float(np.median([b["steady_fps"] / a["steady_fps"]
+                                                              for a, b in zip(p1, p2)]))}
+    out["ratio_ranges"] = {"workers2_vs_1": _paired([b["fps"] / a["fps"] for a, b in zip(p1, p2)]),
+                           "workers2_vs_1_steady": _paired([b["steady_fps"] / a["steady_fps"]
+                                                            for a, b in zip(p1, p2)])}
+    if runs["dask"]:
+        out["dask"] = _median_run(runs["dask"])
+        over = _paired([1e3 * (d["steady_s_per_frame"] - b["steady_s_per_frame"]) for d, b in zip(runs["dask"], p2)])
+        out["dask"]["overhead_ms_per_frame"] = over["median"]
+        out["dask"]["overhead_ms_per_frame_range"] = over
     bar.advance("dask")
-    p1, p2 = out["pool"]["1"], out["pool"]["2"]
-    out["ratios"] = {"batch1_vs_separate": p1["fps"] / out["separate"]["fps"],
-                     "workers2_vs_1": p2["fps"] / p1["fps"],
-                     "workers2_vs_1_steady": p2["steady_fps"] / p1["steady_fps"]}
     bar.advance("done")
     bar.close()
     return out
