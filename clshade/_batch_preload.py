@@ -7,10 +7,14 @@ module there does, once per calling process, the start-up every worker
 would otherwise repeat: the imports (numpy, pyopencl, numba) and loading
 the compiled rasterizer's kernels from numba's cache for float32 planes.
 Nothing here touches OpenCL: each forked worker starts its own platform
-and Renderer.
+and Renderer.  The kernels are made through raster._compiled_backend,
+which the workers then find ready; where numba cannot compile, it warns
+once (on the caller's stderr, which the fork server shares) and the
+workers use the numpy rasterizer, as a spawned worker would.
 """
 import numpy as np
 
-from . import batch, raster, raster_compiled, render, scenefile  # noqa: F401 - imported for the workers
+from . import batch, raster, render, scenefile  # noqa: F401 - imported for the workers
 
-raster._warm_up(raster_compiled, np.float32, True)
+for _attributes in (False, True):      # the deferred attributes and the full G-buffer
+    raster._compiled_backend(np.float32, _attributes)

@@ -290,3 +290,34 @@ def test_slots_are_reused_and_freed_after_a_batch():
     assert len(results) == 12 and 1 <= len(made) <= 3
     after = {n for n in os.listdir("/dev/shm") if n.startswith("psm_")}
     assert after - before == set()
+
+
+def _compiled_kernels_ready():
+    """Run in a pool worker: the compiled rasterizer's kernels this process has before any frame."""
+    from clshade import raster
+    return sorted(k for k, v in raster._COMPILED.items() if v is not None)
+
+
+def _environment(name):
+    """Run in a pool worker: its environment's value of name."""
+    return os.environ.get(name)
+
+
+@pytest.mark.skipif("forkserver" not in __import__("multiprocessing").get_all_start_methods(),
+                    reason="no fork server on this platform (spawn is used)")
+def test_local_workers_fork_from_a_server_that_has_the_kernels_ready():
+    """The local pool's workers come from the fork server, whose preload has
+    loaded the rasterizer's kernels: a worker has them before its first frame."""
+    from concurrent.futures import ProcessPoolExecutor
+    context = batch._pool_context()
+    assert context.get_start_method() == "forkserver"
+    with ProcessPoolExecutor(1, mp_context=context) as pool:
+        assert pool.submit(_compiled_kernels_ready).result() == [("float32", False), ("float32", True)]
+    # and the caller's environment as it is now reaches the workers (the server has its own, older one)
+    os.environ["CLSHADE_TEST_MARK"] = "now"
+    try:
+        with ProcessPoolExecutor(1, mp_context=context, initializer=batch._warm_up,
+                                 initargs=(None, None, False, None, dict(os.environ))) as pool:
+            assert pool.submit(_environment, "CLSHADE_TEST_MARK").result() == "now"
+    finally:
+        del os.environ["CLSHADE_TEST_MARK"]
