@@ -822,6 +822,9 @@ def _batch_section(md: list, b: dict | None) -> None:
     if b.get("dask"):
         rows.append(["render_many on a Dask LocalCluster", b["dask"]["frames"], f(b["dask"]["fps"]),
                      f(b["dask"]["steady_fps"])])
+    for n, pool in sorted((k, v) for k, v in b.get("cold", {}).items() if k.isdigit()):
+        rows.append([f"render_many, {n} local worker(s), in a new process", pool["frames"], f(pool["fps"]),
+                     f(pool["steady_fps"])])
     md.append(table(["how", "frames", "frames/s (whole run)", "frames/s (steady)"], rows))
     r = b.get("ratios", {})
     bound = b.get("bound", {})
@@ -835,7 +838,9 @@ def _batch_section(md: list, b: dict | None) -> None:
                "each ratio and the overhead are the medians of the runs' own."]
     md += ["", f"1 worker ÷ separate calls {ratio(r.get('batch1_vs_separate'))}; 2 workers ÷ 1 "
            f"{ratio(r.get('workers2_vs_1'))}{span(spread.get('workers2_vs_1'), ratio)} (steady "
-           f"{ratio(r.get('workers2_vs_1_steady'))}{span(spread.get('workers2_vs_1_steady'), ratio)}); Dask overhead "
+           f"{ratio(r.get('workers2_vs_1_steady'))}{span(spread.get('workers2_vs_1_steady'), ratio)}"
+           + (f"; in a new process {ratio(b['cold']['workers2_vs_1']['median'])}"
+              f"{span(b['cold']['workers2_vs_1'], ratio)}" if b.get("cold") else "") + "); Dask overhead "
            f"{f((b.get('dask') or {}).get('overhead_ms_per_frame'))} ms per frame{span(dask_spread, f)}. The bound on "
            f"2 workers: a frame's serial Python is {f(bound.get('serial_fraction', float('nan')) * 100)}% of it, the "
            "rest (raster and shade) already runs on both cores.", ""]

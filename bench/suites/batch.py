@@ -13,7 +13,12 @@ dask:      the same on a Dask LocalCluster of 2 worker processes (one thread
            times each (the cluster made once, before the first): each value
            is the median over the repeats, each ratio and the overhead the
            median of the repeats' own (a shared machine's load changes from
-           one run to the next), with its range;
+           one run to the next), with its range; the pool's first run in
+           the bench's process starts multiprocessing's fork server, the later
+           ones find it started (what a second batch in one process gets);
+cold:      the same local batch at 1 and 2 workers, each in a new interpreter
+           (what `clshade animate` gets: the fork server started for it),
+           interleaved, cold_repeats times each, timed from the jobs made;
 bound:     one process's stage timings of a frame: the serial per-frame
            Python (plan, tiles, upload, download and the rest of total)
            against raster and shade, which already use both cores.
@@ -33,8 +38,26 @@ import numpy as np
 NAME = "batch"
 ROOT = Path(__file__).resolve().parents[2]
 DEMO = ROOT / "scenes" / "demo.toml"
-FULL = {"frames": 120, "separate": 8, "size": (640, 480), "repeats": 5}
-QUICK = {"frames": 24, "separate": 4, "size": (640, 480), "repeats": 2}
+FULL = {"frames": 120, "separate": 8, "size": (640, 480), "repeats": 5, "cold_repeats": 3}
+QUICK = {"frames": 24, "separate": 4, "size": (640, 480), "repeats": 2, "cold_repeats": 1}
+
+_COLD = """
+import json, sys, time
+from bench.suites.batch import _batch
+from clshade import animate
+jobs = animate.orbit(sys.argv[1], int(sys.argv[2]), width=int(sys.argv[3]), height=int(sys.argv[4]))
+print(json.dumps(_batch(jobs, workers=int(sys.argv[5]))))
+"""
+
+
+def _cold(workers, frames, size) -> dict:
+    """One batch in a new interpreter (the fork server not started yet)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    done = subprocess.run([sys.executable, "-c", _COLD, str(DEMO), str(frames), str(size[0]), str(size[1]),
+                           str(workers)], check=True, env=env, capture_output=True, text=True, cwd=ROOT)
+    import json
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def _separate(n, size) -> dict:
@@ -105,7 +128,7 @@ def run(ctx) -> dict:
     cfg = QUICK if ctx.quick else FULL
     w, h = cfg["size"]
     jobs = animate.orbit(str(DEMO), cfg["frames"], width=w, height=h)
-    bar = ctx.bar(4 + cfg["repeats"], NAME)
+    bar = ctx.bar(5 + cfg["repeats"], NAME)
     out = {"frames": cfg["frames"], "size": [w, h], "cpus": os.cpu_count(), "repeats": cfg["repeats"],
            "caveat": "wall-clock times on a machine that may be shared with other work"}
     out["bound"] = _bound(ctx.renderers.get("numba") or Renderer(), jobs)
@@ -133,6 +156,13 @@ def run(ctx) -> dict:
                 runs["dask"].append(_batch(jobs, client=client))
             bar.advance(f"repeat {rep + 1}")
     out["pool"] = {n: _median_run(runs[n]) for n in ("1", "2")}
+    cold = {"1": [], "2": []}
+    for _ in range(cfg["cold_repeats"]):
+        for n in cold:
+            cold[n].append(_cold(int(n), cfg["frames"], (w, h)))
+    out["cold"] = {n: _median_run(cold[n]) for n in cold}
+    out["cold"]["workers2_vs_1"] = _paired([b["fps"] / a["fps"] for a, b in zip(cold["1"], cold["2"])])
+    bar.advance("cold")
     p1, p2 = runs["1"], runs["2"]
     out["ratios"] = {"batch1_vs_separate": out["pool"]["1"]["fps"] / out["separate"]["fps"],
                      "workers2_vs_1": float(np.median([b["fps"] / a["fps"] for a, b in zip(p1, p2)])),
