@@ -843,7 +843,10 @@ def _batch_section(md: list, b: dict | None) -> None:
               f"{span(b['cold']['workers2_vs_1'], ratio)}" if b.get("cold") else "") + "); Dask overhead "
            f"{f((b.get('dask') or {}).get('overhead_ms_per_frame'))} ms per frame{span(dask_spread, f)}. The bound on "
            f"2 workers: a frame's serial Python is {f(bound.get('serial_fraction', float('nan')) * 100)}% of it, the "
-           "rest (raster and shade) already runs on both cores.", ""]
+           "rest (raster and shade) may use both cores"
+           + (f"; a frame keeps {f(bound['cores_per_frame'])} cores busy on average, so 2 workers on 2 cores can "
+              f"gain at most {ratio(bound['workers2_bound'])} in steady state" if "cores_per_frame" in bound else "")
+           + ".", ""]
 
 
 def accuracy_summary(acc) -> list:

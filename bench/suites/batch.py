@@ -90,19 +90,31 @@ def _batch(jobs, **kwargs) -> dict:
             "steady_s_per_frame": steady, "steady_fps": 1.0 / steady}
 
 
-def _bound(renderer, jobs) -> dict:
-    """Median stage timings of frames in this process (after a warm-up)."""
+def _bound(renderer, jobs, frames: int = 24) -> dict:
+    """Stage timings of frames rendered in this process (after a warm-up):
+    medians of each stage and of each frame's own serial part (total less
+    raster and shade), and the cores a frame keeps busy (process CPU time
+    over wall time, PoCL's threads included), which bounds what 2 workers
+    can gain on 2 cores: 2 / cores_per_frame."""
     from clshade.batch import resolve
-    frames = []
-    for job in jobs[:6]:
+    timings, serial, cores = [], [], []
+    for i, job in enumerate((jobs * (frames // len(jobs) + 2))[:frames + 1]):
         scene, w, h, kw = resolve(job)
-        frames.append(renderer.render(scene, w, h, **kw).timings)
-    t = {k: float(np.median([f[k] for f in frames[1:]])) for k in frames[0]}
-    parallel = t["raster"] + t["shade"]
-    return {"median_timings_s": t, "parallel_s": parallel, "serial_python_s": t["total"] - parallel,
-            "serial_fraction": (t["total"] - parallel) / t["total"],
+        c0, t0 = time.process_time(), time.perf_counter()
+        t = renderer.render(scene, w, h, **kw).timings
+        c1, t1 = time.process_time(), time.perf_counter()
+        if i == 0:
+            continue                      # the warm-up
+        timings.append(t)
+        serial.append(t["total"] - t["raster"] - t["shade"])
+        cores.append((c1 - c0) / (t1 - t0))
+    t = {k: float(np.median([f[k] for f in timings])) for k in timings[0]}
+    s, c = float(np.median(serial)), float(np.median(cores))
+    return {"median_timings_s": t, "frames": frames, "parallel_s": t["raster"] + t["shade"], "serial_python_s": s,
+            "serial_fraction": float(np.median([x / f["total"] for x, f in zip(serial, timings)])),
+            "cores_per_frame": c, "workers2_bound": 2.0 / max(c, 1.0),
             "note": "raster (numba, threads) and shade (PoCL, all cores) are the parallel part; the rest of "
-                    "total is serial Python per frame"}
+                    "total is serial Python per frame; cores_per_frame = process CPU time / wall time of a frame"}
 
 
 def _median_run(runs: list) -> dict:
