@@ -288,7 +288,13 @@ def sweep(scene, parameter: str, values, *, width=None, height=None, settings=No
 
 # -- writers ------------------------------------------------------------------------
 def _rgb(frame) -> np.ndarray:
-    """(H, W, 3) uint8 of a Frame (clamped to [0, 1], as Frame.save does)."""
+    """(H, W, 3) uint8 of a Frame (clamped to [0, 1], as Frame.save does),
+    or of the (H, W, 4) uint8 array Frame.to_uint8 gave already."""
+    if isinstance(frame, np.ndarray):
+        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] not in (3, 4):
+            raise ValidationError(f"frames: expected Frames or (H, W, 3 or 4) uint8 arrays, got an array "
+                                  f"{frame.dtype} {frame.shape}")
+        return frame[..., :3]
     return frame.to_uint8()[..., :3]
 
 
@@ -302,12 +308,13 @@ def _imageio():
 
 
 def write_video(frames, path, *, fps: float = 30.0) -> Path:
-    """Write an iterable of Frames to path, an .mp4 (H.264, yuv420p: even
-    width and height) or a .gif, frame by frame as they come.  The file is
-    written to a temporary name beside path and renamed over it when
-    complete (a link at path is replaced, never written through).  Returns
-    path.  A GIF's frames are held until it is closed (Pillow writes GIFs
-    whole)."""
+    """Write an iterable of Frames (or the (H, W, 4) uint8 arrays of
+    Frame.to_uint8, as render_many(..., pixels="uint8") gives them) to
+    path, an .mp4 (H.264, yuv420p: even width and height) or a .gif, frame
+    by frame as they come.  The file is written to a temporary name beside
+    path and renamed over it when complete (a link at path is replaced,
+    never written through).  Returns path.  A GIF's frames are held until
+    it is closed (Pillow writes GIFs whole)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
@@ -372,6 +379,8 @@ def render_to(jobs, output, *, fps: float = 30.0, **render_kwargs):
     if any(j.output is not None for j in jobs if isinstance(j, Job)):
         raise ValidationError("jobs: render_to chooses the outputs; make the jobs without output=")
     if Path(output).suffix.lower() in VIDEO_SUFFIXES:
+        # the workers encode the frames for display (pixels="uint8"), not the one process writing the video
+        render_kwargs.setdefault("pixels", "uint8")
         return write_video(render_many(jobs, **render_kwargs), output, fps=fps)
     outputs = _outputs(output, len(jobs))
     jobs = [dataclasses.replace(j, output=o) if isinstance(j, Job) else j for j, o in zip(jobs, outputs)]

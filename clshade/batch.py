@@ -207,11 +207,12 @@ def resolve(job: Job) -> tuple:
     return scene, width, height, kwargs
 
 
-def run_job(job: Job, device=None, *, keep_gbuffer: bool = False):
+def run_job(job: Job, device=None, *, keep_gbuffer: bool = False, pixels: str = "frame"):
     """Render one job on this process's Renderer: the Frame (without its
     G-buffer unless keep_gbuffer: its lazily made planes are closures, which
     do not pickle, and are most of the bytes a worker would send back), or
-    the Path written when job.output is set."""
+    the Path written when job.output is set.  pixels="uint8": the Frame's
+    colour is Frame.to_uint8() of it, (H, W, 4) uint8 for display."""
     scene, width, height, kwargs = resolve(job)
     frame = worker_renderer(device).render(scene, width, height, **kwargs)
     if job.output is not None:
@@ -219,6 +220,8 @@ def run_job(job: Job, device=None, *, keep_gbuffer: bool = False):
         out.parent.mkdir(parents=True, exist_ok=True)
         frame.save(out)
         return out
+    if pixels == "uint8":
+        return dataclasses.replace(frame, color=frame.to_uint8(), gbuffer=None)
     return frame if keep_gbuffer else dataclasses.replace(frame, gbuffer=None)
 
 
@@ -386,14 +389,18 @@ class _Slots:
         self.free.clear()
 
 
-def _task(index: int, job: Job, device, keep_gbuffer: bool, slot: _Slot | None = None, share=None):
+def _task(index: int, job: Job, device, keep_gbuffer, slot: _Slot | None = None, share=None):
     """A worker's unit of work: (index, result) or (index, JobError); a job's
-    own error never fails the task, so that the other jobs go on.  slot:
-    where to leave a frame's colour (_write_slot), instead of pickling it.
-    share: a Dask worker's CPU share (_dask_share)."""
+    own error never fails the task, so that the other jobs go on.
+    keep_gbuffer: True, False, or "uint8" (render_many's pixels="uint8").
+    slot: where to leave a frame's colour (_write_slot), instead of
+    pickling it.  share: a Dask worker's CPU share (_dask_share)."""
     try:
         _dask_share(share)
-        result = run_job(job, device, keep_gbuffer=keep_gbuffer)
+        if keep_gbuffer == "uint8":
+            result = run_job(job, device, pixels="uint8")
+        else:
+            result = run_job(job, device, keep_gbuffer=keep_gbuffer)
         if slot is not None and not isinstance(result, Path):
             result = _write_slot(result, slot)
         return index, result
@@ -674,7 +681,7 @@ def _outcome(index: int, result, slots: _Slots, slot):
 
 def render_many(jobs, *, client=None, workers: int | None = None, progress: bool = True, device=None,
                 window: int | None = None, on_error: str = "raise", keep_gbuffer: bool = False,
-                threads: int | None = None) -> Iterator:
+                threads: int | None = None, pixels: str = "frame") -> Iterator:
     """Render jobs, yielding one result per job in job order.
 
     jobs: a sequence of Job.  client: None (a local process pool of workers
@@ -693,6 +700,12 @@ def render_many(jobs, *, client=None, workers: int | None = None, progress: bool
     worker keeps the defaults, every core).  On Dask, each worker process
     shares out its host's CPUs between the task threads there, again unless
     its environment sets them.
+
+    pixels: "frame" (default) or "uint8": each result is then the (H, W, 4)
+    uint8 array Frame.to_uint8() gives (sRGB, for display and video), made
+    by the workers, so that the encoding, 30-40 ms a 640x480 frame here, is
+    spread over them instead of done by the caller, and a quarter of the
+    bytes come back.
 
     Results: a Frame (colour (H, W, 4) float32, gbuffer None unless
     keep_gbuffer) or, for jobs with an output, the Path written.  Frames
@@ -716,9 +729,14 @@ def render_many(jobs, *, client=None, workers: int | None = None, progress: bool
         _positive_int("threads", threads)
         if client is not None:
             raise ValidationError("threads: applies to the local pool; set a Dask worker's threads where it starts")
+    if pixels not in ("frame", "uint8"):
+        raise ValidationError(f"pixels: expected 'frame' or 'uint8', got {pixels!r}")
+    if pixels == "uint8" and keep_gbuffer:
+        raise ValidationError("keep_gbuffer: a uint8 result has no G-buffer; give pixels='frame' to keep it")
     if client is not None and not hasattr(client, "submit"):
         raise ValidationError(f"client: expected a dask.distributed.Client, got {type(client).__name__}")
-    return _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer, threads)
+    return _run(jobs, client, workers, progress, device, window, on_error,
+                "uint8" if pixels == "uint8" else keep_gbuffer, threads)
 
 
 def _dask_workers(client) -> int:
@@ -779,6 +797,8 @@ def _run(jobs, client, workers, progress, device, window, on_error, keep_gbuffer
                 failures.append(result)
                 if on_error == "raise":
                     continue
+            elif keep_gbuffer == "uint8" and not isinstance(result, Path):
+                result = result.color           # pixels="uint8": the display array itself
             yield result
         finished = True
     finally:

@@ -321,3 +321,26 @@ def test_local_workers_fork_from_a_server_that_has_the_kernels_ready():
             assert pool.submit(_environment, "CLSHADE_TEST_MARK").result() == "now"
     finally:
         del os.environ["CLSHADE_TEST_MARK"]
+
+
+def test_uint8_pixels_are_the_serial_frames_display_encoding(renderer):
+    """pixels="uint8": each result is the (H, W, 4) uint8 array of the serial
+    frame's display encoding (sRGB, clamped, rounded), computed here from
+    the float colour with the sRGB formula, not with Frame.to_uint8."""
+    jobs = animate.orbit(str(DEMO), 3, width=SIZE[0], height=SIZE[1])
+    results = list(batch.render_many(jobs, workers=2, progress=False, pixels="uint8"))
+    for got, want in zip(results, serial(renderer, jobs)):
+        assert isinstance(got, np.ndarray) and got.dtype == np.uint8 and got.shape == (SIZE[1], SIZE[0], 4)
+        c = np.clip(want.astype(np.float64), 0.0, 1.0)
+        srgb = np.where(c[..., :3] <= 0.0031308, 12.92 * c[..., :3], 1.055 * c[..., :3] ** (1 / 2.4) - 0.055)
+        expect = np.rint(np.concatenate([srgb, c[..., 3:]], axis=-1) * 255.0)
+        # one level where the float32 encoding and this float64 one round a half-way value apart
+        assert np.max(np.abs(got.astype(np.int16) - expect)) <= 1
+        assert np.mean(got.astype(np.int16) != expect) < 1e-3
+    # and exactly what the caller's own encoding of the serial frame gives (a video is unchanged by where it ran)
+    frames = [renderer.render(*batch.resolve(j)[:3], **batch.resolve(j)[3]) for j in jobs]
+    assert all(np.array_equal(got, f.to_uint8()) for got, f in zip(results, frames))
+    with pytest.raises(ValidationError, match="pixels: expected 'frame' or 'uint8'"):
+        batch.render_many(jobs, pixels="rgb")
+    with pytest.raises(ValidationError, match="keep_gbuffer: a uint8 result has no G-buffer"):
+        batch.render_many(jobs, pixels="uint8", keep_gbuffer=True)
