@@ -1048,14 +1048,31 @@ def _batch_section(md: list, b: dict | None) -> None:
     if b.get("dask"):
         rows.append(["render_many on a Dask LocalCluster", b["dask"]["frames"], f(b["dask"]["fps"]),
                      f(b["dask"]["steady_fps"])])
+    for n, pool in sorted((k, v) for k, v in b.get("cold", {}).items() if k.isdigit()):
+        rows.append([f"render_many, {n} local worker(s), in a new process", pool["frames"], f(pool["fps"]),
+                     f(pool["steady_fps"])])
     md.append(table(["how", "frames", "frames/s (whole run)", "frames/s (steady)"], rows))
     r = b.get("ratios", {})
     bound = b.get("bound", {})
+    spread = b.get("ratio_ranges", {})
+    dask_spread = (b.get("dask") or {}).get("overhead_ms_per_frame_range")
+
+    def span(d, fmt):
+        return f" (range {fmt(d['min'])}–{fmt(d['max'])})" if d else ""
+    if b.get("repeats"):
+        md += ["", f"Local pool at 1 and 2 workers and Dask interleaved, {b['repeats']} runs each: medians; "
+               "each ratio and the overhead are the medians of the runs' own."]
     md += ["", f"1 worker ÷ separate calls {ratio(r.get('batch1_vs_separate'))}; 2 workers ÷ 1 "
-           f"{ratio(r.get('workers2_vs_1'))} (steady {ratio(r.get('workers2_vs_1_steady'))}); Dask overhead "
-           f"{f((b.get('dask') or {}).get('overhead_ms_per_frame'))} ms per frame. The bound on 2 workers: a frame's "
-           f"serial Python is {f(bound.get('serial_fraction', float('nan')) * 100)}% of it, the rest (raster and "
-           "shade) already runs on both cores.", ""]
+           f"{ratio(r.get('workers2_vs_1'))}{span(spread.get('workers2_vs_1'), ratio)} (steady "
+           f"{ratio(r.get('workers2_vs_1_steady'))}{span(spread.get('workers2_vs_1_steady'), ratio)}"
+           + (f"; in a new process {ratio(b['cold']['workers2_vs_1']['median'])}"
+              f"{span(b['cold']['workers2_vs_1'], ratio)}" if b.get("cold") else "") + "); Dask overhead "
+           f"{f((b.get('dask') or {}).get('overhead_ms_per_frame'))} ms per frame{span(dask_spread, f)}. The bound on "
+           f"2 workers: a frame's serial Python is {f(bound.get('serial_fraction', float('nan')) * 100)}% of it, the "
+           "rest (raster and shade) may use both cores"
+           + (f"; a frame keeps {f(bound['cores_per_frame'])} cores busy on average, so 2 workers on 2 cores can "
+              f"gain at most {ratio(bound['workers2_bound'])} in steady state" if "cores_per_frame" in bound else "")
+           + ".", ""]
 
 
 def accuracy_summary(acc) -> list:

@@ -15,7 +15,8 @@ Sweep parameters are dotted paths into a scene file's structure:
 material of every object that uses it), ``objects[I].material.FIELD``,
 ``lights[I].FIELD`` (any field of the light: position, diffuse,
 attenuation, cutoff, ...), ``camera.FIELD`` and ``render.KEY`` (shading,
-specular, precision, toon, specialize, tiled, rasterizer).
+specular, precision, toon, specialize, tiled, rasterizer, outline,
+shadow_map, shadow_filter, samples: Renderer.render's settings).
 """
 from __future__ import annotations
 
@@ -34,7 +35,10 @@ from .errors import ValidationError
 #: Video containers written by write_video (with imageio; MP4 through imageio-ffmpeg).
 VIDEO_SUFFIXES = (".mp4", ".gif")
 #: Renderer.render's keyword arguments a sweep may vary as render.KEY.
-RENDER_KEYS = ("shading", "specular", "precision", "toon", "specialize", "tiled", "rasterizer")
+RENDER_KEYS = ("shading", "specular", "precision", "toon", "specialize", "tiled", "rasterizer", "outline",
+               "shadow_map", "shadow_filter", "samples")
+#: Of those, the ones clshade.settings.frame_settings checks (samples is clshade.antialias's).
+_FRAME_SETTINGS = RENDER_KEYS[:-1]
 MATERIAL_FIELDS = ("ambient", "diffuse", "specular", "shininess")
 
 _PARAM = re.compile(r"^(?P<head>[A-Za-z_]\w*)(?:\[(?P<index>\d+)\])?(?P<rest>(?:\.[A-Za-z_]\w*)*)$")
@@ -48,7 +52,8 @@ def _source(scene):
     from . import scenefile
     from .scene import Scene
     if isinstance(scene, (str, os.PathLike)):
-        sf = scenefile.load(scene)
+        from .batch import _scene_file
+        sf = _scene_file(scene)        # cached: render_many hands it to its local workers
         return str(scene), sf, sf.scene
     if isinstance(scene, scenefile.SceneFile):
         return scene, scene, scene.scene
@@ -212,10 +217,13 @@ def apply_edit(scene, kwargs: dict, parameter: str, value, *, material_names=())
         if parts[0] not in RENDER_KEYS:
             raise ValidationError(f"{where}: expected render.KEY with KEY one of {', '.join(RENDER_KEYS)} "
                                   f"(this renderer has no {parts[0]!r} setting)")
+        from .antialias import grid_factor
         from .settings import frame_settings
         new = dict(kwargs, **{parts[0]: value})
         try:   # every setting checked now, not in a worker
-            frame_settings(**{k: new[k] for k in RENDER_KEYS if k in new})
+            frame_settings(**{k: new[k] for k in _FRAME_SETTINGS if k in new})
+            if "samples" in new:
+                grid_factor(new["samples"])
         except ValidationError as exc:
             raise ValidationError(f"{where}: {exc}") from None
         return scene, new
@@ -280,7 +288,13 @@ def sweep(scene, parameter: str, values, *, width=None, height=None, settings=No
 
 # -- writers ------------------------------------------------------------------------
 def _rgb(frame) -> np.ndarray:
-    """(H, W, 3) uint8 of a Frame (clamped to [0, 1], as Frame.save does)."""
+    """(H, W, 3) uint8 of a Frame (clamped to [0, 1], as Frame.save does),
+    or of the (H, W, 4) uint8 array Frame.to_uint8 gave already."""
+    if isinstance(frame, np.ndarray):
+        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] not in (3, 4):
+            raise ValidationError(f"frames: expected Frames or (H, W, 3 or 4) uint8 arrays, got an array "
+                                  f"{frame.dtype} {frame.shape}")
+        return frame[..., :3]
     return frame.to_uint8()[..., :3]
 
 
@@ -294,12 +308,13 @@ def _imageio():
 
 
 def write_video(frames, path, *, fps: float = 30.0) -> Path:
-    """Write an iterable of Frames to path, an .mp4 (H.264, yuv420p: even
-    width and height) or a .gif, frame by frame as they come.  The file is
-    written to a temporary name beside path and renamed over it when
-    complete (a link at path is replaced, never written through).  Returns
-    path.  A GIF's frames are held until it is closed (Pillow writes GIFs
-    whole)."""
+    """Write an iterable of Frames (or the (H, W, 4) uint8 arrays of
+    Frame.to_uint8, as render_many(..., pixels="uint8") gives them) to
+    path, an .mp4 (H.264, yuv420p: even width and height) or a .gif, frame
+    by frame as they come.  The file is written to a temporary name beside
+    path and renamed over it when complete (a link at path is replaced,
+    never written through).  Returns path.  A GIF's frames are held until
+    it is closed (Pillow writes GIFs whole)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
@@ -364,6 +379,8 @@ def render_to(jobs, output, *, fps: float = 30.0, **render_kwargs):
     if any(j.output is not None for j in jobs if isinstance(j, Job)):
         raise ValidationError("jobs: render_to chooses the outputs; make the jobs without output=")
     if Path(output).suffix.lower() in VIDEO_SUFFIXES:
+        # the workers encode the frames for display (pixels="uint8"), not the one process writing the video
+        render_kwargs.setdefault("pixels", "uint8")
         return write_video(render_many(jobs, **render_kwargs), output, fps=fps)
     outputs = _outputs(output, len(jobs))
     jobs = [dataclasses.replace(j, output=o) if isinstance(j, Job) else j for j, o in zip(jobs, outputs)]
