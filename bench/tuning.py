@@ -81,28 +81,29 @@ def tune(device, quick: bool = False) -> dict:
     cands = candidates(default)
     bar = progress_bar(len(cands) + rounds, "tuning")
     rows, renderers, frames = [], {}, {}
-    with common.memo_raster():               # one rasterization for every candidate
-        for name, changes in cands.items():
-            target = default.replace(**changes)
-            row = {"name": name, "changes": changes, "target": target.as_dict(), "describe": target.describe()}
-            try:
-                r = _Replay(device, target)
-                frame = r.render(scene, width, height, shading="phong")
-                if r.launch is None:
-                    raise RuntimeError("no shade_pixels launch in the frame")
-                r.once()                    # warm-up launch, not counted
-                renderers[name], frames[name] = r, frame.color
-            except Exception as exc:         # a path this device cannot build loses its own row only
-                row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
-            rows.append(row)
-            bar.advance(name)
-        names = list(renderers)
-        times = {name: [] for name in names}
-        for k in range(rounds):
-            order = names[k % len(names):] + names[: k % len(names)]
-            for name in order:
-                times[name].append(renderers[name].once())
-            bar.advance(f"round {k + 1}")
+    gbuffer = None                         # one rasterization for every candidate: later ones relight it
+    for name, changes in cands.items():
+        target = default.replace(**changes)
+        row = {"name": name, "changes": changes, "target": target.as_dict(), "describe": target.describe()}
+        try:
+            r = _Replay(device, target)
+            frame = r.render(scene, width, height, shading="phong", gbuffer=gbuffer)
+            gbuffer = frame.gbuffer if gbuffer is None else gbuffer
+            if r.launch is None:
+                raise RuntimeError("no shade_pixels launch in the frame")
+            r.once()                    # warm-up launch, not counted
+            renderers[name], frames[name] = r, frame.color
+        except Exception as exc:         # a path this device cannot build loses its own row only
+            row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+        rows.append(row)
+        bar.advance(name)
+    names = list(renderers)
+    times = {name: [] for name in names}
+    for k in range(rounds):
+        order = names[k % len(names):] + names[: k % len(names)]
+        for name in order:
+            times[name].append(renderers[name].once())
+        bar.advance(f"round {k + 1}")
     bar.close()
     base = frames.get("library default")
     for row in rows:
