@@ -111,8 +111,13 @@ class Target:
         kind = runtime(device)
         if kind == "pocl":
             # PoCL 3.0: its vectoriser gives up on the lighting loop (explicit
-            # float8 instead), and its library calls spill (the PoCL 3.0 path)
-            return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=8 if is_cpu else 1, portable=False,
+            # vectors instead), and its library calls spill (the PoCL 3.0 path).
+            # The width, measured (bench/tuning.py, every bench run): float16 on
+            # a CPU with 16-float vectors (AVX-512) lit 8 lights in 0.73-0.95x
+            # the time of float8 on such a machine (640x360 and 1920x1080), for a
+            # build about 5% longer; float8 elsewhere
+            width = 16 if int(getattr(device, "native_vector_width_float", 0) or 0) >= 16 else 8
+            return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=width if is_cpu else 1, portable=False,
                        name="pocl-cpu" if is_cpu else "pocl")
         if kind == "intel-cpu":
             # Intel's CPU runtime, measured (docs/devices.md; bench/tuning.py

@@ -22,13 +22,14 @@ def _scene():
     return simple_scene(material=clshade.Material(specular=(0.8, 0.8, 0.8), shininess=37), lights=lights)
 
 
-def test_pocl_cpu_gets_the_pocl_path_8_wide_and_zero_copy(renderer):
+def test_pocl_cpu_gets_the_pocl_path_as_wide_as_its_vectors_and_zero_copy(renderer):
     if runtime(renderer.device) != "pocl" or not renderer.device.type & cl.device_type.CPU:
         pytest.skip("the suite's device is not PoCL's CPU device")
     t = renderer.target
-    assert (t.portable, t.points_per_item, t.zero_copy, t.pow) == (False, 8, True, "poly")
+    wide = 16 if renderer.device.native_vector_width_float >= 16 else 8     # AVX-512: float16 (measured)
+    assert (t.portable, t.points_per_item, t.zero_copy, t.pow) == (False, wide, True, "poly")
     assert t == Target.for_device(renderer.device)
-    assert renderer.vector_width(1 << 20, "float") == 8
+    assert renderer.vector_width(1 << 20, "float") == wide
     assert renderer.vector_width(7, "float") == 1            # fewer points than a work-item's
     assert renderer.vector_width(1 << 20, "double") == 1
     assert renderer.vector_width(1 << 20, "float", row=20) == 1   # rows would split a work-item's pixels
