@@ -993,12 +993,12 @@ def _shadows_section(md: list, sh: dict | None) -> None:
     if t:
         spread = lambda key: t.get(key, {}).get("iqr")       # noqa: E731
         md.append(table(["frame", "ms", "IQR ms", "÷ plain frame", "÷ plain, per repeat"],
-                        [["plain (no shadows)", f(t["plain_frame_s"] * 1e3), f(_ms(spread("plain_spread"))),
+                        [["plain (no shadows)", f(t["plain_frame_s"] * 1e3), f(_seconds_to_ms(spread("plain_spread"))),
                           "1.00×", "1.00×"],
                          [f"shadowed ({t['shadows']}), map reused", f(t["shadow_frame_s"] * 1e3),
-                          f(_ms(spread("reused_spread"))), ratio(t["ratio"]), ratio(t.get("ratio_pairs"))],
+                          f(_seconds_to_ms(spread("reused_spread"))), ratio(t["ratio"]), ratio(t.get("ratio_pairs"))],
                          ["shadowed, map remade every frame (the light moves)", f(t["shadow_frame_new_map_s"] * 1e3),
-                          f(_ms(spread("remade_spread"))), ratio(t["ratio_new_map"]),
+                          f(_seconds_to_ms(spread("remade_spread"))), ratio(t["ratio_new_map"]),
                           ratio(t.get("ratio_new_map_pairs"))]]))
         md += ["", f"{t['triangles']}-triangle sphere over a plane, {t['size'][0]}x{t['size'][1]}; "
                f"making the {t['map']}² map in the frame: {f(t['map_s'] * 1e3)} ms (tiles stage, remade less "
@@ -1020,7 +1020,7 @@ def _shadows_section(md: list, sh: dict | None) -> None:
         md += ["", "Targets: at most 0.5 % of floor pixels misclassified at 2048², no acne pixel.", ""]
 
 
-def _ms(seconds):
+def _seconds_to_ms(seconds):
     return None if seconds is None else seconds * 1e3
 
 
