@@ -361,7 +361,9 @@ def devices_section(all_data, base: Path, image_rel: str = "images") -> list:
           "bench/tuning.py). Kernel: the throughput suite's float kernel on a covered "
           f"{size} G-buffer, device time (median, IQR, min–max, n); `vs PoCL`: PoCL's 8-light kernel time over "
           f"this device's (above 1: faster). Frame: the stages suite's Phong frame ({frame}), wall clock, "
-          "the default rasterizer.", "", table(DEVICES_HEADER, rows), ""]
+          "the default rasterizer. Each device's row comes from its own run (the dates in its results file): "
+          "a ratio between rows compares runs, which on a shared machine differ by more than their IQRs; "
+          "docs/devices.md has the devices' kernels timed in turns in one process.", "", table(DEVICES_HEADER, rows), ""]
     (base / "images").mkdir(parents=True, exist_ok=True)
     try:
         if devices_plot(all_data, base / "images" / "devices.png"):
@@ -1083,13 +1085,13 @@ def accuracy_summary(acc) -> list:
     rows = []
     for r in acc["rows"]:
         if r["shape"] == "sphere" and r["level"] == level:
-            rows.append([r["shading"], r["precision"], f(r["frame_ms"]), f(r["kernel_ms"]),
+            rows.append([r["shading"], r["precision"], r.get("samples", 1), f(r["frame_ms"]), f(r["kernel_ms"]),
                          f(r.get("interior_rmse")), f(r.get("silhouette_rmse")), f(r["rmse"]),
                          f(r.get("highlight_lost", r.get("highlight_energy_lost"))), f(r.get("highlight_gained"))])
     return level, rows
 
 
-ACCURACY_HEADER = ["shading", "precision", "frame ms", "kernel ms", "interior RMSE", "silhouette RMSE", "RMSE",
+ACCURACY_HEADER = ["shading", "precision", "samples", "frame ms", "kernel ms", "interior RMSE", "silhouette RMSE", "RMSE",
                    "highlight lost", "highlight gained"]
 
 
