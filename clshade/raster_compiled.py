@@ -88,6 +88,28 @@ def _ceil(x):
     return float(math.ceil(x))
 
 
+@numba.njit(inline="always")
+def _outcode(x, y, z, w):
+    """A clip-space vertex's frustum and guard-band outcode (raster._frustum_codes)."""
+    limit = GUARD_BAND * w
+    code = 0
+    if x > w:
+        code |= OUT_RIGHT
+    if x < -w:
+        code |= OUT_LEFT
+    if y > w:
+        code |= OUT_TOP
+    if y < -w:
+        code |= OUT_BOTTOM
+    if z > w:
+        code |= OUT_FAR
+    if z < -w:
+        code |= OUT_NEAR
+    if abs(x) > limit or abs(y) > limit:
+        code |= OUT_GUARD
+    return code
+
+
 @_jit
 def project_vertices(lo, hi, vertices, projection, clip, width, height, codes, win_x, win_y, win_inv_w, win_z):
     """Vertices lo..hi-1 of vertices (V, 3) float64 (eye space): clip-space
@@ -107,23 +129,7 @@ def project_vertices(lo, hi, vertices, projection, clip, width, height, codes, w
         y = clip[v, 1]
         z = clip[v, 2]
         w = clip[v, 3]
-        limit = GUARD_BAND * w
-        code = 0
-        if x > w:
-            code |= OUT_RIGHT
-        if x < -w:
-            code |= OUT_LEFT
-        if y > w:
-            code |= OUT_TOP
-        if y < -w:
-            code |= OUT_BOTTOM
-        if z > w:
-            code |= OUT_FAR
-        if z < -w:
-            code |= OUT_NEAR
-        if abs(x) > limit or abs(y) > limit:
-            code |= OUT_GUARD
-        codes[v] = code
+        codes[v] = _outcode(x, y, z, w)
         inv_w = 1.0 / w
         win_inv_w[v] = inv_w
         win_x[v] = np.rint((x * inv_w + 1.0) * half_w * SUBPIXEL)
@@ -282,23 +288,7 @@ def project_window(lo, hi, vertices, projection, width, height, codes, win):
         y = ((ex * p[1, 0] + ey * p[1, 1]) + ez * p[1, 2]) + p[1, 3]
         z = ((ex * p[2, 0] + ey * p[2, 1]) + ez * p[2, 2]) + p[2, 3]
         w = ((ex * p[3, 0] + ey * p[3, 1]) + ez * p[3, 2]) + p[3, 3]
-        limit = GUARD_BAND * w
-        code = 0
-        if x > w:
-            code |= OUT_RIGHT
-        if x < -w:
-            code |= OUT_LEFT
-        if y > w:
-            code |= OUT_TOP
-        if y < -w:
-            code |= OUT_BOTTOM
-        if z > w:
-            code |= OUT_FAR
-        if z < -w:
-            code |= OUT_NEAR
-        if abs(x) > limit or abs(y) > limit:
-            code |= OUT_GUARD
-        codes[v] = code
+        codes[v] = _outcode(x, y, z, w)
         inv_w = 1.0 / w
         win[v, 0] = np.rint((x * inv_w + 1.0) * half_w * SUBPIXEL)
         win[v, 1] = np.rint((1.0 - y * inv_w) * half_h * SUBPIXEL)
