@@ -107,8 +107,9 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     compiled = rows_compiled.for_rows(normal.shape[0])
     if compiled is not None:
         out = np.empty(normal.shape[0], bool) if arrays is None else arrays.empty(normal.shape[0], bool)
-        compiled.turned_away(normal, offset, size, np.ascontiguousarray(point, np.float64), float(scale),
-                             perspective, out)
+        c64 = np.ascontiguousarray          # the compiled signature: C-contiguous float64 (no copy when so)
+        compiled.turned_away(c64(normal, np.float64), c64(offset, np.float64), c64(size, np.float64),
+                             c64(point, np.float64), float(scale), perspective, out)
         return out
     towards_view = offset - _dot3(normal, point) if perspective else _dot3(normal, point)
     # turned away from the viewer by more than rounding can explain
