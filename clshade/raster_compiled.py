@@ -89,6 +89,17 @@ def _ceil(x):
 
 
 @numba.njit(inline="always")
+def _edge(xa, ya, xb, yb, sign, ox, oy):
+    """The edge a -> b (fixed-point window coordinates, sign: the triangle's
+    orientation): its edge function at (ox, oy) minus the top-left bias, the
+    bias, and its steps per pixel in x and y (raster._setup's operations)."""
+    dx = (xb - xa) * sign
+    dy = (yb - ya) * sign
+    bias = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0
+    return dy * (xa - ox) - dx * (ya - oy) - bias, bias, -dy * SUBPIXEL, dx * SUBPIXEL
+
+
+@numba.njit(inline="always")
 def _outcode(x, y, z, w):
     """A clip-space vertex's frustum and guard-band outcode (raster._frustum_codes)."""
     limit = GUARD_BAND * w
@@ -472,24 +483,9 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
             ox = bx0 * SUBPIXEL + half
             oy = by0 * SUBPIXEL + half
             # edge i runs from corner (i + 1) % 3 to (i + 2) % 3; top-left rule
-            dx = (X2 - X1) * sign
-            dy = (Y2 - Y1) * sign
-            bias0 = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0
-            e0 = dy * (X1 - ox) - dx * (Y1 - oy) - bias0
-            sx0 = -dy * SUBPIXEL
-            sy0 = dx * SUBPIXEL
-            dx = (X0 - X2) * sign
-            dy = (Y0 - Y2) * sign
-            bias1 = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0
-            e1 = dy * (X2 - ox) - dx * (Y2 - oy) - bias1
-            sx1 = -dy * SUBPIXEL
-            sy1 = dx * SUBPIXEL
-            dx = (X1 - X0) * sign
-            dy = (Y1 - Y0) * sign
-            bias2 = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0
-            e2 = dy * (X0 - ox) - dx * (Y0 - oy) - bias2
-            sx2 = -dy * SUBPIXEL
-            sy2 = dx * SUBPIXEL
+            e0, bias0, sx0, sy0 = _edge(X1, Y1, X2, Y2, sign, ox, oy)
+            e1, bias1, sx1, sy1 = _edge(X2, Y2, X0, Y0, sign, ox, oy)
+            e2, bias2, sx2, sy2 = _edge(X0, Y0, X1, Y1, sign, ox, oy)
             # raster._span_bounds: horizontal edges bound whole rows
             first_row = 0.0
             last_row = by1 - by0
