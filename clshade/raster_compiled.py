@@ -100,6 +100,20 @@ def _edge(xa, ya, xb, yb, sign, ox, oy):
 
 
 @numba.njit(inline="always")
+def _clip_to_edge(e, step, lo, hi):
+    """[lo, hi] of whole steps t narrowed to those where the edge function
+    e + step * t stays >= 0 (raster._span_bounds for rows, raster._spans for
+    columns); unchanged where step is 0."""
+    if step != 0:
+        f = _floor(e / abs(step))
+        if step > 0:
+            lo = max(lo, -f)
+        else:
+            hi = min(hi, f)
+    return lo, hi
+
+
+@numba.njit(inline="always")
 def _outcode(x, y, z, w):
     """A clip-space vertex's frustum and guard-band outcode (raster._frustum_codes)."""
     limit = GUARD_BAND * w
@@ -490,20 +504,11 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
             first_row = 0.0
             last_row = by1 - by0
             if sx0 == 0:
-                if sy0 > 0:
-                    first_row = max(first_row, -_floor(e0 / sy0))
-                elif sy0 < 0:
-                    last_row = min(last_row, _floor(e0 / -sy0))
+                first_row, last_row = _clip_to_edge(e0, sy0, first_row, last_row)
             if sx1 == 0:
-                if sy1 > 0:
-                    first_row = max(first_row, -_floor(e1 / sy1))
-                elif sy1 < 0:
-                    last_row = min(last_row, _floor(e1 / -sy1))
+                first_row, last_row = _clip_to_edge(e1, sy1, first_row, last_row)
             if sx2 == 0:
-                if sy2 > 0:
-                    first_row = max(first_row, -_floor(e2 / sy2))
-                elif sy2 < 0:
-                    last_row = min(last_row, _floor(e2 / -sy2))
+                first_row, last_row = _clip_to_edge(e2, sy2, first_row, last_row)
             x0 = int(bx0)
             y0 = int(by0)
             row_a = max(int(first_row), gy0 - y0)
@@ -566,23 +571,11 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                 lo = 0.0
                 hi = last_col
                 if sx0 != 0:
-                    f = _floor((e0 + sy0 * row_f) / abs(sx0))
-                    if sx0 > 0:
-                        lo = max(lo, -f)
-                    else:
-                        hi = min(hi, f)
+                    lo, hi = _clip_to_edge(e0 + sy0 * row_f, sx0, lo, hi)
                 if sx1 != 0:
-                    f = _floor((e1 + sy1 * row_f) / abs(sx1))
-                    if sx1 > 0:
-                        lo = max(lo, -f)
-                    else:
-                        hi = min(hi, f)
+                    lo, hi = _clip_to_edge(e1 + sy1 * row_f, sx1, lo, hi)
                 if sx2 != 0:
-                    f = _floor((e2 + sy2 * row_f) / abs(sx2))
-                    if sx2 > 0:
-                        lo = max(lo, -f)
-                    else:
-                        hi = min(hi, f)
+                    lo, hi = _clip_to_edge(e2 + sy2 * row_f, sx2, lo, hi)
                 if lo > hi:
                     continue
                 # raster._fragments: depth at the span's first pixel, then along it
