@@ -10,6 +10,7 @@ import numbers
 
 import numpy as np
 
+from . import rows_compiled
 from .errors import ValidationError
 
 #: Coordinates beyond this magnitude could overflow float32 when the lighting
@@ -46,9 +47,17 @@ def finite_array(name: str, value, shape: tuple) -> np.ndarray:
 
 
 def bounded_coordinates(name: str, arr: np.ndarray, limit: float = MAX_COORDINATE) -> np.ndarray:
-    """Reject coordinates whose magnitude would overflow the float lighting."""
-    if arr.size and np.max(np.abs(arr)) > limit:
-        raise ValidationError(f"{name}: coordinates must lie within +-{limit:g}, got magnitude {np.max(np.abs(arr)):g}")
+    """Reject coordinates whose magnitude would overflow the float lighting, or
+    that are not finite (a product that overflowed)."""
+    if not arr.size:
+        return arr
+    compiled = rows_compiled.for_rows(arr.shape[0]) if arr.ndim == 2 and arr.shape[1] == 3 else None
+    if compiled is not None and all(rows_compiled.split(compiled.within, arr.shape[0],
+                                                        np.ascontiguousarray(arr, np.float64), float(limit))):
+        return arr              # the common case, in one pass without temporaries
+    magnitude = np.max(np.abs(arr))
+    if not magnitude <= limit:
+        raise ValidationError(f"{name}: coordinates must lie within +-{limit:g}, got magnitude {magnitude:g}")
     return arr
 
 
