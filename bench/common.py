@@ -210,8 +210,8 @@ class KernelTimer(clshade.Renderer):
 
     def enqueue(self, kernel, n, args, events=None):     # noqa: D401 - hook
         first = super().enqueue(kernel, n, args, events)
-        # lighting kernels only, as Frame.timings["kernel"]: not the G-buffer interpolation
-        if self.repeats and kernel.function_name != "interpolate_gbuffer":
+        # lighting kernels, as Frame.timings["kernel"]
+        if self.repeats:
             extra = []
             for _ in range(self.repeats):
                 super().enqueue(kernel, n, args, extra)

@@ -190,6 +190,17 @@ KERNELS = {
                      _scalar("tiles_x", I32),           # tiles per row (TILED)
                      _in("tile_offsets", I32), _in("tile_lights", I32),
                      _out("color")),
+    # shade_pixels at positions and normals interpolated in the kernel (kernels/shade_pixels.cl)
+    "shade_barycentrics": (_scalar("n_pixels", I32), _in("face_id", I32),
+                           _in("bary"),                 # 3 planes of n_pixels
+                           _in("faces", I32),           # n_faces * 3 vertex ids
+                           _in("vertex_position"),      # n_vertices * 3, eye space
+                           _in("vertex_normal"),        # n_vertices * 3, eye space
+                           _in("material", I32),
+                           *BACKGROUND, *LIGHTING,
+                           _scalar("image_width", I32), _scalar("tiles_x", I32),
+                           _in("tile_offsets", I32), _in("tile_lights", I32),
+                           _out("color")),
     "shade_vertices": (_scalar("n_points", I32), _in("position"), _in("normal"), _in("material", I32),
                        *LIGHTING, _out("color")),
     "gouraud_resolve": (_scalar("n_pixels", I32), _in("face_id", I32),
@@ -200,12 +211,6 @@ KERNELS = {
     "flat_resolve": (_scalar("n_pixels", I32), _in("face_id", I32),
                      _in("face_color"),                 # n_faces * 4
                      *BACKGROUND, _out("color")),
-    "interpolate_gbuffer": (_scalar("n_pixels", I32), _in("face_id", I32),
-                            _in("bary"),                # 3 planes of n_pixels
-                            _in("faces", I32),          # n_faces * 3 vertex ids
-                            _in("vertex_position"),     # n_vertices * 3, eye space
-                            _in("vertex_normal"),       # n_vertices * 3, eye space
-                            _out("position"), _out("normal")),   # 3 planes of n_pixels each
     # kernels/outline.cl, enqueued after shading only for frames with an outline
     "outline": (_scalar("image_width", I32), _scalar("image_height", I32),
                 _in("face_id", I32), _in("material_id", I32),

@@ -9,9 +9,9 @@ from .plan import Plan
 from .raster import GBuffer
 
 #: Frame.timings' stages, in the order a frame runs them; then total, and
-#: the device times (kernel, interpolate), which are parts of shade.
+#: the device times (kernel, resolve), which are parts of shade.
 STAGES = ("plan", "build", "raster", "tiles", "upload", "shade", "download")
-TIMINGS = STAGES + ("total", "kernel", "interpolate", "resolve")
+TIMINGS = STAGES + ("total", "kernel", "resolve")
 
 
 @dataclass(frozen=True)
@@ -25,8 +25,7 @@ class Frame:
     compilation, 0 once cached; raster; tiles: the lights packed and, for
     tiled plans, the per-tile light lists; upload; shade; download; total;
     kernel: device time of the lighting kernels from OpenCL profiling events,
-    part of shade; interpolate: device time of the G-buffer's position and
-    normal planes, part of shade, 0 when the host made them).  shading,
+    part of shade).  shading,
     specular, precision, rasterizer: how it was made (rasterizer: the
     setting; a relit G-buffer was not rasterized again); plan: what was
     simulated and why (Plan.explain()).  samples: samples per pixel

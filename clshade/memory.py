@@ -3,13 +3,11 @@
 Three kinds, each with the access it needs by construction:
 
 - inputs (:meth:`DeviceMemory.upload`): READ_ONLY copies or wraps of host arrays;
-- intermediates (:meth:`DeviceMemory.intermediate`, :meth:`DeviceMemory.take_scratch`):
-  READ_WRITE, since one kernel writes them and the next reads them;
+- intermediates (:meth:`DeviceMemory.intermediate`): READ_WRITE, since one
+  kernel writes them and the next reads them;
 - results (:meth:`DeviceMemory.result`): WRITE_ONLY, read back with :meth:`DeviceMemory.fetch`.
 """
 from __future__ import annotations
-
-import threading
 
 import numpy as np
 import pyopencl as cl
@@ -24,9 +22,7 @@ class DeviceMemory:
 
     zero_copy: buffers wrap the host arrays (CL_MEM_USE_HOST_PTR) instead of
     copying them in and out: right for a CPU device, which works on host
-    memory.  Scratch buffers (the interpolated G-buffer planes) are kept for
-    the next frame of the same size; taking and giving them back is
-    thread-safe, so a Renderer may be shared by threads.  host: the pool
+    memory.  Thread-safe, so a Renderer may be shared by threads.  host: the pool
     (clshade.arrays.ArrayPool) of host arrays of results and of the
     renderer's G-buffers: arrays that nothing refers to any more (a frame
     the caller let go) serve later frames of the same size."""
@@ -35,11 +31,6 @@ class DeviceMemory:
         self.context = context
         self.queue = queue
         self.zero_copy = bool(zero_copy)
-        # Kept for the next frame of the same size: on a CPU device a new
-        # buffer's first touch costs page faults, about as much as the kernel
-        # that fills it.
-        self._scratch: dict = {}
-        self._scratch_lock = threading.Lock()
         self.host = ArrayPool()
 
     def upload(self, array: np.ndarray) -> cl.Buffer:
@@ -54,20 +45,6 @@ class DeviceMemory:
     def intermediate(self, nbytes: int) -> cl.Buffer:
         """A device buffer that one kernel writes and a later one reads."""
         return cl.Buffer(self.context, _MF.READ_WRITE, size=max(int(nbytes), 1))
-
-    def take_scratch(self, nbytes: int, count: int) -> list:
-        """count intermediate buffers of nbytes each, reused from an earlier frame where there are."""
-        with self._scratch_lock:
-            free = self._scratch.get(nbytes, [])
-            taken = [free.pop() for _ in range(min(count, len(free)))]
-        return taken + [self.intermediate(nbytes) for _ in range(count - len(taken))]
-
-    def give_scratch(self, nbytes: int, buffers: list) -> None:
-        """Keep buffers (from take_scratch, no kernel using them any more) for
-        the next frame; only the latest size is kept (at most 2 buffers)."""
-        with self._scratch_lock:
-            free = self._scratch.get(nbytes, [])
-            self._scratch = {nbytes: (free + list(buffers))[:2]}
 
     def result(self, shape, dtype, read_write: bool = False) -> tuple[np.ndarray, cl.Buffer]:
         """A host array and the WRITE_ONLY buffer a kernel writes it through

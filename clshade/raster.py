@@ -80,7 +80,7 @@ class GBuffer:
     Position and normal planes are interpolated from the barycentric planes
     and the face's vertex values in the planes' dtype, (b0 v0 + b1 v1) + b2 v2
     with every operation rounded (no fused multiply-add), so the host and the
-    device (kernels/interpolate.cl) make them bit for bit the same.  They may
+    device (shade_barycentrics, kernels/shade_pixels.cl) make them bit for bit the same.  They may
     be left to `interpolate` (a callable returning both), which runs on first
     use: Gouraud and flat shading do not read them, and per-pixel shading
     interpolates on the device.  The barycentric planes may be left to
@@ -645,7 +645,7 @@ def _interpolate_at(out: dict, pix: np.ndarray, face: np.ndarray, bary: list) ->
     and barycentrics (three (n,) arrays of the planes' dtype):
     (b_0 v_0 + b_1 v_1) + b_2 v_2 per component, every operation rounded to
     the planes' dtype.  That is the G-buffer's definition of these planes,
-    which the device kernel interpolate_gbuffer computes bit for bit the same.
+    which the device kernel shade_barycentrics computes bit for bit the same.
 
     out: "planes" (position, normal, ...: (3, H*W) each), "face_columns"
     (three (F,) intp corner ids), "vertex_columns" (positions, normals: three

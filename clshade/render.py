@@ -462,8 +462,7 @@ class Renderer:
         color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock, outline_kernel,
                                           resolve=(resolve, factor))
         timings = dict(clock.timings, total=time.perf_counter() - clock.start,
-                       kernel=_event_seconds(events["kernel"]), interpolate=_event_seconds(events["interpolate"]),
-                       resolve=_event_seconds(events["resolve"]))
+                       kernel=_event_seconds(events["kernel"]), resolve=_event_seconds(events["resolve"]))
         s = job.settings
         return Frame(color=color, gbuffer=gb, timings=timings, shading=s.shading, specular=s.specular,
                      precision=s.precision, device=describe(self.device), plan=job.plan, rasterizer=s.rasterizer,
@@ -526,12 +525,11 @@ class Renderer:
                     "n_pixels": n_out, "width": job.width // k, "factor": k, "samples": target, "color": out},
                     timing="resolve"))
             self.queue.finish()
-        events = {"kernel": [], "interpolate": [], "resolve": []}
+        events = {"kernel": [], "resolve": []}
         with clock.stage("shade"):
             for launch in shading.launches:
                 self.enqueue(launch.kernel, launch.items, launch.args, events[launch.timing])
             self.queue.finish()
-        shading.release()
         if k > 1:
             self.sample_scratch.give(sample_bytes, target)
         with clock.stage("download"):

@@ -21,7 +21,6 @@ PerFace        flat: every face's centroid, its colour per pixel
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -82,24 +81,16 @@ class Launch:
 class ModeKernels:
     """The kernels a mode built for one frame: shade, its lighting kernel,
     built for vector_width points per work-item; resolve, the per-pixel pass
-    after a per-point one; interpolate, the device's G-buffer interpolation
-    (None where the mode has no such pass in this frame)."""
+    after a per-point one (None where the mode has none)."""
     vector_width: int
     shade: object
     resolve: object = None
-    interpolate: object = None
-
-
-def _nothing() -> None:
-    pass
 
 
 @dataclass
 class ShadingPass:
-    """The launches of one frame's shading, in order, and what to do once
-    they are done (give scratch buffers back)."""
+    """The launches of one frame's shading, in order."""
     launches: list
-    release: Callable[[], None] = _nothing
 
 
 def background(scene, real) -> dict:
@@ -162,7 +153,7 @@ class PerPixel:
 
     def attributes_on_device(self, job: FrameJob) -> bool:
         """Whether the device interpolates the position and normal planes (the
-        interpolate_gbuffer kernel) instead of the host: for a new G-buffer
+        shade_barycentrics kernel) instead of the host: for a new G-buffer
         of an untiled frame (tiled shading culls lights with the planes on the
         host first; a given G-buffer brings its own), while the kernel's int
         offsets (3 * faces, 3 * vertices) fit."""
@@ -178,46 +169,29 @@ class PerPixel:
     def build(self, renderer, job: FrameJob) -> ModeKernels:
         s, plan = job.settings, job.plan
         vw = renderer.vector_width(job.n_pixels, s.precision, job.width if plan.tiled else None)
-        interpolate = None
-        if self.attributes_on_device(job):
-            interpolate = renderer.programs.kernels(
-                "interpolate.cl", ("-DCLSHADE_DOUBLE",) if s.precision == "double" else ())["interpolate_gbuffer"]
-        shade = lighting_kernels(renderer.programs, "shade_pixels.cl", s, plan, vw, s.toon)["shade_pixels"]
-        return ModeKernels(vw, shade, interpolate=interpolate)
+        name = "shade_barycentrics" if self.attributes_on_device(job) else "shade_pixels"
+        return ModeKernels(vw, lighting_kernels(renderer.programs, "shade_pixels.cl", s, plan, vw, s.toon)[name])
 
     def upload(self, memory, job: FrameJob, kernels: ModeKernels, geometry, gbuffer, lighting: Lighting,
                color) -> ShadingPass:
         real, n = job.settings.real, job.n_pixels
-        launches, release = [], _nothing
-        if kernels.interpolate is not None:
-            # the same planes GBuffer.position_planes / normal_planes would give, made on the device
-            plane_bytes = 3 * n * np.dtype(real).itemsize      # one (3, H, W) plane set
-            planes = memory.take_scratch(plane_bytes, 2)
-            launches.append(Launch(kernels.interpolate, n, {
-                "n_pixels": n, "face_id": memory.upload(gbuffer.face_id.reshape(-1)),
-                "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
-                "vertex_position": memory.upload(_as_real(geometry.vertices, real, memory.host)),
-                "vertex_normal": memory.upload(_as_real(geometry.vertex_normals, real, memory.host)),
-                "position": planes[0], "normal": planes[1]}, timing="interpolate"))
-            release = lambda: memory.give_scratch(plane_bytes, planes)   # noqa: E731
+        if self.attributes_on_device(job):
+            # the position and normal planes GBuffer.position_planes / normal_planes would give,
+            # interpolated in the lighting kernel itself (never written out)
+            points = {"face_id": memory.upload(gbuffer.face_id.reshape(-1)),
+                      "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
+                      "vertex_position": memory.upload(rows_compiled.as_real(geometry.vertices, real, memory.host)),
+                      "vertex_normal": memory.upload(rows_compiled.as_real(geometry.vertex_normals, real,
+                                                                            memory.host))}
         else:
-            planes = [memory.upload(gbuffer.position_planes), memory.upload(gbuffer.normal_planes)]
-        launches.append(Launch(kernels.shade, -(-n // kernels.vector_width), {
-            "n_pixels": n, "position": planes[0], "normal": planes[1],
-            "material": memory.upload(gbuffer.material_id.reshape(-1)),
+            points = {"position": memory.upload(gbuffer.position_planes),
+                      "normal": memory.upload(gbuffer.normal_planes)}
+        return ShadingPass([Launch(kernels.shade, -(-n // kernels.vector_width), {
+            "n_pixels": n, **points, "material": memory.upload(gbuffer.material_id.reshape(-1)),
             **background(job.scene, real), **lighting.args,
             "image_width": job.width, "tiles_x": lighting.tiles_x,
             "tile_offsets": memory.upload(lighting.tile_offsets), "tile_lights": memory.upload(lighting.tile_ids),
-            "color": color}))
-        return ShadingPass(launches, release)
-
-
-def _as_real(array: np.ndarray, real, arrays) -> np.ndarray:
-    """array.astype(real) in an array of the pool `arrays` (rounded alike): a
-    fresh array per frame costs its page faults again."""
-    out = arrays.empty(array.shape, real)
-    np.copyto(out, array, casting="same_kind")
-    return out
+            "color": color})])
 
 
 class _PerPoint:

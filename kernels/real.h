@@ -1,6 +1,6 @@
 /* The kernels' real type, one definition for every kernel: float, or double
  * under CLSHADE_DOUBLE (needs cl_khr_fp64).  Holds no maths, so kernels that
- * must build without fast-math or FMA contraction (interpolate.cl) can
+ * must build without fast-math or FMA contraction can
  * include it as well as lighting.h does. */
 #ifndef CLSHADE_REAL_H
 #define CLSHADE_REAL_H

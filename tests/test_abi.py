@@ -58,7 +58,7 @@ def test_the_kernels_read_the_records_the_host_packs(renderer):
 
 def test_every_declared_kernel_has_the_declared_parameters(renderer):
     built = {}
-    for source in ("shade_pixels.cl", "shade_vertices.cl", "interpolate.cl", "outline.cl", "resolve.cl"):
+    for source in ("shade_pixels.cl", "shade_vertices.cl", "outline.cl", "resolve.cl"):
         text = (programs.kernel_dir() / source).read_text()
         built.update(renderer.programs.build(source, text, ("-cl-kernel-arg-info", "-DVW=1")))
     assert set(abi.KERNELS) <= set(built)

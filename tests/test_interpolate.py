@@ -1,65 +1,41 @@
-"""Per-pixel frames interpolate the G-buffer's position and normal planes on
-the device (kernels/interpolate.cl): the same planes, bit for bit, as the
-host's GBuffer.position_planes / normal_planes, so a frame does not depend on
-which side made them."""
+"""Per-pixel frames of a new G-buffer interpolate each pixel's position and
+normal inside the lighting kernel (shade_barycentrics, kernels/shade_pixels.cl)
+from the face ids, barycentrics and vertices: the same values, bit for bit,
+as the host's GBuffer.position_planes / normal_planes, so the image equals
+shade_pixels' on the host's planes (a relit G-buffer) whichever side
+interpolated."""
 import numpy as np
-import pyopencl as cl
 import pytest
 
 import clshade
 from clshade import shapes
-from clshade.geometry import eye_space_geometry
-from clshade.raster import rasterize
 
 from conftest import simple_scene
 
-REAL = {"float": np.float32, "double": np.float64}
-
-
-def device_planes(renderer, geom, gb, real):
-    """Run interpolate_gbuffer on gb's face ids and barycentrics: (position, normal) planes, (3, H, W) each."""
-    options = ("-DCLSHADE_DOUBLE",) if real == np.float64 else ()
-    kernel = renderer.programs.kernels("interpolate.cl", options)["interpolate_gbuffer"]
-    n = gb.face_id.size
-    out = [np.full(3 * n, np.nan, dtype=real) for _ in range(2)]
-    bufs = [cl.Buffer(renderer.context, cl.mem_flags.WRITE_ONLY, size=o.nbytes) for o in out]
-    args = [np.ascontiguousarray(a) for a in (gb.face_id.reshape(-1), gb.bary_planes.reshape(-1),
-                                              geom.faces.reshape(-1), geom.vertices.astype(real),
-                                              geom.vertex_normals.astype(real))]
-    ins = [cl.Buffer(renderer.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=a) for a in args]
-    kernel(renderer.queue, (n,), None, np.int32(n), *ins, *bufs)
-    for o, b in zip(out, bufs):
-        cl.enqueue_copy(renderer.queue, o, b)
-    renderer.queue.finish()
-    return [o.reshape(gb.bary_planes.shape) for o in out]
-
 
 @pytest.mark.parametrize("precision", ["float", "double"])
+@pytest.mark.parametrize("shading", ["phong", "toon"])
 @pytest.mark.parametrize("mesh", [shapes.torus(), shapes.sphere(1.0, 24, 12)], ids=["torus", "sphere"])
-def test_device_planes_are_the_gbuffer_planes_bit_for_bit(renderer, precision, mesh):
-    real = REAL[precision]
+@pytest.mark.parametrize("size", [(64, 48), (61, 47)], ids=["64x48", "61x47"])
+def test_kernel_interpolation_equals_the_host_planes_bit_for_bit(renderer, precision, shading, mesh, size):
     scene = simple_scene(mesh=mesh)
-    geom = eye_space_geometry(scene)
-    gb = rasterize(geom, scene.camera.projection_matrix(64 / 48), 64, 48, dtype=real, attributes=False)
-    position, normal = device_planes(renderer, geom, gb, real)
-    assert gb.covered.any() and not gb.covered.all()
-    for got, want in ((position, gb.position_planes), (normal, gb.normal_planes)):
-        assert got.dtype == want.dtype
-        assert np.array_equal(got, want)
-        assert np.array_equal(np.signbit(got), np.signbit(want))      # zeros too, where no face covers
-        assert np.all(got[:, ~gb.covered] == 0)
-
-
-def test_phong_frames_interpolate_on_the_device_and_leave_the_host_planes_lazy(renderer):
-    scene = simple_scene(mesh=shapes.torus())
-    frame = renderer.render(scene, 64, 48)
-    assert frame.timings["interpolate"] > 0
+    frame = renderer.render(scene, *size, shading=shading, precision=precision)
     assert {"position", "normal"} <= frame.gbuffer.pending          # the host has not interpolated
-    # relighting with the host's planes (made now) gives the same image
+    assert frame.gbuffer.covered.any() and not frame.gbuffer.covered.all()
+    # relighting the same G-buffer reads the host's planes (made now) with shade_pixels
     frame.gbuffer.position_planes
-    again = renderer.render(scene, 64, 48, gbuffer=frame.gbuffer)
-    assert again.timings["interpolate"] == 0
-    assert np.array_equal(frame.color, again.color)
+    assert not {"position", "normal"} & frame.gbuffer.pending
+    again = renderer.render(scene, *size, shading=shading, precision=precision, gbuffer=frame.gbuffer)
+    assert frame.color.dtype == again.color.dtype
+    assert np.array_equal(frame.color.view(np.uint8), again.color.view(np.uint8))
+
+
+def test_fast_precision_interpolates_within_its_contract(renderer):
+    # -cl-fast-relaxed-math may reassociate the interpolation: within the fast contract
+    scene = simple_scene(mesh=shapes.torus())
+    frame = renderer.render(scene, 64, 48, precision="fast")
+    again = renderer.render(scene, 64, 48, precision="fast", gbuffer=frame.gbuffer)
+    np.testing.assert_allclose(frame.color, again.color, rtol=0, atol=3e-5)
 
 
 def test_tiled_frames_take_the_planes_from_the_host(renderer):
@@ -68,7 +44,8 @@ def test_tiled_frames_take_the_planes_from_the_host(renderer):
     scene = simple_scene(mesh=shapes.torus(), lights=lights)
     tiled = renderer.render(scene, 64, 48, tiled=True)
     brute = renderer.render(scene, 64, 48, tiled=False)
-    assert tiled.timings["interpolate"] == 0 and brute.timings["interpolate"] > 0
+    assert not {"position", "normal"} & tiled.gbuffer.pending
+    assert {"position", "normal"} <= brute.gbuffer.pending
     np.testing.assert_allclose(tiled.color, brute.color, rtol=0, atol=1e-6)
 
 
