@@ -162,9 +162,17 @@ def _pair(label, a_name, a, b_name, b):
 
 
 # -- repeated whole runs ---------------------------------------------------------------
+def reproduced(values: list) -> bool | None:
+    """Whether the last run's value lies within the min - max of the runs
+    before it (the spread they state), None with fewer than three runs."""
+    if len(values) < 3:
+        return None
+    return min(values[:-1]) <= values[-1] <= max(values[:-1])
+
+
 def run_to_run(runs: list) -> list:
     """[(headline name, unit, [value per run], median, min, max, spread as a
-    share of the median)] over the results of repeated whole runs."""
+    share of the median)] over the results of repeated whole runs, in run order."""
     by_name: dict = {}
     for data in runs:
         for h in headlines(data):

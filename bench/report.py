@@ -1129,14 +1129,24 @@ def run_to_run_section(base: Path) -> list:
                 continue
     md = ["## Run-to-run spread", "",
           f"The whole bench run {len(runs)} times (`python -m bench --runs {len(runs)}`, results in "
-          "`runs/<k>/results/`); each headline's value per run, and (max − min) ÷ median.", ""]
+          "`runs/<k>/results/`); each headline's value per run, and (max − min) ÷ median. `rerun within` "
+          "asks whether the last run reproduces the headline within the spread the runs before it state "
+          "(their min – max).", ""]
     for slug, datas in by_slug.items():
-        rows = []
+        rows, inside = [], []
         for name, unit, values, med, lo, hi, rel in headlines.run_to_run(datas):
             fmt = ratio if unit == "×" else (lambda x: f"{f(x)} {unit}")
+            again = headlines.reproduced(values)
+            if again is not None:
+                inside.append(again)
             rows.append([name, ", ".join(fmt(v) for v in values), fmt(med), f"{fmt(lo)} – {fmt(hi)}",
-                         f"{rel * 100:.1f}%" if rel is not None else "–"])
-        md += [f"**{slug}**", "", table(["headline", "per run", "median", "min – max", "spread"], rows), ""]
+                         f"{rel * 100:.1f}%" if rel is not None else "–",
+                         "–" if again is None else ("yes" if again else "**no**")])
+        md += [f"**{slug}**", "", table(["headline", "per run", "median", "min – max", "spread", "rerun within"],
+                                        rows), ""]
+        if inside:
+            md += [f"The last run reproduces {sum(inside)} of {len(inside)} headlines within the earlier runs' "
+                   "spread.", ""]
     return md
 
 

@@ -81,3 +81,20 @@ def test_tuning_candidates_are_one_field_from_the_default():
     assert widths == [1, 8]
     for changes in cands.values():
         default.replace(**changes)        # every candidate is a valid target
+
+
+def test_run_to_run_asks_whether_the_last_run_lies_within_the_earlier_spread(tmp_path):
+    headlines = pytest.importorskip("bench.headlines")
+    assert headlines.reproduced([1.0, 2.0]) is None                  # two runs state no spread to test
+    assert headlines.reproduced([1.0, 1.4, 1.2]) is True
+    assert headlines.reproduced([1.0, 1.4, 1.5]) is False
+    kernels = (0.020, 0.024, 0.022, 0.030)                            # the last run is slower than any before
+    for k, seconds in enumerate(kernels, 1):
+        folder = tmp_path / "runs" / str(k) / "results"
+        folder.mkdir(parents=True)
+        data = _results("pocl-cpu", "PoCL CPU", seconds, Target().as_dict())
+        (folder / "pocl-cpu.json").write_text(__import__("json").dumps(data))
+    md = "\n".join(report.run_to_run_section(tmp_path))
+    row = next(line for line in md.splitlines() if line.startswith("| kernel throughput, 8 lights"))
+    assert row.rstrip().endswith("**no** |")
+    assert "The last run reproduces 0 of 1 headlines" in md
