@@ -849,7 +849,8 @@ def device_section(data, base: Path = HERE) -> str:
         for gp in gp_rows:
             md += ["", f"Gouraud vs Phong, {gp['mesh']}, {gp.get('lights', 1)} light(s) ({gp['vertices']} vertices, "
                    f"{gp['covered_pixels']} covered pixels): whole frame {ratio(gp['frame_ratio'])}, shading stage "
-                   f"{ratio(gp['shade_ratio'])}, kernels {ratio(gp['kernel_ratio'])} (Phong time ÷ Gouraud time)."]
+                   f"{ratio(gp['shade_ratio'])}, kernels {ratio(gp['kernel_ratio'])} (Phong time ÷ Gouraud time"
+                   + ("; their frames made in turns" if gp.get("timed") == "in turns" else "") + ")."]
         md.append("")
         _moderngl_section(md, ee)
         for name in ee.get("images", []):

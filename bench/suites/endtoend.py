@@ -207,6 +207,27 @@ def clshade_frames(renderer, scene, width, height, repeats, shading, specular="p
     return stages, common.spread([f.timings["total"] for f in frames]), frames[-1]
 
 
+def clshade_frames_in_turns(renderer, scene, width, height, repeats, shadings, specular="blinn") -> dict:
+    """clshade_frames for several shading modes of one scene, their frames
+    made in turns (each mode's previous frame alive until its next, as in
+    a user's loop): {shading: (median of each stage, spread of the frame
+    time, last frame)}."""
+    for shading in shadings:
+        renderer.render(scene, width, height, shading=shading, specular=specular)     # warm-up (build)
+    timings = {shading: [] for shading in shadings}
+    last: dict = {}
+    for _ in range(repeats):
+        for shading in shadings:
+            last[shading] = renderer.render(scene, width, height, shading=shading, specular=specular)
+            timings[shading].append(dict(last[shading].timings))
+    out = {}
+    for shading, runs in timings.items():
+        stages = {k: common.median([t[k] for t in runs]) for k in runs[0]}
+        stages["outside"] = common.median([common.outside_raster_and_shade(t) for t in runs])
+        out[shading] = (stages, common.spread([t["total"] for t in runs]), last[shading])
+    return out
+
+
 def moderngl_comparison(renderer, scene, width, height, repeats, warmup=2) -> dict:
     """clshade's Blinn-Phong frame and moderngl's of the same scene, with and
     without back-face culling, timed in turns: times (n, median, IQR, min,
@@ -333,12 +354,14 @@ def run(ctx) -> dict:
         gp_scene = common.object_scene(gp_mesh, kind="sphere", lights=common.ring_lights(n_lights))
         gp = {"mesh": "sphere %dx%d" % common.SPHERE_4K, "lights": n_lights, "triangles": int(gp_mesh.n_faces),
               "vertices": int(gp_mesh.n_vertices), "width": width, "height": height}
-        for shading in ("phong", "gouraud"):
-            stages, total, frame = clshade_frames(ctx.renderer, gp_scene, width, height, repeats, shading,
-                                                  specular="blinn")     # clshade's default
+        # in turns (phong, gouraud, phong, ...): a ratio of two blocks timed one after the
+        # other would carry whatever the machine did between them
+        for shading, (stages, total, frame) in clshade_frames_in_turns(
+                ctx.renderer, gp_scene, width, height, repeats, ("phong", "gouraud"), specular="blinn").items():
             gp[shading] = stages
             gp[f"{shading}_frame"] = total
-            bar.advance(f"gouraud vs phong, {n_lights} light(s): {shading}")
+        gp["timed"] = "in turns"
+        bar.advance(f"gouraud vs phong, {n_lights} light(s)")
         gp["covered_pixels"] = int(np.count_nonzero(frame.gbuffer.face_id >= 0))
         gp["frame_ratio"] = gp["phong"]["total"] / gp["gouraud"]["total"]
         gp["shade_ratio"] = gp["phong"]["shade"] / gp["gouraud"]["shade"]
