@@ -21,11 +21,21 @@ only once nothing refers to them any more:
   handed out untracked and freed as usual, and free owners of other keys
   are dropped first, least recently used first.
 
+Every array the pool hands out, kept or not, starts at a page boundary
+(:func:`aligned_empty`): OpenCL runtimes may wrap a host array in a
+zero-copy buffer only where it is aligned to the device's
+``CL_DEVICE_MEM_BASE_ADDR_ALIGN`` (1024 bits on PoCL and Intel's CPU
+runtime), and Intel's copies every buffer that is not (numpy's own arrays
+are 16-byte aligned).  Such an array is still its own owner: its base is
+the anonymous memory map it lives in, not another array, so a view's base
+is the owner as before.
+
 Freeing relies on CPython's reference counting (sys.getrefcount).  Kept
 arrays are not zeroed: callers write every element (the rasterizers do).
 """
 from __future__ import annotations
 
+import mmap
 import sys
 import threading
 from collections import OrderedDict
@@ -34,6 +44,49 @@ import numpy as np
 
 KEEP_PER_KEY = 4            # owners kept per (shape, dtype)
 MAX_BYTES = 512 << 20       # bytes of owners kept per pool, in use or free
+
+
+#: Arrays from aligned_empty start at a multiple of this (a page, the
+#: alignment of an anonymous memory map; more than any device asks for).
+ALIGNMENT = mmap.PAGESIZE
+# numpy asks the kernel for transparent huge pages on allocations of at least
+# 4 MiB (unless told not to): aligned_empty does the same, so that the pool's
+# arrays fault their pages in as numpy's would
+_HUGE_BYTES = 4 << 20
+
+
+def _numpy_madvises_hugepages() -> bool:
+    try:
+        from numpy._core.multiarray import _get_madvise_hugepage
+    except ImportError:             # numpy < 2
+        try:
+            from numpy.core.multiarray import _get_madvise_hugepage
+        except ImportError:
+            return False
+    return bool(_get_madvise_hugepage())
+
+
+def aligned_empty(shape, dtype) -> np.ndarray:
+    """An uninitialised C-contiguous array of shape and dtype whose data
+    starts at a multiple of ALIGNMENT bytes.
+
+    It lives in a private anonymous memory map (untouched pages cost nothing
+    until written, as with numpy's large arrays; private, so a forked process
+    gets its own copy) and owns it: its base is the map, and views of it have
+    the array itself as their base."""
+    shape = tuple(int(n) for n in (shape if isinstance(shape, (tuple, list)) else (shape,)))
+    dtype = np.dtype(dtype)
+    nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    if nbytes <= 0:                  # a map cannot be empty
+        return np.empty(shape, dtype)
+    flags = {"flags": mmap.MAP_PRIVATE} if hasattr(mmap, "MAP_PRIVATE") else {}
+    memory = mmap.mmap(-1, nbytes, **flags)
+    if nbytes >= _HUGE_BYTES and hasattr(mmap, "MADV_HUGEPAGE") and _numpy_madvises_hugepages():
+        try:
+            memory.madvise(mmap.MADV_HUGEPAGE)
+        except OSError:              # kernels without transparent huge pages
+            pass
+    return np.ndarray(shape, dtype, buffer=memory)
 
 
 def _refcount(owners: list, i: int) -> int:
@@ -63,8 +116,9 @@ class ArrayPool:
         self._lock = threading.Lock()
 
     def empty(self, shape, dtype) -> np.ndarray:
-        """An uninitialised C-contiguous array of shape and dtype: one of the
-        pool's that nothing refers to any more, or a new one."""
+        """An uninitialised C-contiguous array of shape and dtype, aligned
+        to ALIGNMENT bytes: one of the pool's that nothing refers to any
+        more, or a new one (aligned_empty)."""
         shape = tuple(int(n) for n in (shape if isinstance(shape, (tuple, list)) else (shape,)))
         dtype = np.dtype(dtype)
         key = (shape, dtype.str)
@@ -75,7 +129,7 @@ class ArrayPool:
                 for i in range(len(owners)):
                     if _is_free(owners, i):
                         return owners[i]
-            array = np.empty(shape, dtype)
+            array = aligned_empty(shape, dtype)
             if (owners is None or len(owners) < KEEP_PER_KEY) and self._make_room(array.nbytes, key):
                 self._owners.setdefault(key, []).append(array)
             return array

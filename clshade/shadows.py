@@ -472,7 +472,7 @@ class ShadowCache:
         for i in range(len(self._spare)):
             if self._spare[i].shape == shape and _arrays._is_free(self._spare, i):
                 return self._spare.pop(i)
-        return np.empty(shape, np.float32)
+        return _arrays.aligned_empty(shape, np.float32)     # aligned: see clshade.arrays
 
 
 def _same_objects(a, b) -> bool:

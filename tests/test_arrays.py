@@ -139,3 +139,65 @@ def test_the_default_pool_serves_rasterize_calls_without_one():
     geom = eye_space_geometry(scene)
     gb = rasterize(geom, scene.camera.projection_matrix(1.0), 16, 16, backend="numpy")
     assert any(o is gb.face_id.base for owners in arrays.DEFAULT._owners.values() for o in owners)
+
+
+def _offset(a: np.ndarray, alignment: int) -> int:
+    return a.__array_interface__["data"][0] % alignment
+
+
+@pytest.mark.parametrize("shape, dtype", [(1, np.uint8), ((3, 7), np.float32), ((2, 1080, 1920), np.float32),
+                                          (12345, np.int32), ((5, 3), np.float64)])
+def test_pool_arrays_start_at_a_page(shape, dtype):
+    """Kept, reused and untracked arrays alike: a zero-copy OpenCL buffer
+    may wrap only an array aligned to the device's base alignment."""
+    assert arrays.ALIGNMENT >= 128 and arrays.ALIGNMENT & (arrays.ALIGNMENT - 1) == 0
+    pool = ArrayPool()
+    a = pool.empty(shape, dtype)
+    address = a.ctypes.data
+    del a
+    b = pool.empty(shape, dtype)                    # the same one again
+    untracked = ArrayPool(max_bytes=0).empty(shape, dtype)
+    for x in (b, untracked):
+        assert _offset(x, arrays.ALIGNMENT) == 0
+        assert x.shape == (shape if isinstance(shape, tuple) else (shape,)) and x.dtype == dtype
+        assert x.flags.c_contiguous and x.flags.writeable
+    assert b.ctypes.data == address
+    b[...] = 3                                      # the whole array is writable memory
+    assert np.all(b == 3)
+    assert pool.empty((0, 4), dtype).shape == (0, 4)
+
+
+def test_an_aligned_array_is_the_base_of_its_views():
+    """What the pool's reference counts rely on: a view (of a view) refers
+    to the owner, so holding any view keeps the owner in use."""
+    a = arrays.aligned_empty((4, 6), np.float32)
+    assert not isinstance(a.base, np.ndarray)
+    assert a[1:].base is a and a.T[::2].base is a and a.reshape(-1).base is a
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
+def test_a_forked_process_writes_its_own_copy():
+    """The local batch pool forks: a child's frames must not land in the
+    parent's arrays (private memory, not shared)."""
+    import os
+    a = arrays.aligned_empty(1000, np.int64)
+    a[...] = 1
+    pid = os.fork()
+    if pid == 0:                     # child: write and leave at once
+        a[...] = 2
+        os._exit(0)
+    os.waitpid(pid, 0)
+    assert np.all(a == 1)
+
+
+def test_a_frames_arrays_are_aligned_for_the_device(renderer):
+    """The arrays a frame's buffers wrap (colour, the G-buffer's ids and
+    barycentric planes, from which the device interpolates positions and
+    normals) start at the device's base address alignment
+    (CL_DEVICE_MEM_BASE_ADDR_ALIGN, in bits)."""
+    align = max(renderer.device.mem_base_addr_align // 8, 1)
+    frame = renderer.render(simple_scene(mesh=shapes.torus()), 40, 24, shading="phong")
+    gb = frame.gbuffer
+    for name, a in (("color", frame.color), ("face_id", gb.face_id), ("material_id", gb.material_id),
+                    ("bary", gb.bary_planes)):
+        assert _offset(a, align) == 0, name
