@@ -419,7 +419,7 @@ def fill_band_items(lo, hi, bands, first_id, band_start, items):
 @_jit
 def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, faces, win,
                piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, width, height,
-               face_id, material_id, depth, want_bary, bary, best_depth, best_face, best_slot, coef, slot_tri):
+               face_id, material_id, depth, want_bary, bary, best_depth, best_face, best_slot, best_q, slot_tri):
     """Rasterize bands start, start + stride, ... into the G-buffer arrays:
     face_id, material_id (H, W) int32, depth (H, W) float32 and, when
     want_bary, the barycentric planes bary (3, H, W) (float32 or float64).
@@ -433,11 +433,12 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
     Each triangle is set up here (setup_triangles' operations, in its
     order) in every band it reaches, then scanned on the band's rows
     (triangles at most small_box pixels wide test each pixel of their box).
-    Scratch, per band: best_depth (float32), best_face, best_slot (int32)
-    with 2**band_shift * W entries; coef (N, 12) float64 and slot_tri (N,)
-    int32 with N at least the band's triangle count: the barycentric
-    weights (E_i at pixel (0, 0), steps per pixel, 1 / (w_i A)) of the
-    band's triangles, for its winners."""
+    Bands no triangle reaches are filled with the empty values at once.
+    Scratch, per band, with P = 2**band_shift * W entries: best_depth
+    (float32), best_face, best_slot (int32) and best_q (3, P) float64: the
+    nearest fragment's depth, face, band slot of its triangle and
+    perspective weights q_i = E_i / (w_i A); slot_tri (N,) int32 with N at
+    least the band's triangle count: the triangle of each slot."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
     half = SUBPIXEL // 2
@@ -445,10 +446,14 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
         gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
         n_pix = (gy1 - gy0 + 1) * width
+        first_item = offsets[band]
+        if first_item == offsets[band + 1]:
+            _write_empty_band(gy0, gy1, face_id, material_id, depth, want_bary, bary)
+            continue
         for k in range(n_pix):
             best_depth[k] = np.inf
             best_face[k] = -1
-        first_item = offsets[band]
+        pieces = False
         for j in range(first_item, offsets[band + 1]):
             t = items[j]
             slot = j - first_item
@@ -470,6 +475,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                 w2 = win[v, 2]
                 d2 = win[v, 3]
             else:
+                pieces = True
                 p = t - n_faces
                 face = piece_face[p]
                 X0 = piece_x[p, 0]
@@ -521,117 +527,182 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
             z0 = ((e0 + bias0) * d0 + (e1 + bias1) * d1 + (e2 + bias2) * d2) * inv_area
             zx = (sx0 * d0 + sx1 * d1 + sx2 * d2) * inv_area
             zy = (sy0 * d0 + sy1 * d1 + sy2 * d2) * inv_area
-            # raster._barycentric_weights, for this band's winners
-            coef[slot, 0] = e0 + bias0 - sx0 * bx0 - sy0 * by0
-            coef[slot, 1] = e1 + bias1 - sx1 * bx0 - sy1 * by0
-            coef[slot, 2] = e2 + bias2 - sx2 * bx0 - sy2 * by0
-            coef[slot, 3] = sx0
-            coef[slot, 4] = sx1
-            coef[slot, 5] = sx2
-            coef[slot, 6] = sy0
-            coef[slot, 7] = sy1
-            coef[slot, 8] = sy2
-            coef[slot, 9] = w0 / area
-            coef[slot, 10] = w1 / area
-            coef[slot, 11] = w2 / area
+            # raster._barycentric_weights: q_i = E_i * (w_i / A) at each fragment, E_i its
+            # edge function there (exact: the sum of the same integers as raster's)
+            ws0 = w0 / area
+            ws1 = w1 / area
+            ws2 = w2 / area
             slot_tri[slot] = t
             bw = int(bx1 - bx0 + 1)
             if bw <= small_box:
-                # Narrow boxes: every pixel's edge functions, exactly (integers below 2**53).  A
-                # pixel is covered iff E_i >= 0 for all i, which is the span raster._spans makes
-                # (the depth along it still starts at its first pixel, as there).
+                # Narrow boxes: every pixel's edge functions, exactly (integers below 2**53,
+                # stepped along the row by adding sx_i).  A pixel is covered iff E_i >= 0 for
+                # all i, which is the span raster._spans makes (the depth along it still
+                # starts at its first pixel, as there).
                 for row in range(row_a, row_b + 1):
                     row_f = float(row)
-                    n0 = e0 + sy0 * row_f
-                    n1 = e1 + sy1 * row_f
-                    n2 = e2 + sy2 * row_f
+                    m0 = e0 + sy0 * row_f
+                    m1 = e1 + sy1 * row_f
+                    m2 = e2 + sy2 * row_f
                     base = (y0 + row - gy0) * width + x0
                     first = -1
                     z_first = 0.0
                     for c in range(bw):
-                        c_f = float(c)
-                        if min(min(n0 + sx0 * c_f, n1 + sx1 * c_f), n2 + sx2 * c_f) < 0:
-                            continue
-                        if first < 0:
-                            first = c
-                            z_first = (z0 + zy * row_f) + zx * c_f
-                        zc = z_first + zx * float(c - first)
-                        if zc >= -1.0 and zc <= 1.0:
-                            dz = np.float32((zc + 1.0) * 0.5)
-                            k = base + c
-                            if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
-                                best_depth[k] = dz
-                                best_face[k] = face
-                                best_slot[k] = slot
+                        if min(min(m0, m1), m2) >= 0:
+                            if first < 0:
+                                first = c
+                                z_first = (z0 + zy * row_f) + zx * float(c)
+                            zc = z_first + zx * float(c - first)
+                            if zc >= -1.0 and zc <= 1.0:
+                                dz = np.float32((zc + 1.0) * 0.5)
+                                k = base + c
+                                if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
+                                    best_depth[k] = dz
+                                    best_face[k] = face
+                                    best_slot[k] = slot
+                                    if want_bary:
+                                        best_q[0, k] = (m0 + bias0) * ws0
+                                        best_q[1, k] = (m1 + bias1) * ws1
+                                        best_q[2, k] = (m2 + bias2) * ws2
+                        m0 += sx0
+                        m1 += sx1
+                        m2 += sx2
                 continue
             last_col = bw - 1.0
             for row in range(row_a, row_b + 1):
                 # raster._spans: the covered local columns of this row, exactly
                 row_f = float(row)
+                n0 = e0 + sy0 * row_f
+                n1 = e1 + sy1 * row_f
+                n2 = e2 + sy2 * row_f
                 lo = 0.0
                 hi = last_col
                 if sx0 != 0:
-                    lo, hi = _clip_to_edge(e0 + sy0 * row_f, sx0, lo, hi)
+                    lo, hi = _clip_to_edge(n0, sx0, lo, hi)
                 if sx1 != 0:
-                    lo, hi = _clip_to_edge(e1 + sy1 * row_f, sx1, lo, hi)
+                    lo, hi = _clip_to_edge(n1, sx1, lo, hi)
                 if sx2 != 0:
-                    lo, hi = _clip_to_edge(e2 + sy2 * row_f, sx2, lo, hi)
+                    lo, hi = _clip_to_edge(n2, sx2, lo, hi)
                 if lo > hi:
                     continue
                 # raster._fragments: depth at the span's first pixel, then along it
                 z_first = (z0 + zy * row_f) + zx * lo
                 first = int(lo)
                 base = (y0 + row - gy0) * width + x0
+                # the edge functions plus their bias, so that E_i = m_i + sx_i c (exact)
+                m0 = n0 + bias0
+                m1 = n1 + bias1
+                m2 = n2 + bias2
                 for c in range(first, int(hi) + 1):
                     zc = z_first + zx * float(c - first)
                     if zc >= -1.0 and zc <= 1.0:
                         dz = np.float32((zc + 1.0) * 0.5)
                         k = base + c
-                        # the smallest (depth, face id) wins: raster's depth key
+                        # the smallest (depth, face id) wins: raster's depth key.  (Written out in
+                        # both paths: a helper given the arrays would cost numba's reference
+                        # counting of each array on every call, several times this test.)
                         if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
                             best_depth[k] = dz
                             best_face[k] = face
                             best_slot[k] = slot
-        for y in range(gy0, gy1 + 1):
-            k0 = (y - gy0) * width
-            for x in range(width):
-                face_id[y, x] = best_face[k0 + x]                   # -1 where empty
-                depth[y, x] = min(best_depth[k0 + x], np.float32(1.0))   # inf where empty
-            py = float(y)
-            for x in range(width):
-                face = best_face[k0 + x]
-                if face < 0:
-                    material_id[y, x] = -1
-                    if want_bary:
-                        bary[0, y, x] = 0.0
-                        bary[1, y, x] = 0.0
-                        bary[2, y, x] = 0.0
-                    continue
-                material_id[y, x] = face_material[face]
-                if not want_bary:
-                    continue
-                # raster._write_winners: perspective-correct barycentrics, mapped to the original face
-                s = best_slot[k0 + x]
-                px = float(x)
-                q0 = ((coef[s, 0] + coef[s, 3] * px) + coef[s, 6] * py) * coef[s, 9]
-                q1 = ((coef[s, 1] + coef[s, 4] * px) + coef[s, 7] * py) * coef[s, 10]
-                q2 = ((coef[s, 2] + coef[s, 5] * px) + coef[s, 8] * py) * coef[s, 11]
-                total = (q0 + q1) + q2
-                b0 = q0 / total
-                b1 = q1 / total
-                b2 = q2 / total
-                t = slot_tri[s]
-                if t >= n_faces:
-                    # np.einsum("ni,nij->nj"): a sum from zero, corner by corner
-                    p = t - n_faces
-                    c0 = ((0.0 + b0 * piece_bary[p, 0, 0]) + b1 * piece_bary[p, 1, 0]) + b2 * piece_bary[p, 2, 0]
-                    c1 = ((0.0 + b0 * piece_bary[p, 0, 1]) + b1 * piece_bary[p, 1, 1]) + b2 * piece_bary[p, 2, 1]
-                    c2 = ((0.0 + b0 * piece_bary[p, 0, 2]) + b1 * piece_bary[p, 1, 2]) + b2 * piece_bary[p, 2, 2]
-                    b0, b1, b2 = c0, c1, c2
-                # stored rounded to the planes' dtype (the attributes are interpolated from those)
-                bary[0, y, x] = b0
-                bary[1, y, x] = b1
-                bary[2, y, x] = b2
+                            if want_bary:
+                                c_f = float(c)
+                                best_q[0, k] = (m0 + sx0 * c_f) * ws0
+                                best_q[1, k] = (m1 + sx1 * c_f) * ws1
+                                best_q[2, k] = (m2 + sx2 * c_f) * ws2
+        _write_band(gy0, gy1, width, n_faces, face_material, face_id, material_id, depth, want_bary, bary,
+                    pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary)
+
+
+@numba.njit(inline="always")
+def _write_empty_band(gy0, gy1, face_id, material_id, depth, want_bary, bary):
+    """Image rows gy0..gy1 of the G-buffer as no triangle covers them."""
+    for y in range(gy0, gy1 + 1):
+        face_id[y, :] = -1
+        material_id[y, :] = -1
+        depth[y, :] = 1.0
+        if want_bary:
+            for i in range(3):
+                bary[i, y, :] = 0.0
+
+
+@numba.njit(inline="always")
+def _write_band(gy0, gy1, width, n_faces, face_material, face_id, material_id, depth, want_bary, bary,
+                pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary):
+    """Write a band's nearest fragments (scan_bands' scratch) into image rows
+    gy0..gy1 of the G-buffer.  Each plane is written by a loop of its own,
+    without branches, over views that start at the loop's first pixel: with
+    indices that cannot be negative, the compiler vectorises these loops
+    with plain vector loads and stores (numba's negative-index wrap-around
+    otherwise makes them gathers and scatters)."""
+    for y in range(gy0, gy1 + 1):
+        k0 = (y - gy0) * width
+        row_face = best_face[k0:k0 + width]
+        row_depth = best_depth[k0:k0 + width]
+        out_face = face_id[y]
+        out_depth = depth[y]
+        out_material = material_id[y]
+        # the row's first and last covered pixel: the barycentrics are divided out between them
+        x_first = width
+        x_last = -1
+        for x in range(width):
+            face = row_face[x]
+            out_face[x] = face                                      # -1 where empty
+            out_depth[x] = min(row_depth[x], np.float32(1.0))       # inf where empty
+            covered = face >= 0
+            x_first = min(x_first, x if covered else width)
+            x_last = max(x_last, x if covered else -1)
+        for x in range(width):
+            face = row_face[x]
+            out_material[x] = face_material[face] if face >= 0 else -1
+        if not want_bary:
+            continue
+        for i in range(3):
+            bary[i, y, :x_first] = 0.0
+            bary[i, y, x_last + 1:] = 0.0
+        if x_first > x_last:
+            continue
+        # raster._write_winners: perspective-correct barycentrics b_i = q_i / sum(q)
+        # (empty pixels: 0 / 1), stored rounded to the planes' dtype
+        n = x_last + 1 - x_first
+        k1 = k0 + x_first
+        span_face = best_face[k1:k1 + n]
+        span_q0 = best_q[0, k1:k1 + n]
+        span_q1 = best_q[1, k1:k1 + n]
+        span_q2 = best_q[2, k1:k1 + n]
+        out0 = bary[0, y, x_first:x_first + n]
+        out1 = bary[1, y, x_first:x_first + n]
+        out2 = bary[2, y, x_first:x_first + n]
+        for x in range(n):
+            covered = span_face[x] >= 0
+            q0 = span_q0[x] if covered else 0.0
+            q1 = span_q1[x] if covered else 0.0
+            q2 = span_q2[x] if covered else 0.0
+            total = (q0 + q1) + q2 if covered else 1.0
+            out0[x] = q0 / total
+            out1[x] = q1 / total
+            out2[x] = q2 / total
+        if not pieces:
+            continue
+        # clipped pieces' barycentrics, mapped to the original face
+        for x in range(x_first, x_last + 1):
+            if best_face[k0 + x] < 0:
+                continue
+            t = slot_tri[best_slot[k0 + x]]
+            if t < n_faces:
+                continue
+            q0 = best_q[0, k0 + x]
+            q1 = best_q[1, k0 + x]
+            q2 = best_q[2, k0 + x]
+            total = (q0 + q1) + q2
+            b0 = q0 / total
+            b1 = q1 / total
+            b2 = q2 / total
+            # np.einsum("ni,nij->nj"): a sum from zero, corner by corner
+            p = t - n_faces
+            bary[0, y, x] = ((0.0 + b0 * piece_bary[p, 0, 0]) + b1 * piece_bary[p, 1, 0]) + b2 * piece_bary[p, 2, 0]
+            bary[1, y, x] = ((0.0 + b0 * piece_bary[p, 0, 1]) + b1 * piece_bary[p, 1, 1]) + b2 * piece_bary[p, 2, 1]
+            bary[2, y, x] = ((0.0 + b0 * piece_bary[p, 0, 2]) + b1 * piece_bary[p, 1, 2]) + b2 * piece_bary[p, 2, 2]
 
 
 @_jit
@@ -787,7 +858,8 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
     stride = max(1, min(n_tasks, n_bands))
     most = max(int(per_band.max(initial=0)), 1)
     scratch = [_scratch(buffers, [((width << shift,), np.float32), ((width << shift,), np.int32),
-                                  ((width << shift,), np.int32), ((most, 12), np.float64), ((most,), np.int32)])
+                                  ((width << shift,), np.int32), ((3, width << shift), np.float64),
+                                  ((most,), np.int32)])
                for _ in range(stride)]
     map_tasks(lambda start: scan_bands(
         start, stride, shift, SMALL_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
