@@ -857,14 +857,21 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
     bary = out["bary"]
     stride = max(1, min(n_tasks, n_bands))
     most = max(int(per_band.max(initial=0)), 1)
-    scratch = [_scratch(buffers, [((width << shift,), np.float32), ((width << shift,), np.int32),
-                                  ((width << shift,), np.int32), ((3, width << shift), np.float64),
-                                  ((most,), np.int32)])
-               for _ in range(stride)]
+    band_specs = [((width << shift,), np.float32), ((width << shift,), np.int32), ((width << shift,), np.int32),
+                  ((3, width << shift), np.float64), ((most,), np.int32)]
+    per_thread = {}
+
+    def band_scratch():
+        # one set of band buffers per worker thread, whichever tasks it runs: the
+        # next task then finds them in the core's cache
+        key = threading.get_ident()
+        if key not in per_thread:
+            per_thread[key] = _scratch(buffers, band_specs)
+        return per_thread[key]
     map_tasks(lambda start: scan_bands(
         start, stride, shift, SMALL_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
         piece_z, piece_face, piece_bary, face_material, width, height, out["face_id"], out["material_id"],
-        out["depth"], bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary, *scratch[start]),
+        out["depth"], bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary, *band_scratch()),
         range(stride))
     if out["position"] is not None:
         map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],
