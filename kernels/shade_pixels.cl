@@ -32,18 +32,28 @@
 #define TILE_SIZE 16
 #endif
 
-/* The lanes' materials (mat[j], background pixels as material 0) and
- * whether any lane is covered, from the material plane (-1: background). */
-CLSHADE_INLINE int clshade_lanes_lit(__global const int *material, size_t base, int *mat, int *lit)
+/* A work-item's start: its first pixel *base (the last work-items shift back
+ * to end at pixel n - 1), the lanes' materials mat[j] (background pixels as
+ * material 0) and whether each is covered, lit[j], from the material plane
+ * (-1: background).  Returns 0 when there is nothing to shade: fewer pixels
+ * than VW (n - VW would wrap), or only background, whose colour it stores
+ * (a uniform branch per work-item). */
+CLSHADE_INLINE int clshade_begin_pixels(size_t n, __global const int *material, real bg_r, real bg_g, real bg_b,
+                                        real bg_a, __global real *color, size_t *base, int *mat, int *lit)
 {
+    if (n < (size_t)VW) return 0;
+    const size_t first = get_global_id(0) * VW;
+    *base = first + VW <= n ? first : n - VW;
     int any_lit = 0;
     CLSHADE_UNROLL
     for (int j = 0; j < VW; ++j) {
-        const int m = material[base + j];
+        const int m = material[*base + j];
         lit[j] = m >= 0;
         any_lit |= lit[j];
         mat[j] = m > 0 ? m : 0;     /* background pixels are lit as material 0, then replaced */
     }
+    if (!any_lit)
+        clshade_store_rgba(color + 4 * *base, RV(bg_r), RV(bg_g), RV(bg_b), RV(bg_a));
     return any_lit;
 }
 
@@ -80,29 +90,15 @@ CLSHADE_INLINE void clshade_shade_lanes(size_t base, const int *mat, const int *
                        lit_v ? c[2] : RV(bg_b), lit_v ? c[3] : RV(bg_a));
 }
 
-/* The first pixel of this work-item's VW: the last work-items shift back to
- * end at pixel n - 1.  n >= VW (the caller returns first otherwise). */
-CLSHADE_INLINE size_t clshade_first_pixel(size_t n)
-{
-    const size_t base = get_global_id(0) * VW;
-    return base + VW <= n ? base : n - VW;
-}
-
 /* parameters: clshade/abi.py KERNELS['shade_pixels'] (n_pixels, position, normal,
  * material, bg_r .. bg_a, LIGHTING_PARAMS, image_width, tiles_x, tile_offsets,
  * tile_lights, color) */
 __kernel void shade_pixels(SHADE_PIXELS_PARAMS)
 {
     const size_t n = (size_t)n_pixels;
-    /* fewer points than one work-item's VW (n = 0 included): n - VW below would wrap */
-    if (n < (size_t)VW) return;
-    const size_t base = clshade_first_pixel(n);
+    size_t base;
     int mat[VW], lit[VW];
-    if (!clshade_lanes_lit(material, base, mat, lit)) {
-        /* only background: not shaded (a uniform branch per work-item) */
-        clshade_store_rgba(color + 4 * base, RV(bg_r), RV(bg_g), RV(bg_b), RV(bg_a));
-        return;
-    }
+    if (!clshade_begin_pixels(n, material, bg_r, bg_g, bg_b, bg_a, color, &base, mat, lit)) return;
     clshade_shade_lanes(base, mat, lit, LOADV(position, base), LOADV(position, n + base),
                         LOADV(position, 2 * n + base), LOADV(normal, base), LOADV(normal, n + base),
                         LOADV(normal, 2 * n + base), bg_r, bg_g, bg_b, bg_a, LIGHTING_ARGS,
@@ -111,8 +107,8 @@ __kernel void shade_pixels(SHADE_PIXELS_PARAMS)
 
 /* (b0 v[c0 + k] + b1 v[c1 + k]) + b2 v[c2 + k] per lane, for k = 0, 1, 2:
  * the host's operations (clshade/raster.py, _interpolate_at; each rounded:
- * contraction is off here), the
- * corners' values gathered lane by lane (c*: 3 * vertex id). */
+ * contraction is off here), the corners' values gathered lane by lane
+ * (c*: 3 * vertex id). */
 CLSHADE_INLINE void clshade_interpolate3(__global const real *v, const int *c0, const int *c1, const int *c2,
                                          realv b0, realv b1, realv b2, realv *out)
 {
@@ -146,13 +142,9 @@ CLSHADE_INLINE void clshade_interpolate3(__global const real *v, const int *c0, 
 __kernel void shade_barycentrics(SHADE_BARYCENTRICS_PARAMS)
 {
     const size_t n = (size_t)n_pixels;
-    if (n < (size_t)VW) return;
-    const size_t base = clshade_first_pixel(n);
+    size_t base;
     int mat[VW], lit[VW];
-    if (!clshade_lanes_lit(material, base, mat, lit)) {
-        clshade_store_rgba(color + 4 * base, RV(bg_r), RV(bg_g), RV(bg_b), RV(bg_a));
-        return;
-    }
+    if (!clshade_begin_pixels(n, material, bg_r, bg_g, bg_b, bg_a, color, &base, mat, lit)) return;
     /* the corners of each lane's face; background lanes read face 0 (their
      * colour is replaced).  int offsets: the host keeps 3 * n_faces and
      * 3 * n_vertices below 2^31 */
