@@ -6,9 +6,10 @@
  * is RGBA interleaved, n_pixels * 4 reals: the frame's colour image.
  *
  * Each work-item shades VW consecutive pixels (lighting.h); launch
- * ceil(n_pixels / VW) work-items or more: the last ones shift back to end at
- * the last pixel (rewriting a few pixels with identical values), so nothing
- * is read or written out of bounds.  Needs n_pixels >= VW.  A work-item
+ * ceil(n_pixels / VW) work-items or more: with VW > 1 the last ones shift
+ * back to end at the last pixel (rewriting a few pixels with identical
+ * values), with VW = 1 those past the last pixel return, so nothing is read
+ * or written out of bounds.  Needs n_pixels >= VW.  A work-item
  * whose pixels are all background stores the background colour and stops.
  *
  * shade_barycentrics is the same per-pixel shading on the rasterizer's own
@@ -81,11 +82,25 @@ CLSHADE_INLINE void clshade_shade_lanes(size_t base, const int *mat, const int *
 }
 
 /* The first pixel of this work-item's VW: the last work-items shift back to
- * end at pixel n - 1.  n >= VW (the caller returns first otherwise). */
+ * end at pixel n - 1.  n >= VW (the caller returns first otherwise).  With
+ * VW = 1 the work-items past the last pixel return instead
+ * (CLSHADE_PAST_END): Intel's CPU compiler, which runs 16 scalar work-items
+ * as one vector, then sees 16 consecutive pixels and loads each plane as one
+ * vector, where the shifted index made every plane's load a gather (18
+ * gathers in its build log, now 11, the material records). */
+#if VW == 1
+#define CLSHADE_PAST_END(n) (get_global_id(0) >= (n))
+#else
+#define CLSHADE_PAST_END(n) 0
+#endif
 CLSHADE_INLINE size_t clshade_first_pixel(size_t n)
 {
+#if VW == 1
+    return get_global_id(0);
+#else
     const size_t base = get_global_id(0) * VW;
     return base + VW <= n ? base : n - VW;
+#endif
 }
 
 /* parameters: clshade/abi.py KERNELS['shade_pixels'] (n_pixels, position, normal,
@@ -95,7 +110,7 @@ __kernel void shade_pixels(SHADE_PIXELS_PARAMS)
 {
     const size_t n = (size_t)n_pixels;
     /* fewer points than one work-item's VW (n = 0 included): n - VW below would wrap */
-    if (n < (size_t)VW) return;
+    if (n < (size_t)VW || CLSHADE_PAST_END(n)) return;
     const size_t base = clshade_first_pixel(n);
     int mat[VW], lit[VW];
     if (!clshade_lanes_lit(material, base, mat, lit)) {
@@ -146,7 +161,7 @@ CLSHADE_INLINE void clshade_interpolate3(__global const real *v, const int *c0, 
 __kernel void shade_barycentrics(SHADE_BARYCENTRICS_PARAMS)
 {
     const size_t n = (size_t)n_pixels;
-    if (n < (size_t)VW) return;
+    if (n < (size_t)VW || CLSHADE_PAST_END(n)) return;
     const size_t base = clshade_first_pixel(n);
     int mat[VW], lit[VW];
     if (!clshade_lanes_lit(material, base, mat, lit)) {

@@ -119,6 +119,25 @@ def test_every_points_per_item_gives_the_scalar_frame(renderer, width, shading):
     assert diff.max() <= FLOAT_TOL
 
 
+@pytest.mark.parametrize("relit", [False, True])
+def test_scalar_work_items_past_the_last_pixel_leave_every_pixel_shaded(renderer, relit):
+    """With 1 point per work-item the launch is whole work-groups (a multiple
+    of 64 work-items), and those past the last pixel return without touching
+    it: at 37x23 (851 pixels, 45 work-items past them) every pixel, the last
+    included, is the float64 reference's, and the default target's frame
+    within 2e-6; a fresh frame (shade_barycentrics) and a relit G-buffer
+    (shade_pixels) alike."""
+    scalar = clshade.Renderer(renderer.device,
+                              target=Target.for_device(renderer.device).replace(points_per_item=1))
+    scene = _scene()
+    first = scalar.render(scene, 37, 23, shading="phong")
+    got = scalar.render(scene, 37, 23, shading="phong", gbuffer=first.gbuffer).color if relit else first.color
+    ref, _ = reference.render(scene, 37, 23, shading="phong")
+    assert np.abs(got - ref).max() <= FLOAT_TOL
+    assert np.abs(got[-1, -1] - ref[-1, -1]).max() <= FLOAT_TOL        # the last pixel
+    assert np.abs(got - renderer.render(scene, 37, 23, shading="phong").color).max() <= 2e-6
+
+
 @pytest.mark.parametrize("n", [7, 8, 15, 16, 17, 31, 33])
 def test_16_points_per_item_shades_every_point_count(renderer, n):
     """shade_points with a 16-wide target around its widths: fewer than 16
