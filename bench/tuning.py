@@ -87,8 +87,11 @@ def tune(device, quick: bool = False) -> dict:
         row = {"name": name, "changes": changes, "target": target.as_dict(), "describe": target.describe()}
         try:
             r = _Replay(device, target)
+            if gbuffer is None:
+                # a fresh frame interpolates on the device (shade_barycentrics):
+                # its G-buffer, relit, is what every candidate's shade_pixels lights
+                gbuffer = r.render(scene, width, height, shading="phong").gbuffer
             frame = r.render(scene, width, height, shading="phong", gbuffer=gbuffer)
-            gbuffer = frame.gbuffer if gbuffer is None else gbuffer
             if r.launch is None:
                 raise RuntimeError("no shade_pixels launch in the frame")
             r.once()                    # warm-up launch, not counted

@@ -83,6 +83,20 @@ def test_tuning_candidates_are_one_field_from_the_default():
         default.replace(**changes)        # every candidate is a valid target
 
 
+def test_tuning_times_every_candidate_on_one_relit_gbuffer(renderer):
+    """Every candidate, the library default first, is timed on the shade_pixels
+    launch of the same relit G-buffer and keeps the default's frame (a fresh
+    frame lights through shade_barycentrics, which the replay does not keep)."""
+    record = tuning.tune(renderer.device, quick=True)
+    rows = {row["name"]: row for row in record["candidates"]}
+    assert list(rows)[0] == "library default"
+    for name, row in rows.items():
+        assert "error" not in row, (name, row.get("error"))
+        assert row["median_s"] > 0 and row["keeps_the_frame"], name
+    assert rows["library default"]["vs_default"] == 1.0
+    assert record["choice"] in rows
+
+
 def test_run_to_run_asks_whether_the_last_run_lies_within_the_earlier_spread(tmp_path):
     headlines = pytest.importorskip("bench.headlines")
     assert headlines.reproduced([1.0, 2.0]) is None                  # two runs state no spread to test
