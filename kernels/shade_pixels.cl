@@ -6,9 +6,10 @@
  * is RGBA interleaved, n_pixels * 4 reals: the frame's colour image.
  *
  * Each work-item shades VW consecutive pixels (lighting.h); launch
- * ceil(n_pixels / VW) work-items or more: the last ones shift back to end at
- * the last pixel (rewriting a few pixels with identical values), so nothing
- * is read or written out of bounds.  Needs n_pixels >= VW.  A work-item
+ * ceil(n_pixels / VW) work-items or more: with VW > 1 the last ones shift
+ * back to end at the last pixel (rewriting a few pixels with identical
+ * values), with VW = 1 those past the last pixel return, so nothing is read
+ * or written out of bounds.  Needs n_pixels >= VW.  A work-item
  * whose pixels are all background stores the background colour and stops.
  *
  * shade_barycentrics is the same per-pixel shading on the rasterizer's own
@@ -32,8 +33,12 @@
 #define TILE_SIZE 16
 #endif
 
-/* A work-item's start: its first pixel *base (the last work-items shift back
- * to end at pixel n - 1), the lanes' materials mat[j] (background pixels as
+/* A work-item's start: its first pixel *base (with VW > 1 the last
+ * work-items shift back to end at pixel n - 1; with VW = 1 those past it
+ * return: Intel's CPU compiler, which runs 16 scalar work-items as one
+ * vector, then sees 16 consecutive pixels and loads each plane as one
+ * vector, where the shifted index made every plane's load a gather, 18 in
+ * its build log, now 11, the material records), the lanes' materials mat[j] (background pixels as
  * material 0) and whether each is covered, lit[j], from the material plane
  * (-1: background).  Returns 0 when there is nothing to shade: fewer pixels
  * than VW (n - VW would wrap), or only background, whose colour it stores
@@ -42,8 +47,13 @@ CLSHADE_INLINE int clshade_begin_pixels(size_t n, __global const int *material, 
                                         real bg_a, __global real *color, size_t *base, int *mat, int *lit)
 {
     if (n < (size_t)VW) return 0;
+#if VW == 1
+    if (get_global_id(0) >= n) return 0;
+    *base = get_global_id(0);
+#else
     const size_t first = get_global_id(0) * VW;
     *base = first + VW <= n ? first : n - VW;
+#endif
     int any_lit = 0;
     CLSHADE_UNROLL
     for (int j = 0; j < VW; ++j) {
