@@ -1,9 +1,11 @@
 """Suite 2, throughput: the per-pixel kernel on a fully covered G-buffer with
 1, 8 and 64 point lights, and its peers in the same run.
 
-Kernel time: OpenCL profiling events of shade_pixels re-enqueued on the
-frame's own G-buffer (bench.common.KernelTimer), median of the repeats after
-a warm-up.  Peers: numpy float32 (bench/peers/numpy_shade.py; for scale, not
+Kernel time: OpenCL profiling events of shade_pixels re-enqueued on a
+relit G-buffer (bench.common.KernelTimer), median of the repeats after a
+warm-up.  Relit, so that the kernel reads the position and normal planes,
+the input the peers get (a new frame's kernel, shade_barycentrics,
+interpolates them from the barycentrics itself).  Peers: numpy float32 (bench/peers/numpy_shade.py; for scale, not
 a headline), C/OpenMP (bench/peers/shade.c, three builds, their runs
 interleaved; the headline is against the fastest, `c_best`), and the
 roofline (bench/peers/roofline.py): the copy bandwidth and the FMA compute
@@ -66,8 +68,10 @@ def run(ctx) -> dict:
         lights, products, materials = _packed(scene)
         row = {"lights": n_lights, "width": width, "height": height, "pixels": n}
         for precision in precisions:
+            planes = ctx.renderer.render(scene, width, height, shading="phong", precision=precision).gbuffer
+            planes.position_planes            # made on the host now, not in the timed frames
             t, per_kernel, frame, method = ctx.renderer.kernel_seconds(
-                scene, width, height, repeats, shading="phong", precision=precision)
+                scene, width, height, repeats, shading="phong", precision=precision, gbuffer=planes)
             key = "kernel" if precision == "float" else "kernel_fast"
             row[f"{key}_s"] = t
             row[f"{key}_spread"] = ctx.renderer.last_spread
