@@ -127,6 +127,26 @@ CLSHADE_INLINE realv clshade_loadv(__global const real *p)
 }
 #endif
 
+#if VW > 1
+/* lane j of a vector x, for literal j: x.s0 .. x.sf */
+#define CLSHADE_S0(x) (x).s0
+#define CLSHADE_S1(x) (x).s1
+#define CLSHADE_S2(x) (x).s2
+#define CLSHADE_S3(x) (x).s3
+#define CLSHADE_S4(x) (x).s4
+#define CLSHADE_S5(x) (x).s5
+#define CLSHADE_S6(x) (x).s6
+#define CLSHADE_S7(x) (x).s7
+#define CLSHADE_S8(x) (x).s8
+#define CLSHADE_S9(x) (x).s9
+#define CLSHADE_S10(x) (x).sa
+#define CLSHADE_S11(x) (x).sb
+#define CLSHADE_S12(x) (x).sc
+#define CLSHADE_S13(x) (x).sd
+#define CLSHADE_S14(x) (x).se
+#define CLSHADE_S15(x) (x).sf
+#endif
+
 /* sqrt and fabs on clang's builtins where there is clang (PoCL, most GPU
  * drivers): they become LLVM intrinsics (one vsqrtps, one vandps), whereas
  * PoCL 3.0's library fabs/sqrt are out-of-line calls, for vectors too, and
@@ -145,23 +165,6 @@ CLSHADE_INLINE realv clshade_loadv(__global const real *p)
 #define R_SQRT(x) R_SQRT1(x)
 #define R_FABS(x) R_FABS1(x)
 #else
-/* lane j of a vector x, for literal j: x.s0 .. x.sf */
-#define CLSHADE_S0(x) (x).s0
-#define CLSHADE_S1(x) (x).s1
-#define CLSHADE_S2(x) (x).s2
-#define CLSHADE_S3(x) (x).s3
-#define CLSHADE_S4(x) (x).s4
-#define CLSHADE_S5(x) (x).s5
-#define CLSHADE_S6(x) (x).s6
-#define CLSHADE_S7(x) (x).s7
-#define CLSHADE_S8(x) (x).s8
-#define CLSHADE_S9(x) (x).s9
-#define CLSHADE_S10(x) (x).sa
-#define CLSHADE_S11(x) (x).sb
-#define CLSHADE_S12(x) (x).sc
-#define CLSHADE_S13(x) (x).sd
-#define CLSHADE_S14(x) (x).se
-#define CLSHADE_S15(x) (x).sf
 #define CLSHADE_SQRT_LANE(j, v) R_SQRT1(CLSHADE_S##j(v))
 #define CLSHADE_FABS_LANE(j, v) R_FABS1(CLSHADE_S##j(v))
 CLSHADE_INLINE realv clshade_sqrtv(realv x) { return (realv)(CLSHADE_LANES(CLSHADE_SQRT_LANE, x)); }

@@ -96,6 +96,66 @@ CLSHADE_INLINE real clshade_shadow1(real px, real py, real pz, real ndotl,
     return (real)lit / (real)((2 * r + 1) * (2 * r + 1));
 }
 
+#if VW > 1 && !defined(CLSHADE_DOUBLE)
+/* intv of a realv, truncated (clang's vector conversion where there is clang:
+ * PoCL 3.0's convert_intN is an out-of-line call) */
+#if defined(__clang__) && !defined(CLSHADE_PORTABLE)
+#define S_TO_INT(x) __builtin_convertvector((x), intv)
+#define S_TO_REAL(x) __builtin_convertvector((x), realv)
+#else
+#define S_TO_INT(x) CLSHADE_CAT(convert_int, VW)(x)
+#define S_TO_REAL(x) CLSHADE_CAT(convert_float, VW)(x)
+#endif
+/* map[index] for VW indices (lane j: index lane j) */
+#define S_GATHER(idx) ((realv)(CLSHADE_LANES(CLSHADE_SHADOW_LANE, idx)))
+#define CLSHADE_SHADOW_LANE(j, a) map[CLSHADE_S##j(a)]
+/* integer min and clamp to [0, hi] as selects (library calls on PoCL 3.0) */
+#define S_IMIN(a, b) ((a) < (b) ? (a) : (intv)(b))
+#define S_ICLAMP(a, hi) S_IMIN(((a) > 0 ? (a) : (intv)0), hi)
+
+/* clshade_shadow1 for VW points of a one-face map (spot, directional), with
+ * every step but the texel loads as VW-wide operations: the same operations
+ * per lane, so the same visibility bit for bit. */
+CLSHADE_INLINE realv clshade_shadow_flat(realv px, realv py, realv pz, realv ndotl,
+                                         __global const real *rec, __global const real *maps)
+{
+    const int size = (int)rec[SHADOW_SIZE];
+    __global const real *M = rec + SHADOW_MATRIX;
+    const realv cx = M[0] * px + M[1] * py + M[2] * pz + M[3];
+    const realv cy = M[4] * px + M[5] * py + M[6] * pz + M[7];
+    const realv depth = M[8] * px + M[9] * py + M[10] * pz + M[11];
+    const realv w = M[12] * px + M[13] * py + M[14] * pz + M[15];
+    const realv ws = SEL(w > GEOM_EPS, w, (real)1);
+    const realv u = cx / ws, v = cy / ws;
+    /* lit without a lookup: N.L <= 0, behind the map's eye, or off the map */
+    const intv skip = !(ndotl > (real)0) | !(w > GEOM_EPS)
+                    | !(u >= (real)-1 & u <= (real)1 & v >= (real)-1 & v <= (real)1);
+    if (!any(~skip)) return RV(1);
+    const real half_size = (real)0.5 * (real)size;
+    const realv us = SEL(skip, (real)0, u), vs = SEL(skip, (real)0, v);
+    const intv tx = S_IMIN(S_TO_INT((us + (real)1) * half_size), size - 1);
+    const intv ty = S_IMIN(S_TO_INT(((real)1 - vs) * half_size), size - 1);
+
+    const realv c = R_MIN(ndotl, (real)1);
+    const realv s = R_SQRT((real)1 - c * c);
+    const realv tan_theta = s / R_MAX(c, (real)1 / SHADOW_MAX_SLOPE);
+    const int r = (int)rec[SHADOW_RADIUS];
+    const realv texel = rec[SHADOW_TEXEL] + rec[SHADOW_TEXEL + 1] * depth;
+    const realv z = depth - texel * (SHADOW_BIAS_CONST + SHADOW_BIAS_SLOPE * (real)(r + 1) * tan_theta);
+
+    __global const real *map = maps + (size_t)rec[SHADOW_OFFSET] * 256;
+    intv lit = 0;
+    for (int j = -r; j <= r; ++j) {
+        const intv line = S_ICLAMP(ty + j, size - 1) * size;
+        for (int i = -r; i <= r; ++i) {
+            const intv idx = line + S_ICLAMP(tx + i, size - 1);
+            lit -= z <= S_GATHER(idx);          /* a true comparison is -1 */
+        }
+    }
+    return SEL(skip, (real)1, S_TO_REAL(lit) / (real)((2 * r + 1) * (2 * r + 1)));
+}
+#endif
+
 /* The same for VW points: the lookups are gathers, one lane at a time. */
 CLSHADE_INLINE realv clshade_shadow(realv px, realv py, realv pz, realv ndotl,
                                     __global const real *rec, __global const real *maps)
@@ -103,6 +163,9 @@ CLSHADE_INLINE realv clshade_shadow(realv px, realv py, realv pz, realv ndotl,
 #if VW == 1
     return clshade_shadow1(px, py, pz, ndotl, rec, maps);
 #else
+#ifndef CLSHADE_DOUBLE
+    if (!(rec[SHADOW_FACES] > (real)1)) return clshade_shadow_flat(px, py, pz, ndotl, rec, maps);
+#endif
     union { realv v; real a[VW]; } X, Y, Z, C, out;
     X.v = px; Y.v = py; Z.v = pz; C.v = ndotl;
     CLSHADE_UNROLL
