@@ -468,7 +468,7 @@ class _Projected:
 def _clip_space(geometry: SceneGeometry, projection: np.ndarray) -> np.ndarray:
     """(V, 4) float64 clip-space vertices: projection (4, 4) times (x, y, z, 1),
     ((x p[r,0] + y p[r,1]) + z p[r,2]) + p[r,3] per component, every operation
-    rounded (clshade.transforms.apply_rows; raster_compiled.project_vertices
+    rounded (clshade.transforms.apply_rows; raster_compiled.project_window
     computes the same, in the same order)."""
     return apply_rows(projection, geometry.vertices, 4, affine=True)
 

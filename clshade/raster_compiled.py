@@ -34,9 +34,8 @@ thread pool.  Each repeats the numpy code's float64 operations in its order
 4. interpolate_rows (only when the position and normal planes are made
    now; compiled on first use): raster._interpolate_at.
 
-project_vertices, classify_faces, setup_triangles and fill_bins are the same
-steps with per-triangle records (real, ints: setup_triangles' columns
-below), for scans that want them.
+clshade.raster_depth (shadow maps) runs steps 1-2 and its own depth-only
+scan, with scan_bands' setup.
 
 The per-vertex and per-face scratch arrays (about 50 bytes a vertex and
 20 a face) come from a small pool kept between frames (_ScratchPool): first
@@ -59,19 +58,8 @@ from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_N
 
 BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
 SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions)
-# bytes of scratch buffers kept between frames (_ScratchPool): enough for a
-# 2M-triangle mesh's (and for the record pipeline's, about 300 bytes a scanned triangle)
+# bytes of scratch buffers kept between frames (_ScratchPool): enough for a 2M-triangle mesh's
 SCRATCH_KEEP = 320 << 20
-
-# Columns of a triangle's float64 setup record (setup_triangles).
-_E0, _SX, _SY = 0, 3, 6         # edge functions at the box's first pixel centre (minus the bias); steps per pixel
-_Z0, _ZX, _ZY = 9, 10, 11       # NDC depth plane at the box's first pixel centre; steps per pixel
-_EIMG, _QS = 12, 15             # E_i at image pixel (0, 0), bias included; 1 / (w_i A)
-N_REAL = 18
-# Columns of its int64 record: box's first column and row, width, first local
-# row that can hold pixels and how many, first and last band (none: last < first).
-_X0, _Y0, _BW, _R0, _NR, _B0, _B1 = range(7)
-N_INT = 7
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -136,172 +124,12 @@ def _outcode(x, y, z, w):
 
 
 @_jit
-def project_vertices(lo, hi, vertices, projection, clip, width, height, codes, win_x, win_y, win_inv_w, win_z):
-    """Vertices lo..hi-1 of vertices (V, 3) float64 (eye space): clip-space
-    positions into clip (V, 4) float64 (raster._clip_space: projection (4, 4)
-    times (x, y, z, 1) in transforms.apply_rows' order), outcodes into codes
-    (V,) uint8 (raster._frustum_codes) and window coordinates into win_* (V,)
-    float64 (raster._project: fixed-point X, Y; 1 / w; NDC z)."""
-    half_w = 0.5 * width
-    half_h = 0.5 * height
-    for v in range(lo, hi):
-        ex = vertices[v, 0]
-        ey = vertices[v, 1]
-        ez = vertices[v, 2]
-        for r in range(4):
-            clip[v, r] = ((ex * projection[r, 0] + ey * projection[r, 1]) + ez * projection[r, 2]) + projection[r, 3]
-        x = clip[v, 0]
-        y = clip[v, 1]
-        z = clip[v, 2]
-        w = clip[v, 3]
-        codes[v] = _outcode(x, y, z, w)
-        inv_w = 1.0 / w
-        win_inv_w[v] = inv_w
-        win_x[v] = np.rint((x * inv_w + 1.0) * half_w * SUBPIXEL)
-        win_y[v] = np.rint((1.0 - y * inv_w) * half_h * SUBPIXEL)
-        win_z[v] = z * inv_w
-
-
-@_jit
-def classify_faces(faces, codes, hidden, skip_hidden, simple, clipped):
-    """Write into simple and clipped ((F,) int32) the faces (F, 3) int32 to
-    scan as they are and those to clip first (raster._classify), ascending,
-    leaving out those with hidden[f] (F,) bool when skip_hidden; return how
-    many of each."""
-    n = faces.shape[0]
-    n_simple = 0
-    n_clipped = 0
-    for f in range(n):
-        if skip_hidden and hidden[f]:
-            continue
-        c0 = codes[faces[f, 0]]
-        c1 = codes[faces[f, 1]]
-        c2 = codes[faces[f, 2]]
-        if (c0 & c1 & c2 & OUT_VOLUME) != 0:
-            continue
-        if ((c0 | c1 | c2) & (OUT_NEAR | OUT_GUARD)) != 0:
-            clipped[n_clipped] = f
-            n_clipped += 1
-        else:
-            simple[n_simple] = f
-            n_simple += 1
-    return n_simple, n_clipped
-
-
-@_jit
-def setup_triangles(lo, hi, win_x, win_y, win_inv_w, win_z, faces, simple,
-                    piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height, band_shift,
-                    real, ints, tri_face, band_counts, corners):
-    """Set up triangles lo..hi-1: t < S is face simple[t] (S,), projected as
-    it is (corners from the vertex window arrays win_* (V,) float64 and
-    faces (F, 3) int32); t >= S is clipped piece t - S (piece_* (Q, 3)
-    float64, piece_face (Q,) int32).  Writes real[t] (N_REAL float64),
-    ints[t] (N_INT int64) and tri_face[t] (int32 face id), and adds each
-    triangle to the counts (B,) int64 of the bands it reaches.  corners:
-    (5, 3) float64 scratch."""
-    n_simple = simple.shape[0]
-    half = SUBPIXEL // 2
-    X = corners[0]
-    Y = corners[1]
-    iw = corners[2]
-    z = corners[3]
-    bias = corners[4]
-    for t in range(lo, hi):
-        if t < n_simple:
-            f = simple[t]
-            for i in range(3):
-                v = faces[f, i]
-                X[i] = win_x[v]
-                Y[i] = win_y[v]
-                iw[i] = win_inv_w[v]
-                z[i] = win_z[v]
-        else:
-            p = t - n_simple
-            f = piece_face[p]
-            for i in range(3):
-                X[i] = piece_x[p, i]
-                Y[i] = piece_y[p, i]
-                iw[i] = piece_inv_w[p, i]
-                z[i] = piece_z[p, i]
-        tri_face[t] = f
-        # raster._setup: every fixed-point quantity is an integer below 2**53 (exact)
-        area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
-        sign = 1.0 if area > 0 else -1.0
-        x0 = max(_ceil((min(min(X[0], X[1]), X[2]) - half) / SUBPIXEL), 0.0)
-        x1 = min(_floor((max(max(X[0], X[1]), X[2]) - half) / SUBPIXEL), width - 1.0)
-        y0 = max(_ceil((min(min(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), 0.0)
-        y1 = min(_floor((max(max(Y[0], Y[1]), Y[2]) - half) / SUBPIXEL), height - 1.0)
-        empty = area == 0 or x1 < x0 or y1 < y0
-        ox = x0 * SUBPIXEL + half
-        oy = y0 * SUBPIXEL + half
-        for i in range(3):
-            a = (i + 1) % 3
-            b = (i + 2) % 3
-            dx = (X[b] - X[a]) * sign
-            dy = (Y[b] - Y[a]) * sign
-            bias[i] = 0.0 if (dy < 0 or (dy == 0 and dx > 0)) else 1.0     # top-left rule
-            e0 = dy * (X[a] - ox) - dx * (Y[a] - oy) - bias[i]
-            real[t, _E0 + i] = e0
-            real[t, _SX + i] = -dy * SUBPIXEL
-            real[t, _SY + i] = dx * SUBPIXEL
-            # raster._barycentric_weights: E_i at image pixel (0, 0)
-            real[t, _EIMG + i] = e0 + bias[i] - (-dy * SUBPIXEL) * x0 - (dx * SUBPIXEL) * y0
-        area = abs(area)
-        inv_area = 1.0 / area
-        # depth plane z = sum_i E_i z_i / A, in raster._setup's order of operations
-        real[t, _Z0] = ((real[t, _E0] + bias[0]) * z[0] + (real[t, _E0 + 1] + bias[1]) * z[1]
-                        + (real[t, _E0 + 2] + bias[2]) * z[2]) * inv_area
-        real[t, _ZX] = (real[t, _SX] * z[0] + real[t, _SX + 1] * z[1] + real[t, _SX + 2] * z[2]) * inv_area
-        real[t, _ZY] = (real[t, _SY] * z[0] + real[t, _SY + 1] * z[1] + real[t, _SY + 2] * z[2]) * inv_area
-        for i in range(3):
-            real[t, _QS + i] = iw[i] / area
-        # raster._span_bounds: horizontal edges bound whole rows
-        first = 0.0
-        last = -1.0 if empty else y1 - y0
-        for i in range(3):
-            sx = real[t, _SX + i]
-            sy = real[t, _SY + i]
-            if sx == 0:
-                if sy > 0:
-                    first = max(first, -_floor(real[t, _E0 + i] / sy))
-                elif sy < 0:
-                    last = min(last, _floor(real[t, _E0 + i] / -sy))
-        n_rows = int(max(last - first + 1, 0.0))
-        ints[t, _X0] = int(x0)
-        ints[t, _Y0] = int(y0)
-        ints[t, _BW] = 0 if empty else int(x1 - x0 + 1)
-        ints[t, _R0] = int(first)
-        ints[t, _NR] = n_rows
-        if empty or n_rows == 0:
-            ints[t, _B0] = 0
-            ints[t, _B1] = -1
-        else:
-            g0 = int(y0) + int(first)
-            b0 = g0 >> band_shift
-            b1 = (g0 + n_rows - 1) >> band_shift
-            ints[t, _B0] = b0
-            ints[t, _B1] = b1
-            for b in range(b0, b1 + 1):
-                band_counts[b] += 1
-
-
-@_jit
-def fill_bins(lo, hi, ints, band_start, items):
-    """Write triangles lo..hi-1 into the bands they reach: band b's next slot
-    is items[band_start[b]] (band_start (B,) int64, advanced here)."""
-    for t in range(lo, hi):
-        for b in range(ints[t, _B0], ints[t, _B1] + 1):
-            items[band_start[b]] = t
-            band_start[b] += 1
-
-
-@_jit
 def project_window(lo, hi, vertices, projection, width, height, codes, win):
-    """project_vertices without the clip-space store: vertices lo..hi-1 of
-    vertices (V, 3) float64 (eye space) to outcodes codes (V,) uint8 and
-    window coordinates win (V, 4) float64 (fixed-point X, Y; 1 / w; NDC z),
-    the same operations in the same order (raster._clip_space,
-    _frustum_codes, _project)."""
+    """Vertices lo..hi-1 of vertices (V, 3) float64 (eye space) to outcodes
+    codes (V,) uint8 and window coordinates win (V, 4) float64 (fixed-point
+    X, Y; 1 / w; NDC z), the same operations in the same order
+    (raster._clip_space: projection (4, 4) times (x, y, z, 1) in
+    transforms.apply_rows' order; raster._frustum_codes, _project)."""
     half_w = 0.5 * width
     half_h = 0.5 * height
     p = projection
@@ -324,7 +152,7 @@ def project_window(lo, hi, vertices, projection, width, height, codes, win):
 @_jit
 def clip_space(lo, hi, vertices, projection, clip):
     """Clip-space positions clip (V, 4) float64 of vertices lo..hi-1 of
-    vertices (V, 3) float64, as project_vertices computes them."""
+    vertices (V, 3) float64, as project_window computes them."""
     for v in range(lo, hi):
         ex = vertices[v, 0]
         ey = vertices[v, 1]
@@ -336,7 +164,7 @@ def clip_space(lo, hi, vertices, projection, clip):
 @numba.njit(inline="always")
 def _band_range(X0, X1, X2, Y0, Y1, Y2, width, height, band_shift):
     """The first and last band that a triangle's pixel box reaches (the box
-    and emptiness of setup_triangles); last < first for none.  A triangle's
+    and emptiness of scan_bands' setup); last < first for none.  A triangle's
     rows that can hold pixels lie in its box, so binning by the box loses
     none (the scan finds the exact rows)."""
     half = SUBPIXEL // 2
@@ -430,7 +258,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
     (win (V, 4) float64, faces (F, 3) int32); t >= n_faces is clipped piece
     p = t - n_faces (piece_* (Q, 3) float64, piece_face (Q,) int32), whose
     corners have the original face's barycentrics piece_bary[p] (3, 3).
-    Each triangle is set up here (setup_triangles' operations, in its
+    Each triangle is set up here (raster._setup's operations, in its
     order) in every band it reaches, then scanned on the band's rows
     (triangles at most small_box pixels wide test each pixel of their box).
     Scratch, per band: best_depth (float32), best_face, best_slot (int32)
@@ -484,7 +312,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                 Y2 = piece_y[p, 2]
                 w2 = piece_inv_w[p, 2]
                 d2 = piece_z[p, 2]
-            # setup_triangles (raster._setup), in its order of operations: every fixed-point
+            # raster._setup, in its order of operations: every fixed-point
             # quantity is an integer below 2**53 (exact)
             area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
             sign = 1.0 if area > 0 else -1.0

@@ -1,17 +1,18 @@
 """Depth-only rasterization (shadow maps): clshade.raster_compiled's
-projection, clipping, triangle setup and binning, then a scan that keeps
+projection, classification, clipping and binning, then a scan that keeps
 only each pixel's nearest depth.
 
 A shadow map needs the depth of the nearest surface per texel and nothing
 else: no face id, material id or barycentrics.  depth_map runs the same
-steps 1-3 as raster_compiled.scan (project_vertices, classify_faces,
-setup_triangles, fill_bins: the same fixed-point corners, top-left rule,
-near-plane and guard-band clipping through clshade.raster's numpy clipping,
-the same depth plane per triangle) and then scan_depth_bands, which covers
-the same pixels as raster_compiled.scan_bands and computes the same float32
-window depth at each, in the same order of operations.  The full
-rasterizer keeps the smallest (depth, face id) per pixel, whose depth is
-the smallest depth: so a pixel's depth here is bit for bit the G-buffer's
+steps 1-2 as raster_compiled.scan (project_window, bin_faces, the
+near-plane and guard-band clipping through clshade.raster's numpy
+clipping, bin_pieces, fill_band_items) and then scan_depth_bands, which
+sets up each band's triangles with raster_compiled.scan_bands'
+operations (the same fixed-point corners, top-left rule and depth plane),
+covers the same pixels and computes the same float32 window depth at
+each, in the same order of operations.  The full rasterizer keeps the
+smallest (depth, face id) per pixel, whose depth is the smallest depth:
+so a pixel's depth here is bit for bit the G-buffer's
 (tests/test_raster_depth.py), and a pixel is covered here exactly where
 the G-buffer's face id is not -1.
 
@@ -34,12 +35,19 @@ WINDOW, PERSPECTIVE, ORTHOGRAPHIC = 0, 1, 2
 
 
 @_jit
-def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, real, ints, width, height,
-                     mode, near, far, empty_value, out, best, row_lo, row_hi):
-    """Rasterize bands start, start + stride, ... of the triangles set up by
-    raster_compiled.setup_triangles (real, ints; band b's triangles are
-    items[offsets[b]:offsets[b + 1]]) into out (H, W) float32, every pixel
-    of the bands written:
+def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_faces, faces, win,
+                     piece_x, piece_y, piece_z, width, height, mode, near, far, empty_value, out, best,
+                     row_lo, row_hi):
+    """Rasterize bands start, start + stride, ... of the triangles binned by
+    raster_compiled.bin_faces / bin_pieces / fill_band_items (band b's are
+    items[offsets[b]:offsets[b + 1]]: t < n_faces is face t, its corners'
+    window coordinates win[faces[t]] (win (V, 4) float64, faces (F, 3)
+    int32); t >= n_faces is clipped piece t - n_faces (piece_x, piece_y,
+    piece_z (Q, 3) float64)) into out (H, W) float32, every pixel of the
+    bands written.  Each triangle is set up here, in every band it reaches,
+    with raster_compiled.scan_bands' operations in its order (edge
+    functions, box, rows, depth plane: nothing of the barycentrics), then
+    scanned as there:
 
     - mode WINDOW: the smallest float32 window depth (z_ndc + 1) / 2 of the
       fragments (raster_compiled.scan_bands' depth), +inf where none;
@@ -55,6 +63,7 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, real,
     (a shadow map is mostly empty)."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
+    half = rc.SUBPIXEL // 2
     span = far - near
     fn = far * near
     empty_window = np.float32(np.inf)
@@ -66,29 +75,69 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, real,
         row_hi[:] = -1
         for j in range(offsets[band], offsets[band + 1]):
             t = items[j]
-            x0 = ints[t, rc._X0]
-            y0 = ints[t, rc._Y0]
-            row_a = max(ints[t, rc._R0], gy0 - y0)
-            row_b = min(ints[t, rc._R0] + ints[t, rc._NR] - 1, gy1 - y0)
-            z0 = real[t, rc._Z0]
-            zx = real[t, rc._ZX]
-            zy = real[t, rc._ZY]
-            bw = ints[t, rc._BW]
+            if t < n_faces:
+                v = faces[t, 0]
+                X0 = win[v, 0]
+                Y0 = win[v, 1]
+                d0 = win[v, 3]
+                v = faces[t, 1]
+                X1 = win[v, 0]
+                Y1 = win[v, 1]
+                d1 = win[v, 3]
+                v = faces[t, 2]
+                X2 = win[v, 0]
+                Y2 = win[v, 1]
+                d2 = win[v, 3]
+            else:
+                p = t - n_faces
+                X0 = piece_x[p, 0]
+                Y0 = piece_y[p, 0]
+                d0 = piece_z[p, 0]
+                X1 = piece_x[p, 1]
+                Y1 = piece_y[p, 1]
+                d1 = piece_z[p, 1]
+                X2 = piece_x[p, 2]
+                Y2 = piece_y[p, 2]
+                d2 = piece_z[p, 2]
+            # raster_compiled.scan_bands' setup, in its order of operations
+            area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
+            sign = 1.0 if area > 0 else -1.0
+            bx0 = max(rc._ceil((min(min(X0, X1), X2) - half) / rc.SUBPIXEL), 0.0)
+            bx1 = min(rc._floor((max(max(X0, X1), X2) - half) / rc.SUBPIXEL), width - 1.0)
+            by0 = max(rc._ceil((min(min(Y0, Y1), Y2) - half) / rc.SUBPIXEL), 0.0)
+            by1 = min(rc._floor((max(max(Y0, Y1), Y2) - half) / rc.SUBPIXEL), height - 1.0)
+            if area == 0 or bx1 < bx0 or by1 < by0:
+                continue
+            ox = bx0 * rc.SUBPIXEL + half
+            oy = by0 * rc.SUBPIXEL + half
+            e0, bias0, sx0, sy0 = rc._edge(X1, Y1, X2, Y2, sign, ox, oy)
+            e1, bias1, sx1, sy1 = rc._edge(X2, Y2, X0, Y0, sign, ox, oy)
+            e2, bias2, sx2, sy2 = rc._edge(X0, Y0, X1, Y1, sign, ox, oy)
+            first_row = 0.0
+            last_row = by1 - by0
+            if sx0 == 0:
+                first_row, last_row = rc._clip_to_edge(e0, sy0, first_row, last_row)
+            if sx1 == 0:
+                first_row, last_row = rc._clip_to_edge(e1, sy1, first_row, last_row)
+            if sx2 == 0:
+                first_row, last_row = rc._clip_to_edge(e2, sy2, first_row, last_row)
+            x0 = int(bx0)
+            y0 = int(by0)
+            row_a = max(int(first_row), gy0 - y0)
+            row_b = min(int(last_row), gy1 - y0)
+            if row_a > row_b:
+                continue
+            inv_area = 1.0 / abs(area)
+            z0 = ((e0 + bias0) * d0 + (e1 + bias1) * d1 + (e2 + bias2) * d2) * inv_area
+            zx = (sx0 * d0 + sx1 * d1 + sx2 * d2) * inv_area
+            zy = (sy0 * d0 + sy1 * d1 + sy2 * d2) * inv_area
+            bw = int(bx1 - bx0 + 1)
             for row in range(row_a, row_b + 1):         # the box's columns, as far as the rows go
                 r = y0 + row - gy0
                 row_lo[r] = min(row_lo[r], x0)
                 row_hi[r] = max(row_hi[r], x0 + bw - 1)
             if bw <= small_box:
-                # raster_compiled.scan_bands' narrow boxes: each pixel's edge functions
-                e0 = real[t, rc._E0]
-                e1 = real[t, rc._E0 + 1]
-                e2 = real[t, rc._E0 + 2]
-                sx0 = real[t, rc._SX]
-                sx1 = real[t, rc._SX + 1]
-                sx2 = real[t, rc._SX + 2]
-                sy0 = real[t, rc._SY]
-                sy1 = real[t, rc._SY + 1]
-                sy2 = real[t, rc._SY + 2]
+                # scan_bands' narrow boxes: each pixel's edge functions
                 for row in range(row_a, row_b + 1):
                     row_f = float(row)
                     n0 = e0 + sy0 * row_f
@@ -116,14 +165,12 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, real,
                 row_f = float(row)
                 lo = 0.0
                 hi = last_col
-                for i in range(3):
-                    sx = real[t, rc._SX + i]
-                    if sx != 0:
-                        f = rc._floor((real[t, rc._E0 + i] + real[t, rc._SY + i] * row_f) / abs(sx))
-                        if sx > 0:
-                            lo = max(lo, -f)
-                        else:
-                            hi = min(hi, f)
+                if sx0 != 0:
+                    lo, hi = rc._clip_to_edge(e0 + sy0 * row_f, sx0, lo, hi)
+                if sx1 != 0:
+                    lo, hi = rc._clip_to_edge(e1 + sy1 * row_f, sx1, lo, hi)
+                if sx2 != 0:
+                    lo, hi = rc._clip_to_edge(e2 + sy2 * row_f, sx2, lo, hi)
                 if lo > hi:
                     continue
                 z_first = (z0 + zy * row_f) + zx * lo
@@ -218,39 +265,41 @@ def depth_map(vertices, projection, faces, hidden, width, height, out, mode=WIND
 
 def _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, out, mode, near, far, empty_value,
                 map_tasks, n_tasks, buffers):
-    # raster_compiled._scan's steps 1-3, then the depth-only scan
+    # raster_compiled._scan's steps 1-2 (window coordinates, bins), then the depth-only scan
     scratch = lambda specs: rc._scratch(buffers, specs)      # noqa: E731
     n_vertices = vertices.shape[0]
-    clip, codes, *window = scratch([((n_vertices, 4), np.float64), ((n_vertices,), np.uint8)]
-                                   + [((n_vertices,), np.float64)] * 4)
-    window = tuple(window)
-    map_tasks(lambda r: rc.project_vertices(*r, vertices, projection, clip, width, height, codes, *window),
+    n_faces = faces.shape[0]
+    codes, win, bands, clipped = scratch([((n_vertices,), np.uint8), ((n_vertices, 4), np.float64),
+                                          ((n_faces,), np.int64), ((n_faces,), np.int32)])
+    map_tasks(lambda r: rc.project_window(*r, vertices, projection, width, height, codes, win),
               rc._ranges(n_vertices, n_tasks))
-    simple, clipped = scratch([((faces.shape[0],), np.int32)] * 2)
-    skip = hidden is not None
-    n_simple, n_clipped = rc.classify_faces(faces, codes, np.ascontiguousarray(hidden, np.bool_) if skip
-                                            else np.zeros(1, np.bool_), skip, simple, clipped)
-    simple, clipped = simple[:n_simple], clipped[:n_clipped]
-    (piece_x, piece_y, piece_inv_w, piece_z), piece_face = clip_faces(clip, clipped)
-
-    n_tri = n_simple + piece_face.shape[0]
-    real, ints, tri_face = scratch([((n_tri, rc.N_REAL), np.float64), ((n_tri, rc.N_INT), np.int64),
-                                    ((n_tri,), np.int32)])
     shift = rc.BAND_SHIFT
     n_bands = (height + (1 << shift) - 1) >> shift
-    ranges = rc._ranges(n_tri, n_tasks)
-    counts = np.zeros((len(ranges), n_bands), np.int64)
-    args = (*window, faces, simple, piece_x, piece_y, piece_inv_w, piece_z, piece_face, width, height, shift,
-            real, ints, tri_face)
-    map_tasks(lambda k: rc.setup_triangles(*ranges[k], *args, counts[k], np.empty((5, 3))), range(len(ranges)))
+    ranges = rc._ranges(n_faces, n_tasks)
+    counts = np.zeros((len(ranges) + 1, n_bands), np.int64)     # per task and band; last: the pieces
+    skip = hidden is not None
+    hidden_or_none = np.ascontiguousarray(hidden, np.bool_) if skip else np.zeros(1, np.bool_)
+    n_clipped = map_tasks(lambda k: rc.bin_faces(*ranges[k], faces, codes, hidden_or_none, skip, win, width, height,
+                                                 shift, bands, counts[k], clipped), range(len(ranges)))
+    if sum(n_clipped):
+        clipped = np.concatenate([clipped[lo:lo + n] for (lo, _), n in zip(ranges, n_clipped)])
+        clip, = scratch([((n_vertices, 4), np.float64)])
+        map_tasks(lambda r: rc.clip_space(*r, vertices, projection, clip), rc._ranges(n_vertices, n_tasks))
+        (piece_x, piece_y, _, piece_z), _ = clip_faces(clip, clipped)
+    else:
+        piece_x = piece_y = piece_z = np.zeros((0, 3))
+    piece_bands = np.empty(piece_x.shape[0], np.int64)
+    rc.bin_pieces(piece_x, piece_y, width, height, shift, piece_bands, counts[-1])
     offsets = np.zeros(n_bands + 1, np.int64)
     np.cumsum(counts.sum(axis=0), out=offsets[1:])
     starts = offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
     items, = scratch([((int(offsets[-1]),), np.int32)])
-    map_tasks(lambda k: rc.fill_bins(*ranges[k], ints, starts[k], items), range(len(ranges)))
+    map_tasks(lambda k: rc.fill_band_items(*ranges[k], bands, 0, starts[k], items), range(len(ranges)))
+    rc.fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, starts[-1], items)
 
     stride = max(1, min(n_tasks, n_bands))
-    map_tasks(lambda s: scan_depth_bands(s, stride, shift, rc.SMALL_BOX, offsets, items, real, ints, width, height,
-                                         mode, float(near), float(far), np.float32(empty_value), out,
-                                         np.empty(width << shift, np.float32), np.empty(1 << shift, np.int64),
-                                         np.empty(1 << shift, np.int64)), range(stride))
+    map_tasks(lambda s: scan_depth_bands(s, stride, shift, rc.SMALL_BOX, offsets, items, n_faces, faces, win,
+                                         piece_x, piece_y, piece_z, width, height, mode, float(near), float(far),
+                                         np.float32(empty_value), out, np.empty(width << shift, np.float32),
+                                         np.empty(1 << shift, np.int64), np.empty(1 << shift, np.int64)),
+              range(stride))
