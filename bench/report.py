@@ -1003,8 +1003,8 @@ def _shadows_section(md: list, sh: dict | None) -> None:
                           f(_seconds_to_ms(spread("remade_spread"))), ratio(t["ratio_new_map"]),
                           ratio(t.get("ratio_new_map_pairs"))]]))
         md += ["", f"{t['triangles']}-triangle sphere over a plane, {t['size'][0]}x{t['size'][1]}; "
-               f"making the {t['map']}² map in the frame: {f(t['map_s'] * 1e3)} ms (tiles stage, remade less "
-               f"reused). Target: the remade-map frame at most 1.60× the plain one.", ""]
+               f"making the {t['map']}² map: {f(t['map_s'] * 1e3)} ms (on a thread of its own, while the frame "
+               f"rasterizes its G-buffer). Target: the remade-map frame at most 1.60× the plain one.", ""]
     rows = sh.get("rows", [])
     if rows:
         md.append(table(["map", "filter", "misclassified floor pixels", "%", "of which lit (leaks)", "of",

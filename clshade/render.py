@@ -7,6 +7,8 @@
 2. build: the shading mode's kernels (clshade.shading.MODES);
 3. raster: the eye-space geometry and the G-buffer the mode needs;
 4. tiles: the lights packed and, for tiled plans, the per-tile light lists;
+   the shadow maps, started on a thread of their own before the build and
+   the raster (clshade.shadows.make_maps), are waited for here;
 5. upload, shade: the mode's buffers, then its kernels;
 6. download: the colour image.
 """
@@ -38,7 +40,7 @@ from .scene import Scene
 from .settings import (DEFAULT_RASTERIZER, PRECISIONS, SHADINGS, SPECULAR_MODELS, VIEWERS,  # noqa: F401
                        FrameSettings, check_rasterizer, frame_settings)
 from .shading import MODES, FrameJob, Launch, frame_lighting, lighting_args
-from .shadows import ShadowCache
+from .shadows import ShadowCache, make_maps
 from .target import LAUNCH_MULTIPLE, Target
 
 #: Bytes per pixel a frame holds at once, in units of the real type's size:
@@ -429,7 +431,8 @@ class Renderer:
         shadow_map, shadow_filter: texels per side (a power of two) and
         filter ("none", "pcf3", "pcf5") of the shadow maps of lights with
         shadows=True that do not set their own (None: 2048, "pcf3"); the
-        maps are made in the tiles stage, or reused (clshade.shadows).
+        maps are made (on a thread of their own, while the G-buffer is
+        rasterized) or reused (clshade.shadows).
         samples: samples per pixel, 1, 4, 9 or 16 (clshade.antialias): the
         G-buffer is made and shaded on an ordered sqrt(N) x sqrt(N) grid per
         pixel, then box-filtered on the device; Frame.gbuffer is then the
@@ -445,6 +448,10 @@ class Renderer:
             job = dataclasses.replace(job, plan=_with_antialiasing(job.plan, samples, *out_size,
                                                                    job.settings.precision))
         mode = MODES[job.settings.shading]
+        maps = None
+        if job.plan.shadows:        # they need the scene and the lights only: made while the G-buffer is
+            maps = make_maps(self.shadow_maps, scene, job.plan.lights, job.plan.shadows,
+                             job.width / job.height, job.settings.rasterizer, job.settings.real)
         with clock.stage("build"):            # first, so that a first frame's build time is reported on its own
             kernels = mode.build(self, job)
             outline_kernel = None if job.settings.outline is None else \
@@ -454,10 +461,7 @@ class Renderer:
         with clock.stage("raster"):
             geometry, gb = self._raster_stage(job, mode)
         with clock.stage("tiles"):
-            shadow = None
-            if job.plan.shadows:
-                shadow = self.shadow_maps.frame(scene, job.plan.lights, job.plan.shadows, job.width / job.height,
-                                                job.settings.rasterizer, job.settings.real)
+            shadow = None if maps is None else maps.result()
             lighting = frame_lighting(self.memory, job, gb, shadow)
         color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock, outline_kernel,
                                           resolve=(resolve, factor))

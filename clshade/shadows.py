@@ -24,8 +24,11 @@ geometry reuses them.  A new map takes the memory of an evicted one.
 from __future__ import annotations
 
 import dataclasses
+import os
 import threading
+import time
 from collections import OrderedDict
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -395,7 +398,8 @@ class ShadowCache:
     new one is made, whose memory it then gives where nothing refers to it
     any more (a fresh array's first touch costs a page fault per page, which
     on a virtual machine can cost more than rasterizing the map).  made:
-    maps rasterized so far (the tests read it)."""
+    maps rasterized so far (the tests read it); made_s: seconds spent making
+    them (wall clock, on whichever thread made them: make_maps)."""
 
     def __init__(self, max_bytes: int = CACHE_BYTES, max_maps: int = CACHE_MAPS):
         self.max_bytes = int(max_bytes)
@@ -405,6 +409,7 @@ class ShadowCache:
         self._spare: list = []          # evicted maps, for the memory of new ones
         self._lock = threading.Lock()
         self.made = 0
+        self.made_s = 0.0
 
     def _world(self, objects) -> tuple:
         """(world_geometry(objects), flat_planes) of objects, kept for the next frame."""
@@ -457,11 +462,13 @@ class ShadowCache:
             _, (_, old, _) = self._maps.popitem(last=False)
             total -= old.nbytes
             self._spare.append(old)
+        t0 = time.perf_counter()
         geometry, planes = self._world(objects)
         depth = render_map(geometry, faces, spec.size, rasterizer,
                            left_out_faces(objects, light, spheres, faces, planes), out=self._buffer(shape))
         del self._spare[:-SPARE_MAPS]
         self.made += 1
+        self.made_s += time.perf_counter() - t0
         self._maps[(key, id(depth))] = (objects, depth, slot)
         return depth
 
@@ -479,3 +486,26 @@ def _same_objects(a, b) -> bool:
     """Whether two object tuples hold the same meshes at the same places
     (meshes are immutable: the same object is the same geometry)."""
     return len(a) == len(b) and all(x.mesh is y.mesh and np.array_equal(x.model, y.model) for x, y in zip(a, b))
+
+
+# Threads that make a frame's maps while the frame goes on ({"pid", "pool"}):
+# a map needs the scene and the lights only, so it is rasterized while the
+# G-buffer is, whose serial parts (eye-space geometry, the Python between its
+# compiled passes) leave a core idle.  The map's own passes run on the
+# rasterizer's shared pool, as the G-buffer's do.
+_MAKERS: dict = {}
+_MAKERS_LOCK = threading.Lock()
+MAKER_THREADS = 2       # frames of different renderers (or threads) make their maps side by side
+
+
+def make_maps(cache: ShadowCache, scene, lights, specs, aspect: float, rasterizer: str, real) -> Future:
+    """cache.frame(scene, lights, specs, aspect, rasterizer, real) started on
+    a maker thread: a Future of its (records, maps).  A new pool after a
+    fork (the child has none of the parent's threads)."""
+    with _MAKERS_LOCK:
+        if _MAKERS.get("pid") != os.getpid():
+            _MAKERS["pid"] = os.getpid()
+            _MAKERS["pool"] = ThreadPoolExecutor(MAKER_THREADS, thread_name_prefix="clshade-shadow-maps")
+        pool = _MAKERS["pool"]
+    return pool.submit(cache.frame, scene, lights, specs, aspect, rasterizer, real)
+

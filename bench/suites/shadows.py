@@ -7,7 +7,8 @@ map reused, map remade, plain, ...), medians of 7 after a warm-up.
 "Map reused": the light and geometry do not move, so the map is kept;
 "map remade": the light moves a little every frame (the geometry does
 not), so every frame makes its map (the host rasterizer's depth-only
-scan).  "map" is the tiles stage's extra time when the map is remade.
+scan).  "map" is the mean time of making one map (ShadowCache.made_s;
+on a thread of its own, while the frame rasterizes its G-buffer).
 Target: the shadowed frame at most 1.6x the unshadowed one, the map
 remade in the frame.
 
@@ -83,17 +84,15 @@ def frame_costs(renderer, w: int, h: int, theta: int, phi: int, repeats: int, si
         return clshade.Scene(lit.objects, [light], lit.camera)
     for sc in (plain, lit, moved(-1)):              # warm-up: kernels built, geometry and scratch kept
         renderer.render(sc, w, h, shadow_map=size)
-    made = renderer.shadow_maps.made
-    plain_t, reused_t, remade_t, tiles_reused, tiles_remade = [], [], [], [], []
+    made, made_s = renderer.shadow_maps.made, renderer.shadow_maps.made_s
+    plain_t, reused_t, remade_t = [], [], []
     frame = None
     for k in range(repeats):        # interleaved, so that a busy machine slows all three alike
         plain_t += common.timed(lambda: renderer.render(plain, w, h), 1, warmup=0)[0]
         times, frame = common.timed(lambda: renderer.render(lit, w, h, shadow_map=size), 1, warmup=0)
         reused_t += times
-        tiles_reused.append(frame.timings["tiles"])
-        times, remade = common.timed(lambda: renderer.render(moved(k), w, h, shadow_map=size), 1, warmup=0)
-        remade_t += times
-        tiles_remade.append(remade.timings["tiles"])
+        # k + 1: moved(0) is lit itself, whose map was just reused
+        remade_t += common.timed(lambda: renderer.render(moved(k + 1), w, h, shadow_map=size), 1, warmup=0)[0]
     remade_maps = renderer.shadow_maps.made - made
     out = {"triangles": sum(o.mesh.n_faces for o in lit.objects), "size": [w, h], "map": size,
            "repeats": repeats, "maps_remade": remade_maps,
@@ -102,7 +101,7 @@ def frame_costs(renderer, w: int, h: int, theta: int, phi: int, repeats: int, si
            "plain_spread": common.spread(plain_t), "reused_spread": common.spread(reused_t),
            "remade_spread": common.spread(remade_t),
            "shadows": frame.plan.feature("shadows").reason,
-           "map_s": common.median(tiles_remade) - common.median(tiles_reused)}
+           "map_s": (renderer.shadow_maps.made_s - made_s) / max(remade_maps, 1)}
     out["ratio"] = out["shadow_frame_s"] / out["plain_frame_s"]
     out["ratio_new_map"] = out["shadow_frame_new_map_s"] / out["plain_frame_s"]
     # per repeat, each frame against the plain frame taken just before it
