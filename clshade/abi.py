@@ -119,7 +119,11 @@ MATERIAL = Record("MATERIAL", (
 #: nearest surface, float; texel (x, y) of face f is at shadow_maps[offset
 #: + (f * size + y) * size + x], row 0 at the top as in the rasterizer.
 #: Each face's matrix takes eye-space points to (x, y, depth, w): x / w and
-#: y / w in [-1, 1] over the map (see clshade.shadows).
+#: y / w in [-1, 1] over the map (see clshade.shadows).  With bounds = k > 0
+#: the maps are followed by each face's block bounds: for block (bx, by) of
+#: 2**k x 2**k texels, the least and greatest texel of the block widened by
+#: the largest filter radius, at shadow_maps[offset + faces * size * size
+#: + 2 * ((f * n + by) * n + bx)] and the next, n = size >> k.
 SHADOW = Record("SHADOW", (
     ("offset", 1),          # first texel in shadow_maps, divided by 256 (exact in float32)
     ("size", 1),            # texels per side; 0: this light casts no shadows
@@ -129,6 +133,7 @@ SHADOW = Record("SHADOW", (
     ("to_world", 9),        # eye-to-world rotation, rows (picks a cube face)
     ("centre", 3),          # eye-space light position (cube maps)
     ("matrix", 96),         # per face, 4x4 rows: eye -> (x, y, depth, w)
+    ("bounds", 1),          # log2 of the texels per side of a bounds block; 0: no bounds (see below)
 ), stride=120)
 
 RECORDS = (LIGHT, MATERIAL, SHADOW)

@@ -36,8 +36,8 @@ WINDOW, PERSPECTIVE, ORTHOGRAPHIC = 0, 1, 2
 
 @_jit
 def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_faces, faces, win,
-                     piece_x, piece_y, piece_z, width, height, mode, near, far, empty_value, out, best,
-                     row_lo, row_hi):
+                     piece_x, piece_y, piece_z, width, height, mode, near, far, empty_value, out, extent,
+                     best, row_lo, row_hi):
     """Rasterize bands start, start + stride, ... of the triangles binned by
     raster_compiled.bin_faces / bin_pieces / fill_band_items (band b's are
     items[offsets[b]:offsets[b + 1]]: t < n_faces is face t, its corners'
@@ -56,7 +56,9 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
       (float64: far n / (far - d (far - n)), or n + d (far - n)), rounded to
       float32; empty_value where no fragment.
 
-    Scratch: best (float32, 2**band_shift * W entries), row_lo, row_hi
+    extent (H, 2) int32 gets each row's first and last column that may
+    hold a fragment (every other texel of the row is empty; last < first:
+    none).  Scratch: best (float32, 2**band_shift * W entries), row_lo, row_hi
     (int64, 2**band_shift entries).  best holds +inf between bands: only
     the columns triangles reached in a row (row_lo..row_hi, their boxes) are
     read out and reset, and the rest of the row is written empty at once
@@ -188,6 +190,8 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
             k0 = r * width
             lo = max(row_lo[r], 0)
             hi = min(row_hi[r], width - 1)
+            extent[y, 0] = lo
+            extent[y, 1] = hi
             if hi < lo:
                 out[y, :] = blank
                 continue
@@ -226,18 +230,66 @@ def turned_away(normal, offset, size, viewpoint, scale, directional, out):
         out[k] = value > (1e-9 * size[k]) * scale
 
 
+@_jit
+def block_bounds(depth, extent, empty_value, shift, radius, row_lo, row_hi, out):
+    """Least and greatest texel of every block of a map, widened by radius
+    texels on each side: out[by, bx] = (min, max) (float32) over the texels
+    (x, y) of depth (S, S) float32 with x, y in [b 2**shift - radius,
+    (b + 1) 2**shift + radius) clamped to the map, as a filter's taps are
+    clamped (kernels/shadow.h).  extent (S, 2) int32: per row, the first and
+    last column that may differ from empty_value (depth_map's), so only those
+    are read.  Scratch: row_lo, row_hi (S, S >> shift) float32."""
+    size = depth.shape[0]
+    block = 1 << shift
+    n_blocks = size >> shift
+    for y in range(size):
+        lo = extent[y, 0]
+        hi = extent[y, 1]
+        for b in range(n_blocks):
+            x0 = max(b * block - radius, 0)
+            x1 = min((b + 1) * block + radius, size) - 1
+            least = np.float32(np.inf)
+            most = np.float32(-np.inf)
+            if x0 < lo or x1 > hi:          # some of its texels lie outside the row's extent: empty
+                least = empty_value
+                most = empty_value
+            for x in range(max(x0, lo), min(x1, hi) + 1):
+                d = depth[y, x]
+                least = min(least, d)
+                most = max(most, d)
+            row_lo[y, b] = least
+            row_hi[y, b] = most
+    for by in range(n_blocks):
+        y0 = max(by * block - radius, 0)
+        y1 = min((by + 1) * block + radius, size) - 1
+        for b in range(n_blocks):
+            least = row_lo[y0, b]
+            most = row_hi[y0, b]
+            for y in range(y0 + 1, y1 + 1):
+                least = min(least, row_lo[y, b])
+                most = max(most, row_hi[y, b])
+            out[by, b, 0] = least
+            out[by, b, 1] = most
+
+
 def depth_map(vertices, projection, faces, hidden, width, height, out, mode=WINDOW, near=0.0, far=1.0,
-              empty_value=np.inf, threads=None) -> np.ndarray:
+              empty_value=np.inf, threads=None, extent=None) -> np.ndarray:
     """Rasterize depth only into out (H, W) float32 (scan_depth_bands'
     modes), and return it.
 
     vertices: (V, 3) float64 (the space projection starts from); projection:
     (4, 4) float64 to clip space; faces: (F, 3) int32; hidden: (F,) bool
-    faces not to scan, or None; threads: as clshade.raster.rasterize's.
+    faces not to scan, or None; threads: as clshade.raster.rasterize's;
+    extent: None, or (H, 2) int32 that gets each row's first and last
+    column that may differ from empty_value (scan_depth_bands').
     Coverage, clipping and depth are clshade.raster.rasterize's."""
     from .raster import _clip_pieces, _map, _pool, _project, _thread_count
     if out.shape != (height, width) or out.dtype != np.float32 or not out.flags.c_contiguous:
         raise ValueError(f"depth_map: out must be a C-contiguous ({height}, {width}) float32 array")
+    if extent is None:
+        extent = np.empty((height, 2), np.int32)
+    elif extent.shape != (height, 2) or extent.dtype != np.int32 or not extent.flags.c_contiguous:
+        raise ValueError(f"depth_map: extent must be a C-contiguous ({height}, 2) int32 array")
     threads = _thread_count(threads)
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     projection = np.ascontiguousarray(projection, dtype=np.float64)
@@ -255,16 +307,16 @@ def depth_map(vertices, projection, faces, hidden, width, height, out, mode=WIND
     try:
         with _pool(threads) as pool:
             n_tasks = 1 if pool is None else 4 * threads
-            _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, out, mode, near, far,
-                        empty_value, lambda fn, items: _map(pool, fn, items), n_tasks, buffers)
+            _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, out, extent, mode, near,
+                        far, empty_value, lambda fn, items: _map(pool, fn, items), n_tasks, buffers)
     finally:
         for buf in buffers:
             rc._SCRATCH.give(buf)
     return out
 
 
-def _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, out, mode, near, far, empty_value,
-                map_tasks, n_tasks, buffers):
+def _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, out, extent, mode, near, far,
+                empty_value, map_tasks, n_tasks, buffers):
     # raster_compiled._scan's steps 1-2 (window coordinates, bins), then the depth-only scan
     scratch = lambda specs: rc._scratch(buffers, specs)      # noqa: E731
     n_vertices = vertices.shape[0]
@@ -300,6 +352,6 @@ def _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, 
     stride = max(1, min(n_tasks, n_bands))
     map_tasks(lambda s: scan_depth_bands(s, stride, shift, rc.SMALL_BOX, offsets, items, n_faces, faces, win,
                                          piece_x, piece_y, piece_z, width, height, mode, float(near), float(far),
-                                         np.float32(empty_value), out, np.empty(width << shift, np.float32),
+                                         np.float32(empty_value), out, extent, np.empty(width << shift, np.float32),
                                          np.empty(1 << shift, np.int64), np.empty(1 << shift, np.int64)),
               range(stride))

@@ -55,6 +55,15 @@ CACHE_MAPS = 8
 SLOT_MAPS = 2
 #: Evicted maps a ShadowCache keeps for the memory of new ones.
 SPARE_MAPS = 2
+#: Every map comes with the least and greatest texel of each block of
+#: 2**BOUNDS_SHIFT x 2**BOUNDS_SHIFT texels, widened by BOUNDS_RADIUS texels
+#: (the widest filter's) on each side (abi.SHADOW "bounds"): a point whose
+#: depth less its bias is at most the least is lit by every tap of its
+#: filter, one beyond the greatest by none, and the lookup reads two values
+#: instead of (2r + 1)^2 (kernels/shadow.h).  Only where a point lies
+#: between are the taps read.
+BOUNDS_SHIFT = 4
+BOUNDS_RADIUS = max(FILTERS.values())
 #: Face order of a cube map (abi.SHADOW "faces"): world axes +x -x +y -y +z -z.
 CUBE_AXES = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
 
@@ -337,10 +346,13 @@ def linear_depth(window: np.ndarray, covered: np.ndarray, face: _Face) -> np.nda
 
 
 def render_map(geometry: SceneGeometry, faces: list, size: int, rasterizer: str, hidden=None,
-               out: np.ndarray | None = None) -> np.ndarray:
+               out: np.ndarray | None = None, extents: np.ndarray | None = None) -> np.ndarray:
     """(faces, size, size) float32 depth maps of world geometry, one per
     face (written into out where given); hidden: (F,) bool faces left out,
-    or None.  The compiled rasterizer's depth-only scan
+    or None; extents: None, or (faces, size, 2) int32 that gets per face
+    and row the first and last column that may hold a covered texel (every
+    other texel of the row holds SHADOW_FAR; the whole row where the numpy
+    rasterizer made the map).  The compiled rasterizer's depth-only scan
     (clshade.raster_depth) writes the maps directly; the numpy rasterizer
     (or where numba cannot be used) makes G-buffers and linear_depth
     converts them: the same maps, bit for bit."""
@@ -355,19 +367,51 @@ def render_map(geometry: SceneGeometry, faces: list, size: int, rasterizer: str,
         if compiled:
             raster_depth.depth_map(geometry.vertices, matrix, geometry.faces, hidden, size, size, out[i],
                                    raster_depth.PERSPECTIVE if face.perspective else raster_depth.ORTHOGRAPHIC,
-                                   face.near, face.far, abi.SHADOW_FAR)
+                                   face.near, face.far, abi.SHADOW_FAR,
+                                   extent=None if extents is None else extents[i])
             continue
         geom = geometry if hidden is None else dataclasses.replace(geometry, hidden_faces=hidden)
         gb = raster.rasterize(geom, matrix, size, size, barycentrics=False, attributes=False, backend=rasterizer)
         out[i] = linear_depth(gb.depth, gb.face_id >= 0, face)
+        if extents is not None:
+            extents[i] = (0, size - 1)
     return out
 
 
-def _record(spec: ShadowSpec, faces: list, offset: int, view: np.ndarray, light) -> np.ndarray:
-    """One abi.SHADOW record (float64): eye-space points to each face's (x, y, depth, w)."""
+def map_bounds(maps: np.ndarray, extents: np.ndarray, out: np.ndarray) -> bool:
+    """Each face's block bounds (BOUNDS_SHIFT, BOUNDS_RADIUS) into out
+    (faces, n, n, 2) float32, n = size >> BOUNDS_SHIFT: (least, greatest)
+    texel of the widened block, from maps (faces, size, size) float32 and
+    render_map's extents.  False (out untouched) where numba cannot be used:
+    the lookups then read every tap."""
+    compiled = _compiled()
+    if compiled is None:
+        return False
+    size = maps.shape[1]
+    n = size >> BOUNDS_SHIFT
+    row_lo, row_hi = np.empty((size, n), np.float32), np.empty((size, n), np.float32)
+    for i in range(maps.shape[0]):
+        compiled.block_bounds(maps[i], extents[i], np.float32(abi.SHADOW_FAR), BOUNDS_SHIFT, BOUNDS_RADIUS,
+                              row_lo, row_hi, out[i])
+    return True
+
+
+def _layout(n_faces: int, size: int) -> tuple:
+    """(texels of the maps, reals of their bounds, reals in all: a multiple
+    of 256, so that the next light's maps start at an offset abi.SHADOW can
+    hold) of a light's maps."""
+    n_map = n_faces * size * size
+    n_bounds = n_faces * (size >> BOUNDS_SHIFT) ** 2 * 2
+    return n_map, n_bounds, -(-(n_map + n_bounds) // 256) * 256
+
+
+def _record(spec: ShadowSpec, faces: list, offset: int, view: np.ndarray, light, bounds: int = 0) -> np.ndarray:
+    """One abi.SHADOW record (float64): eye-space points to each face's (x,
+    y, depth, w); bounds: BOUNDS_SHIFT where the maps have their bounds, else 0."""
     S = abi.SHADOW
     rec = np.zeros(S.stride)
     rec[S["offset"]] = offset // 256
+    rec[S["bounds"]] = bounds
     rec[S["size"]] = spec.size
     rec[S["faces"]] = len(faces)
     rec[S["radius"]] = spec.radius
@@ -435,51 +479,59 @@ class ShadowCache:
                 if spec is None:
                     continue
                 faces = _faces(light, spec, spheres, receivers)
-                depth = self._map(objects, light, spec, faces, rasterizer, spheres, k)
-                records[k] = _record(spec, faces, offset, view, light)
-                parts.append(depth.reshape(-1))
-                offset += depth.size
+                block, bounds = self._map(objects, light, spec, faces, rasterizer, spheres, k)
+                records[k] = _record(spec, faces, offset, view, light, bounds)
+                parts.append(block)
+                offset += block.size
         maps = parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else np.zeros(1, np.float32)
         return records.astype(real), maps.astype(real, copy=False)
 
-    def _map(self, objects, light, spec, faces, rasterizer, spheres, slot: int = 0) -> np.ndarray:
+    def _map(self, objects, light, spec, faces, rasterizer, spheres, slot: int = 0) -> tuple:
+        """(the light's maps and their bounds, (R,) float32 as _layout lays
+        them out; BOUNDS_SHIFT where the bounds were made, else 0), kept or made."""
         key = (spec.kind, spec.size, rasterizer, light.position, getattr(light, "direction", None),
                getattr(light, "cutoff", None),
                tuple(np.concatenate([f.world_to_view.reshape(-1), f.projection.reshape(-1)]).tobytes()
                      for f in faces))
-        for k, (objs, depth, _) in self._maps.items():
+        for k, (objs, block, _, bounds) in self._maps.items():
             if k[0] == key and _same_objects(objs, objects):
                 self._maps.move_to_end(k)
-                return depth
-        shape = (len(faces), spec.size, spec.size)
-        nbytes = 4 * int(np.prod(shape))
+                return block, bounds
+        n_map, n_bounds, length = _layout(len(faces), spec.size)
+        nbytes = 4 * length
         # room first, so that the new map can take the memory of one evicted now
         same_slot = [k for k, entry in self._maps.items() if entry[2] == slot]
         for k in same_slot[:max(len(same_slot) - (SLOT_MAPS - 1), 0)]:
             self._spare.append(self._maps.pop(k)[1])
         total = sum(entry[1].nbytes for entry in self._maps.values())
         while self._maps and (total + nbytes > self.max_bytes or len(self._maps) >= self.max_maps):
-            _, (_, old, _) = self._maps.popitem(last=False)
+            _, (_, old, _, _) = self._maps.popitem(last=False)
             total -= old.nbytes
             self._spare.append(old)
         t0 = time.perf_counter()
         geometry, planes = self._world(objects)
-        depth = render_map(geometry, faces, spec.size, rasterizer,
-                           left_out_faces(objects, light, spheres, faces, planes), out=self._buffer(shape))
+        block = self._buffer(length)
+        maps = block[:n_map].reshape(len(faces), spec.size, spec.size)
+        extents = np.empty((len(faces), spec.size, 2), np.int32)
+        render_map(geometry, faces, spec.size, rasterizer, left_out_faces(objects, light, spheres, faces, planes),
+                   out=maps, extents=extents)
+        n = spec.size >> BOUNDS_SHIFT
+        made = map_bounds(maps, extents, block[n_map:n_map + n_bounds].reshape(len(faces), n, n, 2))
+        bounds = BOUNDS_SHIFT if made else 0
         del self._spare[:-SPARE_MAPS]
         self.made += 1
         self.made_s += time.perf_counter() - t0
-        self._maps[(key, id(depth))] = (objects, depth, slot)
-        return depth
+        self._maps[(key, id(block))] = (objects, block, slot, bounds)
+        return block, bounds
 
-    def _buffer(self, shape) -> np.ndarray:
-        """A (faces, size, size) float32 array for a new map: an evicted
-        map's that nobody holds any more (a frame may still: a zero-copy
-        device buffer wraps the array itself), or a new one."""
+    def _buffer(self, length: int) -> np.ndarray:
+        """A (length,) float32 array for a new map: an evicted map's that
+        nobody holds any more (a frame may still: a zero-copy device buffer
+        wraps the array itself), or a new one."""
         for i in range(len(self._spare)):
-            if self._spare[i].shape == shape and _arrays._is_free(self._spare, i):
+            if self._spare[i].shape == (length,) and _arrays._is_free(self._spare, i):
                 return self._spare.pop(i)
-        return np.empty(shape, np.float32)
+        return np.empty(length, np.float32)
 
 
 def _same_objects(a, b) -> bool:

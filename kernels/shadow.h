@@ -31,6 +31,14 @@
  * picked by the largest world-space component of p - light (ties: x, then
  * y, then z); each face's map reaches a few texels past its 90 degrees, so
  * PCF samples near a seam stay on the chosen face.
+ *
+ * Where the record's bounds field is k > 0, each face's map is followed by
+ * the least and greatest texel of every 2^k x 2^k block widened by the
+ * widest filter's radius (clshade/shadows.py, BOUNDS_SHIFT): every tap of a
+ * point whose biased depth z is at most the least lights it (visibility 1,
+ * as (2r + 1)^2 lit taps give), none when z is beyond the greatest (0), so
+ * the taps are read only for points between: the same visibility, bit for
+ * bit, from two reads instead of (2r + 1)^2 for most points.
  */
 #ifndef CLSHADE_SHADOW_H
 #define CLSHADE_SHADOW_H
@@ -85,7 +93,16 @@ CLSHADE_INLINE real clshade_shadow1(real px, real py, real pz, real ndotl,
     const real texel = rec[SHADOW_TEXEL] + rec[SHADOW_TEXEL + 1] * depth;
     const real z = depth - texel * (SHADOW_BIAS_CONST + SHADOW_BIAS_SLOPE * (real)(r + 1) * tan_theta);
 
-    __global const real *map = maps + (size_t)rec[SHADOW_OFFSET] * 256 + (size_t)face * (size_t)size * (size_t)size;
+    __global const real *first = maps + (size_t)rec[SHADOW_OFFSET] * 256;
+    const int bshift = (int)rec[SHADOW_BOUNDS];
+    if (bshift > 0) {           /* the block's bounds decide when every tap agrees */
+        const int n = size >> bshift;
+        __global const real *b = first + (size_t)rec[SHADOW_FACES] * (size_t)size * (size_t)size
+                               + 2 * (size_t)((face * n + (ty >> bshift)) * n + (tx >> bshift));
+        if (z <= b[0]) return (real)1;
+        if (z > b[1]) return (real)0;
+    }
+    __global const real *map = first + (size_t)face * (size_t)size * (size_t)size;
     int lit = 0;
     for (int j = -r; j <= r; ++j) {
         const int row = clamp(ty + j, 0, size - 1);
@@ -106,9 +123,12 @@ CLSHADE_INLINE real clshade_shadow1(real px, real py, real pz, real ndotl,
 #define S_TO_INT(x) CLSHADE_CAT(convert_int, VW)(x)
 #define S_TO_REAL(x) CLSHADE_CAT(convert_float, VW)(x)
 #endif
-/* map[index] for VW indices (lane j: index lane j) */
-#define S_GATHER(idx) ((realv)(CLSHADE_LANES(CLSHADE_SHADOW_LANE, idx)))
-#define CLSHADE_SHADOW_LANE(j, a) map[CLSHADE_S##j(a)]
+/* p[index] for VW indices (lane j: index lane j) */
+#define CLSHADE_SHADOW_LANE(j, a) p[CLSHADE_S##j(a)]
+CLSHADE_INLINE realv clshade_gather(__global const real *p, intv idx)
+{
+    return (realv)(CLSHADE_LANES(CLSHADE_SHADOW_LANE, idx));
+}
 /* integer min and clamp to [0, hi] as selects (library calls on PoCL 3.0) */
 #define S_IMIN(a, b) ((a) < (b) ? (a) : (intv)(b))
 #define S_ICLAMP(a, hi) S_IMIN(((a) > 0 ? (a) : (intv)0), hi)
@@ -144,12 +164,24 @@ CLSHADE_INLINE realv clshade_shadow_flat(realv px, realv py, realv pz, realv ndo
     const realv z = depth - texel * (SHADOW_BIAS_CONST + SHADOW_BIAS_SLOPE * (real)(r + 1) * tan_theta);
 
     __global const real *map = maps + (size_t)rec[SHADOW_OFFSET] * 256;
+    const int bshift = (int)rec[SHADOW_BOUNDS];
+    if (bshift > 0) {
+        /* the blocks' bounds decide the lanes whose every tap agrees: lit
+         * (1, as every tap lit gives) or not (0); the taps are read only
+         * when some lane lies between */
+        const int n = size >> bshift;
+        const intv at = (((ty >> bshift) * n + (tx >> bshift)) << 1);
+        __global const real *bounds = map + (size_t)size * (size_t)size;
+        const intv lit_all = skip | (z <= clshade_gather(bounds, at));
+        const intv dark = z > clshade_gather(bounds + 1, at);
+        if (!any(~(lit_all | dark))) return SEL(lit_all, (real)1, (real)0);
+    }
     intv lit = 0;
     for (int j = -r; j <= r; ++j) {
         const intv line = S_ICLAMP(ty + j, size - 1) * size;
         for (int i = -r; i <= r; ++i) {
             const intv idx = line + S_ICLAMP(tx + i, size - 1);
-            lit -= z <= S_GATHER(idx);          /* a true comparison is -1 */
+            lit -= z <= clshade_gather(map, idx);          /* a true comparison is -1 */
         }
     }
     return SEL(skip, (real)1, S_TO_REAL(lit) / (real)((2 * r + 1) * (2 * r + 1)));

@@ -430,7 +430,7 @@ def test_a_moving_light_reuses_the_memory_of_old_maps():
     def make(position, slot):
         light = dataclasses.replace(sc.lights[0], position=position)
         return cache._map(sc.objects, light, spec, shadows._faces(light, spec, spheres, spheres), "numba", spheres,
-                          slot)
+                          slot)[0]
     addresses = [make((2, 6, 0), 1).__array_interface__["data"][0]]       # the other light's
     kept = None
     for x in (1.0, 1.1, 1.2, 1.3):
@@ -448,3 +448,54 @@ def test_a_moving_light_reuses_the_memory_of_old_maps():
     make((1.3, 6, 1), 0)
     make((1.2, 6, 1), 0)
     assert cache.made == 5              # the other light's map, and this one's last two, were kept
+
+
+def _bounds_oracle(depth, shift, radius):
+    """(n, n, 2): per block, the least and greatest texel of the block
+    widened by radius on each side, clamped to the map (numpy, by slices)."""
+    size = depth.shape[0]
+    block, n = 1 << shift, size >> shift
+    out = np.empty((n, n, 2), np.float32)
+    for by in range(n):
+        for bx in range(n):
+            part = depth[max(by * block - radius, 0):min((by + 1) * block + radius, size),
+                         max(bx * block - radius, 0):min((bx + 1) * block + radius, size)]
+            out[by, bx] = part.min(), part.max()
+    return out
+
+
+@pytest.mark.parametrize("light, size", [(SPOT, 64), (POINT, 32), (clshade.PointLight((1, 2, 0.3, 0)), 16)])
+def test_block_bounds_are_the_widened_blocks_least_and_greatest(light, size):
+    """map_bounds from the scan's row extents equals the bounds of the whole
+    map taken by slices, for every face; with whole-row extents too."""
+    geometry, faces, left_out = _map_parts(scene(on(light)), size)
+    extents = np.empty((len(faces), size, 2), np.int32)
+    maps = shadows.render_map(geometry, faces, size, "numba", left_out, extents=extents)
+    assert (maps < abi.SHADOW_FAR).any() and (maps == np.float32(abi.SHADOW_FAR)).any()
+    n = size >> shadows.BOUNDS_SHIFT
+    for rows in (extents, np.tile(np.array([0, size - 1], np.int32), (len(faces), size, 1))):
+        got = np.full((len(faces), n, n, 2), np.nan, np.float32)
+        assert shadows.map_bounds(maps, rows, got)
+        for f in range(len(faces)):
+            want = _bounds_oracle(maps[f], shadows.BOUNDS_SHIFT, shadows.BOUNDS_RADIUS)
+            assert np.array_equal(got[f], want), f
+
+
+@pytest.mark.parametrize("light", [SPOT, POINT, clshade.PointLight((0.5, 0.8, 1.0, 0), ambient=AMBIENT)])
+@pytest.mark.parametrize("filt", ["none", "pcf3", "pcf5"])
+@pytest.mark.parametrize("shading, precision", [("phong", "float"), ("gouraud", "float"), ("phong", "double")])
+def test_block_bounds_change_no_pixel(renderer, monkeypatch, light, filt, shading, precision):
+    """The lookup's shortcut through the block bounds gives the image of
+    reading every tap, bit for bit (maps made without bounds read every tap)."""
+    sc = scene(on(light), camera=clshade.Camera.look_at(eye=(0, 4, 6), at=(0, 0.5, 0), up=(0, 1, 0)))
+    kw = dict(shading=shading, precision=precision, shadow_map=256, shadow_filter=filt)
+    first = clshade.Renderer(renderer.device)
+    with_bounds = first.render(sc, 160, 120, **kw)
+    assert with_bounds.plan.feature("shadows").on
+    assert [entry[3] for entry in first.shadow_maps._maps.values()] == [shadows.BOUNDS_SHIFT]
+    monkeypatch.setattr(shadows, "map_bounds", lambda *a: False)
+    taps = clshade.Renderer(renderer.device).render(sc, 160, 120, **kw)
+    shadowed = with_bounds.color[..., 0] < taps.color[..., 0].max() * 0.5
+    assert shadowed.any()
+    assert np.array_equal(with_bounds.color, taps.color)
+
