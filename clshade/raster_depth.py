@@ -245,6 +245,10 @@ def block_bounds(depth, extent, empty_value, shift, radius, row_lo, row_hi, out)
     for y in range(size):
         lo = extent[y, 0]
         hi = extent[y, 1]
+        if hi < lo:                         # an empty row (most of a map's)
+            row_lo[y, :] = empty_value
+            row_hi[y, :] = empty_value
+            continue
         for b in range(n_blocks):
             x0 = max(b * block - radius, 0)
             x1 = min((b + 1) * block + radius, size) - 1
