@@ -19,7 +19,10 @@ nearest surface, float32; kernels/shadow.h compares a point's own depth with
 it, less a slope-scaled bias.  Maps are kept (ShadowCache) and remade only
 when the geometry (meshes, model matrices) or the light moves, or the size
 or the fitted box changes: relighting a G-buffer with the same lights and
-geometry reuses them.  A new map takes the memory of an evicted one.
+geometry reuses them.  A new map takes the memory of an evicted one.  Each
+map is followed by its block bounds (map_bounds), which let the lookup skip
+the filter's taps where they all agree.  Renderer.render makes a frame's
+maps on a thread of their own (make_maps) while it rasterizes the G-buffer.
 """
 from __future__ import annotations
 
