@@ -108,8 +108,8 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     if compiled is not None:
         out = np.empty(normal.shape[0], bool) if arrays is None else arrays.empty(normal.shape[0], bool)
         c64 = np.ascontiguousarray          # the compiled signature: C-contiguous float64 (no copy when so)
-        rows_compiled.split(compiled.turned_away, normal.shape[0], c64(normal, np.float64), c64(offset, np.float64),
-                            c64(size, np.float64), c64(point, np.float64), float(scale), perspective, out)
+        compiled.turned_away(c64(normal, np.float64), c64(offset, np.float64), c64(size, np.float64),
+                             c64(point, np.float64), float(scale), perspective, out)
         return out
     towards_view = offset - _dot3(normal, point) if perspective else _dot3(normal, point)
     # turned away from the viewer by more than rounding can explain

@@ -66,7 +66,7 @@ def unit_rows(v: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None) ->
     if out is None:
         out = np.empty(v.shape)
     left = np.empty(v.shape[0], bool)
-    if sum(rows_compiled.split(compiled.unit_rows, v.shape[0], v, out, float(eps), left)):
+    if compiled.unit_rows(v, out, float(eps), left):
         # rows whose squares would overflow or underflow: the numpy code's scaling (rare)
         rows = np.empty((int(left.sum()), 3))
         _unit_rows_into(v[left], rows, eps)

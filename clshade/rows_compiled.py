@@ -35,8 +35,8 @@ def _build():
     jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
     @jit
-    def apply_rows(m, p, out, rows, affine, lo, hi):
-        # rows lo..hi-1; component r: ((x m[r,0] + y m[r,1]) + z m[r,2]) (+ m[r,3]), as
+    def apply_rows(m, p, out, rows, affine):
+        # component r: ((x m[r,0] + y m[r,1]) + z m[r,2]) (+ m[r,3]), as
         # transforms.apply_rows.  The common case (3 components, affine or not) is written out
         # with the matrix in scalars: the loop over rows then has no inner loop or branch,
         # and LLVM vectorises it.
@@ -45,19 +45,19 @@ def _build():
             m10, m11, m12, m13 = m[1, 0], m[1, 1], m[1, 2], m[1, 3]
             m20, m21, m22, m23 = m[2, 0], m[2, 1], m[2, 2], m[2, 3]
             if affine:
-                for i in range(lo, hi):
+                for i in range(p.shape[0]):
                     x, y, z = p[i, 0], p[i, 1], p[i, 2]
                     out[i, 0] = ((x * m00 + y * m01) + z * m02) + m03
                     out[i, 1] = ((x * m10 + y * m11) + z * m12) + m13
                     out[i, 2] = ((x * m20 + y * m21) + z * m22) + m23
             else:
-                for i in range(lo, hi):
+                for i in range(p.shape[0]):
                     x, y, z = p[i, 0], p[i, 1], p[i, 2]
                     out[i, 0] = (x * m00 + y * m01) + z * m02
                     out[i, 1] = (x * m10 + y * m11) + z * m12
                     out[i, 2] = (x * m20 + y * m21) + z * m22
             return
-        for i in range(lo, hi):
+        for i in range(p.shape[0]):
             x, y, z = p[i, 0], p[i, 1], p[i, 2]
             for r in range(rows):
                 t = x * m[r, 0]
@@ -68,12 +68,12 @@ def _build():
                 out[i, r] = t
 
     @jit
-    def unit_rows(c, o, eps, left, lo, hi):
-        # rows lo..hi-1 whose squares stay in range, as normals._unit_rows_into; the others
+    def unit_rows(c, o, eps, left):
+        # rows whose squares stay in range, as normals._unit_rows_into; the others
         # (lengths outside (1e-150, 1e150)) are marked in left, untouched, for the
         # numpy code; returns how many.  o may be c itself (each row is read first).
         count = 0
-        for i in range(lo, hi):
+        for i in range(c.shape[0]):
             x, y, z = c[i, 0], c[i, 1], c[i, 2]
             length = np.sqrt(x * x + y * y + z * z)
             plain = length > 1e-150 and length < 1e150
@@ -91,12 +91,12 @@ def _build():
         return count
 
     @jit
-    def turned_away(normal, offset, size, point, scale, subtract, out, lo, hi):
-        # geometry.hidden_back_faces' test for rows lo..hi-1, in its order of operations:
+    def turned_away(normal, offset, size, point, scale, subtract, out):
+        # geometry.hidden_back_faces' test, row by row in its order of operations:
         # towards = offset - n.point (perspective) or n.point (orthographic);
         # turned away when towards > 1e-9 (size scale)
         p0, p1, p2 = point[0], point[1], point[2]
-        for i in range(lo, hi):
+        for i in range(normal.shape[0]):
             t = normal[i, 0] * p0
             t = t + normal[i, 1] * p1
             t = t + normal[i, 2] * p2
@@ -104,73 +104,41 @@ def _build():
             out[i] = towards > 1e-9 * (size[i] * scale)
 
     @jit
-    def to_planes(rows, out, lo, hi):
+    def to_planes(rows, out):
         # (N, 3) float64 rows -> (3, N) planes of out's dtype: rows.T.astype(out.dtype), one pass
-        for i in range(lo, hi):
+        for i in range(rows.shape[0]):
             out[0, i] = rows[i, 0]
             out[1, i] = rows[i, 1]
             out[2, i] = rows[i, 2]
 
     @jit
-    def within(a, limit, lo, hi):
-        # whether every value of rows lo..hi-1 of a (N, 3) has |value| <= limit (NaN: no)
-        for i in range(lo, hi):
+    def within(a, limit):
+        # whether every value of a (N, 3) has |value| <= limit (NaN: no)
+        for i in range(a.shape[0]):
             for k in range(3):
                 if not abs(a[i, k]) <= limit:
                     return False
         return True
 
-    @jit
-    def to_real(a, out, lo, hi):
-        # rows lo..hi-1 of a (N, 3) float64 rounded to out's dtype (N, 3): a.astype(out.dtype)
-        for i in range(lo, hi):
-            out[i, 0] = a[i, 0]
-            out[i, 1] = a[i, 1]
-            out[i, 2] = a[i, 2]
-
     # compile (or load from numba's cache) now, for the signatures frames use
     f64 = np.float64
-    apply_rows(np.eye(4), np.zeros((1, 3), f64), np.empty((1, 3), f64), 3, True, 0, 1)
-    unit_rows(np.ones((1, 3), f64), np.empty((1, 3), f64), 0.0, np.empty(1, np.bool_), 0, 1)
+    apply_rows(np.eye(4), np.zeros((1, 3), f64), np.empty((1, 3), f64), 3, True)
+    unit_rows(np.ones((1, 3), f64), np.empty((1, 3), f64), 0.0, np.empty(1, np.bool_))
     turned_away(np.ones((1, 3), f64), np.ones(1, f64), np.ones(1, f64), np.zeros(3, f64), 1.0, True,
-                np.empty(1, np.bool_), 0, 1)
-    within(np.zeros((1, 3), f64), 1.0, 0, 1)
+                np.empty(1, np.bool_))
+    within(np.zeros((1, 3), f64), 1.0)
     for real in (np.float32, np.float64):
-        to_planes(np.zeros((1, 3), f64), np.empty((3, 1), real), 0, 1)
-        to_real(np.zeros((1, 3), f64), np.empty((1, 3), real), 0, 1)
-    return Kernels(apply_rows, unit_rows, turned_away, to_planes, within, to_real)
+        to_planes(np.zeros((1, 3), f64), np.empty((3, 1), real))
+    return Kernels(apply_rows, unit_rows, turned_away, to_planes, within)
 
 
 class Kernels(NamedTuple):
-    """The compiled passes (signatures as in _build; each works on rows lo..hi-1,
-    its last two arguments: run it through `split`)."""
+    """The compiled passes (signatures as in _build)."""
     apply_rows: object
     unit_rows: object
     turned_away: object
     to_planes: object
     within: object
-    to_real: object
-
-
-#: Fewest rows a thread of `split` is given: below it starting a task costs
-#: more than the rows take.
-SPLIT_ROWS = 65536
-
-
-def split(fn, n: int, *args) -> list:
-    """[fn(*args, lo, hi) for each range (lo, hi)] over rows 0..n-1: on the
-    rasterizer's kept thread pool (clshade.raster, the same thread count) in
-    ranges of at least SPLIT_ROWS rows, or in one call.  The passes release
-    the GIL and write disjoint rows, so the result does not depend on the split."""
-    from .raster import _map, _pool, _thread_count     # raster imports this module's callers
-
-    threads = min(_thread_count(None), n // SPLIT_ROWS)
-    if threads <= 1:
-        return [fn(*args, 0, n)]
-    step = -(-n // threads)
-    ranges = [(lo, min(lo + step, n)) for lo in range(0, n, step)]
-    with _pool(threads, len(ranges)) as pool:
-        return _map(pool, lambda r: fn(*args, *r), ranges)
 
 
 def planes(rows: np.ndarray, dtype, arrays=None) -> np.ndarray:
@@ -183,22 +151,7 @@ def planes(rows: np.ndarray, dtype, arrays=None) -> np.ndarray:
     if compiled is None or dtype not in (np.float32, np.float64):
         return np.ascontiguousarray(rows.T, dtype=dtype)
     out = np.empty((3, n), dtype) if arrays is None else arrays.empty((3, n), dtype)
-    split(compiled.to_planes, n, np.ascontiguousarray(rows, np.float64), out)
-    return out
-
-
-def as_real(rows: np.ndarray, dtype, arrays=None) -> np.ndarray:
-    """(N, 3) C-contiguous array of dtype (float32 or float64): rows ((N, 3)
-    float64) rounded to it, as rows.astype(dtype).  arrays: an ArrayPool for
-    the result, or None."""
-    dtype = np.dtype(dtype)
-    n = rows.shape[0]
-    out = np.empty(rows.shape, dtype) if arrays is None else arrays.empty(rows.shape, dtype)
-    compiled = for_rows(n)
-    if compiled is None or dtype not in (np.float32, np.float64) or rows.ndim != 2 or rows.shape[1] != 3:
-        np.copyto(out, rows, casting="same_kind")
-        return out
-    split(compiled.to_real, n, np.ascontiguousarray(rows, np.float64), out)
+    compiled.to_planes(np.ascontiguousarray(rows, np.float64), out)
     return out
 
 

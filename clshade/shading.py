@@ -180,9 +180,8 @@ class PerPixel:
             # interpolated in the lighting kernel itself (never written out)
             points = {"face_id": memory.upload(gbuffer.face_id.reshape(-1)),
                       "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
-                      "vertex_position": memory.upload(rows_compiled.as_real(geometry.vertices, real, memory.host)),
-                      "vertex_normal": memory.upload(rows_compiled.as_real(geometry.vertex_normals, real,
-                                                                            memory.host))}
+                      "vertex_position": memory.upload(_as_real(geometry.vertices, real, memory.host)),
+                      "vertex_normal": memory.upload(_as_real(geometry.vertex_normals, real, memory.host))}
         else:
             points = {"position": memory.upload(gbuffer.position_planes),
                       "normal": memory.upload(gbuffer.normal_planes)}
@@ -192,6 +191,14 @@ class PerPixel:
             "image_width": job.width, "tiles_x": lighting.tiles_x,
             "tile_offsets": memory.upload(lighting.tile_offsets), "tile_lights": memory.upload(lighting.tile_ids),
             "color": color})])
+
+
+def _as_real(array: np.ndarray, real, arrays) -> np.ndarray:
+    """array.astype(real) in an array of the pool `arrays` (rounded alike): a
+    fresh array per frame costs its page faults again."""
+    out = arrays.empty(array.shape, real)
+    np.copyto(out, array, casting="same_kind")
+    return out
 
 
 class _PerPoint:

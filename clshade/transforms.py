@@ -84,7 +84,7 @@ def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool, out: 
     m = np.ascontiguousarray(m, dtype=np.float64)
     if out is None:
         out = np.empty((p.shape[0], rows))
-    rows_compiled.split(compiled.apply_rows, p.shape[0], m, p, out, rows, affine)
+    compiled.apply_rows(m, p, out, rows, affine)
     return out
 
 

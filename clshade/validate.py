@@ -52,8 +52,7 @@ def bounded_coordinates(name: str, arr: np.ndarray, limit: float = MAX_COORDINAT
     if not arr.size:
         return arr
     compiled = rows_compiled.for_rows(arr.shape[0]) if arr.ndim == 2 and arr.shape[1] == 3 else None
-    if compiled is not None and all(rows_compiled.split(compiled.within, arr.shape[0],
-                                                        np.ascontiguousarray(arr, np.float64), float(limit))):
+    if compiled is not None and compiled.within(np.ascontiguousarray(arr, np.float64), float(limit)):
         return arr              # the common case, in one pass without temporaries
     magnitude = np.max(np.abs(arr))
     if not magnitude <= limit:
