@@ -35,6 +35,9 @@ class SceneGeometry:
     face_centroid_sources: tuple = ()
     # (F,) bool: back faces that cannot be seen (hidden_back_faces), or None
     hidden_faces: np.ndarray | None = None
+    # (positions, normals) (V, 3) float32: vertices and vertex_normals rounded to
+    # float32, made in the passes that made them (for the float kernels), or None
+    float32_rows: tuple | None = None
 
     @cached_property
     def face_normals(self) -> np.ndarray:
@@ -126,29 +129,38 @@ def _object_ids(n: int, index: int) -> np.ndarray:
     return ids
 
 
-def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None) -> SceneGeometry:
+def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, float32_rows: bool = False) -> SceneGeometry:
     """Transform every object of scene into eye space (positions by model-view,
     normals by its inverse-transpose) and concatenate them.  cull_hidden:
     mark the back faces that cannot be seen (hidden_back_faces).  arrays:
     an ArrayPool (clshade.arrays) the per-vertex arrays come from, so that a
-    frame reuses the memory of a finished one, or None (new arrays)."""
+    frame reuses the memory of a finished one, or None (new arrays).
+    float32_rows: also make SceneGeometry.float32_rows (one-object scenes; in
+    the same passes, where rounding the rows later would read them again
+    after the raster has pushed them out of the cache)."""
     view = scene.camera.view
     parts, sources, centroid_sources, hidden = [], [], [], []
     offset = 0
 
-    def rows3(n):
-        return np.empty((n, 3)) if arrays is None or len(scene.objects) > 1 else arrays.empty((n, 3), np.float64)
+    def rows3(n, dtype=np.float64):
+        return np.empty((n, 3), dtype) if arrays is None or len(scene.objects) > 1 else arrays.empty((n, 3), dtype)
+
+    rounded = float32_rows and len(scene.objects) == 1
+    float32 = None
 
     for index, obj in enumerate(scene.objects):
         mv = view @ obj.model
         nm = transforms.normal_matrix(mv)
         n = obj.mesh.n_vertices
-        verts = transforms.apply_rows(mv, obj.mesh.vertices, 3, True, out=rows3(n))
+        if rounded:
+            float32 = (rows3(n, np.float32), rows3(n, np.float32))
+        verts = transforms.apply_rows(mv, obj.mesh.vertices, 3, True, out=rows3(n),
+                                      out_float32=float32[0] if rounded else None)
         v.bounded_coordinates(f"objects[{index}] (eye-space vertices)", verts)
         eye_normals = transforms.apply_rows(nm, obj.mesh.vertex_normals, 3, False, out=rows3(n))
         parts.append((
             verts,
-            normals.unit_rows(eye_normals, out=eye_normals),
+            normals.unit_rows(eye_normals, out=eye_normals, out_float32=float32[1] if rounded else None),
             obj.mesh.faces + offset if offset else obj.mesh.faces,
             _object_ids(obj.mesh.n_faces, index),
             _object_ids(n, index),
@@ -167,4 +179,4 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None) -> SceneGeo
         vertices=cat[0], vertex_normals=cat[1], faces=cat[2].astype(np.int32, copy=False),
         face_material=cat[3], vertex_material=cat[4],
         materials=tuple(o.material for o in scene.objects), face_normal_sources=tuple(sources),
-        face_centroid_sources=tuple(centroid_sources), hidden_faces=hidden_faces)
+        face_centroid_sources=tuple(centroid_sources), hidden_faces=hidden_faces, float32_rows=float32)

@@ -44,7 +44,8 @@ def vertex_normals(n_vertices: int, faces: np.ndarray, face_normals: np.ndarray)
     return unit_rows(acc)
 
 
-def unit_rows(v: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
+def unit_rows(v: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None,
+              out_float32: np.ndarray | None = None) -> np.ndarray:
     """Rows of v ((N, 3) finite float64) scaled to unit length; rows no longer
     than eps (default: exactly zero rows) become zero.  Every other row, of
     any magnitude (1e300 or 1e-300 alike), becomes its direction: a row whose
@@ -53,24 +54,31 @@ def unit_rows(v: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None) ->
     bit for bit (sqrt((x x + y y) + z z)), from the columns: a few times
     faster than norm(axis=1) on (N, 3).  Compiled (clshade.rows_compiled)
     where numba is available, else unit_rows_numpy: the same result bit for bit.
-    out: a C-contiguous float64 array of v's shape to write (v itself too), or None."""
+    out: a C-contiguous float64 array of v's shape to write (v itself too), or None.
+    out_float32: a C-contiguous float32 array of v's shape that also gets
+    the result rounded to float32 (in the same pass), or None."""
     v = np.asarray(v, dtype=np.float64)
     compiled = rows_compiled.for_rows(v.shape[0] if v.ndim else 0)
     if compiled is None or v.ndim != 2 or v.shape[1] != 3:
         result = unit_rows_numpy(v, eps)
-        if out is None:
-            return result
-        out[...] = result
-        return out
+        if out is not None:
+            out[...] = result
+            result = out
+        if out_float32 is not None:
+            out_float32[...] = result
+        return result
     v = np.ascontiguousarray(v)
     if out is None:
         out = np.empty(v.shape)
     left = np.empty(v.shape[0], bool)
-    if compiled.unit_rows(v, out, float(eps), left):
+    rounded = out_float32 is not None
+    if compiled.unit_rows(v, out, float(eps), left, out_float32 if rounded else rows_compiled.NO_ROWS32, rounded):
         # rows whose squares would overflow or underflow: the numpy code's scaling (rare)
         rows = np.empty((int(left.sum()), 3))
         _unit_rows_into(v[left], rows, eps)
         out[left] = rows
+        if rounded:
+            out_float32[left] = rows
     return out
 
 

@@ -25,6 +25,10 @@ import numpy as np
 #: compilation (about a second on a fresh install, before numba's cache holds it).
 MIN_ROWS = 32768
 
+#: The float32 output of apply_rows and unit_rows when none is wanted
+#: (rounded=False): the compiled signature takes an array either way.
+NO_ROWS32 = np.empty((1, 3), np.float32)
+
 _LOCK = threading.Lock()
 _STATE: dict = {}
 
@@ -35,16 +39,29 @@ def _build():
     jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
     @jit
-    def apply_rows(m, p, out, rows, affine):
+    def apply_rows(m, p, out, rows, affine, out32, rounded):
         # component r: ((x m[r,0] + y m[r,1]) + z m[r,2]) (+ m[r,3]), as
         # transforms.apply_rows.  The common case (3 components, affine or not) is written out
         # with the matrix in scalars: the loop over rows then has no inner loop or branch,
-        # and LLVM vectorises it.
+        # and LLVM vectorises it.  rounded (affine only): out32 (N, 3) float32 gets the
+        # result rounded to float32 too, while it is in registers.
         if rows == 3:
             m00, m01, m02, m03 = m[0, 0], m[0, 1], m[0, 2], m[0, 3]
             m10, m11, m12, m13 = m[1, 0], m[1, 1], m[1, 2], m[1, 3]
             m20, m21, m22, m23 = m[2, 0], m[2, 1], m[2, 2], m[2, 3]
-            if affine:
+            if affine and rounded:
+                for i in range(p.shape[0]):
+                    x, y, z = p[i, 0], p[i, 1], p[i, 2]
+                    a = ((x * m00 + y * m01) + z * m02) + m03
+                    b = ((x * m10 + y * m11) + z * m12) + m13
+                    c = ((x * m20 + y * m21) + z * m22) + m23
+                    out[i, 0] = a
+                    out[i, 1] = b
+                    out[i, 2] = c
+                    out32[i, 0] = a
+                    out32[i, 1] = b
+                    out32[i, 2] = c
+            elif affine:
                 for i in range(p.shape[0]):
                     x, y, z = p[i, 0], p[i, 1], p[i, 2]
                     out[i, 0] = ((x * m00 + y * m01) + z * m02) + m03
@@ -68,10 +85,11 @@ def _build():
                 out[i, r] = t
 
     @jit
-    def unit_rows(c, o, eps, left):
+    def unit_rows(c, o, eps, left, o32, rounded):
         # rows whose squares stay in range, as normals._unit_rows_into; the others
         # (lengths outside (1e-150, 1e150)) are marked in left, untouched, for the
         # numpy code; returns how many.  o may be c itself (each row is read first).
+        # rounded: o32 (N, 3) float32 gets the rows written rounded to float32 too.
         count = 0
         for i in range(c.shape[0]):
             x, y, z = c[i, 0], c[i, 1], c[i, 2]
@@ -80,14 +98,18 @@ def _build():
             left[i] = not plain
             if not plain:
                 count += 1
-            elif length > eps:
-                o[i, 0] = x / length
-                o[i, 1] = y / length
-                o[i, 2] = z / length
+                continue
+            if length > eps:
+                a, b, d = x / length, y / length, z / length
             else:
-                o[i, 0] = 0.0
-                o[i, 1] = 0.0
-                o[i, 2] = 0.0
+                a, b, d = 0.0, 0.0, 0.0
+            o[i, 0] = a
+            o[i, 1] = b
+            o[i, 2] = d
+            if rounded:
+                o32[i, 0] = a
+                o32[i, 1] = b
+                o32[i, 2] = d
         return count
 
     @jit
@@ -122,8 +144,8 @@ def _build():
 
     # compile (or load from numba's cache) now, for the signatures frames use
     f64 = np.float64
-    apply_rows(np.eye(4), np.zeros((1, 3), f64), np.empty((1, 3), f64), 3, True)
-    unit_rows(np.ones((1, 3), f64), np.empty((1, 3), f64), 0.0, np.empty(1, np.bool_))
+    apply_rows(np.eye(4), np.zeros((1, 3), f64), np.empty((1, 3), f64), 3, True, NO_ROWS32, False)
+    unit_rows(np.ones((1, 3), f64), np.empty((1, 3), f64), 0.0, np.empty(1, np.bool_), NO_ROWS32, False)
     turned_away(np.ones((1, 3), f64), np.ones(1, f64), np.ones(1, f64), np.zeros(3, f64), 1.0, True,
                 np.empty(1, np.bool_))
     within(np.zeros((1, 3), f64), 1.0)

@@ -166,6 +166,11 @@ class PerPixel:
     def raster_needs(self, job: FrameJob) -> RasterNeeds:
         return RasterNeeds(attributes=not self.attributes_on_device(job), barycentrics=True)
 
+    def reads_float32_rows(self, job: FrameJob) -> bool:
+        """Whether the kernel reads the vertices rounded to float32
+        (SceneGeometry.float32_rows): a float frame interpolating on the device."""
+        return self.attributes_on_device(job) and np.dtype(job.settings.real) == np.float32
+
     def build(self, renderer, job: FrameJob) -> ModeKernels:
         s, plan = job.settings, job.plan
         vw = renderer.vector_width(job.n_pixels, s.precision, job.width if plan.tiled else None)
@@ -180,8 +185,7 @@ class PerPixel:
             # interpolated in the lighting kernel itself (never written out)
             points = {"face_id": memory.upload(gbuffer.face_id.reshape(-1)),
                       "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
-                      "vertex_position": memory.upload(_as_real(geometry.vertices, real, memory.host)),
-                      "vertex_normal": memory.upload(_as_real(geometry.vertex_normals, real, memory.host))}
+                      **_vertex_rows(geometry, real, memory)}
         else:
             points = {"position": memory.upload(gbuffer.position_planes),
                       "normal": memory.upload(gbuffer.normal_planes)}
@@ -193,12 +197,18 @@ class PerPixel:
             "color": color})])
 
 
-def _as_real(array: np.ndarray, real, arrays) -> np.ndarray:
-    """array.astype(real) in an array of the pool `arrays` (rounded alike): a
-    fresh array per frame costs its page faults again."""
-    out = arrays.empty(array.shape, real)
-    np.copyto(out, array, casting="same_kind")
-    return out
+def _vertex_rows(geometry, real, memory) -> dict:
+    """The vertices' eye-space positions and normals in the kernels' real
+    type, uploaded: the rounded rows eye_space_geometry made alongside when it
+    has them, else rounded now into arrays of the host pool (a fresh array
+    per frame costs its page faults again)."""
+    rows = geometry.float32_rows if np.dtype(real) == np.float32 else None
+    if rows is None:
+        rows = []
+        for array in (geometry.vertices, geometry.vertex_normals):
+            rows.append(memory.host.empty(array.shape, real))
+            np.copyto(rows[-1], array, casting="same_kind")
+    return {"vertex_position": memory.upload(rows[0]), "vertex_normal": memory.upload(rows[1])}
 
 
 class _PerPoint:
@@ -209,6 +219,10 @@ class _PerPoint:
 
     def __init__(self, name: str):
         self.name = name
+
+    def reads_float32_rows(self, job: FrameJob) -> bool:
+        """False: its points are rounded where they are gathered (points())."""
+        return False
 
     def count(self, objects) -> int:
         raise NotImplementedError

@@ -61,7 +61,8 @@ def apply_linear(m: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     return apply_rows(m, vectors, 3, affine=False)
 
 
-def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool, out: np.ndarray | None = None) -> np.ndarray:
+def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool, out: np.ndarray | None = None,
+               out_float32: np.ndarray | None = None) -> np.ndarray:
     """(N, rows) float64: component r is ((x m[r,0] + y m[r,1]) + z m[r,2]),
     plus m[r,3] when affine (a point with w = 1), for points (N, 3).
 
@@ -72,19 +73,25 @@ def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool, out: 
     rasterizer evaluates the clip-space product in this same order.
     Compiled (clshade.rows_compiled) where numba is available, else
     apply_rows_numpy: the same result bit for bit.  out: an (N, rows)
-    C-contiguous float64 array to write (e.g. from an ArrayPool), or None."""
+    C-contiguous float64 array to write (e.g. from an ArrayPool), or None.
+    out_float32: an (N, 3) C-contiguous float32 array that also gets the
+    result rounded to float32 (rows 3, affine; made in the same pass, while
+    the values are in registers), or None."""
     compiled = rows_compiled.for_rows(len(points))
-    if compiled is None:
+    if compiled is None or (out_float32 is not None and not (rows == 3 and affine)):
         result = apply_rows_numpy(m, points, rows, affine)
-        if out is None:
-            return result
-        out[...] = result
-        return out
+        if out is not None:
+            out[...] = result
+            result = out
+        if out_float32 is not None:
+            out_float32[...] = result
+        return result
     p = np.ascontiguousarray(points, dtype=np.float64)
     m = np.ascontiguousarray(m, dtype=np.float64)
     if out is None:
         out = np.empty((p.shape[0], rows))
-    compiled.apply_rows(m, p, out, rows, affine)
+    rounded = out_float32 is not None
+    compiled.apply_rows(m, p, out, rows, affine, out_float32 if rounded else rows_compiled.NO_ROWS32, rounded)
     return out
 
 

@@ -110,3 +110,21 @@ def test_planes_are_the_transposed_rows_rounded_once(dtype):
     want = rows.T.astype(dtype)
     assert got.flags.c_contiguous and got.dtype == dtype
     assert np.array_equal(got, want)
+
+
+@settings(max_examples=40, deadline=None)
+@given(m=hnp.arrays(np.float64, (4, 4), elements=moderate),
+       p=hnp.arrays(np.float64, st.tuples(st.integers(0, 40), st.just(3)), elements=moderate))
+def test_float32_rows_made_alongside_are_the_rows_rounded(m, p):
+    rows32 = np.full(p.shape, np.nan, np.float32)
+    got = transforms.apply_rows(m, p, 3, True, out_float32=rows32)
+    _same(got, transforms.apply_rows_numpy(m, p, 3, True))
+    assert np.array_equal(rows32.view(np.uint32), got.astype(np.float32).view(np.uint32))
+
+
+def test_unit_rows_float32_alongside_includes_the_rescaled_rows():
+    v = np.array([[0.0, 0.0, 0.0], [1e300, 1e300, 0.0], [1e-300, 0.0, -1e-300], [3.0, 4.0, 0.0]])
+    rows32 = np.full(v.shape, np.nan, np.float32)
+    got = normals.unit_rows(v, out_float32=rows32)
+    _same(got, normals.unit_rows_numpy(v))
+    assert np.array_equal(rows32, got.astype(np.float32))      # the numpy-scaled rows 1 and 2 too
