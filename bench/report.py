@@ -955,8 +955,9 @@ def device_section(data, base: Path = HERE) -> str:
     if sp:
         md += ["### 8. Specialised kernels and tiled shading (issue 5)", ""]
         _size_note(md, sp)
-        md += [f"{sp['size'][0]}x{sp['size'][1]}, median of {sp['repeats']} frames after a warm-up. "
-               f"{sp.get('scene_note', '')}", ""]
+        md += [f"{sp['size'][0]}x{sp['size'][1]}, median of {sp['repeats']} frames after a warm-up"
+               + ("; the two variants of each row made in turns, frames and relights alike. "
+                  if sp.get("timed") == "in turns" else ". ") + f"{sp.get('scene_note', '')}", ""]
         md.append(table(["scene", "uber frame ms", "specialised frame ms", "frame speed-up",
                          "uber relight ms", "specialised relight ms", "relight speed-up",
                          "uber kernel ms", "specialised kernel ms", "kernel speed-up", "variant"],

@@ -66,16 +66,33 @@ def many_lights_scene(n, seed=7):
     return clshade.Scene(objs, lights, cam)
 
 
-def _time(renderer, scene, w, h, repeats, **kw):
-    """Medians of (frame s, kernel s, tile lists s, relight s: the frame again
-    on its own G-buffer, no rasterization) and the last frame."""
-    first = renderer.render(scene, w, h, **kw)              # warm-up: build, caches
-    frames = common.user_loop(lambda: renderer.render(scene, w, h, **kw), repeats)
-    relit = common.user_loop(lambda: renderer.render(scene, w, h, gbuffer=first.gbuffer, **kw), repeats)
-    return (common.spread([fr.timings["total"] for fr in frames]),
-            common.median([fr.timings["kernel"] for fr in frames]),
-            common.median([fr.timings.get("tiles", 0.0) for fr in frames]),
-            common.spread([fr.timings["total"] for fr in relit]), frames[-1])
+def _time(renderer, scene, w, h, repeats, variants: dict) -> dict:
+    """{key: medians of (frame s, kernel s, tile lists s, relight s: the frame
+    again on its own G-buffer, no rasterization) and the last frame} for each
+    variant's render settings (variants: {key: render kwargs}).  The variants'
+    frames are made in turns (a ratio of two blocks timed one after the other
+    would carry whatever the machine did between them), as are their relights;
+    the G-buffer to relight has its host planes made before timing, as any
+    relight after the first finds them."""
+    first = {}
+    for key, kw in variants.items():
+        first[key] = renderer.render(scene, w, h, **kw)             # warm-up: build, caches
+        first[key].gbuffer.position_planes
+        renderer.render(scene, w, h, gbuffer=first[key].gbuffer, **kw)
+    frames = {key: [] for key in variants}
+    relit = {key: [] for key in variants}
+    last: dict = {}
+    for _ in range(repeats):
+        for key, kw in variants.items():
+            last[key] = renderer.render(scene, w, h, **kw)
+            frames[key].append(dict(last[key].timings))
+    for _ in range(repeats):
+        for key, kw in variants.items():
+            relit[key].append(dict(renderer.render(scene, w, h, gbuffer=first[key].gbuffer, **kw).timings))
+    return {key: (common.spread([t["total"] for t in frames[key]]),
+                  common.median([t["kernel"] for t in frames[key]]),
+                  common.median([t.get("tiles", 0.0) for t in frames[key]]),
+                  common.spread([t["total"] for t in relit[key]]), last[key]) for key in variants}
 
 
 def _record(out: dict, key: str, timed: tuple):
@@ -89,19 +106,19 @@ def _record(out: dict, key: str, timed: tuple):
 
 
 def run(ctx) -> dict:
-    (w, h), repeats = ((640, 360), 2) if ctx.quick else ((1920, 1080), 3)
+    (w, h), repeats = ((640, 360), 2) if ctx.quick else ((1920, 1080), 10)
     counts = LIGHT_COUNTS[:4] if ctx.quick else LIGHT_COUNTS
     bar = ctx.bar(len(SCENES) * 2 + len(counts) * 2, NAME)
     rows = []
     for label, make_lights, material in SCENES:
         scene = _object_scene(make_lights(), material)
         out = {"scene": label}
-        for spec in (False, True):
-            key = "specialized" if spec else "uber"
-            _, fr = _record(out, key, _time(ctx.renderer, scene, w, h, repeats, specialize=spec))
-            if spec:
-                out["defines"] = " ".join(fr.plan.defines)
-            bar.advance(f"{label}, {key}")
+        timed = _time(ctx.renderer, scene, w, h, repeats, {"uber": {"specialize": False},
+                                                           "specialized": {"specialize": True}})
+        for key in ("uber", "specialized"):
+            _, fr = _record(out, key, timed[key])
+        out["defines"] = " ".join(fr.plan.defines)
+        bar.advance(f"{label}", 2)
         out["kernel_speedup"] = out["uber_kernel_s"] / out["specialized_kernel_s"]
         out["frame_speedup"] = out["uber_frame_s"] / out["specialized_frame_s"]
         out["relight_speedup"] = out["uber_relight_s"] / out["specialized_relight_s"]
@@ -110,13 +127,13 @@ def run(ctx) -> dict:
     for n in counts:
         scene = many_lights_scene(n)
         out = {"lights": n}
-        for tiled in (False, True):
-            key = "tiled" if tiled else "brute"
-            tiles_s, fr = _record(out, key, _time(ctx.renderer, scene, w, h, repeats, tiled=tiled))
-            if tiled:
+        timed = _time(ctx.renderer, scene, w, h, repeats, {"brute": {"tiled": False}, "tiled": {"tiled": True}})
+        for key in ("brute", "tiled"):
+            tiles_s, fr = _record(out, key, timed[key])
+            if key == "tiled":
                 out["tiles_s"] = tiles_s
             out[f"{key}_kept_lights"] = len(fr.plan.lights) + len(fr.plan.tile_lights)
-            bar.advance(f"{n} lights, {key}")
+        bar.advance(f"{n} lights", 2)
         light_rows.append(out)
     bar.close()
     t8 = next((r for r in light_rows if r["lights"] == 8), None)
@@ -124,7 +141,8 @@ def run(ctx) -> dict:
         if t8:
             r["tiled_vs_8"] = r["tiled_frame_s"] / t8["tiled_frame_s"]
             r["tiled_relight_vs_8"] = r["tiled_relight_s"] / t8["tiled_relight_s"]
-    return {"size": [w, h], "repeats": repeats, "warmup": 1, "rows": rows, "light_rows": light_rows,
+    return {"size": [w, h], "repeats": repeats, "warmup": 1, "timed": "in turns", "rows": rows,
+            "light_rows": light_rows,
             "size_note": f"quick run: {w}x{h}, up to {counts[-1]} lights" if ctx.quick else "",
             "scene_note": "Part A: 65k-triangle sphere filling the frame, per-pixel Phong (Blinn). "
                           "Part B: floor with 12 boxes, point lights of range 1.5 just above it."}
