@@ -60,13 +60,7 @@ def unit_rows(v: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None,
     v = np.asarray(v, dtype=np.float64)
     compiled = rows_compiled.for_rows(v.shape[0] if v.ndim else 0)
     if compiled is None or v.ndim != 2 or v.shape[1] != 3:
-        result = unit_rows_numpy(v, eps)
-        if out is not None:
-            out[...] = result
-            result = out
-        if out_float32 is not None:
-            out_float32[...] = result
-        return result
+        return rows_compiled.deliver(unit_rows_numpy(v, eps), out, out_float32)
     v = np.ascontiguousarray(v)
     if out is None:
         out = np.empty(v.shape)

@@ -177,6 +177,19 @@ def planes(rows: np.ndarray, dtype, arrays=None) -> np.ndarray:
     return out
 
 
+def deliver(result: np.ndarray, out, out_float32) -> np.ndarray:
+    """A numpy pass's (N, 3) float64 result where the caller of
+    transforms.apply_rows or normals.unit_rows asked for it: written into out
+    (or None: result itself) and, rounded, into out_float32 (N, 3) float32
+    (or None).  Returns the float64 rows."""
+    if out is not None:
+        out[...] = result
+        result = out
+    if out_float32 is not None:
+        out_float32[...] = result
+    return result
+
+
 def for_rows(n: int) -> Kernels | None:
     """The compiled passes for n rows: kernels() from MIN_ROWS rows on, else None."""
     return kernels() if n >= MIN_ROWS else None

@@ -79,13 +79,7 @@ def apply_rows(m: np.ndarray, points: np.ndarray, rows: int, affine: bool, out: 
     the values are in registers), or None."""
     compiled = rows_compiled.for_rows(len(points))
     if compiled is None or (out_float32 is not None and not (rows == 3 and affine)):
-        result = apply_rows_numpy(m, points, rows, affine)
-        if out is not None:
-            out[...] = result
-            result = out
-        if out_float32 is not None:
-            out_float32[...] = result
-        return result
+        return rows_compiled.deliver(apply_rows_numpy(m, points, rows, affine), out, out_float32)
     p = np.ascontiguousarray(points, dtype=np.float64)
     m = np.ascontiguousarray(m, dtype=np.float64)
     if out is None:

@@ -128,3 +128,15 @@ def test_unit_rows_float32_alongside_includes_the_rescaled_rows():
     got = normals.unit_rows(v, out_float32=rows32)
     _same(got, normals.unit_rows_numpy(v))
     assert np.array_equal(rows32, got.astype(np.float32))      # the numpy-scaled rows 1 and 2 too
+
+
+def test_numpy_fallback_fills_the_float32_rows_too(monkeypatch):
+    monkeypatch.setitem(rows_compiled._STATE, "kernels", None)       # as after a failed compile
+    rng = np.random.default_rng(5)
+    p, m = rng.normal(size=(50, 3)), rng.normal(size=(4, 4))
+    for made, rows32 in ((lambda r: transforms.apply_rows(m, p, 3, True, out_float32=r),
+                          transforms.apply_rows_numpy(m, p, 3, True)),
+                         (lambda r: normals.unit_rows(p, out_float32=r), normals.unit_rows_numpy(p))):
+        got32 = np.full((50, 3), np.nan, np.float32)
+        _same(made(got32), rows32)
+        assert np.array_equal(got32, rows32.astype(np.float32))
