@@ -162,6 +162,56 @@ def clip_space(lo, hi, vertices, projection, clip):
 
 
 @numba.njit(inline="always")
+def _setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1):
+    """One triangle's setup for the band of image rows gy0..gy1 (raster._setup,
+    _span_bounds and the depth plane, in their order of operations: every
+    fixed-point quantity is an integer below 2**53, exact), from its corners'
+    fixed-point window coordinates X, Y and NDC depths d.  Returns (area,
+    x0, y0, bw, row_a, row_b, e0, bias0, sx0, sy0, e1, ..., sy2, z0, zx,
+    zy): |A|; the pixel box's first column and row and its width; the local
+    rows row_a..row_b to scan (row_a > row_b: none in this band, the
+    triangle empty or off the image); edge i (from corner (i + 1) % 3 to
+    (i + 2) % 3, top-left rule) at the box's first pixel centre minus its
+    bias, the bias, its steps per pixel; the depth plane there and its steps."""
+    half = SUBPIXEL // 2
+    area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
+    sign = 1.0 if area > 0 else -1.0
+    bx0 = max(_ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0.0)
+    bx1 = min(_floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1.0)
+    by0 = max(_ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0.0)
+    by1 = min(_floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1.0)
+    if area == 0 or bx1 < bx0 or by1 < by0:
+        z = 0.0
+        return z, 0, 0, 0, 0, -1, z, z, z, z, z, z, z, z, z, z, z, z, z, z, z
+    ox = bx0 * SUBPIXEL + half
+    oy = by0 * SUBPIXEL + half
+    e0, bias0, sx0, sy0 = _edge(X1, Y1, X2, Y2, sign, ox, oy)
+    e1, bias1, sx1, sy1 = _edge(X2, Y2, X0, Y0, sign, ox, oy)
+    e2, bias2, sx2, sy2 = _edge(X0, Y0, X1, Y1, sign, ox, oy)
+    # horizontal edges bound whole rows
+    first_row = 0.0
+    last_row = by1 - by0
+    if sx0 == 0:
+        first_row, last_row = _clip_to_edge(e0, sy0, first_row, last_row)
+    if sx1 == 0:
+        first_row, last_row = _clip_to_edge(e1, sy1, first_row, last_row)
+    if sx2 == 0:
+        first_row, last_row = _clip_to_edge(e2, sy2, first_row, last_row)
+    x0 = int(bx0)
+    y0 = int(by0)
+    row_a = max(int(first_row), gy0 - y0)
+    row_b = min(int(last_row), gy1 - y0)
+    area = abs(area)
+    inv_area = 1.0 / area
+    # depth plane z = sum_i E_i z_i / A
+    z0 = ((e0 + bias0) * d0 + (e1 + bias1) * d1 + (e2 + bias2) * d2) * inv_area
+    zx = (sx0 * d0 + sx1 * d1 + sx2 * d2) * inv_area
+    zy = (sy0 * d0 + sy1 * d1 + sy2 * d2) * inv_area
+    return (area, x0, y0, int(bx1 - bx0 + 1), row_a, row_b, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1,
+            e2, bias2, sx2, sy2, z0, zx, zy)
+
+
+@numba.njit(inline="always")
 def _band_range(X0, X1, X2, Y0, Y1, Y2, width, height, band_shift):
     """The first and last band that a triangle's pixel box reaches (the box
     and emptiness of scan_bands' setup); last < first for none.  A triangle's
@@ -269,7 +319,6 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
     least the band's triangle count: the triangle of each slot."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
-    half = SUBPIXEL // 2
     for band in range(start, n_bands, stride):
         gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
@@ -318,50 +367,16 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                 Y2 = piece_y[p, 2]
                 w2 = piece_inv_w[p, 2]
                 d2 = piece_z[p, 2]
-            # raster._setup, in its order of operations: every fixed-point
-            # quantity is an integer below 2**53 (exact)
-            area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-            sign = 1.0 if area > 0 else -1.0
-            bx0 = max(_ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0.0)
-            bx1 = min(_floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1.0)
-            by0 = max(_ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0.0)
-            by1 = min(_floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1.0)
-            if area == 0 or bx1 < bx0 or by1 < by0:
-                continue
-            ox = bx0 * SUBPIXEL + half
-            oy = by0 * SUBPIXEL + half
-            # edge i runs from corner (i + 1) % 3 to (i + 2) % 3; top-left rule
-            e0, bias0, sx0, sy0 = _edge(X1, Y1, X2, Y2, sign, ox, oy)
-            e1, bias1, sx1, sy1 = _edge(X2, Y2, X0, Y0, sign, ox, oy)
-            e2, bias2, sx2, sy2 = _edge(X0, Y0, X1, Y1, sign, ox, oy)
-            # raster._span_bounds: horizontal edges bound whole rows
-            first_row = 0.0
-            last_row = by1 - by0
-            if sx0 == 0:
-                first_row, last_row = _clip_to_edge(e0, sy0, first_row, last_row)
-            if sx1 == 0:
-                first_row, last_row = _clip_to_edge(e1, sy1, first_row, last_row)
-            if sx2 == 0:
-                first_row, last_row = _clip_to_edge(e2, sy2, first_row, last_row)
-            x0 = int(bx0)
-            y0 = int(by0)
-            row_a = max(int(first_row), gy0 - y0)
-            row_b = min(int(last_row), gy1 - y0)
+            (area, x0, y0, bw, row_a, row_b, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2, sy2,
+             z0, zx, zy) = _setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1)
             if row_a > row_b:
                 continue
-            area = abs(area)
-            inv_area = 1.0 / area
-            # depth plane z = sum_i E_i z_i / A
-            z0 = ((e0 + bias0) * d0 + (e1 + bias1) * d1 + (e2 + bias2) * d2) * inv_area
-            zx = (sx0 * d0 + sx1 * d1 + sx2 * d2) * inv_area
-            zy = (sy0 * d0 + sy1 * d1 + sy2 * d2) * inv_area
             # raster._barycentric_weights: q_i = E_i * (w_i / A) at each fragment, E_i its
             # edge function there (exact: the sum of the same integers as raster's)
             ws0 = w0 / area
             ws1 = w1 / area
             ws2 = w2 / area
             slot_tri[slot] = t
-            bw = int(bx1 - bx0 + 1)
             if bw <= small_box:
                 # Narrow boxes: every pixel's edge functions, exactly (integers below 2**53,
                 # stepped along the row by adding sx_i).  A pixel is covered iff E_i >= 0 for

@@ -65,7 +65,6 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
     (a shadow map is mostly empty)."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
-    half = rc.SUBPIXEL // 2
     span = far - near
     fn = far * near
     empty_window = np.float32(np.inf)
@@ -101,39 +100,10 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
                 X2 = piece_x[p, 2]
                 Y2 = piece_y[p, 2]
                 d2 = piece_z[p, 2]
-            # raster_compiled.scan_bands' setup, in its order of operations
-            area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-            sign = 1.0 if area > 0 else -1.0
-            bx0 = max(rc._ceil((min(min(X0, X1), X2) - half) / rc.SUBPIXEL), 0.0)
-            bx1 = min(rc._floor((max(max(X0, X1), X2) - half) / rc.SUBPIXEL), width - 1.0)
-            by0 = max(rc._ceil((min(min(Y0, Y1), Y2) - half) / rc.SUBPIXEL), 0.0)
-            by1 = min(rc._floor((max(max(Y0, Y1), Y2) - half) / rc.SUBPIXEL), height - 1.0)
-            if area == 0 or bx1 < bx0 or by1 < by0:
-                continue
-            ox = bx0 * rc.SUBPIXEL + half
-            oy = by0 * rc.SUBPIXEL + half
-            e0, bias0, sx0, sy0 = rc._edge(X1, Y1, X2, Y2, sign, ox, oy)
-            e1, bias1, sx1, sy1 = rc._edge(X2, Y2, X0, Y0, sign, ox, oy)
-            e2, bias2, sx2, sy2 = rc._edge(X0, Y0, X1, Y1, sign, ox, oy)
-            first_row = 0.0
-            last_row = by1 - by0
-            if sx0 == 0:
-                first_row, last_row = rc._clip_to_edge(e0, sy0, first_row, last_row)
-            if sx1 == 0:
-                first_row, last_row = rc._clip_to_edge(e1, sy1, first_row, last_row)
-            if sx2 == 0:
-                first_row, last_row = rc._clip_to_edge(e2, sy2, first_row, last_row)
-            x0 = int(bx0)
-            y0 = int(by0)
-            row_a = max(int(first_row), gy0 - y0)
-            row_b = min(int(last_row), gy1 - y0)
+            (_, x0, y0, bw, row_a, row_b, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2, sy2,
+             z0, zx, zy) = rc._setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1)
             if row_a > row_b:
                 continue
-            inv_area = 1.0 / abs(area)
-            z0 = ((e0 + bias0) * d0 + (e1 + bias1) * d1 + (e2 + bias2) * d2) * inv_area
-            zx = (sx0 * d0 + sx1 * d1 + sx2 * d2) * inv_area
-            zy = (sy0 * d0 + sy1 * d1 + sy2 * d2) * inv_area
-            bw = int(bx1 - bx0 + 1)
             for row in range(row_a, row_b + 1):         # the box's columns, as far as the rows go
                 r = y0 + row - gy0
                 row_lo[r] = min(row_lo[r], x0)
