@@ -1,12 +1,14 @@
 """The headline numbers, each taken from one named measurement of a results
 file, with its peer, the peer's settings and its spread; the check that
 one configuration measured in two suites agrees; the run-to-run spread of
-the headlines over repeated whole runs (`python -m bench --runs 3`).
+the headlines over repeated whole runs (`python -m bench --runs N`), with
+the prediction interval for a further run that they state.
 
 The report and README print only what these functions return, so every
 headline names the record it comes from (`record`: suite, row, key)."""
 from __future__ import annotations
 
+import math
 import statistics
 
 # Two suites disagreeing by more than this on the same configuration fail
@@ -162,17 +164,62 @@ def _pair(label, a_name, a, b_name, b):
 
 
 # -- repeated whole runs ---------------------------------------------------------------
-def reproduced(values: list) -> bool | None:
-    """Whether the last run's value lies within the min - max of the runs
-    before it (the spread they state), None with fewer than three runs."""
-    if len(values) < 3:
+# What a headline's run-to-run spread states: a prediction interval for one
+# more whole run at this level.  Per headline, 99% rather than 95%: the report
+# asks whether a rerun reproduces all of its (about ten) headlines at once.
+PREDICTION_LEVEL = 0.99
+
+# Student's t quantiles t(1 - (1 - 0.99) / 2, df) for df = 1..30 (published
+# tables; tests/test_bench_report.py integrates the t density to check them).
+# Beyond 30 degrees of freedom the normal quantile is within 3% of t.
+T_QUANTILE_99 = (63.657, 9.925, 5.841, 4.604, 4.032, 3.707, 3.499, 3.355, 3.250, 3.169,
+                 3.106, 3.055, 3.012, 2.977, 2.947, 2.921, 2.898, 2.878, 2.861, 2.845,
+                 2.831, 2.819, 2.807, 2.797, 2.787, 2.779, 2.771, 2.763, 2.756, 2.750)
+NORMAL_QUANTILE_99 = 2.576
+
+# The least number of runs that state an interval: with two, t(df = 1) makes
+# it some 60 times their difference, which states nothing.
+LEAST_RUNS = 3
+
+
+def prediction_interval(values: list) -> tuple | None:
+    """(low, high): where one more run's value of a headline falls with
+    probability PREDICTION_LEVEL, from its values in earlier runs (all
+    positive), or None with fewer than LEAST_RUNS of them.
+
+    A headline is a time, a throughput or a ratio of times; run-to-run
+    noise on a shared machine scales them (a slower machine slows a run
+    by a factor), so the interval is the normal-theory prediction
+    interval of the logarithms: mean +- t(df = n - 1) * sd * sqrt(1 + 1/n),
+    taken back with exp.  It assumes runs are independent draws of one
+    distribution: a machine that drifts during the day breaks that, and
+    the check below says so when it does."""
+    if len(values) < LEAST_RUNS or min(values) <= 0:
         return None
-    return min(values[:-1]) <= values[-1] <= max(values[:-1])
+    logs = [math.log(v) for v in values]
+    n = len(logs)
+    mean = statistics.fmean(logs)
+    sd = statistics.stdev(logs)
+    t = T_QUANTILE_99[n - 2] if n - 1 <= len(T_QUANTILE_99) else NORMAL_QUANTILE_99
+    half = t * sd * math.sqrt(1.0 + 1.0 / n)
+    return math.exp(mean - half), math.exp(mean + half)
+
+
+def reproduced(values: list) -> bool | None:
+    """Whether the last run's value lies within the prediction interval
+    that the runs before it state (prediction_interval), None when they
+    are too few to state one.  The last run is not used to make the
+    interval it is checked against."""
+    interval = prediction_interval(values[:-1])
+    if interval is None:
+        return None
+    return interval[0] <= values[-1] <= interval[1]
 
 
 def run_to_run(runs: list) -> list:
     """[(headline name, unit, [value per run], median, min, max, spread as a
-    share of the median)] over the results of repeated whole runs, in run order."""
+    share of the median, prediction interval for one more run from all of
+    them or None)] over the results of repeated whole runs, in run order."""
     by_name: dict = {}
     for data in runs:
         for h in headlines(data):
@@ -181,5 +228,5 @@ def run_to_run(runs: list) -> list:
     for name, (unit, values) in by_name.items():
         med = statistics.median(values)
         out.append((name, unit, values, med, min(values), max(values),
-                    (max(values) - min(values)) / med if med else None))
+                    (max(values) - min(values)) / med if med else None, prediction_interval(values)))
     return out

@@ -79,8 +79,9 @@ def _spread_text(sp, scale=1e3, unit="ms"):
 NOISE_CAVEAT = ("**Noise.** Every time is a median of repeated runs with its IQR, min–max and n; the raw "
                 "samples are in the JSON. On a shared or virtualised machine, load from other processes moves "
                 "whole runs: the same frame has differed by more than its IQR between runs, so compare numbers "
-                "from one run only, and read the run-to-run table (`python -m bench --runs 3`) before quoting "
-                "a ratio to better than its spread.")
+                "from one run only, and read the run-to-run table (`python -m bench --runs N`, N of 4 or more), "
+                "which states where a further run's headlines fall (a 99% prediction interval from the runs) "
+                "and checks that statement on the last run, before quoting a ratio to better than its spread.")
 
 
 def _moderngl_row(ee, mesh="sphere", lights=1):
@@ -1129,26 +1130,34 @@ def run_to_run_section(base: Path) -> list:
                 by_slug.setdefault(path.stem, []).append(json.loads(path.read_text()))
             except ValueError:
                 continue
+    level = f"{headlines.PREDICTION_LEVEL * 100:.0f}%"
     md = ["## Run-to-run spread", "",
           f"The whole bench run {len(runs)} times (`python -m bench --runs {len(runs)}`, results in "
-          "`runs/<k>/results/`); each headline's value per run, and (max − min) ÷ median. `rerun within` "
-          "asks whether the last run reproduces the headline within the spread the runs before it state "
-          "(their min – max).", ""]
+          "`runs/<k>/results/`): each headline's value per run, their median, min – max and (max − min) ÷ "
+          f"median. `a further run` is the spread these runs state for a rerun: the {level} prediction "
+          "interval of one more run (normal theory on the logarithms of the values, t with n − 1 degrees of "
+          "freedom; bench/headlines.py `prediction_interval`). `last run within` is the check of that "
+          "statement: whether the last run lies within the interval that the runs before it state (the last "
+          f"run is not used to make it; at least {headlines.LEAST_RUNS} runs before it are needed).", ""]
     for slug, datas in by_slug.items():
         rows, inside = [], []
-        for name, unit, values, med, lo, hi, rel in headlines.run_to_run(datas):
+        for name, unit, values, med, lo, hi, rel, interval in headlines.run_to_run(datas):
             fmt = ratio if unit == "×" else (lambda x: f"{f(x)} {unit}")
             again = headlines.reproduced(values)
             if again is not None:
                 inside.append(again)
+            earlier = headlines.prediction_interval(values[:-1])
             rows.append([name, ", ".join(fmt(v) for v in values), fmt(med), f"{fmt(lo)} – {fmt(hi)}",
                          f"{rel * 100:.1f}%" if rel is not None else "–",
+                         "–" if interval is None else f"{fmt(interval[0])} – {fmt(interval[1])}",
+                         "–" if earlier is None else f"{fmt(earlier[0])} – {fmt(earlier[1])}",
                          "–" if again is None else ("yes" if again else "**no**")])
-        md += [f"**{slug}**", "", table(["headline", "per run", "median", "min – max", "spread", "rerun within"],
-                                        rows), ""]
+        md += [f"**{slug}**", "", table(["headline", "per run", "median", "min – max", "spread",
+                                         f"a further run ({level}, all runs)",
+                                         f"runs before the last state ({level})", "last run within"], rows), ""]
         if inside:
-            md += [f"The last run reproduces {sum(inside)} of {len(inside)} headlines within the earlier runs' "
-                   "spread.", ""]
+            md += [f"The last run reproduces {sum(inside)} of {len(inside)} headlines within the interval the "
+                   "runs before it state.", ""]
     return md
 
 

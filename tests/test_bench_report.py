@@ -4,6 +4,9 @@ row per device, PoCL's first, ratios taken against PoCL's kernel, the
 cross-device plot written, the tuning table naming the fastest candidate."""
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pytest
 
 from clshade.target import Target
@@ -97,12 +100,13 @@ def test_tuning_times_every_candidate_on_one_relit_gbuffer(renderer):
     assert record["choice"] in rows
 
 
-def test_run_to_run_asks_whether_the_last_run_lies_within_the_earlier_spread(tmp_path):
+def test_run_to_run_asks_whether_the_last_run_lies_within_the_interval_the_earlier_runs_state(tmp_path):
     headlines = pytest.importorskip("bench.headlines")
-    assert headlines.reproduced([1.0, 2.0]) is None                  # two runs state no spread to test
-    assert headlines.reproduced([1.0, 1.4, 1.2]) is True
-    assert headlines.reproduced([1.0, 1.4, 1.5]) is False
-    kernels = (0.020, 0.024, 0.022, 0.030)                            # the last run is slower than any before
+    assert headlines.reproduced([1.0, 2.0, 1.5]) is None             # two earlier runs state no interval
+    assert headlines.reproduced([1.0, 1.02, 0.98, 1.2]) is True
+    assert headlines.reproduced([1.0, 1.02, 0.98, 1.3]) is False
+    assert headlines.reproduced([1.0, 1.02, 0.98, 0.75]) is False    # below it as well as above
+    kernels = (0.020, 0.0202, 0.0198, 0.030)                         # the last run is far slower than any before
     for k, seconds in enumerate(kernels, 1):
         folder = tmp_path / "runs" / str(k) / "results"
         folder.mkdir(parents=True)
@@ -112,3 +116,35 @@ def test_run_to_run_asks_whether_the_last_run_lies_within_the_earlier_spread(tmp
     row = next(line for line in md.splitlines() if line.startswith("| kernel throughput, 8 lights"))
     assert row.rstrip().endswith("**no** |")
     assert "The last run reproduces 0 of 1 headlines" in md
+
+
+def test_t_quantiles_leave_one_percent_in_the_two_tails():
+    """The table of t quantiles against the t density itself, integrated
+    (Simpson's rule) over [-q, q]: 0.99 for every tabulated df."""
+    headlines = pytest.importorskip("bench.headlines")
+
+    def density(x, df):
+        return math.gamma((df + 1) / 2) / (math.sqrt(df * math.pi) * math.gamma(df / 2)) \
+            * (1 + x * x / df) ** (-(df + 1) / 2)
+    for df, q in enumerate(headlines.T_QUANTILE_99, 1):
+        x = np.linspace(-q, q, 20001)
+        y = density(x, df)
+        h = x[1] - x[0]
+        central = h / 3 * (y[0] + y[-1] + 4 * y[1:-1:2].sum() + 2 * y[2:-1:2].sum())
+        assert abs(central - 0.99) < 2e-5, (df, q, central)
+
+
+@pytest.mark.parametrize("n_runs", [3, 4, 6])
+def test_prediction_interval_holds_one_more_run_as_often_as_it_states(n_runs):
+    """Log-normal run values (a machine that slows whole runs by a factor):
+    one more run falls within the interval of the runs before it in 99% of
+    trials, whatever their scale and spread."""
+    headlines = pytest.importorskip("bench.headlines")
+    rng = np.random.default_rng(20)
+    trials = 20000
+    draws = 37.0 * np.exp(0.15 * rng.standard_normal((trials, n_runs + 1)))
+    inside = sum(headlines.reproduced(list(row)) for row in draws)
+    # binomial standard deviation at p = 0.99: 0.0007
+    assert abs(inside / trials - headlines.PREDICTION_LEVEL) < 0.003
+    assert headlines.prediction_interval([2.0, 2.0, 2.0]) == (2.0, 2.0)
+    assert headlines.prediction_interval([2.0, -1.0, 3.0]) is None    # not a positive quantity
