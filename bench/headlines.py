@@ -119,7 +119,7 @@ def headlines(data) -> list:
 def _stages_phong(data):
     st = _suite(data, "stages")
     if not st:
-        return None, None
+        return None, None, None
     tables = st.get("tables") or [{"rasterizer": "default", "rows": st.get("rows", [])}]
     # the default rasterizer's table: the one every other suite's frames are made with
     default = (st.get("rasterizers") or {}).get("raster_default")

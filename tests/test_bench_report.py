@@ -148,3 +148,17 @@ def test_prediction_interval_holds_one_more_run_as_often_as_it_states(n_runs):
     assert abs(inside / trials - headlines.PREDICTION_LEVEL) < 0.003
     assert headlines.prediction_interval([2.0, 2.0, 2.0]) == (2.0, 2.0)
     assert headlines.prediction_interval([2.0, -1.0, 3.0]) is None    # not a positive quantity
+
+
+def test_consistency_without_a_stages_suite_has_nothing_to_compare():
+    """A run of some suites only (python -m bench --suite endtoend): the
+    Blinn pair needs the stages suite, so only pairs within endtoend remain."""
+    headlines = pytest.importorskip("bench.headlines")
+    frame = {"n": 3, "median": 0.050, "iqr": 0.002, "min": 0.049, "max": 0.052, "samples": [0.049, 0.050, 0.052]}
+    slower = dict(frame, median=0.060)
+    data = {"suites": {"endtoend": {"size": [64, 32], "rows": [
+        {"mesh": "sphere", "triangles": 8, "clshade_phong": frame, "vtk": {"clshade": slower},
+         "moderngl_rows": [{"lights": 1, "clshade": frame}]}]}}}
+    pairs = headlines.consistency(data)
+    assert [label for label, *_ in pairs] == ["Phong (reflect) frame, 64x32, 8-triangle sphere"]
+    assert pairs[0][3] == pytest.approx(0.2) and pairs[0][4] is False

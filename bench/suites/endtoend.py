@@ -26,7 +26,13 @@ peer is skipped and the record says why.
 
 Also the Gouraud vs Phong ratio on the same frame, where pixels far outnumber
 vertices (a 4k-triangle sphere filling most of the frame), with 1 and 8
-lights (Blinn specular, clshade's default).  Whole frames use clshade's default rasterizer (the record names it)."""
+lights (Blinn specular, clshade's default).  Whole frames use clshade's default rasterizer (the record names it).
+
+Repeats: 20 timed frames a side for every headline comparison (VTK, moderngl
+at 1 and 8 lights) and for clshade's frames timed alone; 10 at 64 lights,
+where a moderngl frame takes a second and the ratio's run-to-run spread was
+already about 1%.  Medians of 10 moved the 1-light ratio by 22% between whole
+runs."""
 from __future__ import annotations
 
 import os
@@ -285,6 +291,8 @@ def moderngl_comparison(renderer, scene, width, height, repeats, warmup=2) -> di
 
 
 MODERNGL_LIGHTS = (1, 8, 64)
+HEADLINE_REPEATS = 20       # timed frames a side in the full run
+SLOW_PEER_REPEATS = 10      # at 64 lights (a moderngl frame takes about a second)
 
 
 def _gl_record(notes) -> dict:
@@ -305,7 +313,7 @@ def run(ctx) -> dict:
     if ctx.quick:
         width, height, repeats, sphere_res = 640, 360, 3, (224, 112)
     else:
-        width, height, repeats, sphere_res = 1920, 1080, 10, common.SPHERE_520K
+        width, height, repeats, sphere_res = 1920, 1080, HEADLINE_REPEATS, common.SPHERE_520K
     cases = [("sphere", shapes.sphere(1.0, *sphere_res), "sphere"),
              ("airplane", shapes.bundled("airplane"), "mesh")]
     notes = []
@@ -341,7 +349,8 @@ def run(ctx) -> dict:
             if "error" not in gl_record:
                 lit = common.object_scene(mesh, kind=kind, lights=common.ring_lights(n_lights))
                 try:
-                    result, _ = moderngl_comparison(ctx.renderer, lit, width, height, repeats)
+                    result, _ = moderngl_comparison(ctx.renderer, lit, width, height,
+                                                    min(repeats, SLOW_PEER_REPEATS) if n_lights > 8 else repeats)
                     row["moderngl_rows"].append(result)
                 except Exception as exc:     # a driver failure loses this peer only
                     row["moderngl_rows"].append({"lights": n_lights, "error": f"{type(exc).__name__}: {exc}"})
