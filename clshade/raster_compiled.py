@@ -103,50 +103,52 @@ def _clip_to_edge(e, step, lo, hi):
 
 @numba.njit(inline="always")
 def _outcode(x, y, z, w):
-    """A clip-space vertex's frustum and guard-band outcode (raster._frustum_codes)."""
+    """A clip-space vertex's frustum and guard-band outcode (raster._frustum_codes).
+    Written without branches (each bit from a comparison), so that the
+    loop calling it vectorises."""
     limit = GUARD_BAND * w
-    code = 0
-    if x > w:
-        code |= OUT_RIGHT
-    if x < -w:
-        code |= OUT_LEFT
-    if y > w:
-        code |= OUT_TOP
-    if y < -w:
-        code |= OUT_BOTTOM
-    if z > w:
-        code |= OUT_FAR
-    if z < -w:
-        code |= OUT_NEAR
-    if abs(x) > limit or abs(y) > limit:
-        code |= OUT_GUARD
-    return code
+    return ((x > w) * OUT_RIGHT | (x < -w) * OUT_LEFT | (y > w) * OUT_TOP | (y < -w) * OUT_BOTTOM
+            | (z > w) * OUT_FAR | (z < -w) * OUT_NEAR | ((abs(x) > limit) | (abs(y) > limit)) * OUT_GUARD)
 
 
 @_jit
 def project_window(lo, hi, vertices, projection, width, height, codes, win):
     """Vertices lo..hi-1 of vertices (V, 3) float64 (eye space) to outcodes
-    codes (V,) uint8 and window coordinates win (V, 4) float64 (fixed-point
+    codes (V,) uint8 and window coordinates win (V, 4) float64, both arrays
+    C-contiguous (fixed-point
     X, Y; 1 / w; NDC z), the same operations in the same order
     (raster._clip_space: projection (4, 4) times (x, y, z, 1) in
-    transforms.apply_rows' order; raster._frustum_codes, _project)."""
+    transforms.apply_rows' order; raster._frustum_codes, _project).
+
+    The loop runs over flat views that start at vertex lo, with the
+    projection's entries in locals: its indices then cannot be negative,
+    the rows' strides (3 and 4) are constants and no store can change the
+    matrix, so the compiler vectorises it (about 3x faster than indexing
+    the (V, k) arrays, whose row stride it cannot know)."""
     half_w = 0.5 * width
     half_h = 0.5 * height
     p = projection
-    for v in range(lo, hi):
-        ex = vertices[v, 0]
-        ey = vertices[v, 1]
-        ez = vertices[v, 2]
-        x = ((ex * p[0, 0] + ey * p[0, 1]) + ez * p[0, 2]) + p[0, 3]
-        y = ((ex * p[1, 0] + ey * p[1, 1]) + ez * p[1, 2]) + p[1, 3]
-        z = ((ex * p[2, 0] + ey * p[2, 1]) + ez * p[2, 2]) + p[2, 3]
-        w = ((ex * p[3, 0] + ey * p[3, 1]) + ez * p[3, 2]) + p[3, 3]
-        codes[v] = _outcode(x, y, z, w)
+    p00, p01, p02, p03 = p[0, 0], p[0, 1], p[0, 2], p[0, 3]
+    p10, p11, p12, p13 = p[1, 0], p[1, 1], p[1, 2], p[1, 3]
+    p20, p21, p22, p23 = p[2, 0], p[2, 1], p[2, 2], p[2, 3]
+    p30, p31, p32, p33 = p[3, 0], p[3, 1], p[3, 2], p[3, 3]
+    eye = vertices.reshape(vertices.size)[3 * lo:3 * hi]
+    out_code = codes[lo:hi]
+    out_win = win.reshape(win.size)[4 * lo:4 * hi]
+    for v in range(hi - lo):
+        ex = eye[3 * v]
+        ey = eye[3 * v + 1]
+        ez = eye[3 * v + 2]
+        x = ((ex * p00 + ey * p01) + ez * p02) + p03
+        y = ((ex * p10 + ey * p11) + ez * p12) + p13
+        z = ((ex * p20 + ey * p21) + ez * p22) + p23
+        w = ((ex * p30 + ey * p31) + ez * p32) + p33
+        out_code[v] = _outcode(x, y, z, w)
         inv_w = 1.0 / w
-        win[v, 0] = np.rint((x * inv_w + 1.0) * half_w * SUBPIXEL)
-        win[v, 1] = np.rint((1.0 - y * inv_w) * half_h * SUBPIXEL)
-        win[v, 2] = inv_w
-        win[v, 3] = z * inv_w
+        out_win[4 * v] = np.rint((x * inv_w + 1.0) * half_w * SUBPIXEL)
+        out_win[4 * v + 1] = np.rint((1.0 - y * inv_w) * half_h * SUBPIXEL)
+        out_win[4 * v + 2] = inv_w
+        out_win[4 * v + 3] = z * inv_w
 
 
 @_jit
