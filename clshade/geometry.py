@@ -75,8 +75,38 @@ def _dot3(rows: np.ndarray, vector: np.ndarray) -> np.ndarray:
     return transforms.apply_rows(np.asarray(vector, dtype=np.float64)[None, :], rows, 1, affine=False)[:, 0]
 
 
+def _near_limit(camera) -> float:
+    """The eye-space z beyond which (towards the viewer) a vertex keeps
+    hidden_back_faces from proving anything: just short of the near plane."""
+    return -camera.near * (1 + 1e-6)
+
+
+def _eye_positions(model_view: np.ndarray, vertices: np.ndarray, out: np.ndarray, out_float32, near_limit: float,
+                   name: str) -> tuple:
+    """(eye-space vertices (N, 3) float64 in out, whether any has z above
+    near_limit): transforms.apply_rows(model_view, vertices, 3, affine=True)
+    with its float32 rows in out_float32 ((N, 3) float32, or None), checked
+    as validate.bounded_coordinates checks them (ValidationError naming
+    `name`).  Compiled, the checks count in the transform's own pass
+    (rows_compiled.eye_points) instead of reading the rows twice more."""
+    compiled = rows_compiled.for_rows(vertices.shape[0])
+    if compiled is None or not out.flags.c_contiguous or out.dtype != np.float64:
+        verts = transforms.apply_rows(model_view, vertices, 3, True, out=out, out_float32=out_float32)
+        v.bounded_coordinates(name, verts)
+        return verts, bool(verts.shape[0]) and verts[:, 2].max() > near_limit
+    p = np.ascontiguousarray(vertices, dtype=np.float64)
+    rounded = out_float32 is not None
+    outside, beyond = compiled.eye_points(np.ascontiguousarray(model_view, np.float64), p.reshape(-1),
+                                          out.reshape(-1),
+                                          (out_float32 if rounded else rows_compiled.NO_ROWS32).reshape(-1),
+                                          rounded, v.MAX_COORDINATE, near_limit)
+    if outside:
+        v.bounded_coordinates(name, out)             # raises, with the largest magnitude in its message
+    return out, beyond > 0
+
+
 def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, camera,
-                      arrays=None) -> np.ndarray | None:
+                      arrays=None, reaches_near: bool | None = None) -> np.ndarray | None:
     """(F,) bool: the faces of one object that cannot be seen, or None when
     that cannot be proven.
 
@@ -91,9 +121,14 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
 
     eye_vertices: (N, 3) float64 the mesh's vertices in eye space; model_view:
     (4, 4) the object's model-view matrix; arrays: an ArrayPool for the
-    result, or None."""
+    result, or None; reaches_near: whether some eye-space vertex has z above
+    _near_limit(camera), when the caller knows (None: found here)."""
     planes = mesh.outward_planes
-    if planes is None or eye_vertices[:, 2].max() > -camera.near * (1 + 1e-6):
+    if planes is None:
+        return None
+    if reaches_near is None:
+        reaches_near = eye_vertices[:, 2].max() > _near_limit(camera)
+    if reaches_near:
         return None
     normal, offset, size = planes
     # The viewpoint in model space (normals transform by the inverse
@@ -154,20 +189,20 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, float32_row
         n = obj.mesh.n_vertices
         if rounded:
             float32 = (rows3(n, np.float32), rows3(n, np.float32))
-        verts = transforms.apply_rows(mv, obj.mesh.vertices, 3, True, out=rows3(n),
-                                      out_float32=float32[0] if rounded else None)
-        v.bounded_coordinates(f"objects[{index}] (eye-space vertices)", verts)
-        eye_normals = transforms.apply_rows(nm, obj.mesh.vertex_normals, 3, False, out=rows3(n))
+        verts, reaches_near = _eye_positions(mv, obj.mesh.vertices, rows3(n), float32[0] if rounded else None,
+                                             _near_limit(scene.camera), f"objects[{index}] (eye-space vertices)")
         parts.append((
             verts,
-            normals.unit_rows(eye_normals, out=eye_normals, out_float32=float32[1] if rounded else None),
+            normals.transform_unit_rows(nm, obj.mesh.vertex_normals, out=rows3(n),
+                                        out_float32=float32[1] if rounded else None),
             obj.mesh.faces + offset if offset else obj.mesh.faces,
             _object_ids(obj.mesh.n_faces, index),
             _object_ids(n, index),
         ))
         sources.append((obj.mesh.face_normals, nm))
         centroid_sources.append((obj.mesh.face_centroids, mv))
-        hidden.append(hidden_back_faces(obj.mesh, verts, mv, scene.camera, arrays) if cull_hidden else None)
+        hidden.append(hidden_back_faces(obj.mesh, verts, mv, scene.camera, arrays, reaches_near)
+                      if cull_hidden else None)
         offset += obj.mesh.n_vertices
     # one object (the common case): its arrays as they are, no copies
     cat = [column[0] if len(column) == 1 else np.concatenate(column) for column in zip(*parts)]

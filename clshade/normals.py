@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import rows_compiled
+from . import rows_compiled, transforms
 
 _CHUNK = 1 << 18        # faces per batch of the vectorised Newell sums
 _UNIT_CHUNK = 8192      # rows per batch of unit_rows
@@ -66,14 +66,44 @@ def unit_rows(v: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None,
         out = np.empty(v.shape)
     left = np.empty(v.shape[0], bool)
     rounded = out_float32 is not None
-    if compiled.unit_rows(v, out, float(eps), left, out_float32 if rounded else rows_compiled.NO_ROWS32, rounded):
-        # rows whose squares would overflow or underflow: the numpy code's scaling (rare)
-        rows = np.empty((int(left.sum()), 3))
-        _unit_rows_into(v[left], rows, eps)
-        out[left] = rows
-        if rounded:
-            out_float32[left] = rows
+    flat32 = (out_float32 if rounded else rows_compiled.NO_ROWS32).reshape(-1)
+    if compiled.unit_rows(v.reshape(-1), out.reshape(-1), float(eps), left, flat32, rounded):
+        _unit_rows_left(out, left, eps, out_float32)
     return out
+
+
+def transform_unit_rows(m: np.ndarray, vectors: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None,
+                        out_float32: np.ndarray | None = None) -> np.ndarray:
+    """unit_rows(transforms.apply_linear(m, vectors), eps): vectors (N, 3)
+    float64 times the (3, 3) block of m, scaled to unit length, (N, 3)
+    float64; bit for bit that composition.  Compiled as one pass where numba
+    is available (the products are not written out and read back).  out,
+    out_float32: as unit_rows (out must not be vectors)."""
+    vectors = np.asarray(vectors, dtype=np.float64)
+    compiled = rows_compiled.for_rows(vectors.shape[0] if vectors.ndim else 0)
+    if compiled is None or vectors.ndim != 2 or vectors.shape[1] != 3 or (out is not None and out is vectors):
+        return unit_rows(transforms.apply_rows(m, vectors, 3, affine=False), eps, out=out, out_float32=out_float32)
+    vectors = np.ascontiguousarray(vectors)
+    if out is None:
+        out = np.empty(vectors.shape)
+    left = np.empty(vectors.shape[0], bool)
+    rounded = out_float32 is not None
+    flat32 = (out_float32 if rounded else rows_compiled.NO_ROWS32).reshape(-1)
+    if compiled.transform_unit_rows(np.ascontiguousarray(m, np.float64), vectors.reshape(-1), out.reshape(-1),
+                                    float(eps), left, flat32, rounded):
+        _unit_rows_left(out, left, eps, out_float32)
+    return out
+
+
+def _unit_rows_left(out: np.ndarray, left: np.ndarray, eps: float, out_float32) -> None:
+    """The rows a compiled pass left (left (N,) bool; their unscaled values
+    in out (N, 3)): the numpy code's scaling, rare (squares that would
+    overflow or underflow)."""
+    rows = np.empty((int(left.sum()), 3))
+    _unit_rows_into(out[left], rows, eps)
+    out[left] = rows
+    if out_float32 is not None:
+        out_float32[left] = rows
 
 
 def unit_rows_numpy(v: np.ndarray, eps: float = 0.0) -> np.ndarray:

@@ -87,29 +87,94 @@ def _build():
     @jit
     def unit_rows(c, o, eps, left, o32, rounded):
         # rows whose squares stay in range, as normals._unit_rows_into; the others
-        # (lengths outside (1e-150, 1e150)) are marked in left, untouched, for the
-        # numpy code; returns how many.  o may be c itself (each row is read first).
-        # rounded: o32 (N, 3) float32 gets the rows written rounded to float32 too.
+        # (lengths outside (1e-150, 1e150)) are marked in left and written back as they
+        # were (o may be c itself: the numpy code then reads them from there), for the
+        # numpy code, which also overwrites their float32 rows; returns how many.
+        # c, o (3N,) float64 and o32 (3N,) float32 are the (N, 3) rows' flat views:
+        # with the row stride known to be 3, and without branches (every row divided,
+        # the result selected), LLVM vectorises the loop; a zero or out-of-range length
+        # divides to inf or NaN, which the selects drop.  rounded: o32 gets the rows
+        # rounded to float32 too.
         count = 0
-        for i in range(c.shape[0]):
-            x, y, z = c[i, 0], c[i, 1], c[i, 2]
+        for i in range(left.shape[0]):
+            x, y, z = c[3 * i], c[3 * i + 1], c[3 * i + 2]
             length = np.sqrt(x * x + y * y + z * z)
-            plain = length > 1e-150 and length < 1e150
+            plain = (length > 1e-150) & (length < 1e150)
+            keep = length > eps
+            a = (x / length if keep else 0.0) if plain else x
+            b = (y / length if keep else 0.0) if plain else y
+            d = (z / length if keep else 0.0) if plain else z
             left[i] = not plain
-            if not plain:
-                count += 1
-                continue
-            if length > eps:
-                a, b, d = x / length, y / length, z / length
-            else:
-                a, b, d = 0.0, 0.0, 0.0
-            o[i, 0] = a
-            o[i, 1] = b
-            o[i, 2] = d
+            count += not plain
+            o[3 * i] = a
+            o[3 * i + 1] = b
+            o[3 * i + 2] = d
             if rounded:
-                o32[i, 0] = a
-                o32[i, 1] = b
-                o32[i, 2] = d
+                o32[3 * i] = a
+                o32[3 * i + 1] = b
+                o32[3 * i + 2] = d
+        return count
+
+    @jit
+    def eye_points(m, p, out, out32, rounded, limit, z_limit):
+        # apply_rows(m, p, 3, affine=True) on the flat (3N,) views of (N, 3) rows p and
+        # out (and out32, rounded to float32, when rounded), counting in the same pass
+        # the rows with a coordinate not within +-limit (NaN included) and the rows
+        # whose z exceeds z_limit: what the eye-space pass checks next, without
+        # reading the rows again.  Counts are integer sums, which LLVM vectorises.
+        m00, m01, m02, m03 = m[0, 0], m[0, 1], m[0, 2], m[0, 3]
+        m10, m11, m12, m13 = m[1, 0], m[1, 1], m[1, 2], m[1, 3]
+        m20, m21, m22, m23 = m[2, 0], m[2, 1], m[2, 2], m[2, 3]
+        outside = 0
+        beyond = 0
+        for i in range(p.shape[0] // 3):
+            x, y, z = p[3 * i], p[3 * i + 1], p[3 * i + 2]
+            a = ((x * m00 + y * m01) + z * m02) + m03
+            b = ((x * m10 + y * m11) + z * m12) + m13
+            c = ((x * m20 + y * m21) + z * m22) + m23
+            out[3 * i] = a
+            out[3 * i + 1] = b
+            out[3 * i + 2] = c
+            if rounded:
+                out32[3 * i] = a
+                out32[3 * i + 1] = b
+                out32[3 * i + 2] = c
+            outside += not ((abs(a) <= limit) & (abs(b) <= limit) & (abs(c) <= limit))
+            beyond += c > z_limit
+        return outside, beyond
+
+    @jit
+    def transform_unit_rows(m, p, o, eps, left, o32, rounded):
+        # unit_rows of apply_rows(m, p, 3, affine=False) in one pass: each row of p
+        # (3N,) float64 (flat (N, 3) rows) times the (3, 3) block of m, in
+        # transforms.apply_rows' order, then scaled as unit_rows scales it, into o (3N,)
+        # (not p: a separate output lets LLVM vectorise without an overlap check).  Rows
+        # whose length is out of range get the product itself and a mark in left, for
+        # the numpy code; returns how many.
+        m00, m01, m02 = m[0, 0], m[0, 1], m[0, 2]
+        m10, m11, m12 = m[1, 0], m[1, 1], m[1, 2]
+        m20, m21, m22 = m[2, 0], m[2, 1], m[2, 2]
+        count = 0
+        for i in range(left.shape[0]):
+            u, v, w = p[3 * i], p[3 * i + 1], p[3 * i + 2]
+            x = (u * m00 + v * m01) + w * m02
+            y = (u * m10 + v * m11) + w * m12
+            z = (u * m20 + v * m21) + w * m22
+            length = np.sqrt(x * x + y * y + z * z)
+            plain = (length > 1e-150) & (length < 1e150)
+            keep = length > eps
+            a = (x / length if keep else 0.0) if plain else x
+            b = (y / length if keep else 0.0) if plain else y
+            d = (z / length if keep else 0.0) if plain else z
+            left[i] = not plain
+            count += not plain
+            o[3 * i] = a
+            o[3 * i + 1] = b
+            o[3 * i + 2] = d
+            if rounded:
+                o32[3 * i] = a
+                o32[3 * i + 1] = b
+                o32[3 * i + 2] = d
         return count
 
     @jit
@@ -145,19 +210,24 @@ def _build():
     # compile (or load from numba's cache) now, for the signatures frames use
     f64 = np.float64
     apply_rows(np.eye(4), np.zeros((1, 3), f64), np.empty((1, 3), f64), 3, True, NO_ROWS32, False)
-    unit_rows(np.ones((1, 3), f64), np.empty((1, 3), f64), 0.0, np.empty(1, np.bool_), NO_ROWS32, False)
+    unit_rows(np.ones(3, f64), np.empty(3, f64), 0.0, np.empty(1, np.bool_), NO_ROWS32.reshape(-1), False)
+    eye_points(np.eye(4), np.zeros(3, f64), np.empty(3, f64), NO_ROWS32.reshape(-1), False, 1.0, 0.0)
+    transform_unit_rows(np.eye(3), np.ones(3, f64), np.empty(3, f64), 0.0, np.empty(1, np.bool_), NO_ROWS32.reshape(-1),
+                        False)
     turned_away(np.ones((1, 3), f64), np.ones(1, f64), np.ones(1, f64), np.zeros(3, f64), 1.0, True,
                 np.empty(1, np.bool_))
     within(np.zeros((1, 3), f64), 1.0)
     for real in (np.float32, np.float64):
         to_planes(np.zeros((1, 3), f64), np.empty((3, 1), real))
-    return Kernels(apply_rows, unit_rows, turned_away, to_planes, within)
+    return Kernels(apply_rows, eye_points, unit_rows, transform_unit_rows, turned_away, to_planes, within)
 
 
 class Kernels(NamedTuple):
     """The compiled passes (signatures as in _build)."""
     apply_rows: object
+    eye_points: object
     unit_rows: object
+    transform_unit_rows: object
     turned_away: object
     to_planes: object
     within: object

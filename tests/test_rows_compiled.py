@@ -140,3 +140,57 @@ def test_numpy_fallback_fills_the_float32_rows_too(monkeypatch):
         got32 = np.full((50, 3), np.nan, np.float32)
         _same(made(got32), rows32)
         assert np.array_equal(got32, rows32.astype(np.float32))
+
+
+def _transformed_then_unit(m, v, eps=0.0):
+    """The composition transform_unit_rows fuses, all in numpy."""
+    return normals.unit_rows_numpy(transforms.apply_rows_numpy(m, v, 3, False), eps)
+
+
+@settings(max_examples=60, deadline=None)
+@given(m=hnp.arrays(np.float64, (3, 3), elements=moderate),
+       v=hnp.arrays(np.float64, st.tuples(st.integers(0, 30), st.just(3)), elements=moderate),
+       eps=st.sampled_from([0.0, 1e-12, 0.5]))
+def test_transform_unit_rows_is_the_transform_then_unit_rows_bit_for_bit(m, v, eps):
+    rows32 = np.full(v.shape, np.nan, np.float32)
+    got = normals.transform_unit_rows(m, v, eps, out_float32=rows32)
+    _same(got, _transformed_then_unit(m, v, eps))
+    assert np.array_equal(rows32.view(np.uint32), got.astype(np.float32).view(np.uint32))
+
+
+def test_transform_unit_rows_extremes_and_fallback(monkeypatch):
+    """Products whose squares overflow or underflow (scaled by the numpy
+    code), exactly zero products; and the numpy fallback's result."""
+    v = np.array([[0.0, 0.0, 0.0], [1e150, 1e150, 0.0], [1e-150, 0.0, -1e-150], [3.0, 4.0, 0.0],
+                  [1e-7, 0.0, 0.0], [1.0, 2.0, 3.0]])
+    m = np.array([[1e10, 0.0, 0.0], [0.0, 1e10, 0.0], [0.0, 0.0, -1e10]])        # products of 1e160, 1e-140
+    for matrix in (m, 1.0 / m.clip(1e-300) * (m != 0), np.eye(3)):
+        rows32 = np.full(v.shape, np.nan, np.float32)
+        got = normals.transform_unit_rows(matrix, v, out_float32=rows32)
+        _same(got, _transformed_then_unit(matrix, v))
+        assert np.array_equal(rows32, got.astype(np.float32))
+    assert not got[0].any() and np.allclose(np.linalg.norm(got[1:], axis=1), 1.0)
+    monkeypatch.setitem(rows_compiled._STATE, "kernels", None)       # as after a failed compile
+    _same(normals.transform_unit_rows(m, v), _transformed_then_unit(m, v))
+
+
+@settings(max_examples=40, deadline=None)
+@given(m=hnp.arrays(np.float64, (4, 4), elements=moderate),
+       p=hnp.arrays(np.float64, st.tuples(st.integers(0, 30), st.just(3)), elements=finite),
+       limit=st.sampled_from([1.0, 1e6, 1e18]), z_limit=st.floats(-5, 5))
+def test_eye_points_counts_what_the_checks_after_the_transform_find(m, p, limit, z_limit):
+    """rows_compiled.eye_points: apply_rows' rows and float32 rows, the
+    number of rows with a coordinate outside +-limit or NaN (as
+    validate.bounded_coordinates finds them), and of rows with z > z_limit."""
+    kernels = rows_compiled.kernels()
+    out = np.empty(p.shape)
+    rows32 = np.full(p.shape, np.nan, np.float32)
+    with np.errstate(all="ignore"):          # finite inputs whose products overflow: inf rows, counted as outside
+        want = transforms.apply_rows_numpy(m, p, 3, True)
+        want32 = want.astype(np.float32)
+    outside, beyond = kernels.eye_points(m, np.ascontiguousarray(p).reshape(-1), out.reshape(-1),
+                                         rows32.reshape(-1), True, limit, z_limit)
+    _same(out, want)
+    assert np.array_equal(rows32.view(np.uint32), want32.view(np.uint32))
+    assert outside == int(np.count_nonzero(~(np.abs(want) <= limit).all(axis=1)))
+    assert beyond == int(np.count_nonzero(want[:, 2] > z_limit))
