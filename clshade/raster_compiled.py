@@ -57,7 +57,8 @@ from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_N
                      OUT_VOLUME, SUBPIXEL)
 
 BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
-SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions)
+SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions);
+                        # at most 255 (scan_bands packs columns into 8 bits)
 # bytes of scratch buffers kept between frames (_ScratchPool): enough for a 2M-triangle mesh's
 SCRATCH_KEEP = 320 << 20
 
@@ -321,6 +322,9 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
     least the band's triangle count: the triangle of each slot."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
+    # the narrow path's covered pixels of one triangle (at most band_rows rows of small_box
+    # columns): local row << 16 | its row's first covered column << 8 | column
+    cand_at = np.empty(band_rows * small_box, np.int64)
     for band in range(start, n_bands, stride):
         gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
@@ -380,38 +384,48 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
             ws2 = w2 / area
             slot_tri[slot] = t
             if bw <= small_box:
-                # Narrow boxes: every pixel's edge functions, exactly (integers below 2**53,
-                # stepped along the row by adding sx_i).  A pixel is covered iff E_i >= 0 for
-                # all i, which is the span raster._spans makes (the depth along it still
-                # starts at its first pixel, as there).
+                # Narrow boxes, in two passes.  First every pixel of the box is tested without
+                # branches (covered iff E_i >= 0 for all i: integers below 2**53, stepped along
+                # the row by adding sx_i, exact), and the covered ones are appended to a short
+                # list (each store is made, the count advances only when covered), with their
+                # row's first covered column: a row's covered columns are contiguous, the span
+                # raster._spans makes, whose depth starts at its first pixel.  Then only the
+                # covered pixels take the depth test.  Whether a pixel is covered is
+                # unpredictable: as a branch per pixel it cost a mispredicted jump or two a row.
+                n_cand = 0
                 for row in range(row_a, row_b + 1):
                     row_f = float(row)
                     m0 = e0 + sy0 * row_f
                     m1 = e1 + sy1 * row_f
                     m2 = e2 + sy2 * row_f
-                    base = (y0 + row - gy0) * width + x0
                     first = -1
-                    z_first = 0.0
                     for c in range(bw):
-                        if min(min(m0, m1), m2) >= 0:
-                            if first < 0:
-                                first = c
-                                z_first = (z0 + zy * row_f) + zx * float(c)
-                            zc = z_first + zx * float(c - first)
-                            if zc >= -1.0 and zc <= 1.0:
-                                dz = np.float32((zc + 1.0) * 0.5)
-                                k = base + c
-                                if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
-                                    best_depth[k] = dz
-                                    best_face[k] = face
-                                    best_slot[k] = slot
-                                    if want_bary:
-                                        best_q[0, k] = (m0 + bias0) * ws0
-                                        best_q[1, k] = (m1 + bias1) * ws1
-                                        best_q[2, k] = (m2 + bias2) * ws2
+                        covered = min(min(m0, m1), m2) >= 0
+                        first = c if (covered and first < 0) else first
+                        cand_at[n_cand] = (row << 16) | (first << 8) | c
+                        n_cand += covered
                         m0 += sx0
                         m1 += sx1
                         m2 += sx2
+                for i in range(n_cand):
+                    at = cand_at[i]
+                    row = at >> 16
+                    first = (at >> 8) & 255
+                    c = at & 255
+                    row_f = float(row)
+                    zc = ((z0 + zy * row_f) + zx * float(first)) + zx * float(c - first)
+                    if zc >= -1.0 and zc <= 1.0:
+                        dz = np.float32((zc + 1.0) * 0.5)
+                        k = (y0 + row - gy0) * width + x0 + c
+                        if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
+                            best_depth[k] = dz
+                            best_face[k] = face
+                            best_slot[k] = slot
+                            if want_bary:
+                                c_f = float(c)
+                                best_q[0, k] = (((e0 + sy0 * row_f) + bias0) + sx0 * c_f) * ws0
+                                best_q[1, k] = (((e1 + sy1 * row_f) + bias1) + sx1 * c_f) * ws1
+                                best_q[2, k] = (((e2 + sy2 * row_f) + bias2) + sx2 * c_f) * ws2
                 continue
             last_col = bw - 1.0
             for row in range(row_a, row_b + 1):
