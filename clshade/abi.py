@@ -199,8 +199,7 @@ KERNELS = {
     "shade_barycentrics": (_scalar("n_pixels", I32), _in("face_id", I32),
                            _in("bary"),                 # 3 planes of n_pixels
                            _in("faces", I32),           # n_faces * 3 vertex ids
-                           _in("vertex_position"),      # n_vertices * 3, eye space
-                           _in("vertex_normal"),        # n_vertices * 3, eye space
+                           _in("vertex_records"),       # n_vertices * 8: eye-space position, normal, 0, 0
                            _in("material", I32),
                            *BACKGROUND, *LIGHTING,
                            _scalar("image_width", I32), _scalar("tiles_x", I32),

@@ -35,9 +35,10 @@ class SceneGeometry:
     face_centroid_sources: tuple = ()
     # (F,) bool: back faces that cannot be seen (hidden_back_faces), or None
     hidden_faces: np.ndarray | None = None
-    # (positions, normals) (V, 3) float32: vertices and vertex_normals rounded to
-    # float32, made in the passes that made them (for the float kernels), or None
-    float32_rows: tuple | None = None
+    # (V, rows_compiled.RECORD_WIDTH) float32 vertex records: vertices (columns
+    # 0..2) and vertex_normals (3..5) rounded to float32, then two zeros, made in the
+    # passes that made them (what the float lighting kernels read), or None
+    vertex_records: np.ndarray | None = None
 
     @cached_property
     def face_normals(self) -> np.ndarray:
@@ -81,24 +82,28 @@ def _near_limit(camera) -> float:
     return -camera.near * (1 + 1e-6)
 
 
-def _eye_positions(model_view: np.ndarray, vertices: np.ndarray, out: np.ndarray, out_float32, near_limit: float,
+def _eye_positions(model_view: np.ndarray, vertices: np.ndarray, out: np.ndarray, records, near_limit: float,
                    name: str) -> tuple:
     """(eye-space vertices (N, 3) float64 in out, whether any has z above
-    near_limit): transforms.apply_rows(model_view, vertices, 3, affine=True)
-    with its float32 rows in out_float32 ((N, 3) float32, or None), checked
-    as validate.bounded_coordinates checks them (ValidationError naming
-    `name`).  Compiled, the checks count in the transform's own pass
-    (rows_compiled.eye_points) instead of reading the rows twice more."""
+    near_limit): transforms.apply_rows(model_view, vertices, 3, affine=True),
+    checked as validate.bounded_coordinates checks them (ValidationError
+    naming `name`).  records: (N, rows_compiled.RECORD_WIDTH) float32 vertex
+    records that get the rows rounded to float32 in their position columns
+    and zeros in their last two, or None.  Compiled, the checks count in the
+    transform's own pass (rows_compiled.eye_points) instead of reading the
+    rows twice more."""
     compiled = rows_compiled.for_rows(vertices.shape[0])
     if compiled is None or not out.flags.c_contiguous or out.dtype != np.float64:
-        verts = transforms.apply_rows(model_view, vertices, 3, True, out=out, out_float32=out_float32)
+        verts = transforms.apply_rows(model_view, vertices, 3, True, out=out)
         v.bounded_coordinates(name, verts)
+        if records is not None:
+            records[:, rows_compiled.POSITION_COLUMN:rows_compiled.POSITION_COLUMN + 3] = verts
+            records[:, 6:] = 0.0
         return verts, bool(verts.shape[0]) and verts[:, 2].max() > near_limit
     p = np.ascontiguousarray(vertices, dtype=np.float64)
-    rounded = out_float32 is not None
+    rounded = records is not None
     outside, beyond = compiled.eye_points(np.ascontiguousarray(model_view, np.float64), p.reshape(-1),
-                                          out.reshape(-1),
-                                          (out_float32 if rounded else rows_compiled.NO_ROWS32).reshape(-1),
+                                          out.reshape(-1), records.reshape(-1) if rounded else rows_compiled.NO_RECORDS,
                                           rounded, v.MAX_COORDINATE, near_limit)
     if outside:
         v.bounded_coordinates(name, out)             # raises, with the largest magnitude in its message
@@ -164,15 +169,15 @@ def _object_ids(n: int, index: int) -> np.ndarray:
     return ids
 
 
-def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, float32_rows: bool = False) -> SceneGeometry:
+def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_records: bool = False) -> SceneGeometry:
     """Transform every object of scene into eye space (positions by model-view,
     normals by its inverse-transpose) and concatenate them.  cull_hidden:
     mark the back faces that cannot be seen (hidden_back_faces).  arrays:
     an ArrayPool (clshade.arrays) the per-vertex arrays come from, so that a
     frame reuses the memory of a finished one, or None (new arrays).
-    float32_rows: also make SceneGeometry.float32_rows (one-object scenes; in
-    the same passes, where rounding the rows later would read them again
-    after the raster has pushed them out of the cache)."""
+    vertex_records: also make SceneGeometry.vertex_records (one-object
+    scenes; in the same passes, where rounding the rows later would read them
+    again after the raster has pushed them out of the cache)."""
     view = scene.camera.view
     parts, sources, centroid_sources, hidden = [], [], [], []
     offset = 0
@@ -180,21 +185,21 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, float32_row
     def rows3(n, dtype=np.float64):
         return np.empty((n, 3), dtype) if arrays is None or len(scene.objects) > 1 else arrays.empty((n, 3), dtype)
 
-    rounded = float32_rows and len(scene.objects) == 1
-    float32 = None
+    rounded = vertex_records and len(scene.objects) == 1
+    records = None
 
     for index, obj in enumerate(scene.objects):
         mv = view @ obj.model
         nm = transforms.normal_matrix(mv)
         n = obj.mesh.n_vertices
         if rounded:
-            float32 = (rows3(n, np.float32), rows3(n, np.float32))
-        verts, reaches_near = _eye_positions(mv, obj.mesh.vertices, rows3(n), float32[0] if rounded else None,
-                                             _near_limit(scene.camera), f"objects[{index}] (eye-space vertices)")
+            records = arrays.empty((n, rows_compiled.RECORD_WIDTH), np.float32) if arrays is not None else \
+                np.empty((n, rows_compiled.RECORD_WIDTH), np.float32)
+        verts, reaches_near = _eye_positions(mv, obj.mesh.vertices, rows3(n), records, _near_limit(scene.camera),
+                                             f"objects[{index}] (eye-space vertices)")
         parts.append((
             verts,
-            normals.transform_unit_rows(nm, obj.mesh.vertex_normals, out=rows3(n),
-                                        out_float32=float32[1] if rounded else None),
+            normals.transform_unit_rows(nm, obj.mesh.vertex_normals, out=rows3(n), records=records),
             obj.mesh.faces + offset if offset else obj.mesh.faces,
             _object_ids(obj.mesh.n_faces, index),
             _object_ids(n, index),
@@ -214,4 +219,4 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, float32_row
         vertices=cat[0], vertex_normals=cat[1], faces=cat[2].astype(np.int32, copy=False),
         face_material=cat[3], vertex_material=cat[4],
         materials=tuple(o.material for o in scene.objects), face_normal_sources=tuple(sources),
-        face_centroid_sources=tuple(centroid_sources), hidden_faces=hidden_faces, float32_rows=float32)
+        face_centroid_sources=tuple(centroid_sources), hidden_faces=hidden_faces, vertex_records=records)

@@ -73,25 +73,31 @@ def unit_rows(v: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None,
 
 
 def transform_unit_rows(m: np.ndarray, vectors: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None,
-                        out_float32: np.ndarray | None = None) -> np.ndarray:
+                        records: np.ndarray | None = None, column: int = rows_compiled.NORMAL_COLUMN) -> np.ndarray:
     """unit_rows(transforms.apply_linear(m, vectors), eps): vectors (N, 3)
     float64 times the (3, 3) block of m, scaled to unit length, (N, 3)
     float64; bit for bit that composition.  Compiled as one pass where numba
-    is available (the products are not written out and read back).  out,
-    out_float32: as unit_rows (out must not be vectors)."""
+    is available (the products are not written out and read back).  out: as
+    unit_rows (not vectors itself).  records: an (N, rows_compiled.RECORD_WIDTH)
+    C-contiguous float32 array whose columns column..column+2 also get the
+    result rounded to float32 (vertex records, SceneGeometry.vertex_records),
+    or None."""
     vectors = np.asarray(vectors, dtype=np.float64)
     compiled = rows_compiled.for_rows(vectors.shape[0] if vectors.ndim else 0)
     if compiled is None or vectors.ndim != 2 or vectors.shape[1] != 3 or (out is not None and out is vectors):
-        return unit_rows(transforms.apply_rows(m, vectors, 3, affine=False), eps, out=out, out_float32=out_float32)
+        result = unit_rows(transforms.apply_rows(m, vectors, 3, affine=False), eps, out=out)
+        if records is not None:
+            records[:, column:column + 3] = result
+        return result
     vectors = np.ascontiguousarray(vectors)
     if out is None:
         out = np.empty(vectors.shape)
     left = np.empty(vectors.shape[0], bool)
-    rounded = out_float32 is not None
-    flat32 = (out_float32 if rounded else rows_compiled.NO_ROWS32).reshape(-1)
+    rounded = records is not None
+    flat = records.reshape(-1) if rounded else rows_compiled.NO_RECORDS
     if compiled.transform_unit_rows(np.ascontiguousarray(m, np.float64), vectors.reshape(-1), out.reshape(-1),
-                                    float(eps), left, flat32, rounded):
-        _unit_rows_left(out, left, eps, out_float32)
+                                    float(eps), left, flat, column, rounded):
+        _unit_rows_left(out, left, eps, None if records is None else records[:, column:column + 3])
     return out
 
 

@@ -491,7 +491,7 @@ class Renderer:
         geometry = None
         if job.gbuffer is None or mode.shades_geometry or job.settings.outline is not None:
             geometry = eye_space_geometry(scene, cull_hidden=self.skip_hidden_faces, arrays=self.memory.host,
-                                          float32_rows=mode.reads_float32_rows(job))
+                                          vertex_records=mode.reads_vertex_records(job))
         if job.gbuffer is not None:
             return geometry, job.gbuffer
         needs = mode.raster_needs(job)

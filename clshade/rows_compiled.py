@@ -29,6 +29,17 @@ MIN_ROWS = 32768
 #: (rounded=False): the compiled signature takes an array either way.
 NO_ROWS32 = np.empty((1, 3), np.float32)
 
+#: Floats per vertex record (clshade.geometry.SceneGeometry.vertex_records):
+#: eye-space position x y z, normal x y z, two zeros: one aligned 32-byte load
+#: per corner in the lighting kernel (kernels/shade_pixels.cl).  The compiled
+#: passes below write it with this stride.
+RECORD_WIDTH = 8
+POSITION_COLUMN = 0
+NORMAL_COLUMN = 3
+
+#: The flat records of eye_points and transform_unit_rows when none are made.
+NO_RECORDS = np.empty(RECORD_WIDTH, np.float32)
+
 _LOCK = threading.Lock()
 _STATE: dict = {}
 
@@ -116,12 +127,14 @@ def _build():
         return count
 
     @jit
-    def eye_points(m, p, out, out32, rounded, limit, z_limit):
+    def eye_points(m, p, out, rec, rounded, limit, z_limit):
         # apply_rows(m, p, 3, affine=True) on the flat (3N,) views of (N, 3) rows p and
-        # out (and out32, rounded to float32, when rounded), counting in the same pass
-        # the rows with a coordinate not within +-limit (NaN included) and the rows
-        # whose z exceeds z_limit: what the eye-space pass checks next, without
-        # reading the rows again.  Counts are integer sums, which LLVM vectorises.
+        # out, counting in the same pass the rows with a coordinate not within +-limit
+        # (NaN included) and the rows whose z exceeds z_limit: what the eye-space pass
+        # checks next, without reading the rows again.  Counts are integer sums, which
+        # LLVM vectorises.  rounded: rec, the flat view of (N, RECORD_WIDTH) float32
+        # vertex records, gets the rows rounded to float32 in its columns 0..2 and
+        # zeros in its last two.
         m00, m01, m02, m03 = m[0, 0], m[0, 1], m[0, 2], m[0, 3]
         m10, m11, m12, m13 = m[1, 0], m[1, 1], m[1, 2], m[1, 3]
         m20, m21, m22, m23 = m[2, 0], m[2, 1], m[2, 2], m[2, 3]
@@ -136,21 +149,26 @@ def _build():
             out[3 * i + 1] = b
             out[3 * i + 2] = c
             if rounded:
-                out32[3 * i] = a
-                out32[3 * i + 1] = b
-                out32[3 * i + 2] = c
+                r = RECORD_WIDTH * i + POSITION_COLUMN
+                rec[r] = a
+                rec[r + 1] = b
+                rec[r + 2] = c
+                rec[RECORD_WIDTH * i + 6] = 0.0
+                rec[RECORD_WIDTH * i + 7] = 0.0
             outside += not ((abs(a) <= limit) & (abs(b) <= limit) & (abs(c) <= limit))
             beyond += c > z_limit
         return outside, beyond
 
     @jit
-    def transform_unit_rows(m, p, o, eps, left, o32, rounded):
+    def transform_unit_rows(m, p, o, eps, left, rec, column, rounded):
         # unit_rows of apply_rows(m, p, 3, affine=False) in one pass: each row of p
         # (3N,) float64 (flat (N, 3) rows) times the (3, 3) block of m, in
         # transforms.apply_rows' order, then scaled as unit_rows scales it, into o (3N,)
         # (not p: a separate output lets LLVM vectorise without an overlap check).  Rows
         # whose length is out of range get the product itself and a mark in left, for
-        # the numpy code; returns how many.
+        # the numpy code; returns how many.  rounded: rec, the flat view of
+        # (N, RECORD_WIDTH) float32 records, gets the rows rounded in its columns
+        # column..column+2.
         m00, m01, m02 = m[0, 0], m[0, 1], m[0, 2]
         m10, m11, m12 = m[1, 0], m[1, 1], m[1, 2]
         m20, m21, m22 = m[2, 0], m[2, 1], m[2, 2]
@@ -172,9 +190,10 @@ def _build():
             o[3 * i + 1] = b
             o[3 * i + 2] = d
             if rounded:
-                o32[3 * i] = a
-                o32[3 * i + 1] = b
-                o32[3 * i + 2] = d
+                r = RECORD_WIDTH * i + column
+                rec[r] = a
+                rec[r + 1] = b
+                rec[r + 2] = d
         return count
 
     @jit
@@ -211,9 +230,8 @@ def _build():
     f64 = np.float64
     apply_rows(np.eye(4), np.zeros((1, 3), f64), np.empty((1, 3), f64), 3, True, NO_ROWS32, False)
     unit_rows(np.ones(3, f64), np.empty(3, f64), 0.0, np.empty(1, np.bool_), NO_ROWS32.reshape(-1), False)
-    eye_points(np.eye(4), np.zeros(3, f64), np.empty(3, f64), NO_ROWS32.reshape(-1), False, 1.0, 0.0)
-    transform_unit_rows(np.eye(3), np.ones(3, f64), np.empty(3, f64), 0.0, np.empty(1, np.bool_), NO_ROWS32.reshape(-1),
-                        False)
+    eye_points(np.eye(4), np.zeros(3, f64), np.empty(3, f64), NO_RECORDS, False, 1.0, 0.0)
+    transform_unit_rows(np.eye(3), np.ones(3, f64), np.empty(3, f64), 0.0, np.empty(1, np.bool_), NO_RECORDS, 3, False)
     turned_away(np.ones((1, 3), f64), np.ones(1, f64), np.ones(1, f64), np.zeros(3, f64), 1.0, True,
                 np.empty(1, np.bool_))
     within(np.zeros((1, 3), f64), 1.0)

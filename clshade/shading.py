@@ -166,9 +166,9 @@ class PerPixel:
     def raster_needs(self, job: FrameJob) -> RasterNeeds:
         return RasterNeeds(attributes=not self.attributes_on_device(job), barycentrics=True)
 
-    def reads_float32_rows(self, job: FrameJob) -> bool:
-        """Whether the kernel reads the vertices rounded to float32
-        (SceneGeometry.float32_rows): a float frame interpolating on the device."""
+    def reads_vertex_records(self, job: FrameJob) -> bool:
+        """Whether the kernel reads float32 vertex records
+        (SceneGeometry.vertex_records): a float frame interpolating on the device."""
         return self.attributes_on_device(job) and np.dtype(job.settings.real) == np.float32
 
     def build(self, renderer, job: FrameJob) -> ModeKernels:
@@ -185,7 +185,7 @@ class PerPixel:
             # interpolated in the lighting kernel itself (never written out)
             points = {"face_id": memory.upload(gbuffer.face_id.reshape(-1)),
                       "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
-                      **_vertex_rows(geometry, real, memory)}
+                      "vertex_records": _vertex_records(geometry, real, memory)}
         else:
             points = {"position": memory.upload(gbuffer.position_planes),
                       "normal": memory.upload(gbuffer.normal_planes)}
@@ -197,18 +197,20 @@ class PerPixel:
             "color": color})])
 
 
-def _vertex_rows(geometry, real, memory) -> dict:
-    """The vertices' eye-space positions and normals in the kernels' real
-    type, uploaded: the rounded rows eye_space_geometry made alongside when it
-    has them, else rounded now into arrays of the host pool (a fresh array
-    per frame costs its page faults again)."""
-    rows = geometry.float32_rows if np.dtype(real) == np.float32 else None
-    if rows is None:
-        rows = []
-        for array in (geometry.vertices, geometry.vertex_normals):
-            rows.append(memory.host.empty(array.shape, real))
-            np.copyto(rows[-1], array, casting="same_kind")
-    return {"vertex_position": memory.upload(rows[0]), "vertex_normal": memory.upload(rows[1])}
+def _vertex_records(geometry, real, memory):
+    """The vertices' eye-space positions and normals as the kernels' vertex
+    records ((V, 8) in their real type: position, normal, two zeros; see
+    rows_compiled.RECORD_WIDTH), uploaded: the records eye_space_geometry made
+    alongside when it has them, else made now in an array of the host pool
+    (a fresh array per frame costs its page faults again)."""
+    records = geometry.vertex_records if np.dtype(real) == np.float32 else None
+    if records is None:
+        n = geometry.vertices.shape[0]
+        records = memory.host.empty((n, rows_compiled.RECORD_WIDTH), real)
+        records[:, rows_compiled.POSITION_COLUMN:rows_compiled.POSITION_COLUMN + 3] = geometry.vertices
+        records[:, rows_compiled.NORMAL_COLUMN:rows_compiled.NORMAL_COLUMN + 3] = geometry.vertex_normals
+        records[:, 6:] = 0.0
+    return memory.upload(records)
 
 
 class _PerPoint:
@@ -220,7 +222,7 @@ class _PerPoint:
     def __init__(self, name: str):
         self.name = name
 
-    def reads_float32_rows(self, job: FrameJob) -> bool:
+    def reads_vertex_records(self, job: FrameJob) -> bool:
         """False: its points are rounded where they are gathered (points())."""
         return False
 

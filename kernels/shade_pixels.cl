@@ -15,7 +15,8 @@
  * shade_barycentrics is the same per-pixel shading on the rasterizer's own
  * output: the covering face per pixel (face_id, -1 where none) and its
  * perspective-correct barycentrics (3 planes of n_pixels reals), with the
- * mesh's eye-space vertex positions and normals.  It interpolates each
+ * mesh's eye-space vertex positions and normals (8 reals per vertex: see
+ * clshade_corner_components).  It interpolates each
  * pixel's position and normal as the host's GBuffer.position_planes and
  * normal_planes do, with the same rounded operations in the same order (no
  * contraction into multiply-adds), so its image is shade_pixels' on those
@@ -115,39 +116,122 @@ __kernel void shade_pixels(SHADE_PIXELS_PARAMS)
                         image_width, tiles_x, tile_offsets, tile_lights, color);
 }
 
-/* (b0 v[c0 + k] + b1 v[c1 + k]) + b2 v[c2 + k] per lane, for k = 0, 1, 2:
- * the host's operations (clshade/raster.py, _interpolate_at; each rounded:
- * contraction is off here), the corners' values gathered lane by lane
- * (c*: 3 * vertex id). */
-CLSHADE_INLINE void clshade_interpolate3(__global const real *v, const int *c0, const int *c1, const int *c2,
-                                         realv b0, realv b1, realv b2, realv *out)
+/* Vertex records: 8 reals per vertex, eye-space position x y z, normal
+ * x y z, two zeros (clshade.geometry.SceneGeometry.vertex_records).  A
+ * lane's corner is one 8-real load; the VW lanes' records are then
+ * transposed into the six VW-wide component vectors with shuffles, where
+ * gathering each component lane by lane took a scalar load and an insert
+ * per value (18 of each per lane: most of the kernel's instructions). */
+#ifdef CLSHADE_DOUBLE
+typedef double8 real8;
+#else
+typedef float8 real8;
+#endif
+
+#if defined(CLSHADE_PORTABLE)
+#define CLSHADE_LOAD8(p) vload8(0, (p))
+#else
+/* element loads, which LLVM merges into one vector load (PoCL 3.0's vload8
+ * is an out-of-line call: see LOADV) */
+#define CLSHADE_LOAD8(p) ((real8)((p)[0], (p)[1], (p)[2], (p)[3], (p)[4], (p)[5], (p)[6], (p)[7]))
+#endif
+
+#if VW == 16 || VW == 8
+/* One stage of the transpose of 8 rows (VW = 8: a row is one lane's record;
+ * VW = 16: lanes j and j + 8 side by side, each half transposed on its own):
+ * rows j and j ^ B exchange their B x B blocks off the diagonal.  After the
+ * stages B = 4, 2, 1, row k holds component k of every lane.  Masks: element
+ * p of the result from element m of (x, y) (m < VW: x[m], else y[m - VW]). */
+#if VW == 16
+#define CLSHADE_T4_LO 0, 1, 2, 3, 16, 17, 18, 19, 8, 9, 10, 11, 24, 25, 26, 27
+#define CLSHADE_T4_HI 4, 5, 6, 7, 20, 21, 22, 23, 12, 13, 14, 15, 28, 29, 30, 31
+#define CLSHADE_T2_LO 0, 1, 16, 17, 4, 5, 20, 21, 8, 9, 24, 25, 12, 13, 28, 29
+#define CLSHADE_T2_HI 2, 3, 18, 19, 6, 7, 22, 23, 10, 11, 26, 27, 14, 15, 30, 31
+#define CLSHADE_T1_LO 0, 16, 2, 18, 4, 20, 6, 22, 8, 24, 10, 26, 12, 28, 14, 30
+#define CLSHADE_T1_HI 1, 17, 3, 19, 5, 21, 7, 23, 9, 25, 11, 27, 13, 29, 15, 31
+#else
+#define CLSHADE_T4_LO 0, 1, 2, 3, 8, 9, 10, 11
+#define CLSHADE_T4_HI 4, 5, 6, 7, 12, 13, 14, 15
+#define CLSHADE_T2_LO 0, 1, 8, 9, 4, 5, 12, 13
+#define CLSHADE_T2_HI 2, 3, 10, 11, 6, 7, 14, 15
+#define CLSHADE_T1_LO 0, 8, 2, 10, 4, 12, 6, 14
+#define CLSHADE_T1_HI 1, 9, 3, 11, 5, 13, 7, 15
+#endif
+#if defined(__clang__)
+/* one shufflevector instruction in LLVM's IR, whatever the device */
+#define CLSHADE_SHUFFLE(x, y, ...) __builtin_shufflevector((x), (y), __VA_ARGS__)
+#else
+#define CLSHADE_UINTV CLSHADE_CAT(uint, VW)
+#define CLSHADE_SHUFFLE(x, y, ...) shuffle2((x), (y), (CLSHADE_UINTV)(__VA_ARGS__))
+#endif
+#define CLSHADE_TSTAGE(u, B, j) do {                                      \
+        const realv x_ = u[j], y_ = u[(j) ^ (B)];                          \
+        u[j] = CLSHADE_SHUFFLE(x_, y_, CLSHADE_T##B##_LO);                 \
+        u[(j) ^ (B)] = CLSHADE_SHUFFLE(x_, y_, CLSHADE_T##B##_HI);         \
+    } while (0)
+#endif
+
+/* The six component vectors (position x y z, normal x y z) of the records
+ * of vertices ids[0 .. VW-1]. */
+CLSHADE_INLINE void clshade_corner_components(__global const real *records, const int *ids, realv *u)
+{
+    real8 r[VW];
+    CLSHADE_UNROLL
+    for (int j = 0; j < VW; ++j)
+        r[j] = CLSHADE_LOAD8(records + 8 * (size_t)ids[j]);
+#if VW == 16 || VW == 8
+    realv t[8];
+    CLSHADE_UNROLL
+    for (int j = 0; j < 8; ++j)
+#if VW == 16
+        t[j] = CLSHADE_SHUFFLE(r[j], r[j + 8], 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+#else
+        t[j] = r[j];
+#endif
+    CLSHADE_TSTAGE(t, 4, 0); CLSHADE_TSTAGE(t, 4, 1); CLSHADE_TSTAGE(t, 4, 2); CLSHADE_TSTAGE(t, 4, 3);
+    CLSHADE_TSTAGE(t, 2, 0); CLSHADE_TSTAGE(t, 2, 1); CLSHADE_TSTAGE(t, 2, 4); CLSHADE_TSTAGE(t, 2, 5);
+    CLSHADE_TSTAGE(t, 1, 0); CLSHADE_TSTAGE(t, 1, 2); CLSHADE_TSTAGE(t, 1, 4); CLSHADE_TSTAGE(t, 1, 6);
+    CLSHADE_UNROLL
+    for (int k = 0; k < 6; ++k)
+        u[k] = t[k];
+#elif VW == 4
+#define CLSHADE_FIELD(j, k) r[j].s##k
+    u[0] = (realv)(CLSHADE_LANES(CLSHADE_FIELD, 0));
+    u[1] = (realv)(CLSHADE_LANES(CLSHADE_FIELD, 1));
+    u[2] = (realv)(CLSHADE_LANES(CLSHADE_FIELD, 2));
+    u[3] = (realv)(CLSHADE_LANES(CLSHADE_FIELD, 3));
+    u[4] = (realv)(CLSHADE_LANES(CLSHADE_FIELD, 4));
+    u[5] = (realv)(CLSHADE_LANES(CLSHADE_FIELD, 5));
+#undef CLSHADE_FIELD
+#else
+    u[0] = r[0].s0; u[1] = r[0].s1; u[2] = r[0].s2;
+    u[3] = r[0].s3; u[4] = r[0].s4; u[5] = r[0].s5;
+#endif
+}
+
+/* Position p[3] and normal q[3] interpolated from the corners' records
+ * (v0, v1, v2: each lane's corner vertex ids), (b0 v0 + b1 v1) + b2 v2 per
+ * component, each operation rounded: the host's operations
+ * (clshade/raster.py, _interpolate_at; contraction is off here). */
+CLSHADE_INLINE void clshade_interpolate_records(__global const real *records, const int *v0, const int *v1,
+                                                const int *v2, realv b0, realv b1, realv b2, realv *p, realv *q)
 {
 #pragma OPENCL FP_CONTRACT OFF
+    realv u0[6], u1[6], u2[6];
+    clshade_corner_components(records, v0, u0);
+    clshade_corner_components(records, v1, u1);
+    clshade_corner_components(records, v2, u2);
     CLSHADE_UNROLL
     for (int k = 0; k < 3; ++k) {
-        real a0[VW], a1[VW], a2[VW];
-        CLSHADE_UNROLL
-        for (int j = 0; j < VW; ++j) {
-            a0[j] = v[c0[j] + k];
-            a1[j] = v[c1[j] + k];
-            a2[j] = v[c2[j] + k];
-        }
-#if VW == 1
-        const realv v0 = a0[0], v1 = a1[0], v2 = a2[0];
-#else
-#define CLSHADE_ELEMENT(j, q) q[j]
-        const realv v0 = (realv)(CLSHADE_LANES(CLSHADE_ELEMENT, a0));
-        const realv v1 = (realv)(CLSHADE_LANES(CLSHADE_ELEMENT, a1));
-        const realv v2 = (realv)(CLSHADE_LANES(CLSHADE_ELEMENT, a2));
-#undef CLSHADE_ELEMENT
-#endif
-        const realv p0 = b0 * v0, p1 = b1 * v1, p2 = b2 * v2;
-        out[k] = (p0 + p1) + p2;
+        const realv a0 = b0 * u0[k], a1 = b1 * u1[k], a2 = b2 * u2[k];
+        p[k] = (a0 + a1) + a2;
+        const realv n0 = b0 * u0[k + 3], n1 = b1 * u1[k + 3], n2 = b2 * u2[k + 3];
+        q[k] = (n0 + n1) + n2;
     }
 }
 
 /* parameters: clshade/abi.py KERNELS['shade_barycentrics'] (n_pixels, face_id,
- * bary, faces, vertex_position, vertex_normal, material, bg_r .. bg_a,
+ * bary, faces, vertex_records, material, bg_r .. bg_a,
  * LIGHTING_PARAMS, image_width, tiles_x, tile_offsets, tile_lights, color) */
 __kernel void shade_barycentrics(SHADE_BARYCENTRICS_PARAMS)
 {
@@ -163,14 +247,13 @@ __kernel void shade_barycentrics(SHADE_BARYCENTRICS_PARAMS)
     for (int j = 0; j < VW; ++j) {
         const int f = face_id[base + j];
         const int face = f >= 0 ? f : 0;
-        c0[j] = 3 * faces[3 * face];
-        c1[j] = 3 * faces[3 * face + 1];
-        c2[j] = 3 * faces[3 * face + 2];
+        c0[j] = faces[3 * face];
+        c1[j] = faces[3 * face + 1];
+        c2[j] = faces[3 * face + 2];
     }
     const realv b0 = LOADV(bary, base), b1 = LOADV(bary, n + base), b2 = LOADV(bary, 2 * n + base);
     realv p[3], q[3];
-    clshade_interpolate3(vertex_position, c0, c1, c2, b0, b1, b2, p);
-    clshade_interpolate3(vertex_normal, c0, c1, c2, b0, b1, b2, q);
+    clshade_interpolate_records(vertex_records, c0, c1, c2, b0, b1, b2, p, q);
     clshade_shade_lanes(base, mat, lit, p[0], p[1], p[2], q[0], q[1], q[2], bg_r, bg_g, bg_b, bg_a,
                         LIGHTING_ARGS, image_width, tiles_x, tile_offsets, tile_lights, color);
 }

@@ -1,6 +1,7 @@
 """Eye-space geometry: what flat shading lights (face centroids and normals)
 and the unit-length helper every normal goes through."""
 import numpy as np
+import pytest
 
 import clshade
 from clshade import shapes, transforms
@@ -67,3 +68,24 @@ def test_transforms_are_a_fixed_order_of_rounded_operations():
         assert np.array_equal(transforms.apply_linear(m[:3, :3], p), ((x * m[:3, 0] + y * m[:3, 1]) + z * m[:3, 2]))
     big = rng.normal(size=(20000, 3))
     assert np.array_equal(unit_rows(big)[8000:8400], unit_rows(big[8000:8400]))
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_vertex_records_are_the_eye_space_rows_rounded_with_zero_padding(monkeypatch, compiled):
+    """SceneGeometry.vertex_records, made in the eye-space passes (compiled)
+    or after them (numpy fallback): positions in columns 0..2 and normals in
+    3..5 rounded to float32, zeros in the last two."""
+    from clshade import rows_compiled
+    if compiled:
+        monkeypatch.setattr(rows_compiled, "MIN_ROWS", 0)
+    else:
+        monkeypatch.setitem(rows_compiled._STATE, "kernels", None)
+    scene = clshade.Scene([clshade.Object(clshade.shapes.sphere(1.0, 24, 12))], [clshade.PointLight((1, 2, 3))],
+                          clshade.Camera.look_at((0.3, 0.2, 3), (0, 0, 0), (0, 1, 0)))
+    geometry = eye_space_geometry(scene, vertex_records=True)
+    records = geometry.vertex_records
+    assert records.shape == (geometry.vertices.shape[0], rows_compiled.RECORD_WIDTH) and records.dtype == np.float32
+    assert np.array_equal(records[:, 0:3], geometry.vertices.astype(np.float32))
+    assert np.array_equal(records[:, 3:6], geometry.vertex_normals.astype(np.float32))
+    assert not records[:, 6:].any()
+    assert eye_space_geometry(scene).vertex_records is None

@@ -147,15 +147,19 @@ def _transformed_then_unit(m, v, eps=0.0):
     return normals.unit_rows_numpy(transforms.apply_rows_numpy(m, v, 3, False), eps)
 
 
+RECORD = rows_compiled.RECORD_WIDTH
+
+
 @settings(max_examples=60, deadline=None)
 @given(m=hnp.arrays(np.float64, (3, 3), elements=moderate),
        v=hnp.arrays(np.float64, st.tuples(st.integers(0, 30), st.just(3)), elements=moderate),
        eps=st.sampled_from([0.0, 1e-12, 0.5]))
 def test_transform_unit_rows_is_the_transform_then_unit_rows_bit_for_bit(m, v, eps):
-    rows32 = np.full(v.shape, np.nan, np.float32)
-    got = normals.transform_unit_rows(m, v, eps, out_float32=rows32)
+    records = np.full((v.shape[0], RECORD), np.nan, np.float32)
+    got = normals.transform_unit_rows(m, v, eps, records=records, column=3)
     _same(got, _transformed_then_unit(m, v, eps))
-    assert np.array_equal(rows32.view(np.uint32), got.astype(np.float32).view(np.uint32))
+    assert np.array_equal(records[:, 3:6].view(np.uint32), got.astype(np.float32).view(np.uint32))
+    assert np.isnan(records[:, :3]).all() and np.isnan(records[:, 6:]).all()      # only its columns
 
 
 def test_transform_unit_rows_extremes_and_fallback(monkeypatch):
@@ -165,13 +169,16 @@ def test_transform_unit_rows_extremes_and_fallback(monkeypatch):
                   [1e-7, 0.0, 0.0], [1.0, 2.0, 3.0]])
     m = np.array([[1e10, 0.0, 0.0], [0.0, 1e10, 0.0], [0.0, 0.0, -1e10]])        # products of 1e160, 1e-140
     for matrix in (m, 1.0 / m.clip(1e-300) * (m != 0), np.eye(3)):
-        rows32 = np.full(v.shape, np.nan, np.float32)
-        got = normals.transform_unit_rows(matrix, v, out_float32=rows32)
+        records = np.full((v.shape[0], RECORD), np.nan, np.float32)
+        got = normals.transform_unit_rows(matrix, v, records=records)
         _same(got, _transformed_then_unit(matrix, v))
-        assert np.array_equal(rows32, got.astype(np.float32))
+        assert np.array_equal(records[:, rows_compiled.NORMAL_COLUMN:rows_compiled.NORMAL_COLUMN + 3],
+                              got.astype(np.float32))
     assert not got[0].any() and np.allclose(np.linalg.norm(got[1:], axis=1), 1.0)
     monkeypatch.setitem(rows_compiled._STATE, "kernels", None)       # as after a failed compile
-    _same(normals.transform_unit_rows(m, v), _transformed_then_unit(m, v))
+    records = np.full((v.shape[0], RECORD), np.nan, np.float32)
+    _same(normals.transform_unit_rows(m, v, records=records, column=0), _transformed_then_unit(m, v))
+    assert np.array_equal(records[:, :3], _transformed_then_unit(m, v).astype(np.float32))
 
 
 @settings(max_examples=40, deadline=None)
@@ -179,18 +186,20 @@ def test_transform_unit_rows_extremes_and_fallback(monkeypatch):
        p=hnp.arrays(np.float64, st.tuples(st.integers(0, 30), st.just(3)), elements=finite),
        limit=st.sampled_from([1.0, 1e6, 1e18]), z_limit=st.floats(-5, 5))
 def test_eye_points_counts_what_the_checks_after_the_transform_find(m, p, limit, z_limit):
-    """rows_compiled.eye_points: apply_rows' rows and float32 rows, the
-    number of rows with a coordinate outside +-limit or NaN (as
-    validate.bounded_coordinates finds them), and of rows with z > z_limit."""
+    """rows_compiled.eye_points: apply_rows' rows, the records' position
+    columns (rounded) and zeroed last two, the number of rows with a
+    coordinate outside +-limit or NaN (as validate.bounded_coordinates finds
+    them), and of rows with z > z_limit."""
     kernels = rows_compiled.kernels()
     out = np.empty(p.shape)
-    rows32 = np.full(p.shape, np.nan, np.float32)
+    records = np.full((p.shape[0], RECORD), np.nan, np.float32)
     with np.errstate(all="ignore"):          # finite inputs whose products overflow: inf rows, counted as outside
         want = transforms.apply_rows_numpy(m, p, 3, True)
         want32 = want.astype(np.float32)
     outside, beyond = kernels.eye_points(m, np.ascontiguousarray(p).reshape(-1), out.reshape(-1),
-                                         rows32.reshape(-1), True, limit, z_limit)
+                                         records.reshape(-1), True, limit, z_limit)
     _same(out, want)
-    assert np.array_equal(rows32.view(np.uint32), want32.view(np.uint32))
+    assert np.array_equal(records[:, :3].view(np.uint32), want32.view(np.uint32))
+    assert np.isnan(records[:, 3:6]).all() and not records[:, 6:].any()
     assert outside == int(np.count_nonzero(~(np.abs(want) <= limit).all(axis=1)))
     assert beyond == int(np.count_nonzero(want[:, 2] > z_limit))
