@@ -69,7 +69,10 @@ class GBuffer:
     """Per-pixel surface data of one frame.
 
     face_id: (H, W) int32 index into the scene's concatenated faces, -1 = empty.
-    material_id: (H, W) int32 object/material index, -1 = empty.
+    material_id: (H, W) int32 object/material index, -1 = empty; may be left
+    to its first use, given face_material ((F,) int32, the material of each
+    face), as face_material[face_id] where covered: a one-object frame's
+    lighting kernel reads face ids instead.
     depth: (H, W) float32 window depth in [0, 1]; 1 where empty.
     position_planes, normal_planes, bary_planes: (3, H, W) float32 (float64 for
     double precision) planes: eye-space position, interpolated (unnormalised)
@@ -91,7 +94,10 @@ class GBuffer:
     still compiling (the same G-buffer, bit for bit)."""
 
     def __init__(self, face_id, material_id, depth, position_planes=None, normal_planes=None,
-                 bary_planes=None, *, interpolate=None, barycentrics=None, dtype=None, rasterizer: str = ""):
+                 bary_planes=None, *, interpolate=None, barycentrics=None, dtype=None, rasterizer: str = "",
+                 face_material=None):
+        if material_id is None and face_material is None:
+            raise TypeError("GBuffer: give material_id, or face_material")
         if bary_planes is None and barycentrics is None:
             raise TypeError("GBuffer: give bary_planes, or barycentrics")
         if (position_planes is None) != (normal_planes is None) or (position_planes is None and interpolate is None):
@@ -99,7 +105,8 @@ class GBuffer:
         if bary_planes is None and dtype is None:
             raise TypeError("GBuffer: give dtype with barycentrics")
         self.face_id = face_id
-        self.material_id = material_id
+        self._material_id = material_id
+        self._face_material = None if material_id is not None else face_material
         self.depth = depth
         self.dtype = np.dtype(bary_planes.dtype if bary_planes is not None else dtype)
         self._bary = bary_planes
@@ -108,6 +115,19 @@ class GBuffer:
         self._interpolate = interpolate
         self.rasterizer = rasterizer
         self._lock = threading.RLock()          # the attributes' interpolation reads bary_planes
+
+    @property
+    def material_id(self) -> np.ndarray:
+        """(H, W) int32 material index per pixel, -1 where empty (made on first
+        use when the rasterizer left it: face_material[face_id])."""
+        with self._lock:
+            if self._material_id is None:
+                covered = self.face_id >= 0
+                ids = np.full(self.face_id.shape, -1, np.int32)
+                ids[covered] = self._face_material[self.face_id[covered]]
+                self._material_id = ids
+                self._face_material = None
+            return self._material_id
 
     @property
     def bary_planes(self) -> np.ndarray:
@@ -130,7 +150,7 @@ class GBuffer:
     def __getstate__(self):
         # pickled with every plane made (no lock, no closure over the geometry)
         state = dict(self.__dict__, _attributes=self._attribute_planes(), _interpolate=None,
-                     _bary=self.bary_planes, _barycentrics=None)
+                     _bary=self.bary_planes, _barycentrics=None, _material_id=self.material_id, _face_material=None)
         del state["_lock"]
         return state
 
@@ -686,7 +706,8 @@ def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_pl
 
 def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
               dtype=np.float32, threads: int | None = None, attributes: bool = True,
-              barycentrics: bool = True, backend: str = "numba", arrays: _arrays.ArrayPool | None = None) -> GBuffer:
+              barycentrics: bool = True, backend: str = "numba", arrays: _arrays.ArrayPool | None = None,
+              material_ids: bool = True) -> GBuffer:
     """Rasterize eye-space geometry into a G-buffer.
 
     geometry: the scene in eye space; projection: (4, 4) float64 eye-to-clip;
@@ -708,6 +729,10 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     arrays: where the G-buffer's arrays come from (None: clshade.arrays.DEFAULT):
     arrays of earlier G-buffers that nothing refers to any more are reused,
     which saves the page faults of fresh memory.
+    material_ids: False leaves the material_id plane to its first use
+    (GBuffer.material_id, from face ids and geometry.face_material): a
+    one-object frame's lighting kernel reads face ids, and the compiled
+    backend then does not write the plane.  The same plane either way.
     """
     if backend not in BACKENDS:
         raise ValidationError(f"backend: expected one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
@@ -718,7 +743,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         compiled = _compiled_backend(dtype if barycentrics else np.float32, attributes)
         if compiled is not None:
             return _rasterize_compiled(compiled, geometry, projection, width, height, dtype, threads,
-                                       attributes, barycentrics, arrays)
+                                       attributes, barycentrics, arrays, material_ids)
     n_pix = width * height
     empty = arrays.empty
 
@@ -897,7 +922,7 @@ def _warm_up(compiled, dtype, attributes: bool) -> None:
 
 def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
                         dtype, threads: int | None, attributes: bool, barycentrics: bool,
-                        arrays: _arrays.ArrayPool) -> GBuffer:
+                        arrays: _arrays.ArrayPool, material_ids: bool = True) -> GBuffer:
     """rasterize(..., backend="numba"): this module's clipping (the numpy
     code's own results), clshade.raster_compiled's kernels for the rest."""
     threads = _thread_count(threads)
@@ -910,7 +935,8 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
                 contiguous(pieces_face, np.int32), contiguous(pieces_bary))
     # every pixel is written by the kernels: no fill passes here
     empty = arrays.empty
-    out = {"face_id": empty((height, width), np.int32), "material_id": empty((height, width), np.int32),
+    out = {"face_id": empty((height, width), np.int32),
+           "material_id": empty((height, width), np.int32) if material_ids else None,
            "depth": empty((height, width), np.float32),
            "bary": empty((3, height, width), dtype) if barycentrics else None,
            "position": empty((3, height, width), dtype) if attributes else None,
@@ -925,6 +951,7 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
     later_bary = None if barycentrics else \
         (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False).bary_planes)
     gb = GBuffer(face_id=out["face_id"], material_id=out["material_id"], depth=out["depth"],
+                 face_material=None if material_ids else contiguous(geometry.face_material, np.int32),
                  position_planes=out["position"], normal_planes=out["normal"], bary_planes=out["bary"],
                  dtype=dtype, barycentrics=later_bary,
                  interpolate=None if attributes else _LaterAttributes(geometry, threads), rasterizer="numba")

@@ -300,11 +300,13 @@ def fill_band_items(lo, hi, bands, first_id, band_start, items):
 @_jit
 def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, faces, win,
                piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, width, height,
-               face_id, material_id, depth, want_bary, bary, best_depth, best_face, best_slot, best_q, slot_tri):
+               face_id, want_material, material_id, depth, want_bary, bary, best_depth, best_face, best_slot, best_q,
+               slot_tri):
     """Rasterize bands start, start + stride, ... into the G-buffer arrays:
-    face_id, material_id (H, W) int32, depth (H, W) float32 and, when
-    want_bary, the barycentric planes bary (3, H, W) (float32 or float64).
-    Every pixel of the bands is written (empty: -1, -1, 1, zeros).
+    face_id (H, W) int32, when want_material material_id (H, W) int32,
+    depth (H, W) float32 and, when want_bary, the barycentric planes bary
+    (3, H, W) (float32 or float64).  Every pixel of the bands is written
+    (empty: -1, -1, 1, zeros).
 
     Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_band_items):
     t < n_faces is face t, its corners' window coordinates win[faces[t]]
@@ -331,7 +333,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
         n_pix = (gy1 - gy0 + 1) * width
         first_item = offsets[band]
         if first_item == offsets[band + 1]:
-            _write_empty_band(gy0, gy1, face_id, material_id, depth, want_bary, bary)
+            _write_empty_band(gy0, gy1, face_id, want_material, material_id, depth, want_bary, bary)
             continue
         for k in range(n_pix):
             best_depth[k] = np.inf
@@ -469,16 +471,17 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                                 best_q[0, k] = (m0 + sx0 * c_f) * ws0
                                 best_q[1, k] = (m1 + sx1 * c_f) * ws1
                                 best_q[2, k] = (m2 + sx2 * c_f) * ws2
-        _write_band(gy0, gy1, width, n_faces, face_material, face_id, material_id, depth, want_bary, bary,
-                    pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary)
+        _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material, material_id, depth, want_bary,
+                    bary, pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary)
 
 
 @numba.njit(inline="always")
-def _write_empty_band(gy0, gy1, face_id, material_id, depth, want_bary, bary):
+def _write_empty_band(gy0, gy1, face_id, want_material, material_id, depth, want_bary, bary):
     """Image rows gy0..gy1 of the G-buffer as no triangle covers them."""
     for y in range(gy0, gy1 + 1):
         face_id[y, :] = -1
-        material_id[y, :] = -1
+        if want_material:
+            material_id[y, :] = -1
         depth[y, :] = 1.0
         if want_bary:
             for i in range(3):
@@ -486,8 +489,8 @@ def _write_empty_band(gy0, gy1, face_id, material_id, depth, want_bary, bary):
 
 
 @numba.njit(inline="always")
-def _write_band(gy0, gy1, width, n_faces, face_material, face_id, material_id, depth, want_bary, bary,
-                pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary):
+def _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material, material_id, depth, want_bary,
+                bary, pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary):
     """Write a band's nearest fragments (scan_bands' scratch) into image rows
     gy0..gy1 of the G-buffer.  Each plane is written by a loop of its own,
     without branches, over views that start at the loop's first pixel: with
@@ -500,7 +503,6 @@ def _write_band(gy0, gy1, width, n_faces, face_material, face_id, material_id, d
         row_depth = best_depth[k0:k0 + width]
         out_face = face_id[y]
         out_depth = depth[y]
-        out_material = material_id[y]
         # the row's first and last covered pixel: the barycentrics are divided out between them
         x_first = width
         x_last = -1
@@ -511,9 +513,11 @@ def _write_band(gy0, gy1, width, n_faces, face_material, face_id, material_id, d
             covered = face >= 0
             x_first = min(x_first, x if covered else width)
             x_last = max(x_last, x if covered else -1)
-        for x in range(width):
-            face = row_face[x]
-            out_material[x] = face_material[face] if face >= 0 else -1
+        if want_material:
+            out_material = material_id[y]
+            for x in range(width):
+                face = row_face[x]
+                out_material[x] = face_material[face] if face >= 0 else -1
         if not want_bary:
             continue
         for i in range(3):
@@ -656,8 +660,8 @@ def scan(vertices, projection, faces, hidden, face_material, width, height, clip
     (Q,) int32 original face ids, (Q, 3, 3) float64 corner barycentrics):
     the clipped pieces of those faces (clshade.raster's numpy clipping).
     out: face_id, material_id (H, W) int32, depth (H, W) float32, bary,
-    position, normal ((3, H, W), one float dtype; bary None: none made;
-    position None: no attributes made).  vertex_attributes: (positions,
+    position, normal ((3, H, W), one float dtype; material_id None: none
+    made; bary None: none made; position None: no attributes made).  vertex_attributes: (positions,
     normals) (V, 3) in that dtype, or None.
     map_tasks(fn, items): [fn(item) for item in items], on a thread pool or
     not; n_tasks: how many pieces of work to make of each pass."""
@@ -729,7 +733,8 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
         return per_thread[key]
     map_tasks(lambda start: scan_bands(
         start, stride, shift, SMALL_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
-        piece_z, piece_face, piece_bary, face_material, width, height, out["face_id"], out["material_id"],
+        piece_z, piece_face, piece_bary, face_material, width, height, out["face_id"], out["material_id"] is not None,
+        np.zeros((1, 1), np.int32) if out["material_id"] is None else out["material_id"],
         out["depth"], bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary, *band_scratch()),
         range(stride))
     if out["position"] is not None:

@@ -49,9 +49,11 @@ class FrameJob:
 @dataclass(frozen=True)
 class RasterNeeds:
     """What a mode reads of a new G-buffer: attributes, the position and
-    normal planes made by the host now; barycentrics, the barycentric planes."""
+    normal planes made by the host now; barycentrics, the barycentric planes;
+    materials, the material_id plane (False: left to its first use)."""
     attributes: bool
     barycentrics: bool
+    materials: bool = True
 
 
 @dataclass
@@ -137,9 +139,11 @@ def frame_lighting(memory, job: FrameJob, gbuffer, shadow=None) -> Lighting:
     return lighting
 
 
-def lighting_kernels(programs, source: str, settings, plan, vector_width: int, toon: bool) -> dict:
-    """{name: kernel} of the lighting variant of source for these settings and plan."""
-    options = build_options(settings.precision, settings.specular, toon, plan.defines + (f"VW={vector_width}",))
+def lighting_kernels(programs, source: str, settings, plan, vector_width: int, toon: bool, defines=()) -> dict:
+    """{name: kernel} of the lighting variant of source for these settings and
+    plan (and the mode's own defines)."""
+    options = build_options(settings.precision, settings.specular, toon,
+                            plan.defines + tuple(defines) + (f"VW={vector_width}",))
     return programs.kernels(source, options)
 
 
@@ -163,8 +167,17 @@ class PerPixel:
         return (job.gbuffer is None and not job.plan.tiled
                 and 0 < n_faces and 3 * max(n_faces, n_vertices) < 2 ** 31)
 
+    def one_material(self, job: FrameJob) -> bool:
+        """Whether the kernel reads face ids for the material plane: one object
+        (so one material, 0, wherever a face covers the pixel), interpolating
+        on the device.  The host then leaves the material_id plane to its
+        first use (it writes 8 MB less at 1920x1080 and the kernel reads the
+        face ids it reads anyway)."""
+        return self.attributes_on_device(job) and len(job.scene.objects) == 1
+
     def raster_needs(self, job: FrameJob) -> RasterNeeds:
-        return RasterNeeds(attributes=not self.attributes_on_device(job), barycentrics=True)
+        return RasterNeeds(attributes=not self.attributes_on_device(job), barycentrics=True,
+                           materials=not self.one_material(job))
 
     def reads_vertex_records(self, job: FrameJob) -> bool:
         """Whether the kernel reads float32 vertex records
@@ -175,22 +188,29 @@ class PerPixel:
         s, plan = job.settings, job.plan
         vw = renderer.vector_width(job.n_pixels, s.precision, job.width if plan.tiled else None)
         name = "shade_barycentrics" if self.attributes_on_device(job) else "shade_pixels"
-        return ModeKernels(vw, lighting_kernels(renderer.programs, "shade_pixels.cl", s, plan, vw, s.toon)[name])
+        defines = ("CLSHADE_ONE_MATERIAL",) if self.one_material(job) else ()
+        return ModeKernels(vw, lighting_kernels(renderer.programs, "shade_pixels.cl", s, plan, vw, s.toon,
+                                                defines)[name])
 
     def upload(self, memory, job: FrameJob, kernels: ModeKernels, geometry, gbuffer, lighting: Lighting,
                color) -> ShadingPass:
         real, n = job.settings.real, job.n_pixels
+        material = None
         if self.attributes_on_device(job):
             # the position and normal planes GBuffer.position_planes / normal_planes would give,
             # interpolated in the lighting kernel itself (never written out)
-            points = {"face_id": memory.upload(gbuffer.face_id.reshape(-1)),
+            face_id = memory.upload(gbuffer.face_id.reshape(-1))
+            if self.one_material(job):
+                material = face_id          # CLSHADE_ONE_MATERIAL: -1 where empty, material 0 elsewhere
+            points = {"face_id": face_id,
                       "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
                       "vertex_records": _vertex_records(geometry, real, memory)}
         else:
             points = {"position": memory.upload(gbuffer.position_planes),
                       "normal": memory.upload(gbuffer.normal_planes)}
         return ShadingPass([Launch(kernels.shade, -(-n // kernels.vector_width), {
-            "n_pixels": n, **points, "material": memory.upload(gbuffer.material_id.reshape(-1)),
+            "n_pixels": n, **points,
+            "material": memory.upload(gbuffer.material_id.reshape(-1)) if material is None else material,
             **background(job.scene, real), **lighting.args,
             "image_width": job.width, "tiles_x": lighting.tiles_x,
             "tile_offsets": memory.upload(lighting.tile_offsets), "tile_lights": memory.upload(lighting.tile_ids),
@@ -269,7 +289,8 @@ class PerVertex(_PerPoint):
     resolve = "gouraud_resolve"
 
     def raster_needs(self, job: FrameJob) -> RasterNeeds:
-        return RasterNeeds(attributes=False, barycentrics=True)
+        # the resolve reads face ids: the material plane is left to its first use
+        return RasterNeeds(attributes=False, barycentrics=True, materials=False)
 
     def count(self, objects) -> int:
         return sum(o.mesh.n_vertices for o in objects)
@@ -288,7 +309,7 @@ class PerFace(_PerPoint):
     resolve = "flat_resolve"
 
     def raster_needs(self, job: FrameJob) -> RasterNeeds:
-        return RasterNeeds(attributes=False, barycentrics=False)
+        return RasterNeeds(attributes=False, barycentrics=False, materials=False)
 
     def count(self, objects) -> int:
         return sum(o.mesh.n_faces for o in objects)

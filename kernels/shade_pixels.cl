@@ -61,7 +61,11 @@ CLSHADE_INLINE int clshade_begin_pixels(size_t n, __global const int *material, 
         const int m = material[*base + j];
         lit[j] = m >= 0;
         any_lit |= lit[j];
+#ifdef CLSHADE_ONE_MATERIAL
+        mat[j] = 0;                 /* the plane is face_id: covered pixels have material 0 */
+#else
         mat[j] = m > 0 ? m : 0;     /* background pixels are lit as material 0, then replaced */
+#endif
     }
     if (!any_lit)
         clshade_store_rgba(color + 4 * *base, RV(bg_r), RV(bg_g), RV(bg_b), RV(bg_a));

@@ -434,3 +434,24 @@ def test_read_only_install_caches_in_the_user_directory(tmp_path):
     finally:
         for path in [site, *site.rglob("*")]:
             path.chmod(path.stat().st_mode | 0o200)
+
+
+def test_material_plane_left_to_its_first_use_is_the_plane_made_at_once():
+    """rasterize(material_ids=False): the compiled backend does not write the
+    material_id plane; GBuffer.material_id then makes it from face ids, bit
+    for bit the plane rasterize writes (two objects, so two materials)."""
+    import clshade
+    from clshade import raster, shapes
+    from clshade.geometry import eye_space_geometry
+    scene = clshade.Scene([clshade.Object(shapes.sphere(0.6, 32, 16), model=clshade.transforms.translation((-0.5, 0, 0))),
+                           clshade.Object(shapes.sphere(0.6, 32, 16), model=clshade.transforms.translation((0.5, 0, 0)))],
+                          [clshade.PointLight((1, 2, 3))], clshade.Camera.look_at((0, 0, 3), (0, 0, 0), (0, 1, 0)))
+    geometry = eye_space_geometry(scene)
+    projection = scene.camera.projection_matrix(96 / 64)
+    made = raster.rasterize(geometry, projection, 96, 64, attributes=False)
+    later = raster.rasterize(geometry, projection, 96, 64, attributes=False, material_ids=False)
+    assert later.rasterizer == "numba"
+    assert later._material_id is None                     # not written by the raster
+    assert np.array_equal(later.material_id, made.material_id)
+    assert set(np.unique(made.material_id)) == {-1, 0, 1}
+    assert np.array_equal(later.face_id, made.face_id)
