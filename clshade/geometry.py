@@ -3,6 +3,9 @@ model-view, concatenated into one vertex and one face list."""
 from __future__ import annotations
 
 import functools
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -128,12 +131,22 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     (4, 4) the object's model-view matrix; arrays: an ArrayPool for the
     result, or None; reaches_near: whether some eye-space vertex has z above
     _near_limit(camera), when the caller knows (None: found here)."""
-    planes = mesh.outward_planes
-    if planes is None:
+    if mesh.outward_planes is None:
         return None
     if reaches_near is None:
         reaches_near = eye_vertices[:, 2].max() > _near_limit(camera)
-    if reaches_near:
+    return None if reaches_near else turned_away_faces(mesh, model_view, camera, arrays)
+
+
+def turned_away_faces(mesh, model_view: np.ndarray, camera, arrays=None) -> np.ndarray | None:
+    """(F,) bool: the faces of a mesh that bounds a solid (Mesh.outward_planes)
+    which turn away from the viewer by more than rounding can explain, or
+    None for a mesh that bounds none; hidden_back_faces' test without its
+    near-plane condition.  It reads the mesh and the model-view matrix only,
+    not the eye-space vertices, so eye_space_geometry runs it beside the
+    vertex passes.  arrays: an ArrayPool for the result, or None."""
+    planes = mesh.outward_planes
+    if planes is None:
         return None
     normal, offset, size = planes
     # The viewpoint in model space (normals transform by the inverse
@@ -157,6 +170,24 @@ def hidden_back_faces(mesh, eye_vertices: np.ndarray, model_view: np.ndarray, ca
     towards_view = offset - _dot3(normal, point) if perspective else _dot3(normal, point)
     # turned away from the viewer by more than rounding can explain
     return towards_view > 1e-9 * (size * scale)
+
+
+_BESIDE_LOCK = threading.Lock()
+_BESIDE: dict = {}
+
+
+def _beside():
+    """A one-thread executor of this process for work that runs beside the
+    vertex passes (turned_away_faces): the compiled passes release the GIL,
+    and two streams of memory on two cores go faster than one after the
+    other (1080p frame, 518k-triangle sphere: 6.4 -> 4.5 ms for the two).
+    A new one after a fork (the child has none of the parent's threads)."""
+    with _BESIDE_LOCK:
+        pid, pool = _BESIDE.get("pool", (None, None))
+        if pid != os.getpid():
+            pool = ThreadPoolExecutor(1, thread_name_prefix="clshade-geometry")
+            _BESIDE["pool"] = (os.getpid(), pool)
+        return pool
 
 
 @functools.lru_cache(maxsize=64)
@@ -195,6 +226,10 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_reco
         if rounded:
             records = arrays.empty((n, rows_compiled.RECORD_WIDTH), np.float32) if arrays is not None else \
                 np.empty((n, rows_compiled.RECORD_WIDTH), np.float32)
+        # the hidden-face test reads the mesh and mv only: beside the vertex passes, for large meshes
+        beside = cull_hidden and obj.mesh.outward_planes is not None and \
+            rows_compiled.for_rows(obj.mesh.n_faces) is not None
+        turned_away = _beside().submit(turned_away_faces, obj.mesh, mv, scene.camera, arrays) if beside else None
         verts, reaches_near = _eye_positions(mv, obj.mesh.vertices, rows3(n), records, _near_limit(scene.camera),
                                              f"objects[{index}] (eye-space vertices)")
         parts.append((
@@ -206,8 +241,12 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_reco
         ))
         sources.append((obj.mesh.face_normals, nm))
         centroid_sources.append((obj.mesh.face_centroids, mv))
-        hidden.append(hidden_back_faces(obj.mesh, verts, mv, scene.camera, arrays, reaches_near)
-                      if cull_hidden else None)
+        if turned_away is not None:
+            faces_away = turned_away.result()
+            hidden.append(None if reaches_near else faces_away)
+        else:
+            hidden.append(hidden_back_faces(obj.mesh, verts, mv, scene.camera, arrays, reaches_near)
+                          if cull_hidden else None)
         offset += obj.mesh.n_vertices
     # one object (the common case): its arrays as they are, no copies
     cat = [column[0] if len(column) == 1 else np.concatenate(column) for column in zip(*parts)]

@@ -134,3 +134,26 @@ def test_renderer_can_draw_every_face(monkeypatch):
     assert seen == [True, False]
     assert np.array_equal(skipping.gbuffer.face_id, drawing.gbuffer.face_id)
     assert np.array_equal(skipping.color, drawing.color)
+
+
+@pytest.mark.parametrize("eye", [(0.4, 0.3, 3.0), (0.0, 0.0, 1.05)])
+def test_hidden_faces_found_beside_the_vertex_passes_are_hidden_back_faces(eye):
+    """A mesh large enough for the compiled passes: eye_space_geometry runs
+    the turned-away test on another thread while it transforms the
+    vertices; its result is hidden_back_faces' (the same flags, and None
+    where the near plane cuts the mesh: a camera 0.05 from a sphere of
+    radius 1, nearer than its near plane)."""
+    from clshade import geometry, rows_compiled
+    mesh = shapes.sphere(1.0, 192, 96)
+    assert rows_compiled.for_rows(mesh.n_faces) is not None
+    for near in (0.1, 0.2):
+        camera = clshade.Camera.look_at(eye, (0, 0, 0), (0, 1, 0), near=near)
+        scene = clshade.Scene([clshade.Object(mesh)], [clshade.PointLight((1, 2, 3))], camera)
+        got = eye_space_geometry(scene)
+        mv = camera.view @ scene.objects[0].model
+        want = geometry.hidden_back_faces(mesh, got.vertices, mv, camera)
+        assert (want is None) == (eye[2] < 2)
+        if want is None:
+            assert got.hidden_faces is None
+        else:
+            assert got.hidden_faces is not None and np.array_equal(got.hidden_faces, want) and want.any()
