@@ -122,8 +122,10 @@ class GBuffer:
         use when the rasterizer left it: face_material[face_id])."""
         with self._lock:
             if self._material_id is None:
+                # page-aligned, as the planes a rasterizer writes (a relit frame wraps it in a buffer)
                 covered = self.face_id >= 0
-                ids = np.full(self.face_id.shape, -1, np.int32)
+                ids = _arrays.aligned_empty(self.face_id.shape, np.int32)
+                ids.fill(-1)
                 ids[covered] = self._face_material[self.face_id[covered]]
                 self._material_id = ids
                 self._face_material = None
