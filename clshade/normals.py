@@ -73,15 +73,16 @@ def unit_rows(v: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None,
 
 
 def transform_unit_rows(m: np.ndarray, vectors: np.ndarray, eps: float = 0.0, out: np.ndarray | None = None,
-                        records: np.ndarray | None = None, column: int = rows_compiled.NORMAL_COLUMN) -> np.ndarray:
+                        records: np.ndarray | None = None) -> np.ndarray:
     """unit_rows(transforms.apply_linear(m, vectors), eps): vectors (N, 3)
     float64 times the (3, 3) block of m, scaled to unit length, (N, 3)
     float64; bit for bit that composition.  Compiled as one pass where numba
     is available (the products are not written out and read back).  out: as
     unit_rows (not vectors itself).  records: an (N, rows_compiled.RECORD_WIDTH)
-    C-contiguous float32 array whose columns column..column+2 also get the
-    result rounded to float32 (vertex records, SceneGeometry.vertex_records),
-    or None."""
+    C-contiguous float32 array whose normal columns (rows_compiled.NORMAL_COLUMN
+    on) also get the result rounded to float32 (vertex records,
+    SceneGeometry.vertex_records), or None."""
+    column = rows_compiled.NORMAL_COLUMN
     vectors = np.asarray(vectors, dtype=np.float64)
     compiled = rows_compiled.for_rows(vectors.shape[0] if vectors.ndim else 0)
     if compiled is None or vectors.ndim != 2 or vectors.shape[1] != 3 or (out is not None and out is vectors):
@@ -96,7 +97,7 @@ def transform_unit_rows(m: np.ndarray, vectors: np.ndarray, eps: float = 0.0, ou
     rounded = records is not None
     flat = records.reshape(-1) if rounded else rows_compiled.NO_RECORDS
     if compiled.transform_unit_rows(np.ascontiguousarray(m, np.float64), vectors.reshape(-1), out.reshape(-1),
-                                    float(eps), left, flat, column, rounded):
+                                    float(eps), left, flat, rounded):
         _unit_rows_left(out, left, eps, None if records is None else records[:, column:column + 3])
     return out
 

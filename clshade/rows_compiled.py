@@ -160,15 +160,15 @@ def _build():
         return outside, beyond
 
     @jit
-    def transform_unit_rows(m, p, o, eps, left, rec, column, rounded):
+    def transform_unit_rows(m, p, o, eps, left, rec, rounded):
         # unit_rows of apply_rows(m, p, 3, affine=False) in one pass: each row of p
         # (3N,) float64 (flat (N, 3) rows) times the (3, 3) block of m, in
         # transforms.apply_rows' order, then scaled as unit_rows scales it, into o (3N,)
         # (not p: a separate output lets LLVM vectorise without an overlap check).  Rows
         # whose length is out of range get the product itself and a mark in left, for
         # the numpy code; returns how many.  rounded: rec, the flat view of
-        # (N, RECORD_WIDTH) float32 records, gets the rows rounded in its columns
-        # column..column+2.
+        # (N, RECORD_WIDTH) float32 records, gets the rows rounded in its normal
+        # columns (a compile-time offset: with a run-time one LLVM leaves the loop scalar).
         m00, m01, m02 = m[0, 0], m[0, 1], m[0, 2]
         m10, m11, m12 = m[1, 0], m[1, 1], m[1, 2]
         m20, m21, m22 = m[2, 0], m[2, 1], m[2, 2]
@@ -190,7 +190,7 @@ def _build():
             o[3 * i + 1] = b
             o[3 * i + 2] = d
             if rounded:
-                r = RECORD_WIDTH * i + column
+                r = RECORD_WIDTH * i + NORMAL_COLUMN
                 rec[r] = a
                 rec[r + 1] = b
                 rec[r + 2] = d
@@ -231,7 +231,7 @@ def _build():
     apply_rows(np.eye(4), np.zeros((1, 3), f64), np.empty((1, 3), f64), 3, True, NO_ROWS32, False)
     unit_rows(np.ones(3, f64), np.empty(3, f64), 0.0, np.empty(1, np.bool_), NO_ROWS32.reshape(-1), False)
     eye_points(np.eye(4), np.zeros(3, f64), np.empty(3, f64), NO_RECORDS, False, 1.0, 0.0)
-    transform_unit_rows(np.eye(3), np.ones(3, f64), np.empty(3, f64), 0.0, np.empty(1, np.bool_), NO_RECORDS, 3, False)
+    transform_unit_rows(np.eye(3), np.ones(3, f64), np.empty(3, f64), 0.0, np.empty(1, np.bool_), NO_RECORDS, False)
     turned_away(np.ones((1, 3), f64), np.ones(1, f64), np.ones(1, f64), np.zeros(3, f64), 1.0, True,
                 np.empty(1, np.bool_))
     within(np.zeros((1, 3), f64), 1.0)

@@ -156,7 +156,7 @@ RECORD = rows_compiled.RECORD_WIDTH
        eps=st.sampled_from([0.0, 1e-12, 0.5]))
 def test_transform_unit_rows_is_the_transform_then_unit_rows_bit_for_bit(m, v, eps):
     records = np.full((v.shape[0], RECORD), np.nan, np.float32)
-    got = normals.transform_unit_rows(m, v, eps, records=records, column=3)
+    got = normals.transform_unit_rows(m, v, eps, records=records)
     _same(got, _transformed_then_unit(m, v, eps))
     assert np.array_equal(records[:, 3:6].view(np.uint32), got.astype(np.float32).view(np.uint32))
     assert np.isnan(records[:, :3]).all() and np.isnan(records[:, 6:]).all()      # only its columns
@@ -177,8 +177,8 @@ def test_transform_unit_rows_extremes_and_fallback(monkeypatch):
     assert not got[0].any() and np.allclose(np.linalg.norm(got[1:], axis=1), 1.0)
     monkeypatch.setitem(rows_compiled._STATE, "kernels", None)       # as after a failed compile
     records = np.full((v.shape[0], RECORD), np.nan, np.float32)
-    _same(normals.transform_unit_rows(m, v, records=records, column=0), _transformed_then_unit(m, v))
-    assert np.array_equal(records[:, :3], _transformed_then_unit(m, v).astype(np.float32))
+    _same(normals.transform_unit_rows(m, v, records=records), _transformed_then_unit(m, v))
+    assert np.array_equal(records[:, 3:6], _transformed_then_unit(m, v).astype(np.float32))
 
 
 @settings(max_examples=40, deadline=None)
