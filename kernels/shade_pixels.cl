@@ -161,12 +161,19 @@ typedef float8 real8;
 #define CLSHADE_T1_LO 0, 8, 2, 10, 4, 12, 6, 14
 #define CLSHADE_T1_HI 1, 9, 3, 11, 5, 13, 7, 15
 #endif
-#if defined(__clang__)
-/* one shufflevector instruction in LLVM's IR, whatever the device */
+#if !defined(CLSHADE_PORTABLE) && defined(__clang__)
+/* the PoCL 3.0 path: one shufflevector instruction in LLVM's IR (clang's
+ * builtin; PoCL 3.0's library functions are out-of-line calls, see LOADV) */
 #define CLSHADE_SHUFFLE(x, y, ...) __builtin_shufflevector((x), (y), __VA_ARGS__)
 #else
-#define CLSHADE_UINTV CLSHADE_CAT(uint, VW)
-#define CLSHADE_SHUFFLE(x, y, ...) shuffle2((x), (y), (CLSHADE_UINTV)(__VA_ARGS__))
+/* the portable path: OpenCL's shuffle2, whose mask has unsigned elements as
+ * wide as the data's */
+#ifdef CLSHADE_DOUBLE
+#define CLSHADE_MASKV CLSHADE_CAT(ulong, VW)
+#else
+#define CLSHADE_MASKV CLSHADE_CAT(uint, VW)
+#endif
+#define CLSHADE_SHUFFLE(x, y, ...) shuffle2((x), (y), (CLSHADE_MASKV)(__VA_ARGS__))
 #endif
 #define CLSHADE_TSTAGE(u, B, j) do {                                      \
         const realv x_ = u[j], y_ = u[(j) ^ (B)];                          \
