@@ -213,8 +213,11 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_reco
     parts, sources, centroid_sources, hidden = [], [], [], []
     offset = 0
 
-    def rows3(n, dtype=np.float64):
-        return np.empty((n, 3), dtype) if arrays is None or len(scene.objects) > 1 else arrays.empty((n, 3), dtype)
+    def rows(n, width=3, dtype=np.float64):
+        # (n, width) per-vertex rows: from the pool for a one-object scene (whose arrays are the
+        # geometry's own), new otherwise (they are concatenated below)
+        shape = (n, width)
+        return np.empty(shape, dtype) if arrays is None or len(scene.objects) > 1 else arrays.empty(shape, dtype)
 
     rounded = vertex_records and len(scene.objects) == 1
     records = None
@@ -224,17 +227,16 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_reco
         nm = transforms.normal_matrix(mv)
         n = obj.mesh.n_vertices
         if rounded:
-            records = arrays.empty((n, rows_compiled.RECORD_WIDTH), np.float32) if arrays is not None else \
-                np.empty((n, rows_compiled.RECORD_WIDTH), np.float32)
+            records = rows(n, rows_compiled.RECORD_WIDTH, np.float32)
         # the hidden-face test reads the mesh and mv only: beside the vertex passes, for large meshes
         beside = cull_hidden and obj.mesh.outward_planes is not None and \
             rows_compiled.for_rows(obj.mesh.n_faces) is not None
         turned_away = _beside().submit(turned_away_faces, obj.mesh, mv, scene.camera, arrays) if beside else None
-        verts, reaches_near = _eye_positions(mv, obj.mesh.vertices, rows3(n), records, _near_limit(scene.camera),
+        verts, reaches_near = _eye_positions(mv, obj.mesh.vertices, rows(n), records, _near_limit(scene.camera),
                                              f"objects[{index}] (eye-space vertices)")
         parts.append((
             verts,
-            normals.transform_unit_rows(nm, obj.mesh.vertex_normals, out=rows3(n), records=records),
+            normals.transform_unit_rows(nm, obj.mesh.vertex_normals, out=rows(n), records=records),
             obj.mesh.faces + offset if offset else obj.mesh.faces,
             _object_ids(obj.mesh.n_faces, index),
             _object_ids(n, index),
