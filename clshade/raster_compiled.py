@@ -52,6 +52,10 @@ import threading
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_NEAR, OUT_RIGHT, OUT_TOP,
                      OUT_VOLUME, SUBPIXEL)
@@ -59,10 +63,29 @@ from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_N
 BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
 SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions);
                         # at most 255 (scan_bands packs columns into 8 bits)
+PREFETCH_FACES = 32     # how many triangles ahead scan_bands asks for face rows,
+PREFETCH_CORNERS = 16    # and for corners' window coordinates
 # bytes of scratch buffers kept between frames (_ScratchPool): enough for a 2M-triangle mesh's
 SCRATCH_KEEP = 320 << 20
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+
+@intrinsic
+def _prefetch(typingctx, array, index):
+    """Ask the CPU to bring element `index` of a C-contiguous array (counted
+    over its flat data, no bounds check: a prefetch never faults) into
+    cache, for reading soon (LLVM's llvm.prefetch: read, keep in all
+    levels, data cache)."""
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        pointer = builder.bitcast(builder.gep(data, [args[1]]), ir.IntType(8).as_pointer())
+        i32 = ir.IntType(32)
+        prefetch = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [pointer.type, i32, i32, i32]), "llvm.prefetch.p0")
+        builder.call(prefetch, [pointer, i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+    return types.void(array, types.intp), codegen
 
 
 @numba.njit(inline="always")
@@ -339,7 +362,20 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
             best_depth[k] = np.inf
             best_face[k] = -1
         pieces = False
-        for j in range(first_item, offsets[band + 1]):
+        last_item = offsets[band + 1] - 1
+        for j in range(first_item, last_item + 1):
+            # The corners of a band's triangles lie scattered through faces and win, and one
+            # triangle's setup and scan is too long for the CPU to reach the next ones' loads on
+            # its own: ask for the face rows PREFETCH_FACES triangles ahead and the window
+            # coordinates of the corners PREFETCH_CORNERS ahead (whose face rows have arrived).
+            ahead = items[min(j + PREFETCH_FACES, last_item)]
+            if ahead < n_faces:
+                _prefetch(faces, 3 * ahead)
+            ahead = items[min(j + PREFETCH_CORNERS, last_item)]
+            if ahead < n_faces:
+                _prefetch(win, 4 * faces[ahead, 0])
+                _prefetch(win, 4 * faces[ahead, 1])
+                _prefetch(win, 4 * faces[ahead, 2])
             t = items[j]
             slot = j - first_item
             if t < n_faces:
