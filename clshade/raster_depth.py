@@ -74,7 +74,17 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
         gy1 = min(gy0 + band_rows, height) - 1
         row_lo[:] = width
         row_hi[:] = -1
-        for j in range(offsets[band], offsets[band + 1]):
+        last_item = offsets[band + 1] - 1
+        for j in range(offsets[band], last_item + 1):
+            # scan_bands' prefetches: face rows, then the corners' window coordinates, ahead
+            ahead = items[min(j + rc.PREFETCH_FACES, last_item)]
+            if ahead < n_faces:
+                rc._prefetch(faces, 3 * ahead)
+            ahead = items[min(j + rc.PREFETCH_CORNERS, last_item)]
+            if ahead < n_faces:
+                rc._prefetch(win, 4 * faces[ahead, 0])
+                rc._prefetch(win, 4 * faces[ahead, 1])
+                rc._prefetch(win, 4 * faces[ahead, 2])
             t = items[j]
             if t < n_faces:
                 v = faces[t, 0]
