@@ -35,8 +35,9 @@ SPHERES = {"1k": (32, 16), "4k": common.SPHERE_4K, "16k": (128, 64), "65k": (256
            "520k": common.SPHERE_520K, "2M": common.SPHERE_2M, "8M": (2832, 1416)}
 RESOLUTIONS = {"480p": (854, 480), "720p": (1280, 720), "1080p": (1920, 1080), "1440p": (2560, 1440),
                "4K": (3840, 2160)}
+# 5 calls from 1.5M triangles (numpy takes 0.6-3.5 s a call there): a median of 3 moved with one slow call
 FULL = {"spheres": list(SPHERES), "resolutions": list(RESOLUTIONS), "target": True, "repeats": 7,
-        "repeats_large": 3}
+        "repeats_large": 5}
 QUICK = {"spheres": ["1k", "4k", "16k", "65k", "260k", "520k"], "resolutions": ["480p", "720p", "1080p"],
          "target": False, "repeats": 3, "repeats_large": 2}
 LARGE_TRIANGLES = 1_500_000      # fewer repeats from here on: each call takes seconds with numpy
