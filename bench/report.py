@@ -681,9 +681,8 @@ def _raster_section(md: list, ras: dict, img, rel) -> None:
     md += [f"`clshade.raster.rasterize` alone, called as a Phong frame calls it, {ras.get('threads')} threads; "
            f"backends that ran: {', '.join(backends)}"
            + ("; not run: " + "; ".join(f"{k} ({v})" for k, v in missing.items()) if missing else "")
-           + f". One warm-up call per backend, then {ras.get('repeats')} rounds "
-           f"({ras.get('repeats_large')} from 1.5M triangles) of one call of each backend in turns: "
-           "medians with the IQR.", ""]
+           + f". One warm-up call, then the median of {ras.get('repeats')} calls "
+           f"({ras.get('repeats_large')} from 1.5M triangles), with the IQR.", ""]
     tri = ras.get("triangles")
     if tri:
         md += [f"Triangle count at {tri['size'][0]}x{tri['size'][1]}:", "",

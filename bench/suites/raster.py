@@ -12,9 +12,12 @@ Each point times clshade.raster.rasterize called as a Phong frame calls it
 (float32 planes, barycentrics made, position and normal planes left to the
 device), on the scene's eye-space geometry with its hidden back faces
 skipped (Renderer's default), with the default thread count.  One warm-up
-call per backend (its time kept as first_call_s), then n rounds of one
-timed call of each backend in turns (the order rotating): medians and
-IQRs, and the speed-up as the ratio of the medians of the same rounds.
+call (its time kept as first_call_s), then n timed calls: median and IQR.
+Each backend's calls run as one block, as a program using that backend
+makes them: timed in turns (numpy, numba, numpy, ...), the 4K, 2M-triangle
+point slowed numpy from 962 to 1649 ms a call and numba from 86 to 111 ms
+(the other backend's G-buffer and temporaries in memory between calls),
+which would have raised their ratio from 11.2x to 14.9x.
 Every other backend's G-buffer is compared with numpy's (face ids and
 barycentric planes).  A compiling backend (numba) compiles when it is
 detected, on a small mesh, before any point is timed; what compilation
@@ -51,23 +54,19 @@ def _geometry(sphere: str):
     return scene, eye_space_geometry(scene, cull_hidden=True)
 
 
-def _time_backends(backends, geom, projection, width, height, repeats) -> dict:
-    """{backend: (record, G-buffer of its last call)}: one warm-up call each
-    (its time kept as first_call_s), then `repeats` rounds of one call of
-    every backend in turns (common.interleaved: the order rotates), so that
-    the machine's drift over the minutes a point takes moves every backend's
-    times alike and their ratio holds."""
-    def caller(name):
-        fn = rasterizers.rasterize(name)
-        return lambda: fn(geom, projection, width, height, dtype=np.float32, attributes=False, barycentrics=True)
-    calls = {name: caller(name) for name in backends}
-    first = {}
-    for name, call in calls.items():
+def _time_backend(fn, geom, projection, width, height, repeats):
+    """(record, G-buffer of the last call)."""
+    def call():
+        return fn(geom, projection, width, height, dtype=np.float32, attributes=False, barycentrics=True)
+    t0 = time.perf_counter()
+    gb = call()
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
         t0 = time.perf_counter()
-        call()
-        first[name] = time.perf_counter() - t0
-    runs = common.interleaved(calls, repeats, warmup=0)
-    return {name: ({"first_call_s": first[name], **common.spread(times)}, gb) for name, (times, gb) in runs.items()}
+        gb = call()
+        times.append(time.perf_counter() - t0)
+    return {"first_call_s": first, **common.spread(times)}, gb
 
 
 def _agreement(gb, reference) -> dict:
@@ -84,15 +83,16 @@ def _point(backends, scene, geom, width, height, repeats) -> dict:
     hidden = 0 if geom.hidden_faces is None else int(np.count_nonzero(geom.hidden_faces))
     row = {"triangles": int(scene.objects[0].mesh.n_faces), "triangles_scanned": int(geom.n_faces) - hidden,
            "width": width, "height": height, "pixels": width * height}
-    timed = _time_backends(backends, geom, projection, width, height, repeats)
-    reference = timed["numpy"][1] if "numpy" in timed else None
-    if reference is not None:
-        row["covered_pixels"] = int(np.count_nonzero(reference.face_id >= 0))
-    for name, (record, gb) in timed.items():
+    reference = None
+    for name in backends:
+        record, gb = _time_backend(rasterizers.rasterize(name), geom, projection, width, height, repeats)
         row[name] = record
-        if name != "numpy" and reference is not None:
+        if name == "numpy":
+            reference = gb
+            row["covered_pixels"] = int(np.count_nonzero(gb.face_id >= 0))
+        elif reference is not None:
             record.update(_agreement(gb, reference))
-    del timed, reference
+        del gb
     if "numpy" in backends:
         for name in backends:
             if name != "numpy":
