@@ -64,7 +64,7 @@ BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; 
 SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions);
                         # at most 255 (scan_bands packs columns into 8 bits)
 PREFETCH_FACES = 32     # how many triangles ahead scan_bands asks for face rows,
-PREFETCH_CORNERS = 16    # and for corners' window coordinates
+PREFETCH_CORNERS = 16   # and for corners' window coordinates
 # bytes of scratch buffers kept between frames (_ScratchPool): enough for a 2M-triangle mesh's
 SCRATCH_KEEP = 320 << 20
 

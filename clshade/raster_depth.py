@@ -76,7 +76,8 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
         row_hi[:] = -1
         last_item = offsets[band + 1] - 1
         for j in range(offsets[band], last_item + 1):
-            # scan_bands' prefetches: face rows, then the corners' window coordinates, ahead
+            # scan_bands' prefetches: face rows, then the corners' window coordinates, ahead (written
+            # out here too: as an inlined helper given the arrays, scan_bands measured 10% slower)
             ahead = items[min(j + rc.PREFETCH_FACES, last_item)]
             if ahead < n_faces:
                 rc._prefetch(faces, 3 * ahead)
