@@ -73,7 +73,9 @@ class GBuffer:
     to its first use, given face_material ((F,) int32, the material of each
     face), as face_material[face_id] where covered: a one-object frame's
     lighting kernel reads face ids instead.
-    depth: (H, W) float32 window depth in [0, 1]; 1 where empty.
+    depth: (H, W) float32 window depth in [0, 1]; 1 where empty; may be left
+    to `later_depth` (a callable returning it), which runs on first use:
+    no shading mode reads it (the outline kernel and shadow maps do).
     position_planes, normal_planes, bary_planes: (3, H, W) float32 (float64 for
     double precision) planes: eye-space position, interpolated (unnormalised)
     eye-space normal, perspective-correct barycentrics of the original face.
@@ -95,9 +97,11 @@ class GBuffer:
 
     def __init__(self, face_id, material_id, depth, position_planes=None, normal_planes=None,
                  bary_planes=None, *, interpolate=None, barycentrics=None, dtype=None, rasterizer: str = "",
-                 face_material=None):
+                 face_material=None, later_depth=None):
         if material_id is None and face_material is None:
             raise TypeError("GBuffer: give material_id, or face_material")
+        if depth is None and later_depth is None:
+            raise TypeError("GBuffer: give depth, or later_depth")
         if bary_planes is None and barycentrics is None:
             raise TypeError("GBuffer: give bary_planes, or barycentrics")
         if (position_planes is None) != (normal_planes is None) or (position_planes is None and interpolate is None):
@@ -107,7 +111,8 @@ class GBuffer:
         self.face_id = face_id
         self._material_id = material_id
         self._face_material = None if material_id is not None else face_material
-        self.depth = depth
+        self._depth = depth
+        self._later_depth = None if depth is not None else later_depth
         self.dtype = np.dtype(bary_planes.dtype if bary_planes is not None else dtype)
         self._bary = bary_planes
         self._barycentrics = barycentrics
@@ -132,6 +137,18 @@ class GBuffer:
             return self._material_id
 
     @property
+    def depth(self) -> np.ndarray:
+        """(H, W) float32 window depth, 1 where empty.  A G-buffer made
+        without it (rasterize(..., depth=False), as a frame without an outline
+        makes it) makes it on first use by rasterizing the scene again: the
+        same plane bit for bit, for the cost of a raster."""
+        with self._lock:
+            if self._depth is None:
+                self._depth = self._later_depth()
+                self._later_depth = None            # let the geometry go
+            return self._depth
+
+    @property
     def bary_planes(self) -> np.ndarray:
         """(3, H, W) barycentric planes.  A G-buffer made without them (a flat
         frame's) makes them on first use by rasterizing the whole scene
@@ -152,7 +169,8 @@ class GBuffer:
     def __getstate__(self):
         # pickled with every plane made (no lock, no closure over the geometry)
         state = dict(self.__dict__, _attributes=self._attribute_planes(), _interpolate=None,
-                     _bary=self.bary_planes, _barycentrics=None, _material_id=self.material_id, _face_material=None)
+                     _bary=self.bary_planes, _barycentrics=None, _material_id=self.material_id, _face_material=None,
+                     _depth=self.depth, _later_depth=None)
         del state["_lock"]
         return state
 
@@ -163,10 +181,12 @@ class GBuffer:
     @property
     def pending(self) -> frozenset:
         """The planes not made yet, which their first use will make: a subset
-        of {"position", "normal", "barycentric"} (empty when all are held)."""
+        of {"position", "normal", "barycentric", "depth"} (empty when all are
+        held; the material plane, made from face ids, is not counted)."""
         with self._lock:
             attributes = {"position", "normal"} if self._attributes is None else set()
-            return frozenset(attributes | ({"barycentric"} if self._bary is None else set()))
+            return frozenset(attributes | ({"barycentric"} if self._bary is None else set())
+                             | ({"depth"} if self._depth is None else set()))
 
     @property
     def position_planes(self) -> np.ndarray:
@@ -623,7 +643,8 @@ def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np
     """Fill the G-buffer at pixels pix (one batch), won by triangles tri of t.
 
     weights: _barycentric_weights(t) (None without barycentrics).  out: the
-    flat G-buffer arrays (face_id, material_id: (H*W,) int32; planes: three
+    flat G-buffer arrays (face_id, material_id: (H*W,) int32, material_id
+    None where not made; planes: three
     (3, H*W) arrays: position, normal, barycentric, None where not made) and,
     with attributes, the geometry's face corners and vertex attributes as
     columns (see _interpolate_at).  barycentrics: write the barycentric
@@ -635,7 +656,8 @@ def _write_winners(t: _RasterTriangles, weights: tuple, pix: np.ndarray, tri: np
     face = t.face[t_w]
     out["face_id"][p_w] = face
     face = face.astype(np.intp)
-    out["material_id"][p_w] = geometry.face_material[face]
+    if out["material_id"] is not None:
+        out["material_id"][p_w] = geometry.face_material[face]
     if not barycentrics:
         return
     e_image, q_scale = weights
@@ -709,7 +731,7 @@ def interpolate_attributes(geometry: SceneGeometry, face_id: np.ndarray, bary_pl
 def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
               dtype=np.float32, threads: int | None = None, attributes: bool = True,
               barycentrics: bool = True, backend: str = "numba", arrays: _arrays.ArrayPool | None = None,
-              material_ids: bool = True) -> GBuffer:
+              material_ids: bool = True, depth: bool = True) -> GBuffer:
     """Rasterize eye-space geometry into a G-buffer.
 
     geometry: the scene in eye space; projection: (4, 4) float64 eye-to-clip;
@@ -733,8 +755,11 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
     which saves the page faults of fresh memory.
     material_ids: False leaves the material_id plane to its first use
     (GBuffer.material_id, from face ids and geometry.face_material): a
-    one-object frame's lighting kernel reads face ids, and the compiled
-    backend then does not write the plane.  The same plane either way.
+    one-object frame's lighting kernel reads face ids, and neither backend
+    then writes the plane.  The same plane either way.
+    depth: False leaves the depth plane to its first use (GBuffer.depth),
+    which rasterizes again: no shading mode reads it, and at 1920x1080 it
+    is 8 MB the rasterizer need not write.  The same plane either way.
     """
     if backend not in BACKENDS:
         raise ValidationError(f"backend: expected one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
@@ -745,7 +770,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         compiled = _compiled_backend(dtype if barycentrics else np.float32, attributes)
         if compiled is not None:
             return _rasterize_compiled(compiled, geometry, projection, width, height, dtype, threads,
-                                       attributes, barycentrics, arrays, material_ids)
+                                       attributes, barycentrics, arrays, material_ids, depth)
     n_pix = width * height
     empty = arrays.empty
 
@@ -763,7 +788,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         for _, pix, key, _ in blocks:
             np.minimum.at(zbuf, pix, key)
         out = {"face_id": filled(n_pix, np.int32, EMPTY),
-               "material_id": filled(n_pix, np.int32, EMPTY),
+               "material_id": filled(n_pix, np.int32, EMPTY) if material_ids else None,
                # position, normal, barycentric (the first two only when made now)
                "planes": [filled((3, n_pix), dtype, 0) if attributes or (k == 2 and barycentrics) else None
                           for k in range(3)],
@@ -781,22 +806,36 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
                    for k in range(0, pix.size, CHUNK_FRAGMENTS)]
         _map(pool, lambda batch: _write_winners(*batch, geometry, width, out, barycentrics=barycentrics,
                                                 attributes=attributes), batches)
-    covered = out["face_id"] >= 0
-    depth = filled(n_pix, np.float32, 1)
-    np.copyto(depth, (zbuf >> np.uint64(32)).astype(np.uint32).view(np.float32), where=covered)
+    depth_plane = None
+    if depth:
+        depth_plane = filled(n_pix, np.float32, 1)
+        np.copyto(depth_plane, (zbuf >> np.uint64(32)).astype(np.uint32).view(np.float32),
+                  where=out["face_id"] >= 0)
+        depth_plane = depth_plane.reshape(height, width)
     del zbuf                    # back to the pool
     planes = [None if plane is None else plane.reshape(3, height, width) for plane in out["planes"]]
     face_id = out["face_id"].reshape(height, width)
     later_bary = None if barycentrics else \
         (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False,
-                           backend="numpy").bary_planes)
-    gb = GBuffer(face_id=face_id, material_id=out["material_id"].reshape(height, width),
-                 depth=depth.reshape(height, width), position_planes=planes[0],
+                           backend="numpy", material_ids=False, depth=False).bary_planes)
+    gb = GBuffer(face_id=face_id,
+                 material_id=None if out["material_id"] is None else out["material_id"].reshape(height, width),
+                 face_material=None if material_ids else np.ascontiguousarray(geometry.face_material, np.int32),
+                 depth=depth_plane, position_planes=planes[0],
                  normal_planes=planes[1], bary_planes=planes[2], dtype=dtype, barycentrics=later_bary,
-                 interpolate=None if attributes else _LaterAttributes(geometry, threads), rasterizer="numpy")
+                 interpolate=None if attributes else _LaterAttributes(geometry, threads), rasterizer="numpy",
+                 later_depth=None if depth else _later_depth(geometry, projection, width, height, threads, "numpy"))
     if not attributes:
         gb._interpolate.gbuffer = weakref.ref(gb)
     return gb
+
+
+def _later_depth(geometry: SceneGeometry, projection: np.ndarray, width: int, height: int, threads,
+                 backend: str):
+    """A G-buffer's `later_depth` callable: its depth plane, by rasterizing
+    again (face ids and depth only; the G-buffer is deterministic)."""
+    return lambda: rasterize(geometry, projection, width, height, np.float32, threads, attributes=False,
+                             barycentrics=False, backend=backend, material_ids=False).depth
 
 
 class _LaterAttributes:
@@ -924,7 +963,7 @@ def _warm_up(compiled, dtype, attributes: bool) -> None:
 
 def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
                         dtype, threads: int | None, attributes: bool, barycentrics: bool,
-                        arrays: _arrays.ArrayPool, material_ids: bool = True) -> GBuffer:
+                        arrays: _arrays.ArrayPool, material_ids: bool = True, depth: bool = True) -> GBuffer:
     """rasterize(..., backend="numba"): this module's clipping (the numpy
     code's own results), clshade.raster_compiled's kernels for the rest."""
     threads = _thread_count(threads)
@@ -939,7 +978,7 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
     empty = arrays.empty
     out = {"face_id": empty((height, width), np.int32),
            "material_id": empty((height, width), np.int32) if material_ids else None,
-           "depth": empty((height, width), np.float32),
+           "depth": empty((height, width), np.float32) if depth else None,
            "bary": empty((3, height, width), dtype) if barycentrics else None,
            "position": empty((3, height, width), dtype) if attributes else None,
            "normal": empty((3, height, width), dtype) if attributes else None}
@@ -951,12 +990,14 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
                       contiguous(geometry.face_material, np.int32), width, height, clip_faces, out,
                       vertex_attributes, lambda fn, items: _map(pool, fn, items), 1 if pool is None else 4 * threads)
     later_bary = None if barycentrics else \
-        (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False).bary_planes)
+        (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False,
+                           material_ids=False, depth=False).bary_planes)
     gb = GBuffer(face_id=out["face_id"], material_id=out["material_id"], depth=out["depth"],
                  face_material=None if material_ids else contiguous(geometry.face_material, np.int32),
                  position_planes=out["position"], normal_planes=out["normal"], bary_planes=out["bary"],
                  dtype=dtype, barycentrics=later_bary,
-                 interpolate=None if attributes else _LaterAttributes(geometry, threads), rasterizer="numba")
+                 interpolate=None if attributes else _LaterAttributes(geometry, threads), rasterizer="numba",
+                 later_depth=None if depth else _later_depth(geometry, projection, width, height, threads, "numba"))
     if not attributes:
         gb._interpolate.gbuffer = weakref.ref(gb)
     return gb

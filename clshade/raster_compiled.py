@@ -323,12 +323,12 @@ def fill_band_items(lo, hi, bands, first_id, band_start, items):
 @_jit
 def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, faces, win,
                piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, width, height,
-               face_id, want_material, material_id, depth, want_bary, bary, best_depth, best_face, best_slot, best_q,
-               slot_tri):
+               face_id, want_material, material_id, want_depth, depth, want_bary, bary, best_depth, best_face,
+               best_slot, best_q, slot_tri):
     """Rasterize bands start, start + stride, ... into the G-buffer arrays:
     face_id (H, W) int32, when want_material material_id (H, W) int32,
-    depth (H, W) float32 and, when want_bary, the barycentric planes bary
-    (3, H, W) (float32 or float64).  Every pixel of the bands is written
+    when want_depth depth (H, W) float32 and, when want_bary, the
+    barycentric planes bary (3, H, W) (float32 or float64).  Every pixel of the bands is written
     (empty: -1, -1, 1, zeros).
 
     Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_band_items):
@@ -356,7 +356,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
         n_pix = (gy1 - gy0 + 1) * width
         first_item = offsets[band]
         if first_item == offsets[band + 1]:
-            _write_empty_band(gy0, gy1, face_id, want_material, material_id, depth, want_bary, bary)
+            _write_empty_band(gy0, gy1, face_id, want_material, material_id, want_depth, depth, want_bary, bary)
             continue
         for k in range(n_pix):
             best_depth[k] = np.inf
@@ -454,7 +454,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                     zc = ((z0 + zy * row_f) + zx * float(first)) + zx * float(c - first)
                     if zc >= -1.0 and zc <= 1.0:
                         dz = np.float32((zc + 1.0) * 0.5)
-                        k = (y0 + row - gy0) * width + x0 + c
+                        k = np.uint64((y0 + row - gy0) * width + x0 + c)
                         if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
                             best_depth[k] = dz
                             best_face[k] = face
@@ -494,7 +494,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                     zc = z_first + zx * float(c - first)
                     if zc >= -1.0 and zc <= 1.0:
                         dz = np.float32((zc + 1.0) * 0.5)
-                        k = base + c
+                        k = np.uint64(base + c)
                         # the smallest (depth, face id) wins: raster's depth key.  (Written out in
                         # both paths: a helper given the arrays would cost numba's reference
                         # counting of each array on every call, several times this test.)
@@ -507,26 +507,27 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                                 best_q[0, k] = (m0 + sx0 * c_f) * ws0
                                 best_q[1, k] = (m1 + sx1 * c_f) * ws1
                                 best_q[2, k] = (m2 + sx2 * c_f) * ws2
-        _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material, material_id, depth, want_bary,
-                    bary, pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary)
+        _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material, material_id, want_depth, depth,
+                    want_bary, bary, pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary)
 
 
 @numba.njit(inline="always")
-def _write_empty_band(gy0, gy1, face_id, want_material, material_id, depth, want_bary, bary):
+def _write_empty_band(gy0, gy1, face_id, want_material, material_id, want_depth, depth, want_bary, bary):
     """Image rows gy0..gy1 of the G-buffer as no triangle covers them."""
     for y in range(gy0, gy1 + 1):
         face_id[y, :] = -1
         if want_material:
             material_id[y, :] = -1
-        depth[y, :] = 1.0
+        if want_depth:
+            depth[y, :] = 1.0
         if want_bary:
             for i in range(3):
                 bary[i, y, :] = 0.0
 
 
 @numba.njit(inline="always")
-def _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material, material_id, depth, want_bary,
-                bary, pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary):
+def _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material, material_id, want_depth, depth,
+                want_bary, bary, pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary):
     """Write a band's nearest fragments (scan_bands' scratch) into image rows
     gy0..gy1 of the G-buffer.  Each plane is written by a loop of its own,
     without branches, over views that start at the loop's first pixel: with
@@ -538,17 +539,19 @@ def _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material,
         row_face = best_face[k0:k0 + width]
         row_depth = best_depth[k0:k0 + width]
         out_face = face_id[y]
-        out_depth = depth[y]
         # the row's first and last covered pixel: the barycentrics are divided out between them
         x_first = width
         x_last = -1
         for x in range(width):
             face = row_face[x]
             out_face[x] = face                                      # -1 where empty
-            out_depth[x] = min(row_depth[x], np.float32(1.0))       # inf where empty
             covered = face >= 0
             x_first = min(x_first, x if covered else width)
             x_last = max(x_last, x if covered else -1)
+        if want_depth:
+            out_depth = depth[y]
+            for x in range(width):
+                out_depth[x] = min(row_depth[x], np.float32(1.0))   # inf where empty
         if want_material:
             out_material = material_id[y]
             for x in range(width):
@@ -696,8 +699,8 @@ def scan(vertices, projection, faces, hidden, face_material, width, height, clip
     (Q,) int32 original face ids, (Q, 3, 3) float64 corner barycentrics):
     the clipped pieces of those faces (clshade.raster's numpy clipping).
     out: face_id, material_id (H, W) int32, depth (H, W) float32, bary,
-    position, normal ((3, H, W), one float dtype; material_id None: none
-    made; bary None: none made; position None: no attributes made).  vertex_attributes: (positions,
+    position, normal ((3, H, W), one float dtype; material_id, depth or
+    bary None: that plane not made; position None: no attributes made).  vertex_attributes: (positions,
     normals) (V, 3) in that dtype, or None.
     map_tasks(fn, items): [fn(item) for item in items], on a thread pool or
     not; n_tasks: how many pieces of work to make of each pass."""
@@ -771,7 +774,8 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
         start, stride, shift, SMALL_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
         piece_z, piece_face, piece_bary, face_material, width, height, out["face_id"], out["material_id"] is not None,
         np.zeros((1, 1), np.int32) if out["material_id"] is None else out["material_id"],
-        out["depth"], bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary, *band_scratch()),
+        out["depth"] is not None, np.zeros((1, 1), np.float32) if out["depth"] is None else out["depth"],
+        bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary, *band_scratch()),
         range(stride))
     if out["position"] is not None:
         map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],

@@ -303,6 +303,35 @@ def test_gbuffer_with_lazy_barycentrics_pickles_with_them():
         assert np.array_equal(getattr(back, field), getattr(now, field)), field
 
 
+def test_gbuffer_with_depth_left_for_later_pickles_with_it():
+    import pickle
+    scene = simple_scene()
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(1.0)
+    back = pickle.loads(pickle.dumps(rasterize(geom, proj, 32, 32, depth=False)))
+    assert "depth" not in back.pending
+    assert np.array_equal(back.depth, rasterize(geom, proj, 32, 32).depth)
+    with pytest.raises(TypeError, match="later_depth"):
+        from clshade.raster import GBuffer
+        z = np.zeros((2, 2))
+        GBuffer(z, z, None, z, z, bary_planes=np.zeros((3, 2, 2)))
+
+
+@pytest.mark.parametrize("shading", ["phong", "gouraud", "flat"])
+def test_frames_leave_the_depth_plane_unless_the_outline_reads_it(renderer, shading):
+    # no shading mode reads depth: a frame leaves it to its first use (the same
+    # plane as rasterize makes); a frame with an outline has it made
+    scene = simple_scene(mesh=shapes.torus())
+    frame = renderer.render(scene, 48, 40, shading=shading)
+    assert "depth" in frame.gbuffer.pending
+    geom = eye_space_geometry(scene, cull_hidden=renderer.skip_hidden_faces)
+    made = rasterize(geom, scene.camera.projection_matrix(48 / 40), 48, 40)
+    assert np.array_equal(frame.gbuffer.depth, made.depth)
+    outlined = renderer.render(scene, 48, 40, shading=shading, outline=True)
+    assert "depth" not in outlined.gbuffer.pending
+    assert np.array_equal(outlined.gbuffer.depth, made.depth)
+
+
 def test_a_flat_frame_relit_per_pixel_equals_a_phong_render(renderer):
     scene = simple_scene(mesh=shapes.torus())
     flat = renderer.render(scene, 64, 48, shading="flat")

@@ -177,6 +177,24 @@ def test_planes_left_for_later_are_the_same(dtype):
         assert_bitwise_equal(now, got)
 
 
+@pytest.mark.parametrize("name", ["sphere", "camera in the torus's hole", "huge tilted plane (guard band)",
+                                  "coincident squares (depth ties)", "several objects"])
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_depth_left_for_later_is_the_depth_made_now(name, backend):
+    # a frame without an outline leaves the depth plane to its first use, which
+    # rasterizes again: that plane must be the one the first call would have made
+    scene, w, h = scenes()[name]
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(w / h)
+    now = rasterize(geom, proj, w, h, backend=backend)
+    later = rasterize(geom, proj, w, h, backend=backend, depth=False, material_ids=False, attributes=False)
+    assert later.rasterizer == backend and "depth" in later.pending and "depth" not in now.pending
+    assert_bitwise_equal(now, later, ("face_id", "material_id", "bary_planes"))
+    assert_bitwise_equal(now, later, ("depth",))
+    assert "depth" not in later.pending
+    assert later.depth is later.depth                   # made once, then kept
+
+
 @pytest.mark.parametrize("band_shift", [0, 2, 6])
 @pytest.mark.parametrize("threads", [1, 2, 4])
 def test_same_gbuffer_for_every_thread_count_and_band(monkeypatch, threads, band_shift):
