@@ -678,7 +678,10 @@ def _raster_section(md: list, ras: dict, img, rel) -> None:
     _size_note(md, ras)
     backends = ras.get("backends", [])
     missing = ras.get("backends_missing", {})
-    md += [f"`clshade.raster.rasterize` alone, called as a Phong frame calls it, {ras.get('threads')} threads; "
+    call = ras.get("call")
+    left = [name for name in ("material_ids", "depth") if call and call.get(name) is False]
+    how = f" ({', '.join(left)} left to their first use)" if left else ""
+    md += [f"`clshade.raster.rasterize` alone, called as a Phong frame calls it{how}, {ras.get('threads')} threads; "
            f"backends that ran: {', '.join(backends)}"
            + ("; not run: " + "; ".join(f"{k} ({v})" for k, v in missing.items()) if missing else "")
            + f". One warm-up call, then the median of {ras.get('repeats')} calls "

@@ -8,10 +8,13 @@ resolution:  the 520k-triangle sphere at 480p, 720p, 1080p, 1440p and 4K
              (the quick run stops at 1080p);
 target:      3840x2160 with the 2M-triangle sphere (full run only).
 
-Each point times clshade.raster.rasterize called as a Phong frame calls it
-(float32 planes, barycentrics made, position and normal planes left to the
-device), on the scene's eye-space geometry with its hidden back faces
-skipped (Renderer's default), with the default thread count.  One warm-up
+Each point times clshade.raster.rasterize called as a one-object Phong
+frame calls it (float32 planes, barycentrics made; position and normal
+planes left to the device; material and depth planes left to their first
+use, which a Phong frame without an outline never makes: FRAME_CALL, where
+this clshade's rasterize has those switches), on the scene's eye-space
+geometry with its hidden back faces skipped (Renderer's default), with the
+default thread count.  One warm-up
 call (its time kept as first_call_s), then n timed calls: median and IQR.
 Each backend's calls run as one block, as a program using that backend
 makes them: timed in turns (numpy, numba, numpy, ...), the 4K, 2M-triangle
@@ -46,6 +49,8 @@ FULL = {"spheres": list(SPHERES), "resolutions": list(RESOLUTIONS), "target": Tr
 QUICK = {"spheres": ["1k", "4k", "16k", "65k", "260k", "520k"], "resolutions": ["480p", "720p", "1080p"],
          "target": False, "repeats": 3, "repeats_large": 2}
 LARGE_TRIANGLES = 1_500_000      # fewer repeats from here on: each call takes seconds with numpy
+# the planes a one-object Phong frame leaves to their first use, where rasterize can leave them
+FRAME_CALL = {name: False for name in ("material_ids", "depth") if rasterizers._parameter(raster.rasterize, name)}
 
 
 def _geometry(sphere: str):
@@ -57,7 +62,8 @@ def _geometry(sphere: str):
 def _time_backend(fn, geom, projection, width, height, repeats):
     """(record, G-buffer of the last call)."""
     def call():
-        return fn(geom, projection, width, height, dtype=np.float32, attributes=False, barycentrics=True)
+        return fn(geom, projection, width, height, dtype=np.float32, attributes=False, barycentrics=True,
+                  **FRAME_CALL)
     t0 = time.perf_counter()
     gb = call()
     first = time.perf_counter() - t0
@@ -107,6 +113,7 @@ def run(ctx) -> dict:
     bar = ctx.bar(points, NAME)
     out = {"backends": list(backends), "backends_missing": missing, "threads": raster.raster_threads(),
            "repeats": cfg["repeats"], "repeats_large": cfg["repeats_large"], "warmup": 1,
+           "call": {"dtype": "float32", "attributes": False, "barycentrics": True, **FRAME_CALL},
            "rasterizers": rasterizers.record()}
 
     def repeats_for(scene):
