@@ -96,11 +96,6 @@ def _floor(x):
 
 
 @numba.njit(inline="always")
-def _ceil(x):
-    return float(math.ceil(x))
-
-
-@numba.njit(inline="always")
 def _edge(xa, ya, xb, yb, sign, ox, oy):
     """The edge a -> b (fixed-point window coordinates, sign: the triangle's
     orientation): its edge function at (ox, oy) minus the top-left bias, the
@@ -202,29 +197,28 @@ def _setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1):
     half = SUBPIXEL // 2
     area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
     sign = 1.0 if area > 0 else -1.0
-    bx0 = max(_ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0.0)
-    bx1 = min(_floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1.0)
-    by0 = max(_ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0.0)
-    by1 = min(_floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1.0)
-    if area == 0 or bx1 < bx0 or by1 < by0:
+    # the pixel box in integers (the same values: exact below 2**53; fewer conversions)
+    x0 = max(math.ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0)
+    x1 = min(math.floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1)
+    y0 = max(math.ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0)
+    y1 = min(math.floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1)
+    if area == 0 or x1 < x0 or y1 < y0:
         z = 0.0
         return z, 0, 0, 0, 0, -1, z, z, z, z, z, z, z, z, z, z, z, z, z, z, z
-    ox = bx0 * SUBPIXEL + half
-    oy = by0 * SUBPIXEL + half
+    ox = float(x0) * SUBPIXEL + half
+    oy = float(y0) * SUBPIXEL + half
     e0, bias0, sx0, sy0 = _edge(X1, Y1, X2, Y2, sign, ox, oy)
     e1, bias1, sx1, sy1 = _edge(X2, Y2, X0, Y0, sign, ox, oy)
     e2, bias2, sx2, sy2 = _edge(X0, Y0, X1, Y1, sign, ox, oy)
     # horizontal edges bound whole rows
     first_row = 0.0
-    last_row = by1 - by0
+    last_row = float(y1 - y0)
     if sx0 == 0:
         first_row, last_row = _clip_to_edge(e0, sy0, first_row, last_row)
     if sx1 == 0:
         first_row, last_row = _clip_to_edge(e1, sy1, first_row, last_row)
     if sx2 == 0:
         first_row, last_row = _clip_to_edge(e2, sy2, first_row, last_row)
-    x0 = int(bx0)
-    y0 = int(by0)
     row_a = max(int(first_row), gy0 - y0)
     row_b = min(int(last_row), gy1 - y0)
     area = abs(area)
@@ -233,7 +227,7 @@ def _setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1):
     z0 = ((e0 + bias0) * d0 + (e1 + bias1) * d1 + (e2 + bias2) * d2) * inv_area
     zx = (sx0 * d0 + sx1 * d1 + sx2 * d2) * inv_area
     zy = (sy0 * d0 + sy1 * d1 + sy2 * d2) * inv_area
-    return (area, x0, y0, int(bx1 - bx0 + 1), row_a, row_b, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1,
+    return (area, x0, y0, x1 - x0 + 1, row_a, row_b, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1,
             e2, bias2, sx2, sy2, z0, zx, zy)
 
 
@@ -245,13 +239,14 @@ def _band_range(X0, X1, X2, Y0, Y1, Y2, width, height, band_shift):
     none (the scan finds the exact rows)."""
     half = SUBPIXEL // 2
     area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-    x0 = max(_ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0.0)
-    x1 = min(_floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1.0)
-    y0 = max(_ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0.0)
-    y1 = min(_floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1.0)
+    # the box in integers (the same values: exact below 2**53), with no conversions back to float
+    x0 = max(math.ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0)
+    x1 = min(math.floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1)
+    y0 = max(math.ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0)
+    y1 = min(math.floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1)
     if area == 0 or x1 < x0 or y1 < y0:
         return 0, -1
-    return int(y0) >> band_shift, int(y1) >> band_shift
+    return y0 >> band_shift, y1 >> band_shift
 
 
 @_jit
