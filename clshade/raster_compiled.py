@@ -260,6 +260,8 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, ban
     skip_hidden), outside the view volume, empty, or to be clipped first.
     Those to clip go to clipped[lo:lo + n] (F,) int32, ascending; returns n."""
     n_clipped = 0
+    band = -1
+    count = 0
     for f in range(lo, hi):
         bands[f] = -1
         if skip_hidden and hidden[f]:
@@ -282,7 +284,14 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, ban
             continue
         bands[f] = b0 | (b1 << 32)
         for b in range(b0, b1 + 1):
-            band_counts[b] += 1
+            if b != band:           # as in fill_band_items: the current band's count in a register
+                if band >= 0:
+                    band_counts[band] = count
+                band = b
+                count = band_counts[b]
+            count += 1
+    if band >= 0:
+        band_counts[band] = count
     return n_clipped
 
 
@@ -306,13 +315,24 @@ def fill_band_items(lo, hi, bands, first_id, band_start, items):
     """Write entries lo..hi-1 of bands (bin_faces, bin_pieces) into the bands
     they reach, as triangle first_id + i: band b's next slot is
     items[band_start[b]] (band_start (B,) int64, advanced here)."""
+    # the current band's next slot kept in a register while consecutive triangles (neighbours
+    # in the mesh, mostly) fall in the same band: no store-to-load chain through band_start
+    band = -1
+    slot = 0
     for i in range(lo, hi):
         r = bands[i]
         if r < 0:
             continue
         for b in range(r & 0xFFFFFFFF, (r >> 32) + 1):
-            items[band_start[b]] = first_id + i
-            band_start[b] += 1
+            if b != band:
+                if band >= 0:
+                    band_start[band] = slot
+                band = b
+                slot = band_start[b]
+            items[slot] = first_id + i
+            slot += 1
+    if band >= 0:
+        band_start[band] = slot
 
 
 @_jit
