@@ -343,8 +343,8 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
     """Rasterize bands start, start + stride, ... into the G-buffer arrays:
     face_id (H, W) int32, when want_material material_id (H, W) int32,
     when want_depth depth (H, W) float32 and, when want_bary, the
-    barycentric planes bary (3, H, W) (float32 or float64).  Every pixel of the bands is written
-    (empty: -1, -1, 1, zeros).
+    barycentric planes bary (3, H, W) (float32 or float64).  Every pixel of
+    the bands is written (empty: -1, -1, 1, zeros).
 
     Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_band_items):
     t < n_faces is face t, its corners' window coordinates win[faces[t]]
@@ -469,6 +469,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                     zc = ((z0 + zy * row_f) + zx * float(first)) + zx * float(c - first)
                     if zc >= -1.0 and zc <= 1.0:
                         dz = np.float32((zc + 1.0) * 0.5)
+                        # unsigned: numba then adds no negative-index wrap-around to each access
                         k = np.uint64((y0 + row - gy0) * width + x0 + c)
                         if dz < best_depth[k] or (dz == best_depth[k] and face < best_face[k]):
                             best_depth[k] = dz
