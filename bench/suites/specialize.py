@@ -68,27 +68,39 @@ def many_lights_scene(n, seed=7):
 
 def _time(renderer, scene, w, h, repeats, variants: dict) -> dict:
     """{key: medians of (frame s, kernel s, tile lists s, relight s: the frame
-    again on its own G-buffer, no rasterization) and the last frame} for each
-    variant's render settings (variants: {key: render kwargs}).  The variants'
+    again on its own G-buffer, no rasterization) and the last frame's plan}
+    for each variant's render settings (variants: {key: render kwargs}).  The variants'
     frames are made in turns (a ratio of two blocks timed one after the other
     would carry whatever the machine did between them), as are their relights;
     the G-buffer to relight has its host planes made before timing, as any
-    relight after the first finds them."""
-    first = {}
+    relight after the first finds them.
+
+    Frames are timed as a user's loop makes them: only the frame being made
+    is alive (the previous one let go, the G-buffers to relight not made
+    yet), so the renderer reuses its arrays.  Keeping each variant's last
+    frame and the two G-buffers to relight while timing frames went past the
+    renderer's array pool (4 arrays per shape, 512 MB): every frame got fresh
+    arrays and timed their page faults (the 1024-light tiled frame 418 ms,
+    327 of them in the raster stage, against 191 ms)."""
     for key, kw in variants.items():
-        first[key] = renderer.render(scene, w, h, **kw)             # warm-up: build, caches
-        first[key].gbuffer.position_planes
-        renderer.render(scene, w, h, gbuffer=first[key].gbuffer, **kw)
+        renderer.render(scene, w, h, **kw)                           # warm-up: build, caches
     frames = {key: [] for key in variants}
-    relit = {key: [] for key in variants}
     last: dict = {}
     for _ in range(repeats):
         for key, kw in variants.items():
-            last[key] = renderer.render(scene, w, h, **kw)
-            frames[key].append(dict(last[key].timings))
+            frame = renderer.render(scene, w, h, **kw)
+            frames[key].append(dict(frame.timings))
+            last[key] = frame.plan
+            del frame
+    first = {}          # the G-buffer each variant relights (its frame's colour is let go)
+    for key, kw in variants.items():
+        first[key] = renderer.render(scene, w, h, **kw).gbuffer
+        first[key].position_planes
+        renderer.render(scene, w, h, gbuffer=first[key], **kw)      # warm-up of the relight
+    relit = {key: [] for key in variants}
     for _ in range(repeats):
         for key, kw in variants.items():
-            relit[key].append(dict(renderer.render(scene, w, h, gbuffer=first[key].gbuffer, **kw).timings))
+            relit[key].append(dict(renderer.render(scene, w, h, gbuffer=first[key], **kw).timings))
     return {key: (common.spread([t["total"] for t in frames[key]]),
                   common.median([t["kernel"] for t in frames[key]]),
                   common.median([t.get("tiles", 0.0) for t in frames[key]]),
@@ -97,7 +109,7 @@ def _time(renderer, scene, w, h, repeats, variants: dict) -> dict:
 
 def _record(out: dict, key: str, timed: tuple):
     """Store _time's frame, kernel and relight medians (and the frame and
-    relight spreads: n, IQR) in out under key; return (tile lists s, last frame)."""
+    relight spreads: n, IQR) in out under key; return (tile lists s, the last frame's plan)."""
     frame, kernel_s, tiles_s, relight, last = timed
     out[f"{key}_frame_s"], out[f"{key}_kernel_s"], out[f"{key}_relight_s"] = \
         frame["median"], kernel_s, relight["median"]
@@ -116,8 +128,8 @@ def run(ctx) -> dict:
         timed = _time(ctx.renderer, scene, w, h, repeats, {"uber": {"specialize": False},
                                                            "specialized": {"specialize": True}})
         for key in ("uber", "specialized"):
-            _, fr = _record(out, key, timed[key])
-        out["defines"] = " ".join(fr.plan.defines)
+            _, plan = _record(out, key, timed[key])
+        out["defines"] = " ".join(plan.defines)
         bar.advance(f"{label}", 2)
         out["kernel_speedup"] = out["uber_kernel_s"] / out["specialized_kernel_s"]
         out["frame_speedup"] = out["uber_frame_s"] / out["specialized_frame_s"]
@@ -129,10 +141,10 @@ def run(ctx) -> dict:
         out = {"lights": n}
         timed = _time(ctx.renderer, scene, w, h, repeats, {"brute": {"tiled": False}, "tiled": {"tiled": True}})
         for key in ("brute", "tiled"):
-            tiles_s, fr = _record(out, key, timed[key])
+            tiles_s, plan = _record(out, key, timed[key])
             if key == "tiled":
                 out["tiles_s"] = tiles_s
-            out[f"{key}_kept_lights"] = len(fr.plan.lights) + len(fr.plan.tile_lights)
+            out[f"{key}_kept_lights"] = len(plan.lights) + len(plan.tile_lights)
         bar.advance(f"{n} lights", 2)
         light_rows.append(out)
     bar.close()
