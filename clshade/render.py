@@ -498,7 +498,7 @@ class Renderer:
         gb = rasterize(geometry, scene.camera.projection_matrix(job.width / job.height), job.width, job.height,
                        dtype=job.settings.real, attributes=needs.attributes, barycentrics=needs.barycentrics,
                        backend=job.settings.rasterizer, arrays=self.memory.host, material_ids=needs.materials,
-                       depth=needs.depth or job.settings.outline is not None)
+                       depth=job.settings.outline is not None)      # only the outline kernel reads depth
         gb.made_from = GeometryKey(scene)      # what check_gbuffer compares a later scene with
         return geometry, gb
 

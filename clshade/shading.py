@@ -50,13 +50,12 @@ class FrameJob:
 class RasterNeeds:
     """What a mode reads of a new G-buffer: attributes, the position and
     normal planes made by the host now; barycentrics, the barycentric planes;
-    materials, the material_id plane; depth, the depth plane (False: left to
-    its first use; no mode's lighting reads it, the outline kernel does and
-    the renderer asks for it then)."""
+    materials, the material_id plane (False: left to its first use).  No
+    mode reads the depth plane: the renderer has it made only for the
+    outline kernel."""
     attributes: bool
     barycentrics: bool
     materials: bool = True
-    depth: bool = False
 
 
 @dataclass
