@@ -62,10 +62,11 @@ total = time.perf_counter() - t0
 # resident set at the fork that started it (Linux carries it over the exec)
 peak = status_mb('VmHWM') or resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 gb = frame.gbuffer
-# position and normal planes have the barycentric planes' shape and dtype; a
-# Phong frame makes them on the device, the host only on first use (not
-# touched here, so the peak above is the frame's own)
-gb_bytes = sum(getattr(gb, f).nbytes for f in ("face_id", "material_id", "depth")) + 3 * gb.bary_planes.nbytes
+# every plane a G-buffer holds: position and normal planes have the barycentric
+# planes' shape and dtype, material id and depth the face ids' size (4 bytes a
+# pixel); a Phong frame makes the first two on the device and leaves the material
+# and depth planes to their first use (not touched here: the peak above is the frame's own)
+gb_bytes = 3 * gb.face_id.nbytes + 3 * gb.bary_planes.nbytes
 print(json.dumps({"width": w, "height": h, "triangles": int(mesh.n_faces), "rss_after_setup_mb": base,
                   "peak_rss_mb": peak, "frame_s": total, "timings": frame.timings,
                   "gbuffer_bytes": int(gb_bytes), "gbuffer_bytes_per_pixel": gb_bytes / (w * h),
