@@ -96,6 +96,21 @@ def _floor(x):
 
 
 @numba.njit(inline="always")
+def _pixel_box(X0, X1, X2, Y0, Y1, Y2, width, height):
+    """The first and last column and row (int64) of the pixels whose centres
+    a triangle's corners (fixed-point window coordinates) can reach, clamped
+    to the image (raster._setup's box); empty where last < first.  In
+    integers: the same values (exact below 2**53), with no conversions back
+    to float."""
+    half = SUBPIXEL // 2
+    x0 = max(math.ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0)
+    x1 = min(math.floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1)
+    y0 = max(math.ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0)
+    y1 = min(math.floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1)
+    return x0, x1, y0, y1
+
+
+@numba.njit(inline="always")
 def _edge(xa, ya, xb, yb, sign, ox, oy):
     """The edge a -> b (fixed-point window coordinates, sign: the triangle's
     orientation): its edge function at (ox, oy) minus the top-left bias, the
@@ -197,11 +212,7 @@ def _setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1):
     half = SUBPIXEL // 2
     area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
     sign = 1.0 if area > 0 else -1.0
-    # the pixel box in integers (the same values: exact below 2**53; fewer conversions)
-    x0 = max(math.ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0)
-    x1 = min(math.floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1)
-    y0 = max(math.ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0)
-    y1 = min(math.floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1)
+    x0, x1, y0, y1 = _pixel_box(X0, X1, X2, Y0, Y1, Y2, width, height)
     if area == 0 or x1 < x0 or y1 < y0:
         z = 0.0
         return z, 0, 0, 0, 0, -1, z, z, z, z, z, z, z, z, z, z, z, z, z, z, z
@@ -237,13 +248,8 @@ def _band_range(X0, X1, X2, Y0, Y1, Y2, width, height, band_shift):
     and emptiness of scan_bands' setup); last < first for none.  A triangle's
     rows that can hold pixels lie in its box, so binning by the box loses
     none (the scan finds the exact rows)."""
-    half = SUBPIXEL // 2
     area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-    # the box in integers (the same values: exact below 2**53), with no conversions back to float
-    x0 = max(math.ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0)
-    x1 = min(math.floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1)
-    y0 = max(math.ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0)
-    y1 = min(math.floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1)
+    x0, x1, y0, y1 = _pixel_box(X0, X1, X2, Y0, Y1, Y2, width, height)
     if area == 0 or x1 < x0 or y1 < y0:
         return 0, -1
     return y0 >> band_shift, y1 >> band_shift
