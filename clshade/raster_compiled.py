@@ -369,7 +369,7 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
     # the narrow path's covered pixels of one triangle (at most band_rows rows of small_box
-    # columns): local row << 16 | its row's first covered column << 8 | column
+    # columns): local row << 8 | column
     cand_at = np.empty(band_rows * small_box, np.int64)
     for band in range(start, n_bands, stride):
         gy0 = band << band_shift
@@ -446,31 +446,46 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
                 # Narrow boxes, in two passes.  First every pixel of the box is tested without
                 # branches (covered iff E_i >= 0 for all i: integers below 2**53, stepped along
                 # the row by adding sx_i, exact), and the covered ones are appended to a short
-                # list (each store is made, the count advances only when covered), with their
-                # row's first covered column: a row's covered columns are contiguous, the span
-                # raster._spans makes, whose depth starts at its first pixel.  Then only the
-                # covered pixels take the depth test.  Whether a pixel is covered is
+                # list (each store is made, the count advances only when covered).  Then only
+                # the covered pixels take the depth test; a row's covered columns are
+                # contiguous, the span raster._spans makes, whose depth starts at its first
+                # pixel, the row's first in the list.  Whether a pixel is covered is
                 # unpredictable: as a branch per pixel it cost a mispredicted jump or two a row.
                 n_cand = 0
-                for row in range(row_a, row_b + 1):
-                    row_f = float(row)
-                    m0 = e0 + sy0 * row_f
-                    m1 = e1 + sy1 * row_f
-                    m2 = e2 + sy2 * row_f
-                    first = -1
-                    for c in range(bw):
-                        covered = min(min(m0, m1), m2) >= 0
-                        first = c if (covered and first < 0) else first
-                        cand_at[n_cand] = (row << 16) | (first << 8) | c
-                        n_cand += covered
-                        m0 += sx0
-                        m1 += sx1
-                        m2 += sx2
+                row = row_a
+                row_f = float(row_a)
+                m0 = e0 + sy0 * row_f
+                m1 = e1 + sy1 * row_f
+                m2 = e2 + sy2 * row_f
+                # One loop over the box's pixels, row after row, not a loop per row: a short
+                # inner loop's exit is mispredicted on every row.  At a row's end the edge
+                # functions jump back to the next row's first column (exact integers).
+                back = float(bw - 1)
+                jump0 = sy0 - sx0 * back
+                jump1 = sy1 - sx1 * back
+                jump2 = sy2 - sx2 * back
+                c = 0
+                for _ in range((row_b - row_a + 1) * bw):
+                    covered = min(min(m0, m1), m2) >= 0
+                    cand_at[n_cand] = (row << 8) | c
+                    n_cand += covered
+                    c += 1
+                    wrap = c == bw
+                    m0 += jump0 if wrap else sx0
+                    m1 += jump1 if wrap else sx1
+                    m2 += jump2 if wrap else sx2
+                    row += wrap
+                    c = 0 if wrap else c
+                row_seen = -1
+                first = 0
                 for i in range(n_cand):
                     at = cand_at[i]
-                    row = at >> 16
-                    first = (at >> 8) & 255
+                    row = at >> 8
                     c = at & 255
+                    # the candidates come row by row, so a row's first is its first covered
+                    # column (found here, not per box pixel in the pass above)
+                    first = c if row != row_seen else first
+                    row_seen = row
                     row_f = float(row)
                     zc = ((z0 + zy * row_f) + zx * float(first)) + zx * float(c - first)
                     if zc >= -1.0 and zc <= 1.0:
