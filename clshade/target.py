@@ -112,13 +112,20 @@ class Target:
         if kind == "pocl":
             # PoCL 3.0: its vectoriser gives up on the lighting loop (explicit
             # vectors instead), and its library calls spill (the PoCL 3.0 path).
-            # The width, measured (bench/tuning.py, every bench run): float16 on
-            # a CPU with 16-float vectors (AVX-512) lit 8 lights in 0.73-0.95x
-            # the time of float8 on such a machine (640x360 and 1920x1080), for a
-            # build about 5% longer; float8 elsewhere
-            width = 16 if int(getattr(device, "native_vector_width_float", 0) or 0) >= 16 else 8
+            # The width, measured (bench/tuning.py, every bench run; docs/devices.md):
+            # float16 lit 8 lights in 0.73-0.95x the time of float8 on a CPU with
+            # 16-float vectors (AVX-512), and 1, 8 and 64 lights in 0.58, 0.77 and
+            # 0.96x on one with 8-float vectors (AVX2, AMD EPYC), for a build about
+            # 5% longer; float8 where the vectors are narrower (not measured)
+            width = 16 if int(getattr(device, "native_vector_width_float", 0) or 0) >= 8 else 8
+            # Work-groups of 64 on its CPU device: PoCL runs a work-group as a loop on one worker
+            # thread and keeps per-work-item data on that thread's stack, and at the sizes it picks
+            # itself (4064 work-items for a 1920x1080 frame) the portable path's 16-point kernels
+            # overflowed the 8 MB stack (a segmentation fault on an AVX2 CPU).  64 was also faster:
+            # 0.88-0.97x of the runtime's choice on an AVX-512 Xeon (the bench's tuning, three runs),
+            # 0.86-0.99x for whole frames' shading on an AMD EPYC (docs/devices.md).
             return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=width if is_cpu else 1, portable=False,
-                       name="pocl-cpu" if is_cpu else "pocl")
+                       work_group=64 if is_cpu else None, name="pocl-cpu" if is_cpu else "pocl")
         if kind == "intel-cpu":
             # Intel's CPU runtime, measured (docs/devices.md; bench/tuning.py
             # measures it again on every bench run): 16 points per work-item

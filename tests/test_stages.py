@@ -70,7 +70,7 @@ def test_the_switches_that_replace_private_hooks_are_checked(renderer):
         clshade.Renderer(renderer.device, vector_width=4)
     scalar = clshade.Renderer(renderer.device, vector_width=1)
     assert scalar.vector_width(1 << 20, "float") == 1
-    wide = 16 if renderer.device.native_vector_width_float >= 16 else 8          # PoCL's measured width
+    wide = 16 if renderer.device.native_vector_width_float >= 8 else 8          # PoCL's measured width
     assert renderer.vector_width(1 << 20, "float") == (wide if renderer.device.type & cl.device_type.CPU else 1)
 
 

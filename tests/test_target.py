@@ -26,8 +26,8 @@ def test_pocl_cpu_gets_the_pocl_path_as_wide_as_its_vectors_and_zero_copy(render
     if runtime(renderer.device) != "pocl" or not renderer.device.type & cl.device_type.CPU:
         pytest.skip("the suite's device is not PoCL's CPU device")
     t = renderer.target
-    wide = 16 if renderer.device.native_vector_width_float >= 16 else 8     # AVX-512: float16 (measured)
-    assert (t.portable, t.points_per_item, t.zero_copy, t.pow) == (False, wide, True, "poly")
+    wide = 16 if renderer.device.native_vector_width_float >= 8 else 8      # AVX2 and AVX-512: float16 (measured)
+    assert (t.portable, t.points_per_item, t.zero_copy, t.pow, t.work_group) == (False, wide, True, "poly", 64)
     assert t == Target.for_device(renderer.device)
     assert renderer.vector_width(1 << 20, "float") == wide
     assert renderer.vector_width(7, "float") == 1            # fewer points than a work-item's
@@ -86,6 +86,25 @@ def test_portable_and_pocl_paths_agree_within_the_contract(renderer, shading, pr
         np.testing.assert_array_equal(frames["pocl"], frames["portable"])
     else:
         assert np.abs(frames["pocl"] - frames["portable"]).max() <= FAST_TOL
+
+
+def test_the_portable_path_renders_full_size_frames_on_pocl(renderer):
+    """At 960x540 (thousands of work-items per group where the runtime picks
+    the size) the portable path's 16-point kernels overflowed PoCL's worker
+    stacks on an AVX2 CPU; with the target's work-groups both paths render
+    the same frame, fresh and relit."""
+    if runtime(renderer.device) != "pocl" or not renderer.device.type & cl.device_type.CPU:
+        pytest.skip("the suite's device is not PoCL's CPU device")
+    scene = _scene()
+    frames = {}
+    for name, target in {"pocl": Target.for_device(renderer.device),
+                         "portable": Target.for_device(renderer.device).replace(portable=True, points_per_item=16)
+                         }.items():
+        r = clshade.Renderer(renderer.device, target=target)
+        fresh = r.render(scene, 960, 540)
+        frames[name] = (fresh.color, r.render(scene, 960, 540, gbuffer=fresh.gbuffer).color)
+    for a, b in zip(frames["pocl"], frames["portable"]):
+        np.testing.assert_array_equal(a, b)
 
 
 def _ranged_scene():
