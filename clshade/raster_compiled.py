@@ -30,7 +30,9 @@ thread pool.  Each repeats the numpy code's float64 operations in its order
    G-buffer arrays.  A triangle reaching several bands is set up in each:
    per-triangle records written once and read back cost more memory
    traffic than the repeated setup.  The result depends neither on which
-   thread runs which band nor on how many threads there are.
+   thread runs which band nor on how many threads there are: the threads
+   take bands from one atomic counter as they go (a fixed set of bands per
+   task left one thread busy 2.5 ms longer than the other in a 15 ms pass).
 4. interpolate_rows (only when the position and normal planes are made
    now; compiled on first use): raster._interpolate_at.
 
@@ -86,6 +88,18 @@ def _prefetch(typingctx, array, index):
         builder.call(prefetch, [pointer, i32(0), i32(3), i32(1)])
         return context.get_dummy_value()
     return types.void(array, types.intp), codegen
+
+
+@intrinsic
+def _claim(typingctx, counter):
+    """The next value of counter[0] (a C-contiguous int64 array), taken by
+    this thread: an atomic fetch-and-add of 1 (LLVM's atomicrmw add,
+    monotonic), so that threads sharing the counter each get different
+    values, in the order they ask."""
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        return builder.atomic_rmw("add", data, ir.Constant(ir.IntType(64), 1), "monotonic")
+    return types.int64(counter), codegen
 
 
 @numba.njit(inline="always")
@@ -342,11 +356,15 @@ def fill_band_items(lo, hi, bands, first_id, band_start, items):
 
 
 @_jit
-def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, faces, win,
+def scan_bands(next_band, band_shift, small_box, offsets, items, n_faces, faces, win,
                piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, width, height,
                face_id, want_material, material_id, want_depth, depth, want_bary, bary, best_depth, best_face,
                best_slot, best_q, slot_tri):
-    """Rasterize bands start, start + stride, ... into the G-buffer arrays:
+    """Rasterize bands into the G-buffer arrays, taking them one at a time
+    from the counter next_band (1,) int64 shared with the other threads
+    running this function (_claim: each band goes to one thread; the band
+    order is ascending, so the last ones taken, the image's bottom rows,
+    are often empty and quick), until none is left:
     face_id (H, W) int32, when want_material material_id (H, W) int32,
     when want_depth depth (H, W) float32 and, when want_bary, the
     barycentric planes bary (3, H, W) (float32 or float64).  Every pixel of
@@ -371,7 +389,10 @@ def scan_bands(start, stride, band_shift, small_box, offsets, items, n_faces, fa
     # the narrow path's covered pixels of one triangle (at most band_rows rows of small_box
     # columns): local row << 8 | column
     cand_at = np.empty(band_rows * small_box, np.int64)
-    for band in range(start, n_bands, stride):
+    while True:
+        band = _claim(next_band)
+        if band >= n_bands:
+            break
         gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
         n_pix = (gy1 - gy0 + 1) * width
@@ -794,7 +815,10 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
     fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, starts[-1], items)
 
     bary = out["bary"]
-    stride = max(1, min(n_tasks, n_bands))
+    # the tasks take bands from one counter as they go, so a thread that finishes early takes
+    # more (fixed sets of bands per task left one thread busy for 2.5 ms of a 15 ms pass);
+    # tasks started after the bands are gone return at once
+    next_band = np.zeros(1, np.int64)
     most = max(int(per_band.max(initial=0)), 1)
     band_specs = [((width << shift,), np.float32), ((width << shift,), np.int32), ((width << shift,), np.int32),
                   ((3, width << shift), np.float64), ((most,), np.int32)]
@@ -807,13 +831,13 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
         if key not in per_thread:
             per_thread[key] = _scratch(buffers, band_specs)
         return per_thread[key]
-    map_tasks(lambda start: scan_bands(
-        start, stride, shift, SMALL_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
+    map_tasks(lambda _: scan_bands(
+        next_band, shift, SMALL_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
         piece_z, piece_face, piece_bary, face_material, width, height, out["face_id"], out["material_id"] is not None,
         np.zeros((1, 1), np.int32) if out["material_id"] is None else out["material_id"],
         out["depth"] is not None, np.zeros((1, 1), np.float32) if out["depth"] is None else out["depth"],
         bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary, *band_scratch()),
-        range(stride))
+        range(max(1, min(n_tasks, n_bands))))
     if out["position"] is not None:
         map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],
                                              out["normal"]), _ranges(height, n_tasks, least=16))
