@@ -3,12 +3,22 @@
 All tests work in eye space on bounding spheres and boxes, and only ever say
 "cannot reach" when that is certain (they may keep a light that in the end
 lights nothing, never drop one that lights something).
+
+The per-tile light lists of tiled frames (tile_boxes, tile_light_lists)
+run compiled by default (clshade.tiles_compiled: the same lists, entry for
+entry); backend="numpy" runs the numpy code here, the reference.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from . import tiles_compiled
 from .abi import LIGHT
+from .errors import ValidationError
+
+#: the per-tile light lists' implementations: "numba" (compiled, where numba
+#: works; else numpy) and "numpy" (this module's reference code)
+BACKENDS = ("numba", "numpy")
 
 TILE_SIZE = 16          # pixels per side of a shading tile (tiled deferred shading)
 
@@ -83,14 +93,31 @@ def cone_reaches_spheres(apex, axis, cos_cutoff: float, spheres: np.ndarray) -> 
                               np.full(n, cos_cutoff), spheres[:, :3], spheres[:, 3])
 
 
-def tile_boxes(position_planes: np.ndarray, covered: np.ndarray, tile: int = TILE_SIZE):
+def _compiled(backend: str):
+    """tiles_compiled's kernels for backend "numba" (None where numba cannot be
+    used), None for "numpy"."""
+    if backend not in BACKENDS:
+        raise ValidationError(f"backend: expected one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
+    return tiles_compiled.kernels() if backend == "numba" else None
+
+
+def tile_boxes(position_planes: np.ndarray, covered: np.ndarray, tile: int = TILE_SIZE, backend: str = "numba"):
     """Eye-space bounding boxes of the covered pixels of every screen tile.
 
-    position_planes: (3, H, W); covered: (H, W) bool.  Returns (tiles_x,
-    tiles_y, lo (T, 3), hi (T, 3), any (T,) bool), T = tiles_x * tiles_y in
-    row-major tile order; empty tiles have any = False."""
+    position_planes: (3, H, W) float32 or float64; covered: (H, W) bool.
+    Returns (tiles_x, tiles_y, lo (T, 3), hi (T, 3) float64, any (T,) bool),
+    T = tiles_x * tiles_y in row-major tile order; empty tiles have any =
+    False (and lo +inf, hi -inf).  backend: "numba" or "numpy", the same
+    boxes."""
     _, h, w = position_planes.shape
     tx, ty = -(-w // tile), -(-h // tile)
+    compiled = _compiled(backend)
+    if compiled is not None and position_planes.dtype in (np.float32, np.float64):
+        lo, hi = np.empty((ty * tx, 3)), np.empty((ty * tx, 3))
+        used = np.empty(ty * tx, bool)
+        compiled.tile_boxes(np.ascontiguousarray(position_planes), np.ascontiguousarray(covered, bool), tile,
+                            np.zeros(1, position_planes.dtype), lo, hi, used)
+        return tx, ty, lo, hi, used
     any_covered = _tile_reduce(covered, np.logical_or, tile).reshape(-1)
     # uncovered pixels must not count: +inf for the minimum, -inf for the maximum
     # (adding 0 leaves a covered pixel's value exact)
@@ -147,7 +174,7 @@ SUPER = 8               # tiles per side of a super-tile: lights are tested agai
 
 
 def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: np.ndarray,
-                     tile: int = TILE_SIZE, cone_only=None):
+                     tile: int = TILE_SIZE, cone_only=None, backend: str = "numba"):
     """Per screen tile, the range-limited lights that can reach a covered pixel of it.
 
     lights: (n, LIGHT.stride) packed eye-space light records (clshade.abi.LIGHT)
@@ -156,8 +183,10 @@ def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: n
     culled by the cone; None means none may.  Two levels: each light is tested
     against super-tiles of SUPER x SUPER tiles, then against the tiles of the
     super-tiles it reaches.  Returns (tiles_x, offsets (T + 1,) int32, ids (M,)
-    int32): tile t's lights are ids[offsets[t]:offsets[t + 1]], ascending."""
-    tx, ty, lo, hi, used = tile_boxes(position_planes, covered, tile)
+    int32): tile t's lights are ids[offsets[t]:offsets[t + 1]], ascending.
+    backend: "numba" or "numpy", the same lists."""
+    compiled = _compiled(backend)
+    tx, ty, lo, hi, used = tile_boxes(position_planes, covered, tile, backend)
     n_tiles = tx * ty
     offsets = np.zeros(n_tiles + 1, np.int32)
     if not lights.shape[0] or not used.any():
@@ -169,6 +198,9 @@ def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: n
     sx = -(-tx // SUPER)
     s_lo = np.stack([_tile_reduce(lo[:, c].reshape(ty, tx), np.minimum, SUPER).reshape(-1) for c in range(3)], axis=1)
     s_hi = np.stack([_tile_reduce(hi[:, c].reshape(ty, tx), np.maximum, SUPER).reshape(-1) for c in range(3)], axis=1)
+    if compiled is not None:
+        t_idx, light = _compiled_pairs(compiled, lo, hi, used, tx, ty, s_lo, s_hi, sx, centre, radius)
+        return tx, *_cone_filtered(t_idx, light, coned, lo, hi, centre, lights, n_tiles, offsets, ordered=True)
     s_used = np.isfinite(s_lo[:, 0])
     supers = np.flatnonzero(s_used)
     hit = _sphere_hits_box(centre[None], radius[None], s_lo[supers, None], s_hi[supers, None])   # (S, n)
@@ -190,6 +222,25 @@ def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: n
         tile_parts.append(tiles[ti])
         light_parts.append(reached[li])
     t_idx, light = np.concatenate(tile_parts), np.concatenate(light_parts)
+    return tx, *_cone_filtered(t_idx, light, coned, lo, hi, centre, lights, n_tiles, offsets, ordered=False)
+
+
+def _compiled_pairs(compiled, lo, hi, used, tx, ty, s_lo, s_hi, sx, centre, radius) -> tuple:
+    """(tile (M,), light (M,)) int64 pairs in (tile, light) order: the
+    compiled tests, a counting pass then a filling one."""
+    args = (np.ascontiguousarray(lo), np.ascontiguousarray(hi), used, tx, ty, np.ascontiguousarray(s_lo),
+            np.ascontiguousarray(s_hi), sx, SUPER, np.ascontiguousarray(centre), (radius * (1 + 1e-6)) ** 2)
+    counts = np.zeros(lo.shape[0], np.int64)
+    none = np.zeros(0, np.int64)
+    compiled.light_lists(*args, counts, none, none, False)
+    t_idx, light = np.empty(int(counts.sum()), np.int64), np.empty(int(counts.sum()), np.int64)
+    compiled.light_lists(*args, counts, t_idx, light, True)
+    return t_idx, light
+
+
+def _cone_filtered(t_idx, light, coned, lo, hi, centre, lights, n_tiles, offsets, ordered: bool) -> tuple:
+    """(offsets, ids) of the (tile, light) pairs left after the spot cones'
+    test, sorted by tile then light (ordered: they already are)."""
     spot = coned[light]
     if spot.any():
         # spot cones against the tile box's bounding sphere
@@ -200,7 +251,8 @@ def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: n
         ok[spot] = _cone_hits_spheres(centre[k], lights[k, LIGHT.slice("direction")], lights[k, LIGHT["cos_cutoff"]],
                                      box_c, box_r)
         t_idx, light = t_idx[ok], light[ok]
-    order = np.lexsort((light, t_idx))
-    t_idx, light = t_idx[order], light[order]
+    if not ordered:
+        order = np.lexsort((light, t_idx))
+        t_idx, light = t_idx[order], light[order]
     np.cumsum(np.bincount(t_idx, minlength=n_tiles), out=offsets[1:])
-    return tx, offsets, light.astype(np.int32)
+    return offsets, light.astype(np.int32)

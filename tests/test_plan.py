@@ -176,7 +176,8 @@ def test_plan_chooses_tiles_for_many_ranged_lights(renderer):
     assert not gouraud.tiled
 
 
-def test_tile_lists_cover_every_light_that_reaches_a_pixel():
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_tile_lists_cover_every_light_that_reaches_a_pixel(backend):
     # Independent check of culling: for every covered pixel, every light whose
     # range sphere contains the pixel's point is in that pixel's tile list.
     from clshade import packing
@@ -187,7 +188,7 @@ def test_tile_lists_cover_every_light_that_reaches_a_pixel():
     geom = eye_space_geometry(scene)
     gb = rasterize(geom, scene.camera.projection_matrix(96 / 72), 96, 72)
     recs = packing.pack_lights(scene.lights, scene.camera.view)
-    tx, offsets, ids = tile_light_lists(gb.position_planes, gb.covered, recs)
+    tx, offsets, ids = tile_light_lists(gb.position_planes, gb.covered, recs, backend=backend)
     ys, xs = np.nonzero(gb.covered)
     p = gb.position[ys, xs]
     d = np.linalg.norm(p[:, None, :] - recs[None, :, :3], axis=2)
@@ -201,15 +202,17 @@ def test_tile_lists_cover_every_light_that_reaches_a_pixel():
         assert needed - spots <= listed
 
 
-def test_tile_boxes_match_a_loop_over_tiles():
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_tile_boxes_match_a_loop_over_tiles(backend, dtype):
     # Partial tiles on the right and at the bottom; empty tiles have no box.
     from clshade.culling import tile_boxes
     rng = np.random.default_rng(5)
     h, w, tile = 37, 50, 16
-    pos = rng.normal(size=(3, h, w)).astype(np.float32)
+    pos = rng.normal(size=(3, h, w)).astype(dtype)
     covered = rng.random((h, w)) < 0.3
     covered[16:32, 16:32] = False
-    tx, ty, lo, hi, used = tile_boxes(pos, covered, tile)
+    tx, ty, lo, hi, used = tile_boxes(pos, covered, tile, backend=backend)
     assert (tx, ty) == (4, 3)
     for t in range(tx * ty):
         y, x = divmod(t, tx)
@@ -218,6 +221,8 @@ def test_tile_boxes_match_a_loop_over_tiles():
         if cov.any():
             block = pos[:, y * tile:(y + 1) * tile, x * tile:(x + 1) * tile][:, cov]
             assert np.array_equal(lo[t], block.min(axis=1)) and np.array_equal(hi[t], block.max(axis=1))
+        else:
+            assert np.all(lo[t] == np.inf) and np.all(hi[t] == -np.inf)
 
 
 def test_orthographic_cameras_plan_the_viewer_at_infinity(renderer):

@@ -1,0 +1,167 @@
+"""Compiled (numba) tile light lists: clshade.culling.tile_boxes and the
+sphere-against-box tests of clshade.culling.tile_light_lists, with the same
+float64 operations in the same order (fastmath off), so the lists are the
+numpy code's, entry for entry (tests/test_tiles_compiled.py).  The numpy
+code stays as the reference and the fallback: `kernels()` is None where
+numba cannot be imported or cannot compile, and culling then runs it.
+
+Why: at 1920x1080 the numpy boxes (a temporary per coordinate and per
+reduction over 2M pixels) took 15-25 ms of a tiled frame, and the per
+super-tile loop over the lights another 40 ms at 1024 lights; compiled,
+the boxes are one pass over the covered pixels and the tests one loop per
+super-tile and tile.
+"""
+from __future__ import annotations
+
+import threading
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+
+_LOCK = threading.Lock()
+_STATE: dict = {}
+
+
+def _build():
+    import numba
+
+    jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+    @jit
+    def tile_boxes(planes, covered, tile, zero, lo, hi, used):
+        """planes (3, H, W) float32 or float64 (eye-space positions),
+        covered (H, W) bool, zero (1,) of the planes' dtype -> lo, hi
+        (T, 3) float64 and used (T,) bool, T tiles of tile x tile pixels in
+        row-major order: each tile's smallest and largest coordinates over
+        its covered pixels (+inf and -inf where none).  culling.tile_boxes
+        reduces position + 0 and position - 0 (0 at covered pixels): the same
+        values, signed zeros included, are taken here."""
+        h, w = covered.shape
+        tx = (w + tile - 1) // tile
+        z = zero[0]
+        for t in range(lo.shape[0]):
+            used[t] = False
+            for c in range(3):
+                lo[t, c] = np.inf
+                hi[t, c] = -np.inf
+        for y in range(h):
+            first = (y // tile) * tx
+            # each tile's part of the row in registers, then merged into its box: no division
+            # per pixel, and no chain of loads and stores through lo and hi
+            for i in range(tx):
+                x0 = i * tile
+                any_here = False
+                l0 = l1 = l2 = np.inf
+                h0 = h1 = h2 = -np.inf
+                for x in range(x0, min(x0 + tile, w)):
+                    if covered[y, x]:
+                        any_here = True
+                        # np.minimum / np.maximum keep the running value unless the new one is
+                        # smaller (larger); the values are finite, so no NaN rule is needed
+                        v = planes[0, y, x] + z
+                        l0 = v if v < l0 else l0
+                        v = planes[1, y, x] + z
+                        l1 = v if v < l1 else l1
+                        v = planes[2, y, x] + z
+                        l2 = v if v < l2 else l2
+                        v = planes[0, y, x] - z
+                        h0 = v if v > h0 else h0
+                        v = planes[1, y, x] - z
+                        h1 = v if v > h1 else h1
+                        v = planes[2, y, x] - z
+                        h2 = v if v > h2 else h2
+                if any_here:
+                    t = first + i
+                    used[t] = True
+                    lo[t, 0] = l0 if l0 < lo[t, 0] else lo[t, 0]
+                    lo[t, 1] = l1 if l1 < lo[t, 1] else lo[t, 1]
+                    lo[t, 2] = l2 if l2 < lo[t, 2] else lo[t, 2]
+                    hi[t, 0] = h0 if h0 > hi[t, 0] else hi[t, 0]
+                    hi[t, 1] = h1 if h1 > hi[t, 1] else hi[t, 1]
+                    hi[t, 2] = h2 if h2 > hi[t, 2] else hi[t, 2]
+
+    @numba.njit(inline="always")
+    def _hits(cx, cy, cz, reach2, lo0, lo1, lo2, hi0, hi1, hi2):
+        # culling._sphere_hits_box: the gap per axis, their squares summed in axis order
+        # (scalars: a helper given the arrays would pay numba's reference counting per call)
+        g0 = max(lo0 - cx, 0.0) + max(cx - hi0, 0.0)
+        g1 = max(lo1 - cy, 0.0) + max(cy - hi1, 0.0)
+        g2 = max(lo2 - cz, 0.0) + max(cz - hi2, 0.0)
+        return (g0 * g0 + g1 * g1) + g2 * g2 <= reach2
+
+    @jit
+    def light_lists(lo, hi, used, tx, ty, s_lo, s_hi, sx, super_size, centre, reach2, counts, tiles_out,
+                    lights_out, fill):
+        """The (tile, light) pairs of culling.tile_light_lists before its cone
+        test: light l is listed for used tile t when its sphere (centre
+        (n, 3), reach2 (n,): (range (1 + 1e-6))**2) reaches the box of t's
+        super-tile (s_lo, s_hi (S, 3), sx super-tiles a row, super_size
+        tiles a side) and t's own box (lo, hi (T, 3)).  With fill False,
+        counts (T,) int64 gets each tile's count; with fill True the pairs go
+        to tiles_out, lights_out (M,) int64 in (tile, light) order, tile t's
+        from the prefix sum of counts on."""
+        n = centre.shape[0]
+        reached = np.empty(n, np.int64)
+        start = np.zeros(lo.shape[0] + 1, np.int64)
+        if fill:
+            for t in range(lo.shape[0]):
+                start[t + 1] = start[t] + counts[t]
+        for s in range(s_lo.shape[0]):
+            if not np.isfinite(s_lo[s, 0]):
+                continue
+            k = 0
+            for l in range(n):
+                if _hits(centre[l, 0], centre[l, 1], centre[l, 2], reach2[l],
+                         s_lo[s, 0], s_lo[s, 1], s_lo[s, 2], s_hi[s, 0], s_hi[s, 1], s_hi[s, 2]):
+                    reached[k] = l
+                    k += 1
+            if k == 0:
+                continue
+            sy_i = s // sx
+            sx_i = s - sy_i * sx
+            for oy in range(super_size):
+                ty_i = sy_i * super_size + oy
+                if ty_i >= ty:
+                    break
+                for ox in range(super_size):
+                    tx_i = sx_i * super_size + ox
+                    if tx_i >= tx:
+                        break
+                    t = ty_i * tx + tx_i
+                    if not used[t]:
+                        continue
+                    m = start[t]
+                    lo0, lo1, lo2 = lo[t, 0], lo[t, 1], lo[t, 2]
+                    hi0, hi1, hi2 = hi[t, 0], hi[t, 1], hi[t, 2]
+                    for j in range(k):
+                        l = reached[j]
+                        if _hits(centre[l, 0], centre[l, 1], centre[l, 2], reach2[l], lo0, lo1, lo2, hi0, hi1, hi2):
+                            if fill:
+                                tiles_out[m] = t
+                                lights_out[m] = l
+                            m += 1
+                    if not fill:
+                        counts[t] = m
+
+    return Kernels(tile_boxes, light_lists)
+
+
+class Kernels(NamedTuple):
+    """The compiled passes (signatures as in _build)."""
+    tile_boxes: object
+    light_lists: object
+
+
+def kernels() -> Kernels | None:
+    """The compiled passes, or None (after one warning per process) where
+    numba cannot be imported or cannot compile them."""
+    with _LOCK:
+        if "kernels" not in _STATE:
+            try:
+                _STATE["kernels"] = _build()
+            except Exception as exc:      # ImportError, numba's errors, a cache it cannot use
+                _STATE["kernels"] = None
+                warnings.warn(f"clshade: compiled tile light lists unavailable ({type(exc).__name__}: {exc}); "
+                              "using numpy (the same lists, slower)", RuntimeWarning, stacklevel=3)
+        return _STATE["kernels"]
