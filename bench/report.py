@@ -270,14 +270,16 @@ DEVICES_HEADER = ["device", "runtime", "target (library default)", "kernel 1 lig
 def device_rows(all_data) -> list:
     """One row per device: the library default target it ran with, the
     throughput suite's float kernel at 1, 8 and 64 lights, the 8-light
-    kernel against PoCL's (PoCL's time over this one: above 1 is faster),
-    the stages suite's Phong frame, and what the tuning measured."""
+    kernel against PoCL's on the same CPU (PoCL's time over this one: above
+    1 is faster; none where no PoCL results of that CPU are there), the
+    stages suite's Phong frame, and what the tuning measured."""
     ordered = device_order(all_data)
-    pocl = next((d for d in ordered if _is_pocl(d)), None)
-    pocl_row = _row((_suite(pocl, "throughput") or {}).get("rows", []), lights=8) if pocl else None
     rows = []
     for data in ordered:
         env = _env(data)
+        # results files from several machines sit side by side: compare with PoCL on this CPU only
+        pocl = next((d for d in ordered if _is_pocl(d) and _env(d).get("cpu_model") == env.get("cpu_model")), None)
+        pocl_row = _row((_suite(pocl, "throughput") or {}).get("rows", []), lights=8) if pocl else None
         tp = _suite(data, "throughput") or {}
         by = {r["lights"]: r for r in tp.get("rows", [])}
         k = [_spread_text(by[n].get("kernel_spread")) if n in by else "–" for n in (1, 8, 64)]
@@ -360,8 +362,8 @@ def devices_section(all_data, base: Path, image_rel: str = "images") -> list:
           "One row per device, each with the target `clshade.Renderer(device)` gives it (the library default; "
           "`tuning` says whether the per-device measurement before the suites found a faster one, "
           "bench/tuning.py). Kernel: the throughput suite's float kernel on a covered "
-          f"{size} G-buffer, device time (median, IQR, min–max, n); `vs PoCL`: PoCL's 8-light kernel time over "
-          f"this device's (above 1: faster). Frame: the stages suite's Phong frame ({frame}), wall clock, "
+          f"{size} G-buffer, device time (median, IQR, min–max, n); `vs PoCL`: PoCL's 8-light kernel time on the "
+          f"same CPU over this device's (above 1: faster). Frame: the stages suite's Phong frame ({frame}), wall clock, "
           "the default rasterizer. Each device's row comes from its own run (the dates in its results file): "
           "a ratio between rows compares runs, which on a shared machine differ by more than their IQRs; "
           "docs/devices.md has the devices' kernels timed in turns in one process.", "", table(DEVICES_HEADER, rows), ""]

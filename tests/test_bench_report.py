@@ -20,9 +20,9 @@ def _spread(seconds):
             "max": seconds, "samples": [seconds] * 7}
 
 
-def _results(slug, device, kernel_8, target, tuning_record=None):
+def _results(slug, device, kernel_8, target, tuning_record=None, cpu="CPU A"):
     env = {"device": device, "platform": slug.split("-")[0], "platform_version": "1.0", "target": target,
-           "quick": False}
+           "quick": False, "cpu_model": cpu}
     rows = [{"lights": n, "width": 1920, "height": 1080, "pixels": 1920 * 1080, "kernel_s": kernel_8 * n / 8,
              "kernel_spread": _spread(kernel_8 * n / 8), "mpix_light_per_s": 1920 * 1080 * n / (kernel_8 * n / 8) / 1e6}
             for n in (1, 8, 64)]
@@ -60,6 +60,20 @@ def test_one_row_per_device_pocl_first_and_its_ratio(tmp_path):
     assert "8 points per work-item" in rows[1][-1] and rows[0][-1] == "not run"
     assert report.devices_plot([intel, pocl], tmp_path / "devices.png")
     assert (tmp_path / "devices.png").stat().st_size > 1000
+
+
+def test_each_device_is_compared_with_pocl_on_its_own_cpu():
+    """Results files of two machines side by side: a device's 'vs PoCL' is
+    PoCL's kernel on the same CPU over its own, and none where that CPU has
+    no PoCL results."""
+    files = [_results("pocl-a", "PoCL A", 0.020, Target(portable=False).as_dict(), cpu="CPU A"),
+             _results("intel-r-a", "Intel A", 0.025, Target().as_dict(), cpu="CPU A"),
+             _results("pocl-b", "PoCL B", 0.050, Target(portable=False).as_dict(), cpu="CPU B"),
+             _results("intel-r-b", "Intel B", 0.040, Target().as_dict(), cpu="CPU B"),
+             _results("intel-r-c", "Intel C", 0.010, Target().as_dict(), cpu="CPU C")]
+    col = report.DEVICES_HEADER.index("8 lights vs PoCL")
+    got = {r[0]: r[col] for r in report.device_rows(files)}
+    assert got == {"PoCL A": "1.00×", "PoCL B": "1.00×", "Intel A": "0.80×", "Intel B": "1.25×", "Intel C": "–"}
 
 
 def test_the_devices_section_and_the_tuning_table(tmp_path):
