@@ -286,12 +286,20 @@ def for_rows(n: int) -> Kernels | None:
 def kernels() -> Kernels | None:
     """The compiled passes, or None (after one warning per process) where
     numba cannot be imported or cannot compile them."""
-    with _LOCK:
-        if "kernels" not in _STATE:
+    return compiled_once(_STATE, _LOCK, _build, "compiled vertex transforms", "the same results")
+
+
+def compiled_once(state: dict, lock, build, what: str, same: str):
+    """build()'s result, made once and kept in state["kernels"] (under lock),
+    or None, after one RuntimeWarning naming `what` and why, where it raises
+    (numba missing, a compile error, a cache it cannot use): the caller
+    then runs its numpy code, which gives `same`."""
+    with lock:
+        if "kernels" not in state:
             try:
-                _STATE["kernels"] = _build()
+                state["kernels"] = build()
             except Exception as exc:      # ImportError, numba's errors, a cache it cannot use
-                _STATE["kernels"] = None
-                warnings.warn(f"clshade: compiled vertex transforms unavailable ({type(exc).__name__}: {exc}); "
-                              "using numpy (the same results, slower)", RuntimeWarning, stacklevel=3)
-        return _STATE["kernels"]
+                state["kernels"] = None
+                warnings.warn(f"clshade: {what} unavailable ({type(exc).__name__}: {exc}); "
+                              f"using numpy ({same}, slower)", RuntimeWarning, stacklevel=4)
+        return state["kernels"]

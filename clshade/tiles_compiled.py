@@ -14,10 +14,11 @@ super-tile and tile.
 from __future__ import annotations
 
 import threading
-import warnings
 from typing import NamedTuple
 
 import numpy as np
+
+from .rows_compiled import compiled_once
 
 _LOCK = threading.Lock()
 _STATE: dict = {}
@@ -156,12 +157,4 @@ class Kernels(NamedTuple):
 def kernels() -> Kernels | None:
     """The compiled passes, or None (after one warning per process) where
     numba cannot be imported or cannot compile them."""
-    with _LOCK:
-        if "kernels" not in _STATE:
-            try:
-                _STATE["kernels"] = _build()
-            except Exception as exc:      # ImportError, numba's errors, a cache it cannot use
-                _STATE["kernels"] = None
-                warnings.warn(f"clshade: compiled tile light lists unavailable ({type(exc).__name__}: {exc}); "
-                              "using numpy (the same lists, slower)", RuntimeWarning, stacklevel=3)
-        return _STATE["kernels"]
+    return compiled_once(_STATE, _LOCK, _build, "compiled tile light lists", "the same lists")
