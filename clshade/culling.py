@@ -131,6 +131,32 @@ def tile_boxes(position_planes: np.ndarray, covered: np.ndarray, tile: int = TIL
     return tx, ty, lo.T, hi.T, any_covered
 
 
+def tile_boxes_interpolated(face_id: np.ndarray, bary_planes: np.ndarray, faces: np.ndarray, vertices: np.ndarray,
+                            tile: int = TILE_SIZE, threads: int | None = None):
+    """tile_boxes of the position planes a G-buffer would interpolate (the
+    same boxes), from face_id (H, W) int32, bary_planes (3, H, W) float32
+    or float64, faces (F, 3) and eye-space vertices (V, 3), without making
+    the planes; None where numba cannot be used (the caller then takes the
+    G-buffer's position planes).  threads: as for clshade.raster.rasterize
+    (None: raster_threads()); the tile rows are split between them."""
+    from . import raster             # the rasterizer's thread pool and thread count
+    compiled = _compiled("numba")
+    if compiled is None or bary_planes.dtype not in (np.float32, np.float64) or not faces.shape[0]:
+        return None
+    h, w = face_id.shape
+    tx, ty = -(-w // tile), -(-h // tile)
+    lo, hi = np.empty((ty * tx, 3)), np.empty((ty * tx, 3))
+    used = np.empty(ty * tx, bool)
+    args = (np.ascontiguousarray(face_id, np.int32), np.ascontiguousarray(bary_planes),
+            np.ascontiguousarray(faces, np.int32), np.ascontiguousarray(vertices, bary_planes.dtype), tile, lo, hi, used)
+    n = raster._thread_count(threads)
+    step = -(-ty // n)
+    rows = [(k, min(k + step, ty)) for k in range(0, ty, step)]
+    with raster._pool(n, len(rows)) as pool:
+        raster._map(pool, lambda r: compiled.tile_boxes_interpolated(*args, *r), rows)
+    return tx, ty, lo, hi, used
+
+
 def _tile_reduce(values: np.ndarray, ufunc, tile: int) -> np.ndarray:
     """(ceil(H / tile), ceil(W / tile)) reduction by ufunc of each tile of an
     (H, W) image; the last row and column of tiles may be partial."""
@@ -173,8 +199,8 @@ def _cone_hits_spheres(apex, axis, cos_cut, centre, radius):
 SUPER = 8               # tiles per side of a super-tile: lights are tested against these first
 
 
-def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: np.ndarray,
-                     tile: int = TILE_SIZE, cone_only=None, backend: str = "numba"):
+def tile_light_lists(position_planes: np.ndarray | None, covered: np.ndarray | None, lights: np.ndarray,
+                     tile: int = TILE_SIZE, cone_only=None, backend: str = "numba", boxes=None):
     """Per screen tile, the range-limited lights that can reach a covered pixel of it.
 
     lights: (n, LIGHT.stride) packed eye-space light records (clshade.abi.LIGHT)
@@ -184,9 +210,11 @@ def tile_light_lists(position_planes: np.ndarray, covered: np.ndarray, lights: n
     against super-tiles of SUPER x SUPER tiles, then against the tiles of the
     super-tiles it reaches.  Returns (tiles_x, offsets (T + 1,) int32, ids (M,)
     int32): tile t's lights are ids[offsets[t]:offsets[t + 1]], ascending.
-    backend: "numba" or "numpy", the same lists."""
+    backend: "numba" or "numpy", the same lists.  boxes: tile_boxes' result
+    made already (tile_boxes_interpolated), or None: made here from
+    position_planes (3, H, W) and covered (H, W) bool."""
     compiled = _compiled(backend)
-    tx, ty, lo, hi, used = tile_boxes(position_planes, covered, tile, backend)
+    tx, ty, lo, hi, used = boxes if boxes is not None else tile_boxes(position_planes, covered, tile, backend)
     n_tiles = tx * ty
     offsets = np.zeros(n_tiles + 1, np.int32)
     if not lights.shape[0] or not used.any():

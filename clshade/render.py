@@ -462,7 +462,7 @@ class Renderer:
             geometry, gb = self._raster_stage(job, mode)
         with clock.stage("tiles"):
             shadow = None if maps is None else maps.result()
-            lighting = frame_lighting(self.memory, job, gb, shadow)
+            lighting = frame_lighting(self.memory, job, gb, shadow, geometry)
         color, events = self._shade_stage(job, mode, kernels, geometry, gb, lighting, clock, outline_kernel,
                                           resolve=(resolve, factor))
         timings = dict(clock.timings, total=time.perf_counter() - clock.start,

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import packing, rows_compiled
-from .culling import TILE_SIZE, tile_light_lists
+from .culling import TILE_SIZE, tile_boxes_interpolated, tile_light_lists
 from .programs import build_options
 
 
@@ -124,10 +124,12 @@ def lighting_args(memory, plan, materials, view, bands, real, tile_records=None,
             "shadows": memory.upload(shadow[0]), "shadow_maps": memory.upload(shadow[1])}
 
 
-def frame_lighting(memory, job: FrameJob, gbuffer, shadow=None) -> Lighting:
+def frame_lighting(memory, job: FrameJob, gbuffer, shadow=None, geometry=None) -> Lighting:
     """The lighting of a frame, with the per-tile light lists of a tiled plan
-    (culled with the G-buffer's position planes, on the host); shadow: as
-    for lighting_args."""
+    (culled on the host with the boxes of the G-buffer's positions: from its
+    position planes where it has them, else interpolated from its
+    barycentrics and geometry's vertices without making the planes, the
+    same boxes); shadow: as for lighting_args."""
     plan, scene = job.plan, job.scene
     view = scene.camera.view
     tile_records = packing.pack_lights(plan.tile_lights, view, plan.fold_attenuation)
@@ -136,8 +138,17 @@ def frame_lighting(memory, job: FrameJob, gbuffer, shadow=None) -> Lighting:
     if plan.tiled:
         # a spotlight without ambient lights nothing outside its cone, so its cone may cull it too
         cone_only = [not any(light.ambient[:3]) for light in plan.tile_lights]
-        lighting.tiles_x, lighting.tile_offsets, lighting.tile_ids = tile_light_lists(
-            gbuffer.position_planes, gbuffer.covered, tile_records, TILE_SIZE, cone_only=cone_only)
+        boxes = None
+        if geometry is not None and "position" in gbuffer.pending and gbuffer.bary_planes is not None:
+            # the kernel interpolates the planes itself: the host need not make them for the boxes
+            boxes = tile_boxes_interpolated(gbuffer.face_id, gbuffer.bary_planes, geometry.faces,
+                                            geometry.vertices, TILE_SIZE)
+        if boxes is None:
+            lighting.tiles_x, lighting.tile_offsets, lighting.tile_ids = tile_light_lists(
+                gbuffer.position_planes, gbuffer.covered, tile_records, TILE_SIZE, cone_only=cone_only)
+        else:
+            lighting.tiles_x, lighting.tile_offsets, lighting.tile_ids = tile_light_lists(
+                None, None, tile_records, TILE_SIZE, cone_only=cone_only, boxes=boxes)
     return lighting
 
 
@@ -160,14 +171,14 @@ class PerPixel:
     def attributes_on_device(self, job: FrameJob) -> bool:
         """Whether the device interpolates the position and normal planes (the
         shade_barycentrics kernel) instead of the host: for a new G-buffer
-        of an untiled frame (tiled shading culls lights with the planes on the
-        host first; a given G-buffer brings its own), while the kernel's int
-        offsets (3 * faces, 3 * vertices) fit."""
+        (a given one brings its own planes), while the kernel's int offsets
+        (3 * faces, 3 * vertices) fit.  Tiled frames too: their culling boxes
+        come from the barycentrics (culling.tile_boxes_interpolated), or,
+        without numba, from planes the host makes for them alone."""
         objects = job.scene.objects
         n_faces = sum(o.mesh.n_faces for o in objects)
         n_vertices = sum(o.mesh.n_vertices for o in objects)
-        return (job.gbuffer is None and not job.plan.tiled
-                and 0 < n_faces and 3 * max(n_faces, n_vertices) < 2 ** 31)
+        return job.gbuffer is None and 0 < n_faces and 3 * max(n_faces, n_vertices) < 2 ** 31
 
     def one_material(self, job: FrameJob) -> bool:
         """Whether the kernel reads face ids for the material plane: one object

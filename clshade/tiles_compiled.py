@@ -82,6 +82,76 @@ def _build():
                     hi[t, 1] = h1 if h1 > hi[t, 1] else hi[t, 1]
                     hi[t, 2] = h2 if h2 > hi[t, 2] else hi[t, 2]
 
+    @jit
+    def tile_boxes_interpolated(face_id, bary, faces, vertices, tile, lo, hi, used, first_row, end_row):
+        """tile_boxes of the position planes a G-buffer would interpolate,
+        without making them, for the tile rows first_row..end_row-1 (their
+        entries of lo, hi (T, 3) float64 and used (T,) bool; other calls may
+        do the other rows at the same time): face_id (H, W) int32, bary
+        (3, H, W) and vertices (V, 3) in one float dtype, faces (F, 3) int32.
+        Each covered pixel's position is (b0 v0 + b1 v1) + b2 v2 in that
+        dtype, one rounded operation at a time (raster_compiled.interpolate_rows,
+        the planes GBuffer.position_planes gives), then reduced as tile_boxes
+        reduces position + 0 and position - 0."""
+        h, w = face_id.shape
+        tx = (w + tile - 1) // tile
+        z = vertices[0, 0] - vertices[0, 0]     # a zero of the dtype (the vertices are finite)
+        face = -1
+        ax = ay = az = bx = by = bz = cx = cy = cz = z
+        for t in range(first_row * tx, min(end_row * tx, lo.shape[0])):
+            used[t] = False
+            for c in range(3):
+                lo[t, c] = np.inf
+                hi[t, c] = -np.inf
+        for y in range(first_row * tile, min(end_row * tile, h)):
+            first = (y // tile) * tx
+            for i in range(tx):
+                x0 = i * tile
+                any_here = False
+                l0 = l1 = l2 = np.inf
+                h0 = h1 = h2 = -np.inf
+                for x in range(x0, min(x0 + tile, w)):
+                    f = face_id[y, x]
+                    if f < 0:
+                        continue
+                    any_here = True
+                    if f != face:
+                        # neighbouring pixels mostly share a face: its corners stay in registers
+                        face = f
+                        a = faces[f, 0]
+                        b = faces[f, 1]
+                        c = faces[f, 2]
+                        ax, ay, az = vertices[a, 0], vertices[a, 1], vertices[a, 2]
+                        bx, by, bz = vertices[b, 0], vertices[b, 1], vertices[b, 2]
+                        cx, cy, cz = vertices[c, 0], vertices[c, 1], vertices[c, 2]
+                    w0 = bary[0, y, x]
+                    w1 = bary[1, y, x]
+                    w2 = bary[2, y, x]
+                    p0 = (ax * w0 + bx * w1) + cx * w2
+                    p1 = (ay * w0 + by * w1) + cy * w2
+                    p2 = (az * w0 + bz * w1) + cz * w2
+                    v = p0 + z
+                    l0 = v if v < l0 else l0
+                    v = p1 + z
+                    l1 = v if v < l1 else l1
+                    v = p2 + z
+                    l2 = v if v < l2 else l2
+                    v = p0 - z
+                    h0 = v if v > h0 else h0
+                    v = p1 - z
+                    h1 = v if v > h1 else h1
+                    v = p2 - z
+                    h2 = v if v > h2 else h2
+                if any_here:
+                    t = first + i
+                    used[t] = True
+                    lo[t, 0] = l0 if l0 < lo[t, 0] else lo[t, 0]
+                    lo[t, 1] = l1 if l1 < lo[t, 1] else lo[t, 1]
+                    lo[t, 2] = l2 if l2 < lo[t, 2] else lo[t, 2]
+                    hi[t, 0] = h0 if h0 > hi[t, 0] else hi[t, 0]
+                    hi[t, 1] = h1 if h1 > hi[t, 1] else hi[t, 1]
+                    hi[t, 2] = h2 if h2 > hi[t, 2] else hi[t, 2]
+
     @numba.njit(inline="always")
     def _hits(cx, cy, cz, reach2, lo0, lo1, lo2, hi0, hi1, hi2):
         # culling._sphere_hits_box: the gap per axis, their squares summed in axis order
@@ -145,12 +215,13 @@ def _build():
                     if not fill:
                         counts[t] = m
 
-    return Kernels(tile_boxes, light_lists)
+    return Kernels(tile_boxes, tile_boxes_interpolated, light_lists)
 
 
 class Kernels(NamedTuple):
     """The compiled passes (signatures as in _build)."""
     tile_boxes: object
+    tile_boxes_interpolated: object
     light_lists: object
 
 

@@ -38,15 +38,20 @@ def test_fast_precision_interpolates_within_its_contract(renderer):
     np.testing.assert_allclose(frame.color, again.color, rtol=0, atol=3e-5)
 
 
-def test_tiled_frames_take_the_planes_from_the_host(renderer):
-    # tiled shading culls lights per tile with the position planes on the host first
+@pytest.mark.parametrize("precision", ["float", "double"])
+def test_tiled_frames_interpolate_on_the_device_too(renderer, precision):
+    # the culling boxes come from the barycentrics on the host (no planes made), the lighting
+    # kernel interpolates: the frame a relight of the host's planes gives, bit for bit
     lights = [clshade.PointLight((x, 1.0, 2.0), range=1.5) for x in (-1.0, 0.0, 1.0)]
     scene = simple_scene(mesh=shapes.torus(), lights=lights)
-    tiled = renderer.render(scene, 64, 48, tiled=True)
-    brute = renderer.render(scene, 64, 48, tiled=False)
-    assert not {"position", "normal"} & tiled.gbuffer.pending
-    assert {"position", "normal"} <= brute.gbuffer.pending
+    tiled = renderer.render(scene, 64, 48, tiled=True, precision=precision)
+    assert tiled.plan.tiled
+    assert {"position", "normal"} <= tiled.gbuffer.pending
+    brute = renderer.render(scene, 64, 48, tiled=False, precision=precision)
     np.testing.assert_allclose(tiled.color, brute.color, rtol=0, atol=1e-6)
+    tiled.gbuffer.position_planes
+    again = renderer.render(scene, 64, 48, tiled=True, precision=precision, gbuffer=tiled.gbuffer)
+    assert np.array_equal(tiled.color.view(np.uint8), again.color.view(np.uint8))
 
 
 @pytest.mark.parametrize("shading", ["phong", "gouraud", "flat", "toon"])

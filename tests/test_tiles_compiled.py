@@ -76,6 +76,23 @@ def test_compiled_lists_are_the_numpy_lists_on_random_boxes_and_spheres():
         _assert_same(_lists(planes, covered, recs))
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_boxes_from_barycentrics_are_the_boxes_of_the_position_planes(dtype):
+    """culling.tile_boxes_interpolated, without the planes, against
+    tile_boxes of the planes GBuffer.position_planes makes (both backends)."""
+    for seed, (w, h) in ((1, (96, 72)), (2, (333, 250)), (3, (1280, 720))):
+        scene = _scene(10, seed)
+        geom = eye_space_geometry(scene)
+        gb = rasterize(geom, scene.camera.projection_matrix(w / h), w, h, dtype=dtype, attributes=False)
+        got = culling.tile_boxes_interpolated(gb.face_id, gb.bary_planes, geom.faces, geom.vertices)
+        assert "position" in gb.pending              # no planes were made for it
+        for backend in culling.BACKENDS:
+            want = culling.tile_boxes(gb.position_planes, gb.covered, backend=backend)
+            assert got[:2] == want[:2]
+            for a, b in zip(got[2:], want[2:]):
+                np.testing.assert_array_equal(a, b)
+
+
 def test_an_unknown_backend_is_refused_by_name():
     with pytest.raises(clshade.ValidationError, match="backend"):
         culling.tile_boxes(np.zeros((3, 4, 4), np.float32), np.ones((4, 4), bool), backend="fortran")
