@@ -68,6 +68,8 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
     span = far - near
     fn = far * near
     empty_window = np.float32(np.inf)
+    # the narrow path's covered pixels of one triangle: local row << 8 | column
+    cand_at = np.empty(band_rows * small_box, np.int64)
     best[:] = np.inf
     for band in range(start, n_bands, stride):
         gy0 = band << band_shift
@@ -120,27 +122,46 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
                 row_lo[r] = min(row_lo[r], x0)
                 row_hi[r] = max(row_hi[r], x0 + bw - 1)
             if bw <= small_box:
-                # scan_bands' narrow boxes: each pixel's edge functions
-                for row in range(row_a, row_b + 1):
+                # scan_bands' narrow boxes: every pixel of the box tested without branches, in one
+                # loop row after row (covered ones appended to a short list), then the depth test
+                # on the covered ones, each row's span starting at its first in the list
+                n_cand = 0
+                row = row_a
+                row_f = float(row_a)
+                m0 = e0 + sy0 * row_f
+                m1 = e1 + sy1 * row_f
+                m2 = e2 + sy2 * row_f
+                back = float(bw - 1)
+                jump0 = sy0 - sx0 * back
+                jump1 = sy1 - sx1 * back
+                jump2 = sy2 - sx2 * back
+                c = 0
+                for _ in range((row_b - row_a + 1) * bw):
+                    covered = min(min(m0, m1), m2) >= 0
+                    cand_at[n_cand] = (row << 8) | c
+                    n_cand += covered
+                    c += 1
+                    wrap = c == bw
+                    m0 += jump0 if wrap else sx0
+                    m1 += jump1 if wrap else sx1
+                    m2 += jump2 if wrap else sx2
+                    row += wrap
+                    c = 0 if wrap else c
+                row_seen = -1
+                first = 0
+                for i in range(n_cand):
+                    at = cand_at[i]
+                    row = at >> 8
+                    c = at & 255
+                    first = c if row != row_seen else first
+                    row_seen = row
                     row_f = float(row)
-                    n0 = e0 + sy0 * row_f
-                    n1 = e1 + sy1 * row_f
-                    n2 = e2 + sy2 * row_f
-                    base = (y0 + row - gy0) * width + x0
-                    first = -1
-                    z_first = 0.0
-                    for c in range(bw):
-                        c_f = float(c)
-                        if min(min(n0 + sx0 * c_f, n1 + sx1 * c_f), n2 + sx2 * c_f) < 0:
-                            continue
-                        if first < 0:
-                            first = c
-                            z_first = (z0 + zy * row_f) + zx * c_f
-                        zc = z_first + zx * float(c - first)
-                        if zc >= -1.0 and zc <= 1.0:
-                            dz = np.float32((zc + 1.0) * 0.5)
-                            if dz < best[base + c]:
-                                best[base + c] = dz
+                    zc = ((z0 + zy * row_f) + zx * float(first)) + zx * float(c - first)
+                    if zc >= -1.0 and zc <= 1.0:
+                        dz = np.float32((zc + 1.0) * 0.5)
+                        k = np.uint64((y0 + row - gy0) * width + x0 + c)
+                        if dz < best[k]:
+                            best[k] = dz
                 continue
             last_col = bw - 1.0
             for row in range(row_a, row_b + 1):
