@@ -124,7 +124,9 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
             if bw <= small_box:
                 # scan_bands' narrow boxes: every pixel of the box tested without branches, in one
                 # loop row after row (covered ones appended to a short list), then the depth test
-                # on the covered ones, each row's span starting at its first in the list
+                # on the covered ones, each row's span starting at its first in the list.  Written
+                # out in both (an inlined helper given cand_at made scan_bands 1.015-1.033x slower:
+                # numba's reference counting of the array on every triangle)
                 n_cand = 0
                 row = row_a
                 row_f = float(row_a)

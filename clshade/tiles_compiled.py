@@ -29,6 +29,26 @@ def _build():
 
     jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
+    @numba.njit(inline="always")
+    def _empty_boxes(lo, hi, used, first, end):
+        # tiles first..end-1 with no covered pixel yet: +inf / -inf boxes
+        for t in range(first, end):
+            used[t] = False
+            for c in range(3):
+                lo[t, c] = np.inf
+                hi[t, c] = -np.inf
+
+    @numba.njit(inline="always")
+    def _merge_box(lo, hi, used, t, l0, l1, l2, h0, h1, h2):
+        # a row's part of tile t (its smallest and largest coordinates) into the tile's box
+        used[t] = True
+        lo[t, 0] = l0 if l0 < lo[t, 0] else lo[t, 0]
+        lo[t, 1] = l1 if l1 < lo[t, 1] else lo[t, 1]
+        lo[t, 2] = l2 if l2 < lo[t, 2] else lo[t, 2]
+        hi[t, 0] = h0 if h0 > hi[t, 0] else hi[t, 0]
+        hi[t, 1] = h1 if h1 > hi[t, 1] else hi[t, 1]
+        hi[t, 2] = h2 if h2 > hi[t, 2] else hi[t, 2]
+
     @jit
     def tile_boxes(planes, covered, tile, zero, lo, hi, used):
         """planes (3, H, W) float32 or float64 (eye-space positions),
@@ -41,11 +61,7 @@ def _build():
         h, w = covered.shape
         tx = (w + tile - 1) // tile
         z = zero[0]
-        for t in range(lo.shape[0]):
-            used[t] = False
-            for c in range(3):
-                lo[t, c] = np.inf
-                hi[t, c] = -np.inf
+        _empty_boxes(lo, hi, used, 0, lo.shape[0])
         for y in range(h):
             first = (y // tile) * tx
             # each tile's part of the row in registers, then merged into its box: no division
@@ -73,14 +89,7 @@ def _build():
                         v = planes[2, y, x] - z
                         h2 = v if v > h2 else h2
                 if any_here:
-                    t = first + i
-                    used[t] = True
-                    lo[t, 0] = l0 if l0 < lo[t, 0] else lo[t, 0]
-                    lo[t, 1] = l1 if l1 < lo[t, 1] else lo[t, 1]
-                    lo[t, 2] = l2 if l2 < lo[t, 2] else lo[t, 2]
-                    hi[t, 0] = h0 if h0 > hi[t, 0] else hi[t, 0]
-                    hi[t, 1] = h1 if h1 > hi[t, 1] else hi[t, 1]
-                    hi[t, 2] = h2 if h2 > hi[t, 2] else hi[t, 2]
+                    _merge_box(lo, hi, used, first + i, l0, l1, l2, h0, h1, h2)
 
     @jit
     def tile_boxes_interpolated(face_id, bary, faces, vertices, tile, lo, hi, used, first_row, end_row):
@@ -98,11 +107,7 @@ def _build():
         z = vertices[0, 0] - vertices[0, 0]     # a zero of the dtype (the vertices are finite)
         face = -1
         ax = ay = az = bx = by = bz = cx = cy = cz = z
-        for t in range(first_row * tx, min(end_row * tx, lo.shape[0])):
-            used[t] = False
-            for c in range(3):
-                lo[t, c] = np.inf
-                hi[t, c] = -np.inf
+        _empty_boxes(lo, hi, used, first_row * tx, min(end_row * tx, lo.shape[0]))
         for y in range(first_row * tile, min(end_row * tile, h)):
             first = (y // tile) * tx
             for i in range(tx):
@@ -143,14 +148,7 @@ def _build():
                     v = p2 - z
                     h2 = v if v > h2 else h2
                 if any_here:
-                    t = first + i
-                    used[t] = True
-                    lo[t, 0] = l0 if l0 < lo[t, 0] else lo[t, 0]
-                    lo[t, 1] = l1 if l1 < lo[t, 1] else lo[t, 1]
-                    lo[t, 2] = l2 if l2 < lo[t, 2] else lo[t, 2]
-                    hi[t, 0] = h0 if h0 > hi[t, 0] else hi[t, 0]
-                    hi[t, 1] = h1 if h1 > hi[t, 1] else hi[t, 1]
-                    hi[t, 2] = h2 if h2 > hi[t, 2] else hi[t, 2]
+                    _merge_box(lo, hi, used, first + i, l0, l1, l2, h0, h1, h2)
 
     @numba.njit(inline="always")
     def _hits(cx, cy, cz, reach2, lo0, lo1, lo2, hi0, hi1, hi2):
