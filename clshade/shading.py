@@ -143,12 +143,9 @@ def frame_lighting(memory, job: FrameJob, gbuffer, shadow=None, geometry=None) -
             # the kernel interpolates the planes itself: the host need not make them for the boxes
             boxes = tile_boxes_interpolated(gbuffer.face_id, gbuffer.bary_planes, geometry.faces,
                                             geometry.vertices, TILE_SIZE)
-        if boxes is None:
-            lighting.tiles_x, lighting.tile_offsets, lighting.tile_ids = tile_light_lists(
-                gbuffer.position_planes, gbuffer.covered, tile_records, TILE_SIZE, cone_only=cone_only)
-        else:
-            lighting.tiles_x, lighting.tile_offsets, lighting.tile_ids = tile_light_lists(
-                None, None, tile_records, TILE_SIZE, cone_only=cone_only, boxes=boxes)
+        planes, covered = (gbuffer.position_planes, gbuffer.covered) if boxes is None else (None, None)
+        lighting.tiles_x, lighting.tile_offsets, lighting.tile_ids = tile_light_lists(
+            planes, covered, tile_records, TILE_SIZE, cone_only=cone_only, boxes=boxes)
     return lighting
 
 
