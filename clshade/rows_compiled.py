@@ -21,9 +21,12 @@ from typing import NamedTuple
 import numpy as np
 
 #: Fewest rows for which the callers use the compiled passes: below it numpy
-#: takes well under a millisecond, and a mesh that small should not pay the
+#: takes about 0.25 ms or less a frame, and a mesh that small should not pay the
 #: compilation (about a second on a fresh install, before numba's cache holds it).
-MIN_ROWS = 32768
+#: Measured (eye_space_geometry of a UV sphere, AMD EPYC): numpy against
+#: compiled 0.26 / 0.20 ms at 1.9k vertices, 0.51 / 0.21 at 7.9k, 1.74 / 0.45 at
+#: 32k (32768 before: a 32k-vertex sphere's frames took numpy's 1.3 ms more).
+MIN_ROWS = 4096
 
 #: The float32 output of apply_rows and unit_rows when none is wanted
 #: (rounded=False): the compiled signature takes an array either way.
