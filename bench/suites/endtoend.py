@@ -28,6 +28,15 @@ Also the Gouraud vs Phong ratio on the same frame, where pixels far outnumber
 vertices (a 4k-triangle sphere filling most of the frame), with 1 and 8
 lights (Blinn specular, clshade's default).  Whole frames use clshade's default rasterizer (the record names it).
 
+Held frames: every frame is let go as soon as its numbers are taken, as a
+user's loop lets the previous frame go.  A frame kept alive from an earlier
+point holds arrays of the renderer's pool (clshade.arrays keeps four per
+shape and dtype): with the last Phong/Gouraud/flat frame and VTK's
+comparison frame still held, some of the Gouraud vs Phong frames got
+fresh arrays and timed their page faults (8 lights: Gouraud frames of
+10-12 and 16-22 ms in one run, raster 10 against 7 ms; ratio 1.94 where
+a script making only those frames measured 2.6-2.7).
+
 Repeats: 20 timed frames a side for every headline comparison (VTK, moderngl
 at 1 and 8 lights) and for clshade's frames timed alone; 10 at 64 lights,
 where a moderngl frame takes a second and the ratio's run-to-run spread was
@@ -332,6 +341,7 @@ def run(ctx) -> dict:
             row[f"clshade_{shading}_stages"] = stages
             if shading == "phong":
                 row["covered_pixels"] = int(np.count_nonzero(frame.gbuffer.face_id >= 0))
+            del frame           # let go at once: see the module's note on held frames
             bar.advance(f"{label} clshade {shading}")
         try:
             vt, vframe, img = vtk_comparison(ctx.renderer, scene, width, height, repeats)
@@ -340,6 +350,7 @@ def run(ctx) -> dict:
                        vs_vtk_first=vt["vs_vtk_first"], clshade_first_s=vt["clshade_first_s"])
             images[label] = vframe.to_uint8(encoding="linear")[..., :3]
             images[label + "_vtk"] = img[..., :3]
+            del vframe
         except Exception as exc:         # no OpenGL: say so, keep the rest
             row["vtk_error"] = f"{type(exc).__name__}: {exc}"
         bar.advance(f"{label} vtk")
@@ -372,6 +383,7 @@ def run(ctx) -> dict:
         gp["timed"] = "in turns"
         bar.advance(f"gouraud vs phong, {n_lights} light(s)")
         gp["covered_pixels"] = int(np.count_nonzero(frame.gbuffer.face_id >= 0))
+        del frame
         gp["frame_ratio"] = gp["phong"]["total"] / gp["gouraud"]["total"]
         gp["shade_ratio"] = gp["phong"]["shade"] / gp["gouraud"]["shade"]
         gp["kernel_ratio"] = gp["phong"]["kernel"] / gp["gouraud"]["kernel"]
