@@ -35,16 +35,18 @@ WINDOW, PERSPECTIVE, ORTHOGRAPHIC = 0, 1, 2
 
 
 @_jit
-def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_faces, faces, win,
+def scan_depth_bands(next_band, band_shift, small_box, offsets, items, n_faces, faces, win,
                      piece_x, piece_y, piece_z, width, height, mode, near, far, empty_value, out, extent,
                      best, row_lo, row_hi):
-    """Rasterize bands start, start + stride, ... of the triangles binned by
+    """Rasterize bands of the triangles binned by
     raster_compiled.bin_faces / bin_pieces / fill_band_items (band b's are
     items[offsets[b]:offsets[b + 1]]: t < n_faces is face t, its corners'
     window coordinates win[faces[t]] (win (V, 4) float64, faces (F, 3)
     int32); t >= n_faces is clipped piece t - n_faces (piece_x, piece_y,
     piece_z (Q, 3) float64)) into out (H, W) float32, every pixel of the
-    bands written.  Each triangle is set up here, in every band it reaches,
+    bands written, taking the bands one at a time from the counter
+    next_band (1,) int64 shared with the other threads running this
+    function, as raster_compiled.scan_bands does, until none is left.  Each triangle is set up here, in every band it reaches,
     with raster_compiled.scan_bands' operations in its order (edge
     functions, box, rows, depth plane: nothing of the barycentrics), then
     scanned as there:
@@ -71,7 +73,10 @@ def scan_depth_bands(start, stride, band_shift, small_box, offsets, items, n_fac
     # the narrow path's covered pixels of one triangle: local row << 8 | column
     cand_at = np.empty(band_rows * small_box, np.int64)
     best[:] = np.inf
-    for band in range(start, n_bands, stride):
+    while True:
+        band = rc._claim(next_band)
+        if band >= n_bands:
+            break
         gy0 = band << band_shift
         gy1 = min(gy0 + band_rows, height) - 1
         row_lo[:] = width
@@ -357,9 +362,11 @@ def _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, 
     map_tasks(lambda k: rc.fill_band_items(*ranges[k], bands, 0, starts[k], items), range(len(ranges)))
     rc.fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, starts[-1], items)
 
-    stride = max(1, min(n_tasks, n_bands))
-    map_tasks(lambda s: scan_depth_bands(s, stride, shift, rc.SMALL_BOX, offsets, items, n_faces, faces, win,
+    # the tasks take bands from one counter as they go (scan_bands' reason); tasks started
+    # after the bands are gone return at once
+    next_band = np.zeros(1, np.int64)
+    map_tasks(lambda _: scan_depth_bands(next_band, shift, rc.SMALL_BOX, offsets, items, n_faces, faces, win,
                                          piece_x, piece_y, piece_z, width, height, mode, float(near), float(far),
                                          np.float32(empty_value), out, extent, np.empty(width << shift, np.float32),
                                          np.empty(1 << shift, np.int64), np.empty(1 << shift, np.int64)),
-              range(stride))
+              range(max(1, min(n_tasks, n_bands))))
