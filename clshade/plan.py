@@ -10,11 +10,12 @@ run-time branches, one kernel for all scenes.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import abi, culling, shadows as _shadows
+from . import abi, culling, shadows as _shadows, transforms
 
 #: Per-pixel shading goes tiled from this many range-limited lights on (tiles
 #: cost a host pass over the G-buffer; below this brute force is cheaper).
@@ -80,27 +81,68 @@ def _plural(n: int, word: str) -> str:
     return f"{n} {word}" + ("" if n == 1 else "s")
 
 
+class _LightTable:
+    """The lights' fields that the plan reads, as arrays made in one pass
+    over the lights (at 1024 lights, reading them per light in each of the
+    plan's loops took most of its 10 ms): n lights.
+
+    position (n, 4) float64 (w = 1 for points, 0 for directions);
+    directional, spot, shadows, has_range (n,) bool; range (n,) float64 (0
+    where none); kind (n,) int64, the index of each light's kind in
+    abi.LIGHT_KINDS (the kernel's order); ambient, diffuse, specular (n, 3)
+    float64 (RGB); attenuation (n, 3) float64 (kc, kl, kq)."""
+
+    def __init__(self, lights):
+        n = len(lights)
+        order = {kind: i for i, kind in enumerate(abi.LIGHT_KINDS)}
+
+        def rows(field, width):
+            # fromiter over the flattened tuples: several times faster than np.array of a list of tuples
+            flat = itertools.chain.from_iterable(getattr(lt, field)[:width] for lt in lights)
+            return np.fromiter(flat, np.float64, count=n * width).reshape(n, width)
+
+        def column(values, dtype):
+            return np.fromiter(values, dtype, count=n)
+        self.position = rows("position", 4)
+        self.directional = self.position[:, 3] == 0.0
+        self.kind = column((order[lt.kind] for lt in lights), np.int64)
+        self.spot = self.kind == order["spot"]
+        self.shadows = column((bool(getattr(lt, "shadows", False)) for lt in lights), bool)
+        self.has_range = column((lt.range is not None for lt in lights), bool)
+        self.range = column((lt.range or 0.0 for lt in lights), np.float64)
+        self.ambient, self.diffuse, self.specular = (rows(name, 3) for name in ("ambient", "diffuse", "specular"))
+        self.attenuation = rows("attenuation", 3)
+
+
 class _LightReach:
     """What the drop tests need of every positional light, computed for all of
-    them at once (one frustum test and one distance table instead of numpy
-    calls per light, which at 1024 lights took 50 ms of a frame's plan):
-    pos (n, 3) eye-space positions (view @ position per light, as before);
-    in_frustum (n,) bool, each range-limited light's range sphere against the
-    frustum; gap (n, S) each light's distance to each visible sphere's
-    surface (the rows of np.linalg.norm per light)."""
+    them at once (one transform, one frustum test and one distance table
+    instead of numpy calls per light, which at 1024 lights took 50 ms of a
+    frame's plan): pos (n, 3) eye-space positions (the view's product in
+    clshade.transforms' fixed order; zero for directional lights);
+    in_frustum (n,) bool, each range-limited light's range sphere against
+    the frustum; gap (n, S) each light's distance to each visible sphere's
+    surface (the rows of np.linalg.norm per light); reaches (n,) bool, some
+    visible sphere lies within a range-limited light's range."""
 
-    def __init__(self, lights, visible_spheres, frustum, view):
-        n = len(lights)
-        self.pos = np.zeros((n, 3))
-        ranges = np.zeros(n)
-        for i, light in enumerate(lights):
-            if not light.directional:
-                self.pos[i] = (view @ np.asarray(light.position))[:3]
-            ranges[i] = light.range or 0.0
-        self.in_frustum = culling.spheres_in_frustum(np.column_stack([self.pos, ranges]), frustum) if n else \
+    def __init__(self, table: _LightTable, visible_spheres, frustum, view):
+        n = table.position.shape[0]
+        self.pos = transforms.transform_points(view, table.position[:, :3]) if n else np.zeros((0, 3))
+        self.pos[table.directional] = 0.0
+        self.in_frustum = culling.spheres_in_frustum(np.column_stack([self.pos, table.range]), frustum) if n else \
             np.zeros(0, bool)
         spheres = visible_spheres
         self.gap = np.linalg.norm(spheres[None, :, :3] - self.pos[:, None, :], axis=2) - spheres[None, :, 3]
+        self.reaches = np.any(self.gap <= table.range[:, None], axis=1)
+
+    def may_drop(self, table: _LightTable) -> np.ndarray:
+        """(n,) bool: the lights _drop_reason may give a reason for; it gives
+        None for every other one (colours not all zero, and directional, or
+        neither range-limited nor a spot, or range-limited, in the frustum
+        and within range of a visible sphere, and not a spot)."""
+        dark = ~np.any(table.diffuse != 0, axis=1) & ~np.any(table.specular != 0, axis=1)
+        out_of_reach = table.has_range & ~table.directional & ~(self.in_frustum & self.reaches)
+        return dark | out_of_reach | (table.spot & ~table.directional)
 
 
 def _drop_reason(light, scene, visible_spheres, view, reach: _LightReach, i: int) -> str | None:
@@ -198,10 +240,13 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
         frustum = culling.camera_frustum(scene.camera, aspect)
         spheres = culling.object_spheres(scene)
         visible = spheres[culling.spheres_in_frustum(spheres, frustum)]
+    table = _LightTable(lights)
     kept, dropped = [], []
-    reach = _LightReach(lights, visible, frustum, view) if scene is not None else None
+    reach = _LightReach(table, visible, frustum, view) if scene is not None else None
+    # only the lights the drop tests may drop go through them one by one
+    maybe = reach.may_drop(table) if reach is not None else np.ones(len(lights), bool)
     for i, light in enumerate(lights):
-        why = _drop_reason(light, scene, visible, view, reach, i)
+        why = _drop_reason(light, scene, visible, view, reach, i) if maybe[i] else None
         if why is None:
             kept.append(i)
         else:
@@ -217,37 +262,40 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
         use_tiles = bool(tiled) and per_pixel and bool(ranged)
         tile_reason = "tiled=%s requested" % tiled + ("" if use_tiles or not tiled else
                                                       " but nothing to tile (no per-pixel range-limited light)")
-    order = {kind: i for i, kind in enumerate(abi.LIGHT_KINDS)}
+    kept_ids = np.array(kept, dtype=np.int64)
     # lights casting shadows stay in the main loops, where the lookups are (kernels/shadow.h)
-    tiles_it = lambda i: use_tiles and lights[i].range is not None and not getattr(lights[i], "shadows", False)  # noqa: E731
-    main = [i for i in kept if not tiles_it(i)]
-    main.sort(key=lambda i: order[lights[i].kind])
-    # the same order as brute force would use, so that both sum the same terms in the same order
-    extra = sorted((i for i in kept if tiles_it(i)),
-                   key=lambda i: order[lights[i].kind])
-    counts = {k: sum(lights[i].kind == k for i in main) for k in order}
+    tiles_it = (table.has_range & ~table.shadows)[kept_ids] if use_tiles else np.zeros(len(kept), bool)
+    # kernel order (by kind, stable: scene order within a kind); the tiled lights in the same
+    # order as brute force would use, so that both sum the same terms in the same order
+    main_ids = kept_ids[~tiles_it]
+    main_ids = main_ids[np.argsort(table.kind[main_ids], kind="stable")]
+    extra_ids = kept_ids[tiles_it]
+    extra_ids = extra_ids[np.argsort(table.kind[extra_ids], kind="stable")]
+    main, extra = main_ids.tolist(), extra_ids.tolist()
+    counts = dict(zip(abi.LIGHT_KINDS, np.bincount(table.kind[main_ids], minlength=len(abi.LIGHT_KINDS)).tolist()))
     main_lights = tuple(lights[i] for i in main)
-    used = tuple(lights[i] for i in kept)
-    positional = [lt for lt in used if not lt.directional]
+    positional = kept_ids[~table.directional[kept_ids]]
 
-    attenuation = any(lt.attenuation[1] > 0 or lt.attenuation[2] > 0 for lt in positional)
+    attenuation = bool(np.any(table.attenuation[positional, 1:] > 0))
     if attenuation:
         att_reason = "a positional light has kl or kq > 0"
-    elif positional:
+    elif len(positional):
         att_reason = "every positional light has kl = kq = 0 (1/kc folded into its colours)"
     else:
         att_reason = "no point light or spotlight"
     any_mat_spec = any(any(m.specular[:3]) for m in materials)
-    any_light_spec = any(any(lt.specular[:3]) for lt in used)
+    any_light_spec = bool(np.any(table.specular[kept_ids] != 0))
     spec_on = any_mat_spec and any_light_spec
     spec_reason = (f"{specular} model" if spec_on else
                    "every material's specular is zero" if not any_mat_spec else
-                   "every light's specular is zero" if used else "no light to reflect")
-    kept_set = set(kept)
-    ambient_lights = [lt.ambient[:3] for i, lt in enumerate(lights) if lt.range is None or i in kept_set]
-    ambient_sum = bool(ambient_lights and materials) and bool(np.any(
-        np.array([m.ambient[:3] for m in materials])[:, None, :] * np.array(ambient_lights)[None, :, :]))
-    range_main = any(lights[i].range is not None for i in main)
+                   "every light's specular is zero" if kept else "no light to reflect")
+    # every light without a range adds its ambient, kept or dropped
+    with_ambient = ~table.has_range
+    with_ambient[kept_ids] = True
+    ambient_lights = table.ambient[with_ambient]
+    ambient_sum = bool(len(ambient_lights) and materials) and bool(np.any(
+        np.array([m.ambient[:3] for m in materials])[:, None, :] * ambient_lights[None, :, :]))
+    range_main = bool(np.any(table.has_range[main_ids]))
 
     features = [
         Feature("specialize", True, "kernel built for this scene's features"),
@@ -257,7 +305,7 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
                 f"{_plural(counts['point'], 'light')}" if counts["point"] else "no point light (w = 1)"),
         Feature("spot", counts["spot"] > 0,
                 f"{_plural(counts['spot'], 'light')}, cone test per point" if counts["spot"]
-                else "no SpotLight in the scene" if not any(lt.kind == "spot" for lt in lights)
+                else "no SpotLight in the scene" if not table.spot.any()
                 else "every SpotLight was dropped or is tiled"),
         Feature("attenuation", attenuation, att_reason),
         Feature("specular", spec_on, spec_reason),

@@ -234,3 +234,50 @@ def test_orthographic_cameras_plan_the_viewer_at_infinity(renderer):
         persp = renderer.plan(simple_scene(), specialize=specialize)
         assert "VIEWER_AT_INFINITY" not in persp.defines
         assert "viewer at infinity: off (perspective camera" in persp.explain()
+
+
+def _random_lights(rng, n):
+    """n lights of every kind, some with zero colours, ranges that reach or miss
+    the scene, spots aimed anywhere, some casting shadows."""
+    def colour():
+        return tuple(rng.choice([0.0, 0.5], 3)) if rng.random() < 0.3 else tuple(rng.random(3))
+    lights = []
+    for _ in range(n):
+        reach = float(rng.uniform(0.1, 5)) if rng.random() < 0.6 else None
+        colours = dict(ambient=colour(), diffuse=colour(), specular=colour())
+        kind = rng.integers(3)
+        if kind == 0:
+            lights.append(clshade.PointLight(tuple(rng.uniform(-1, 1, 3)) + (0.0,), **colours))
+        elif kind == 1:
+            lights.append(clshade.SpotLight(tuple(rng.uniform(-8, 8, 3)), tuple(rng.uniform(-1, 1, 3)),
+                                            float(rng.choice([10, 45, 90, 180])), range=reach,
+                                            shadows=bool(rng.random() < 0.2), **colours))
+        else:
+            lights.append(clshade.PointLight(tuple(rng.uniform(-8, 8, 3)), range=reach,
+                                             attenuation=(1, float(rng.choice([0, 0.1])), 0),
+                                             shadows=bool(rng.random() < 0.2), **colours))
+    return lights
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_lights_are_dropped_exactly_where_the_per_light_tests_drop_them(seed):
+    # make_plan runs the per-light drop tests (_drop_reason) only on the lights its
+    # whole-array tests say they may drop: each light is still kept or dropped, with
+    # its reason, as the per-light tests alone decide, and the kept ones are in kernel order
+    from clshade import culling, plan as plan_module
+    rng = np.random.default_rng(seed)
+    base = simple_scene(mesh=shapes.sphere(1.0, 16, 8), material=SHINY)
+    scene = clshade.Scene(list(base.objects) * 2, _random_lights(rng, 60), base.camera)
+    lights, view = scene.lights, scene.camera.view
+    frustum = culling.camera_frustum(scene.camera, 1.5)
+    spheres = culling.object_spheres(scene)
+    visible = spheres[culling.spheres_in_frustum(spheres, frustum)]
+    reach = plan_module._LightReach(plan_module._LightTable(lights), visible, frustum, view)
+    expected = [(i, why) for i, lt in enumerate(lights)
+                if (why := plan_module._drop_reason(lt, scene, visible, view, reach, i)) is not None]
+    assert 0 < len(expected) < len(lights)
+    got = plan_module.make_plan(lights, [SHINY], scene=scene, aspect=1.5, tiled=False)
+    assert list(got.dropped) == expected
+    kept = [i for i in range(len(lights)) if i not in dict(expected)]
+    kinds = ("directional", "point", "spot")
+    assert list(got.light_ids) == sorted(kept, key=lambda i: kinds.index(lights[i].kind))
