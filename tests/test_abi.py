@@ -92,3 +92,48 @@ def test_a_light_kind_is_decided_in_one_place():
     assert clshade.PointLight((0, 1, 0, 0)).kind == "directional"
     assert clshade.PointLight((0, 1, 0)).kind == "point"
     assert {lt.kind for lt in (clshade.PointLight((0, 1, 0)),)} <= set(abi.LIGHT_KINDS)
+
+
+def _record_of(light, view, fold_attenuation):
+    """One light's record, field by field, as the layout defines it: the
+    oracle pack_lights' column-wise filling must match bit for bit."""
+    row = np.zeros(abi.LIGHT.stride)
+    row[abi.LIGHT.slice("position")] = view @ np.asarray(light.position)
+    row[abi.LIGHT.slice("attenuation")] = light.attenuation
+    if light.kind == "spot":
+        d = view[:3, :3] @ np.asarray(light.direction)
+        row[abi.LIGHT.slice("direction")] = d / np.linalg.norm(d)
+        row[abi.LIGHT["cos_cutoff"]] = light.cos_cutoff
+        row[abi.LIGHT["exponent"]] = light.exponent
+        row[abi.LIGHT["is_spot"]] = 1.0
+    row[abi.LIGHT["range"]] = light.range or 0.0
+    if light.range is not None:
+        row[abi.LIGHT.slice("ambient")] = light.ambient[:3]
+    scale = 1.0 / max(light.attenuation[0], abi.ATT_MIN_DENOM) if fold_attenuation and not light.directional \
+        else 1.0
+    row[abi.LIGHT.slice("diffuse")] = np.multiply(light.diffuse[:3], scale)
+    row[abi.LIGHT.slice("specular")] = np.multiply(light.specular[:3], scale)
+    return row
+
+
+@pytest.mark.parametrize("fold_attenuation", [False, True])
+def test_packed_lights_are_each_lights_record_bit_for_bit(fold_attenuation):
+    rng = np.random.default_rng(11)
+    lights = []
+    for k in range(40):
+        colours = dict(ambient=tuple(rng.random(3)), diffuse=tuple(rng.random(3)), specular=tuple(rng.random(3)))
+        reach = float(rng.uniform(0.5, 9)) if k % 3 else None
+        if k % 4 == 0:
+            lights.append(clshade.PointLight(tuple(rng.uniform(-1, 1, 3)) + (0.0,), **colours))
+        elif k % 4 == 1:
+            lights.append(clshade.SpotLight(tuple(rng.uniform(-5, 5, 3)), tuple(rng.uniform(-1, 1, 3)),
+                                            float(rng.uniform(5, 90)), float(rng.uniform(0, 8)), range=reach,
+                                            attenuation=(float(rng.uniform(1e-300, 3)), 0, 0), **colours))
+        else:
+            lights.append(clshade.PointLight(tuple(rng.uniform(-5, 5, 3)), range=reach,
+                                             attenuation=(float(rng.choice([1e-300, 0.5, 2.0])), 0, 0), **colours))
+    view = np.array([[0.6, -0.8, 0.0, 1.5], [0.48, 0.36, -0.8, -2.0], [0.64, 0.48, 0.6, -7.25], [0, 0, 0, 1]])
+    got = packing.pack_lights(lights, view, fold_attenuation)
+    expected = np.array([_record_of(light, view, fold_attenuation) for light in lights])
+    assert got.tobytes() == expected.tobytes()
+    assert packing.pack_lights([], view).shape == (1, abi.LIGHT.stride)
