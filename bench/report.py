@@ -81,7 +81,11 @@ NOISE_CAVEAT = ("**Noise.** Every time is a median of repeated runs with its IQR
                 "whole runs: the same frame has differed by more than its IQR between runs, so compare numbers "
                 "from one run only, and read the run-to-run table (`python -m bench --runs N`, N of 4 or more), "
                 "which states where a further run's headlines fall (a 99% prediction interval from the runs) "
-                "and checks that statement on the last run, before quoting a ratio to better than its spread.")
+                "and checks that statement on the last run, before quoting a ratio to better than its spread. "
+                "**Held frames.** Frames are timed as a user's loop makes them, the previous frame let go as the "
+                "next is made: frames a suite kept alive from earlier points held the renderer's pooled arrays "
+                "(four per shape), and the frames timed next partly got fresh arrays and timed their page "
+                "faults (the 8-light Gouraud vs Phong ratio read 1.94x that way, 2.56x without).")
 
 
 def _moderngl_row(ee, mesh="sphere", lights=1):
