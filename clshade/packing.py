@@ -38,6 +38,14 @@ def toon_bands(toon) -> np.ndarray | None:
     return np.sort(bands)
 
 
+def light_rows(lights, field: str, width: int) -> np.ndarray:
+    """(n, width) float64: the first `width` numbers of each light's tuple
+    field (position, ambient, attenuation, ...), read in one pass (several
+    times faster than np.array of a list of tuples at a thousand lights)."""
+    flat = itertools.chain.from_iterable(getattr(light, field)[:width] for light in lights)
+    return np.fromiter(flat, np.float64, count=len(lights) * width).reshape(len(lights), width)
+
+
 def pack_lights(lights, view: np.ndarray, fold_attenuation: bool = False) -> np.ndarray:
     """(max(n, 1), LIGHT.stride) float64: lights moved to eye space by view (4, 4).
 
@@ -57,8 +65,7 @@ def pack_lights(lights, view: np.ndarray, fold_attenuation: bool = False) -> np.
         return out
 
     def rows(field, width):
-        flat = itertools.chain.from_iterable(getattr(light, field)[:width] for light in lights)
-        return np.fromiter(flat, np.float64, count=n * width).reshape(n, width)
+        return light_rows(lights, field, width)
     position = rows("position", 4)
     attenuation = rows("attenuation", 3)
     has_range = np.fromiter((light.range is not None for light in lights), bool, count=n)

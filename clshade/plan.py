@@ -10,12 +10,11 @@ run-time branches, one kernel for all scenes.
 """
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import abi, culling, shadows as _shadows, transforms
+from . import abi, culling, packing, shadows as _shadows, transforms
 
 #: Per-pixel shading goes tiled from this many range-limited lights on (tiles
 #: cost a host pass over the G-buffer; below this brute force is cheaper).
@@ -97,9 +96,7 @@ class _LightTable:
         order = {kind: i for i, kind in enumerate(abi.LIGHT_KINDS)}
 
         def rows(field, width):
-            # fromiter over the flattened tuples: several times faster than np.array of a list of tuples
-            flat = itertools.chain.from_iterable(getattr(lt, field)[:width] for lt in lights)
-            return np.fromiter(flat, np.float64, count=n * width).reshape(n, width)
+            return packing.light_rows(lights, field, width)
 
         def column(values, dtype):
             return np.fromiter(values, dtype, count=n)
