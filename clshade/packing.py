@@ -63,22 +63,19 @@ def pack_lights(lights, view: np.ndarray, fold_attenuation: bool = False) -> np.
     out = np.zeros((max(n, 1), LIGHT.stride))
     if n == 0:
         return out
-
-    def rows(field, width):
-        return light_rows(lights, field, width)
-    position = rows("position", 4)
-    attenuation = rows("attenuation", 3)
+    position = light_rows(lights, "position", 4)
+    attenuation = light_rows(lights, "attenuation", 3)
     has_range = np.fromiter((light.range is not None for light in lights), bool, count=n)
     out[:n, LIGHT.slice("position")] = [view @ p for p in position]
     out[:n, LIGHT.slice("attenuation")] = attenuation
     out[:n, LIGHT["range"]] = np.fromiter((light.range or 0.0 for light in lights), np.float64, count=n)
-    out[:n, LIGHT.slice("ambient")] = np.where(has_range[:, None], rows("ambient", 3), 0.0)
+    out[:n, LIGHT.slice("ambient")] = np.where(has_range[:, None], light_rows(lights, "ambient", 3), 0.0)
     scale = np.ones(n)
     if fold_attenuation:
         positional = position[:, 3] != 0.0
         scale[positional] = 1.0 / np.maximum(attenuation[positional, 0], ATT_MIN_DENOM)
-    out[:n, LIGHT.slice("diffuse")] = rows("diffuse", 3) * scale[:, None]
-    out[:n, LIGHT.slice("specular")] = rows("specular", 3) * scale[:, None]
+    out[:n, LIGHT.slice("diffuse")] = light_rows(lights, "diffuse", 3) * scale[:, None]
+    out[:n, LIGHT.slice("specular")] = light_rows(lights, "specular", 3) * scale[:, None]
     rot = view[:3, :3]
     direction, cos_cutoff, exponent, is_spot = \
         LIGHT.slice("direction"), LIGHT["cos_cutoff"], LIGHT["exponent"], LIGHT["is_spot"]

@@ -95,20 +95,18 @@ class _LightTable:
         n = len(lights)
         order = {kind: i for i, kind in enumerate(abi.LIGHT_KINDS)}
 
-        def rows(field, width):
-            return packing.light_rows(lights, field, width)
-
         def column(values, dtype):
             return np.fromiter(values, dtype, count=n)
-        self.position = rows("position", 4)
+        self.position = packing.light_rows(lights, "position", 4)
         self.directional = self.position[:, 3] == 0.0
         self.kind = column((order[lt.kind] for lt in lights), np.int64)
         self.spot = self.kind == order["spot"]
         self.shadows = column((bool(getattr(lt, "shadows", False)) for lt in lights), bool)
         self.has_range = column((lt.range is not None for lt in lights), bool)
         self.range = column((lt.range or 0.0 for lt in lights), np.float64)
-        self.ambient, self.diffuse, self.specular = (rows(name, 3) for name in ("ambient", "diffuse", "specular"))
-        self.attenuation = rows("attenuation", 3)
+        self.ambient, self.diffuse, self.specular = (packing.light_rows(lights, name, 3)
+                                                     for name in ("ambient", "diffuse", "specular"))
+        self.attenuation = packing.light_rows(lights, "attenuation", 3)
 
 
 class _LightReach:

@@ -46,7 +46,8 @@ def scan_depth_bands(next_band, band_shift, small_box, offsets, items, n_faces, 
     piece_z (Q, 3) float64)) into out (H, W) float32, every pixel of the
     bands written, taking the bands one at a time from the counter
     next_band (1,) int64 shared with the other threads running this
-    function, as raster_compiled.scan_bands does, until none is left.  Each triangle is set up here, in every band it reaches,
+    function, as raster_compiled.scan_bands does, until none is left.
+    Each triangle is set up here, in every band it reaches,
     with raster_compiled.scan_bands' operations in its order (edge
     functions, box, rows, depth plane: nothing of the barycentrics), then
     scanned as there:
