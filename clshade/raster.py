@@ -961,6 +961,18 @@ def _warm_up(compiled, dtype, attributes: bool) -> None:
     _rasterize_compiled(compiled, geometry, np.eye(4), 4, 4, dtype, 1, attributes, True, _arrays.ArrayPool(0))
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of a: numba compiles a function once per argument type,
+    and a read-only array is a type of its own.  A one-object scene's face
+    materials are read-only (geometry._object_ids), a concatenated scene's
+    and the warm-up's are not: passed as they come, the first frame after the
+    warm-up compiled scan_bands again (about 5 s, in the frame) for the
+    other type."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
+
+
 def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarray, width: int, height: int,
                         dtype, threads: int | None, attributes: bool, barycentrics: bool,
                         arrays: _arrays.ArrayPool, material_ids: bool = True, depth: bool = True) -> GBuffer:
@@ -987,7 +999,7 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
     with _pool(threads) as pool:
         compiled.scan(contiguous(geometry.vertices), contiguous(projection), faces,
                       None if geometry.hidden_faces is None else contiguous(geometry.hidden_faces, bool),
-                      contiguous(geometry.face_material, np.int32), width, height, clip_faces, out,
+                      _read_only(contiguous(geometry.face_material, np.int32)), width, height, clip_faces, out,
                       vertex_attributes, lambda fn, items: _map(pool, fn, items), 1 if pool is None else 4 * threads)
     later_bary = None if barycentrics else \
         (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False,

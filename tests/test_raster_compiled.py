@@ -473,3 +473,25 @@ def test_material_plane_left_to_its_first_use_is_the_plane_made_at_once():
     assert np.array_equal(later.material_id, made.material_id)
     assert set(np.unique(made.material_id)) == {-1, 0, 1}
     assert np.array_equal(later.face_id, made.face_id)
+
+
+def test_frames_after_the_warm_up_compile_nothing_more():
+    # numba compiles a function once per argument type, and a read-only array is a
+    # type of its own: a one-object scene's face materials are read-only, a
+    # concatenated scene's and the warm-up's are not.  Every frame passes them one
+    # way, so the warm-up's compilation serves them all (passed as they came, the
+    # first frame after the warm-up compiled scan_bands again, about 5 s)
+    from clshade import raster_compiled
+    one = simple_scene(mesh=shapes.sphere(1.0, 16, 8))
+    two = clshade.Scene([clshade.Object(shapes.sphere(1.0, 16, 8)),
+                         clshade.Object(shapes.cube(1.0), model=translation((2, 0, 0)))],
+                        one.lights, one.camera)
+    made = []
+    for scene in (one, two):
+        geom = eye_space_geometry(scene)
+        assert geom.face_material.flags.writeable == (scene is two)
+        made.append(rasterize(geom, scene.camera.projection_matrix(1.0), 40, 40))
+    raster._warm_up(raster_compiled, np.float32, False)
+    assert [gb.rasterizer for gb in made] == ["numba", "numba"]
+    float32_planes = [sig for sig in raster_compiled.scan_bands.signatures if "float32, 3d" in str(sig[23])]
+    assert len(float32_planes) == 1, float32_planes
