@@ -7,6 +7,10 @@ operation at a time (fastmath off, so no multiply-add is fused): the results
 are the numpy functions' bit for bit (tests/test_rows_compiled.py).  The
 numpy code stays as the reference and the fallback: `kernels()` is None when
 numba cannot be imported or cannot compile, and the callers then run it.
+The callers ask `for_rows`, which does not wait for the compilation: the
+first frame of a fresh install runs the numpy passes while a thread of
+their own compiles these (about 2.4 s from scratch), and later frames run
+them compiled, with the same results.
 
 Why: at 518k triangles (260k vertices) these passes took about a fifth of a
 1080p frame in numpy (temporaries per column and per chunk); compiled, they
@@ -14,6 +18,7 @@ are one pass over the rows.
 """
 from __future__ import annotations
 
+import os
 import threading
 import warnings
 from typing import NamedTuple
@@ -282,14 +287,41 @@ def deliver(result: np.ndarray, out, out_float32) -> np.ndarray:
 
 
 def for_rows(n: int) -> Kernels | None:
-    """The compiled passes for n rows: kernels() from MIN_ROWS rows on, else None."""
-    return kernels() if n >= MIN_ROWS else None
+    """The compiled passes for n rows, from MIN_ROWS rows on and once they
+    are ready (compiled_soon), else None: the caller then runs its numpy
+    code, which gives the same results bit for bit."""
+    if n < MIN_ROWS:
+        return None
+    return compiled_soon(_STATE, _LOCK, _build, "compiled vertex transforms", "the same results")
 
 
 def kernels() -> Kernels | None:
     """The compiled passes, or None (after one warning per process) where
     numba cannot be imported or cannot compile them."""
     return compiled_once(_STATE, _LOCK, _build, "compiled vertex transforms", "the same results")
+
+
+_STARTING = threading.Lock()
+
+
+def compiled_soon(state: dict, lock, build, what: str, same: str):
+    """compiled_once(state, lock, build, what, same)'s result where it is
+    there, without waiting for it: the first call (in each process: a forked
+    child has none of its parent's threads) starts compiled_once on a thread
+    of its own and returns None, as do the calls made before it has
+    finished; the caller runs its numpy code meanwhile, which gives `same`.
+    A compilation from scratch takes seconds, a load from numba's cache a
+    few tenths: either way a frame does not wait.  The thread is not a
+    daemon: a program that ends sooner still leaves numba's cache filled
+    for the next one."""
+    if "kernels" in state:
+        return state["kernels"]
+    with _STARTING:
+        if state.get("compiling_in") != os.getpid():
+            state["compiling_in"] = os.getpid()
+            threading.Thread(target=compiled_once, args=(state, lock, build, what, same),
+                             name="clshade-compile").start()
+    return state.get("kernels")
 
 
 def compiled_once(state: dict, lock, build, what: str, same: str):

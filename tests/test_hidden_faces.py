@@ -145,6 +145,7 @@ def test_hidden_faces_found_beside_the_vertex_passes_are_hidden_back_faces(eye):
     radius 1, nearer than its near plane)."""
     from clshade import geometry, rows_compiled
     mesh = shapes.sphere(1.0, 192, 96)
+    assert rows_compiled.kernels() is not None           # compiled now: for_rows does not wait
     assert rows_compiled.for_rows(mesh.n_faces) is not None
     for near in (0.1, 0.2):
         camera = clshade.Camera.look_at(eye, (0, 0, 0), (0, 1, 0), near=near)

@@ -353,7 +353,11 @@ with warnings.catch_warnings(record=True) as caught:
     b = rasterize(geom, proj, 48, 48)
 ref = rasterize(geom, proj, 48, 48, backend="numpy")
 same = all(np.array_equal(getattr(a, f), getattr(ref, f)) for f in ("face_id", "depth", "bary_planes", "position_planes"))
-print("WARNINGS", len(caught), "|".join(str(w.message) for w in caught))
+# the rasterizer's own warnings (the vertex passes warn for themselves, from the thread
+# that compiles them, whenever that finishes)
+mine = [w for w in caught if str(w.message).startswith("clshade.raster:")]
+print("WARNINGS", len(mine), "|".join(str(w.message) for w in mine))
+print("OTHER", len(caught) - len(mine))
 print("SAME", same, a.covered.sum())
 """
 
@@ -445,7 +449,7 @@ def test_read_only_install_caches_in_the_user_directory(tmp_path):
         env.update(HOME=str(home), PYTHONPATH=str(site))
         for _ in range(2):
             out = run_python(RUN_ONE_FRAME.format(prelude=""), env, tmp_path)
-            assert "WARNINGS 0 " in out and "SAME True" in out, out
+            assert "WARNINGS 0 " in out and "OTHER 0" in out and "SAME True" in out, out
         cached = list((home / ".cache").rglob("*.nbi"))
         assert cached, "numba wrote no cache index under HOME"
         assert not list(site.rglob("*.nbi")) and (site / "clshade" / "__pycache__").is_file()

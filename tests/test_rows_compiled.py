@@ -203,3 +203,38 @@ def test_eye_points_counts_what_the_checks_after_the_transform_find(m, p, limit,
     assert np.isnan(records[:, 3:6]).all() and not records[:, 6:].any()
     assert outside == int(np.count_nonzero(~(np.abs(want) <= limit).all(axis=1)))
     assert beyond == int(np.count_nonzero(want[:, 2] > z_limit))
+
+
+def test_compiled_soon_starts_the_build_and_does_not_wait_for_it():
+    # for_rows' callers run numpy while the passes compile: the first call starts
+    # the build on a thread of its own, every call returns None until it is done,
+    # the build runs once, and a failed build stays None (numpy from then on)
+    import threading
+    import time
+    release, calls = threading.Event(), []
+
+    def build():
+        calls.append(1)
+        assert release.wait(30)
+        return "kernels"
+    state, lock = {}, threading.Lock()
+    assert rows_compiled.compiled_soon(state, lock, build, "test passes", "the same") is None
+    assert rows_compiled.compiled_soon(state, lock, build, "test passes", "the same") is None
+    release.set()
+    deadline = time.monotonic() + 30
+    while rows_compiled.compiled_soon(state, lock, build, "test passes", "the same") is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    assert rows_compiled.compiled_soon(state, lock, build, "test passes", "the same") == "kernels"
+    assert calls == [1]
+
+    def broken():
+        raise RuntimeError("no compiler")
+    state = {}
+    with pytest.warns(RuntimeWarning, match="test passes unavailable"):
+        assert rows_compiled.compiled_soon(state, lock, broken, "test passes", "the same") is None
+        deadline = time.monotonic() + 30
+        while "kernels" not in state:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+    assert rows_compiled.compiled_soon(state, lock, broken, "test passes", "the same") is None
