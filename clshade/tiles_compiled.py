@@ -27,6 +27,12 @@ _STATE: dict = {}
 def _build():
     import numba
 
+    # The inline helpers are module globals, not locals of this function: numba's
+    # cache key for a function includes the pickled contents of its closure cells,
+    # and a dispatcher in a cell pickles differently in every process, so the
+    # kernels closing over local helpers were compiled again (about 1.9 s) in
+    # every process's first tiled frame.  Globals are not part of the key.
+    global _empty_boxes, _merge_box, _hits
     jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
     @numba.njit(inline="always")
@@ -227,3 +233,4 @@ def kernels() -> Kernels | None:
     """The compiled passes, or None (after one warning per process) where
     numba cannot be imported or cannot compile them."""
     return compiled_once(_STATE, _LOCK, _build, "compiled tile light lists", "the same lists")
+

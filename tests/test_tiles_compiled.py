@@ -96,3 +96,39 @@ def test_boxes_from_barycentrics_are_the_boxes_of_the_position_planes(dtype):
 def test_an_unknown_backend_is_refused_by_name():
     with pytest.raises(clshade.ValidationError, match="backend"):
         culling.tile_boxes(np.zeros((3, 4, 4), np.float32), np.ones((4, 4), bool), backend="fortran")
+
+
+def test_a_later_process_loads_the_compiled_passes_from_the_cache(tmp_path):
+    # numba keys its cache on a function's code and the pickled contents of its
+    # closure cells; a jitted helper in a cell pickles differently in every process,
+    # so kernels closing over local helpers were compiled again (about 1.9 s) in
+    # each process's first tiled frame.  A second process must only load them.
+    import os
+    import subprocess
+    import sys
+    import textwrap
+    code = textwrap.dedent("""
+        import numpy as np
+        import clshade
+        from clshade import culling, packing, rows_compiled
+        assert rows_compiled.kernels() is not None
+        covered = np.ones((20, 20), bool)
+        recs = packing.pack_lights([clshade.PointLight((0.0, 0.0, -1.0), range=2.0)], np.eye(4))
+        for real in (np.float32, np.float64):
+            planes = np.zeros((3, 20, 20), real)
+            planes[2] = -1.0
+            boxes = culling.tile_boxes_interpolated(np.zeros((20, 20), np.int32), np.full((3, 20, 20), 1 / 3, real),
+                                                    np.array([[0, 1, 2]], np.int32), -np.eye(3, dtype=real))
+            for lists in (culling.tile_light_lists(planes, covered, recs),
+                          culling.tile_light_lists(None, None, recs, boxes=boxes)):
+                assert lists[2].size
+        """)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), NUMBA_DEBUG_CACHE="1")
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+            for _ in range(2)]
+    assert all(run.returncode == 0 for run in runs), runs[-1].stderr
+    saved = [line for line in (runs[0].stdout + runs[0].stderr).splitlines() if "data saved" in line]
+    assert any("tiles_compiled" in line for line in saved) and any("rows_compiled" in line for line in saved), \
+        runs[0].stdout[-2000:] + runs[0].stderr[-2000:]
+    again = [line for line in (runs[1].stdout + runs[1].stderr).splitlines() if "saved" in line]
+    assert again == [], again
