@@ -10,12 +10,16 @@ import numpy as np
 import pytest
 
 import clshade
-from clshade import raster, shapes
+from clshade import raster, rows_compiled, shapes
 
 # The compiled rasterizer compiles on a thread of its own, and rasterize uses
 # the numpy code until it is ready; the suite waits for it instead, so that a
 # "numba" G-buffer is the compiled one (test_raster_compiled.py tests the wait).
 raster.COMPILE_WAIT_S = None
+# Likewise the vertex passes, which frames use once a thread of their own has
+# compiled them: built here, so that the tests comparing them with numpy
+# compare the compiled code (test_rows_compiled.py tests the not waiting).
+rows_compiled.kernels()
 
 FLOAT_TOL = 1e-5
 FAST_TOL = 5e-5
