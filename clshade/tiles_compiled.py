@@ -233,4 +233,3 @@ def kernels() -> Kernels | None:
     """The compiled passes, or None (after one warning per process) where
     numba cannot be imported or cannot compile them."""
     return compiled_once(_STATE, _LOCK, _build, "compiled tile light lists", "the same lists")
-
