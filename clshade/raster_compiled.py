@@ -102,6 +102,104 @@ def _claim(typingctx, counter):
     return types.int64(counter), codegen
 
 
+_SPAN_LANES = 4        # pixels per _span_step (AVX2: four float64 lanes a register)
+
+
+def _broadcast(builder, value, vector_type):
+    """A vector of vector_type with value in every lane (LLVM IR)."""
+    undef = ir.Constant(vector_type, ir.Undefined)
+    lane0 = builder.insert_element(undef, value, ir.IntType(32)(0))
+    return builder.shuffle_vector(lane0, undef, ir.Constant(ir.VectorType(ir.IntType(32), vector_type.count),
+                                                             [0] * vector_type.count))
+
+
+def _load_kept(builder, pointer, align):
+    """Load the vector at pointer (aligned to `align` bytes) through a copy of the pointer that
+    LLVM cannot see through (an empty inline asm), for a store(select(win, new, old), pointer):
+    where it sees that `old` was loaded from the same address it folds the three into a
+    masked store, which on AMD's Zen 3 cores is slower than the plain load, blend and store
+    kept this way (a first version of _span_step measured 1.12x slower than the scalar loop
+    with masked stores)."""
+    opaque = builder.asm(ir.FunctionType(pointer.type, [pointer.type]), "", "=r,0", [pointer], False)
+    return builder.load(opaque, align=align)
+
+
+@intrinsic
+def _span_step(typingctx, best_depth, best_face, best_slot, best_q, k, z_first, zx, t0, face, slot, want_bary,
+               m0, sx0, ws0, m1, sx1, ws1, m2, sx2, ws2, c0):
+    """scan_bands' depth test for _SPAN_LANES pixels of one span at once: band buffer entries
+    k + j (j < _SPAN_LANES; best_depth (P,) float32, best_face, best_slot (P,) int32, best_q
+    (3, P) float64, all C-contiguous), the pixels at local column c0 + j (float64), t0 + j
+    pixels from the span's first (float64, depth z_first there, zx per pixel).  The same
+    operations as the scalar loop, lane by lane: depth z_first + zx (t0 + j), inside [-1, 1],
+    then (float32((z + 1) / 2), face) against the buffers' (depth, face); where it wins, depth,
+    face (int32) and slot (int32) are stored and, when want_bary, the weights
+    q_i = (m_i + sx_i (c0 + j)) ws_i.  Every lane is stored, as select(win, new, old) (no
+    branch per pixel).  The weights are stored without reading the old ones where the
+    triangle now holds all the lanes (lanes it won in an earlier step get the same values
+    again), which is nearly always: the old weights' lines are mostly not in cache."""
+    buffers = ((best_depth, types.float32, 1), (best_face, types.int32, 1), (best_slot, types.int32, 1),
+               (best_q, types.float64, 2))
+    if not all(isinstance(a, types.Array) and a.layout == "C" and a.dtype == d and a.ndim == n for a, d, n in buffers):
+        return None             # the vector loads and stores assume these (a typing error otherwise)
+    sig = types.void(best_depth, best_face, best_slot, best_q, types.intp, types.float64, types.float64,
+                     types.float64, types.int32, types.int32, types.boolean, *([types.float64] * 10))
+
+    def codegen(context, builder, signature, args):
+        (a_depth, a_face, a_slot, a_q, k_, z_first_, zx_, t0_, face_, slot_, want_bary_,
+         m0_, sx0_, ws0_, m1_, sx1_, ws1_, m2_, sx2_, ws2_, c0_) = args
+        lanes = _SPAN_LANES
+        f32, f64, i32, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
+        v_f64, v_f32, v_i32 = ir.VectorType(f64, lanes), ir.VectorType(f32, lanes), ir.VectorType(i32, lanes)
+
+        def vector_pointer(i, element, offset):
+            data = context.make_array(signature.args[i])(context, builder, args[i]).data
+            return builder.bitcast(builder.gep(data, [offset]), ir.VectorType(element, lanes).as_pointer())
+
+        def splat(x, vector_type=v_f64):
+            return _broadcast(builder, x, vector_type)
+
+        def constant(x):
+            return ir.Constant(v_f64, [x] * lanes)
+        lane = ir.Constant(v_f64, [float(j) for j in range(lanes)])
+        z = builder.fadd(splat(z_first_), builder.fmul(splat(zx_), builder.fadd(splat(t0_), lane)))
+        inside = builder.and_(builder.fcmp_ordered(">=", z, constant(-1.0)), builder.fcmp_ordered("<=", z, constant(1.0)))
+        dz = builder.fptrunc(builder.fmul(builder.fadd(z, constant(1.0)), constant(0.5)), v_f32)
+        p_depth, p_face, p_slot = vector_pointer(0, f32, k_), vector_pointer(1, i32, k_), vector_pointer(2, i32, k_)
+        # element alignment only: a span starts at any pixel
+        old_depth, old_face, old_slot = (_load_kept(builder, p, 4) for p in (p_depth, p_face, p_slot))
+        faces, slots = splat(face_, v_i32), splat(slot_, v_i32)
+        nearer = builder.or_(builder.fcmp_ordered("<", dz, old_depth),
+                             builder.and_(builder.fcmp_ordered("==", dz, old_depth),
+                                          builder.icmp_signed("<", faces, old_face)))
+        win = builder.and_(inside, nearer)
+        new_face, new_slot = builder.select(win, faces, old_face), builder.select(win, slots, old_slot)
+        builder.store(builder.select(win, dz, old_depth), p_depth, align=4)
+        builder.store(new_face, p_face, align=4)
+        builder.store(new_slot, p_slot, align=4)
+        with builder.if_then(builder.icmp_unsigned("!=", want_bary_, ir.Constant(want_bary_.type, 0))):
+            q = context.make_array(signature.args[3])(context, builder, a_q)
+            plane = cgutils.unpack_tuple(builder, q.shape, 2)[1]
+            column = builder.fadd(splat(c0_), lane)
+            weights, pointers = [], []
+            for i, (m, sx, ws) in enumerate(((m0_, sx0_, ws0_), (m1_, sx1_, ws1_), (m2_, sx2_, ws2_))):
+                weights.append(builder.fmul(builder.fadd(splat(m), builder.fmul(splat(sx), column)), splat(ws)))
+                pointers.append(builder.bitcast(builder.gep(q.data, [builder.add(builder.mul(plane, i64(i)), k_)]),
+                                                v_f64.as_pointer()))
+            ours = builder.and_(builder.icmp_signed("==", new_face, faces), builder.icmp_signed("==", new_slot, slots))
+            all_ours = builder.icmp_unsigned("==", builder.bitcast(ours, ir.IntType(lanes)),
+                                             ir.Constant(ir.IntType(lanes), (1 << lanes) - 1))
+            with builder.if_else(all_ours, likely=True) as (plain, blended):
+                with plain:
+                    for value, pointer in zip(weights, pointers):
+                        builder.store(value, pointer, align=8)
+                with blended:
+                    for value, pointer in zip(weights, pointers):
+                        builder.store(builder.select(win, value, _load_kept(builder, pointer, 8)), pointer, align=8)
+        return context.get_dummy_value()
+    return sig, codegen
+
+
 @numba.njit(inline="always")
 def _floor(x):
     # math.floor (an int64) back to float64: exact for the values here (finite, below 2**53),
@@ -548,7 +646,21 @@ def scan_bands(next_band, band_shift, small_box, offsets, items, n_faces, faces,
                 m0 = n0 + bias0
                 m1 = n1 + bias1
                 m2 = n2 + bias2
-                for c in range(first, int(hi) + 1):
+                last = int(hi)
+                if last - first + 1 >= _SPAN_LANES:
+                    # spans of _SPAN_LANES pixels or more, _SPAN_LANES at a time; the last step
+                    # ends at the span's last pixel, overlapping the one before (its pixels there
+                    # were won, or not, already, and keep their values)
+                    c = first
+                    while True:
+                        _span_step(best_depth, best_face, best_slot, best_q, np.intp(base + c), z_first, zx,
+                                   float(c - first), np.int32(face), np.int32(slot), want_bary,
+                                   m0, sx0, ws0, m1, sx1, ws1, m2, sx2, ws2, float(c))
+                        if c == last - (_SPAN_LANES - 1):
+                            break
+                        c = min(c + _SPAN_LANES, last - (_SPAN_LANES - 1))
+                    continue
+                for c in range(first, last + 1):
                     zc = z_first + zx * float(c - first)
                     if zc >= -1.0 and zc <= 1.0:
                         dz = np.float32((zc + 1.0) * 0.5)

@@ -12,6 +12,8 @@ from clshade import raster
 
 COMPARED = [0]          # calls compared, reported at the end of the session
 FIELDS = ("face_id", "material_id", "depth", "bary_planes", "position_planes", "normal_planes")
+#: the GBuffer.pending name of each field's plane (face ids and materials are always made)
+PLANE = {"depth": "depth", "bary_planes": "barycentric", "position_planes": "position", "normal_planes": "normal"}
 
 
 def _checked(original):
@@ -19,9 +21,9 @@ def _checked(original):
         got = original(geometry, projection, width, height, *args, backend=backend, **kwargs)
         if backend == "numba":
             ref = original(geometry, projection, width, height, *args, backend="numpy", **kwargs)
+            pending = got.pending
             for field in FIELDS:
-                if field not in ("face_id", "material_id", "depth") and ("barycentric" in got.pending or (
-                        field != "bary_planes" and "position" in got.pending)):
+                if PLANE.get(field) in pending:
                     continue        # left for the first use: not made here (that would change the test)
                 a, b = getattr(ref, field), getattr(got, field)
                 if a.dtype != b.dtype or not np.array_equal(np.ascontiguousarray(a).view(np.uint8),

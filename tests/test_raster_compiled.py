@@ -219,6 +219,67 @@ def test_both_span_paths_give_the_same_gbuffer(monkeypatch, name, small_box):
     both_backends(scene, w, h)
 
 
+def span_step_scenes():
+    """name -> (scene, width, height): wide triangles whose spans' four-pixel steps
+    (raster_compiled._span_step) meet every case: steps some of whose pixels are won
+    and some lost (planes that cross, a far plane that loses to a near one drawn
+    first), pixels beyond the far plane in the middle of a span, ties, and spans of
+    every length (the last step overlapping the one before)."""
+    big = shapes.plane(4.0)
+    cam = clshade.Camera.look_at((0, 0, 5), (0, 0, 0), (0, 1, 0), far=8.0)
+    lights = [clshade.PointLight((0, 0, 5))]
+    crossing = [clshade.Object(big, model=rotation(90, (1, 0, 0)) @ rotation(a, (0, 0, 1))) for a in (25, -25)]
+    return {
+        "planes that cross": (clshade.Scene([clshade.Object(big, model=rotation(angle, (0, 1, 0))
+                                                            @ rotation(90, (1, 0, 0))) for angle in (30, -30)],
+                                            lights, cam), 61, 47),
+        "planes that cross, the other way up": (clshade.Scene(crossing, lights, cam), 53, 41),
+        "far plane drawn after the near one": (clshade.Scene(
+            [clshade.Object(big, model=translation((0, 0, 1.0)) @ rotation(90, (1, 0, 0)) @ scaling(0.3)),
+             clshade.Object(big, model=translation((0, 0, -1.0)) @ rotation(90, (1, 0, 0)))], lights, cam), 45, 45),
+        "tilted plane through the far plane": (simple_scene(
+            mesh=shapes.plane(40.0), model=rotation(75, (0, 1, 0.2)) @ rotation(90, (1, 0, 0)),
+            camera=clshade.Camera.look_at((0, 0, 3), (0, 0, 0), (0, 1, 0), far=6.0)), 64, 48),
+        "coincident squares (depth ties)": scenes()["coincident squares (depth ties)"][:1] + (37, 29),
+        # face 0 is clipped (it reaches past the guard band), so its pieces come after face 1, a
+        # small triangle in the same plane z = -3: where they tie, the piece must win (lower id)
+        "clipped face tying with a later one": (clshade.Scene([clshade.Object(clshade.Mesh(
+            np.array([[-3000.0, -2000.0, -3.0], [3000.0, -2000.0, -3.0], [0.0, 3000.0, -3.0],
+                      [-1.0, -0.8, -3.0], [1.2, -0.7, -3.0], [0.1, 1.0, -3.0]]), np.array([[0, 1, 2], [3, 4, 5]])))],
+            lights, clshade.Camera.look_at((0, 0, 0), (0, 0, -1), (0, 1, 0), fov_y=60, near=0.5, far=20)), 64, 48),
+        "pixel-centre fan (fill rule)": scenes()["pixel-centre fan (fill rule)"],
+    }
+
+
+@pytest.mark.parametrize("small_box", [0, 8])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("name", list(span_step_scenes()))
+def test_spans_four_pixels_at_a_time_give_the_same_gbuffer(monkeypatch, name, dtype, small_box):
+    from clshade import raster_compiled
+    monkeypatch.setattr(raster_compiled, "SMALL_BOX", small_box)     # 0: every triangle through the spans
+    scene, w, h = span_step_scenes()[name]
+    ref, _ = both_backends(scene, w, h, dtype, cull_hidden=False)
+    assert ref.covered.mean() > 0.2, name                               # about something
+    if "cross" in name or "after" in name or "ties" in name:
+        # pixels that two faces reach, which one of them loses (or ties)
+        fragments = sum(rasterize(eye_space_geometry(clshade.Scene([o], scene.lights, scene.camera)),
+                                  scene.camera.projection_matrix(w / h), w, h).covered.astype(int)
+                        for o in scene.objects) if len(scene.objects) > 1 else None
+        assert fragments is None or (fragments > 1).any(), name
+    if "tying" in name:
+        alone = rasterize(eye_space_geometry(clshade.Scene([clshade.Object(clshade.Mesh(
+            scene.objects[0].mesh.vertices[3:], np.array([[0, 1, 2]])))], scene.lights, scene.camera)),
+            scene.camera.projection_matrix(w / h), w, h, backend="numpy")
+        assert np.array_equal(ref.depth[alone.covered], alone.depth[alone.covered])       # they tie
+        assert (ref.face_id[alone.covered] == 0).all()
+    if "tilted" in name:
+        # rows that the far plane cuts short: pixels it removes beside pixels it keeps
+        far = clshade.Camera.look_at((0, 0, 3), (0, 0, 0), (0, 1, 0), far=1000.0)
+        uncut = rasterize(eye_space_geometry(clshade.Scene(scene.objects, scene.lights, far)),
+                          far.projection_matrix(w / h), w, h).covered
+        assert ((uncut & ~ref.covered).any(axis=1) & ref.covered.any(axis=1)).any()
+
+
 def test_concurrent_calls_from_several_threads():
     # a Renderer may be shared by threads: each call has its own buffers and tasks
     from concurrent.futures import ThreadPoolExecutor
