@@ -2,6 +2,7 @@
 reference (backend="numpy"): the same G-buffer bit for bit, whatever the
 scene, the dtype, the thread count or the band size; the fallback to numpy
 where numba cannot be used; numba's cache in a read-only install."""
+import dataclasses
 import os
 import shutil
 import subprocess
@@ -261,11 +262,18 @@ def test_spans_four_pixels_at_a_time_give_the_same_gbuffer(monkeypatch, name, dt
     ref, _ = both_backends(scene, w, h, dtype, cull_hidden=False)
     assert ref.covered.mean() > 0.2, name                               # about something
     if "cross" in name or "after" in name or "ties" in name:
-        # pixels that two faces reach, which one of them loses (or ties)
-        fragments = sum(rasterize(eye_space_geometry(clshade.Scene([o], scene.lights, scene.camera)),
-                                  scene.camera.projection_matrix(w / h), w, h).covered.astype(int)
-                        for o in scene.objects) if len(scene.objects) > 1 else None
-        assert fragments is None or (fragments > 1).any(), name
+        # pixels that two parts of the scene reach, which one of them loses (or ties): its
+        # objects, or the two copies of the one mesh's square
+        if len(scene.objects) > 1:
+            parts = [[o] for o in scene.objects]
+        else:
+            mesh = scene.objects[0].mesh
+            half = mesh.faces.shape[0] // 2
+            parts = [[clshade.Object(clshade.Mesh(mesh.vertices, mesh.faces[s]))] for s in (slice(None, half),
+                                                                                          slice(half, None))]
+        fragments = sum(rasterize(eye_space_geometry(clshade.Scene(part, scene.lights, scene.camera)),
+                                  scene.camera.projection_matrix(w / h), w, h).covered.astype(int) for part in parts)
+        assert (fragments > 1).any(), name
     if "tying" in name:
         alone = rasterize(eye_space_geometry(clshade.Scene([clshade.Object(clshade.Mesh(
             scene.objects[0].mesh.vertices[3:], np.array([[0, 1, 2]])))], scene.lights, scene.camera)),
@@ -274,7 +282,7 @@ def test_spans_four_pixels_at_a_time_give_the_same_gbuffer(monkeypatch, name, dt
         assert (ref.face_id[alone.covered] == 0).all()
     if "tilted" in name:
         # rows that the far plane cuts short: pixels it removes beside pixels it keeps
-        far = clshade.Camera.look_at((0, 0, 3), (0, 0, 0), (0, 1, 0), far=1000.0)
+        far = dataclasses.replace(scene.camera, far=1000.0)
         uncut = rasterize(eye_space_geometry(clshade.Scene(scene.objects, scene.lights, far)),
                           far.projection_matrix(w / h), w, h).covered
         assert ((uncut & ~ref.covered).any(axis=1) & ref.covered.any(axis=1)).any()
