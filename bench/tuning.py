@@ -3,7 +3,8 @@
 library's default target for that device (clshade.Target.for_device) and
 with a few alternatives, each one field away from it: the other points per
 work-item (1, 8, 16), the other float power (polynomial or powr), the other
-kernel path (portable or PoCL 3.0) and a fixed work-group size.
+kernel path (portable or PoCL 3.0), streaming or plain stores of the colour
+image and a fixed work-group size.
 
 Every candidate renders the same G-buffer (one rasterization, shared), its
 frame is checked against the default's (within the float contract, 1e-5),
@@ -67,6 +68,8 @@ def candidates(default: Target) -> dict:
             out[f"{width} point{'s' if width > 1 else ''} per work-item"] = {"points_per_item": width}
     out["powr" if default.pow == "poly" else "polynomial pow"] = {"pow": "powr" if default.pow == "poly" else "poly"}
     out["PoCL 3.0 path" if default.portable else "portable path"] = {"portable": not default.portable}
+    out["plain image stores" if default.stream_stores else "streaming image stores"] = {
+        "stream_stores": not default.stream_stores}
     out["work-group 64" if default.work_group is None else "runtime's work-group"] = {
         "work_group": 64 if default.work_group is None else None}
     return out

@@ -17,6 +17,12 @@ Kernel paths (kernels/lighting.h):
 - ``portable=True``: OpenCL's own ``sqrt``, ``fabs``, ``vload``/``vstore``
   (``-DCLSHADE_PORTABLE``), for every other device.  Oclgrind needs it: it
   cannot link the ``llvm.sqrt`` intrinsics the builtins become.
+- ``stream_stores``: the pixel kernels write the colour image with
+  non-temporal stores (``-DCLSHADE_STREAM_STORES``; clang's
+  ``__builtin_nontemporal_store``, where the compiler is clang and a
+  work-item stores 8 points or more): whole cache lines to memory, without
+  reading them first or evicting the G-buffer from the cache.  The image is
+  the same bit for bit.
 - ``pow``: float powers with clshade's own log2/exp2 polynomials
   (``"poly"``; PoCL's ``pow`` is a scalar library call, about 40 times
   slower) or OpenCL's ``powr`` (``"powr"``, ``-DCLSHADE_POWR``).  Double
@@ -72,6 +78,7 @@ class Target:
     portable: OpenCL's own sqrt/fabs/vload/vstore (True) or the PoCL 3.0
     path of clang builtins and element loads (False).
     pow: "poly" (clshade's log2/exp2) or "powr" (OpenCL's powr) for float powers.
+    stream_stores: the colour image written with non-temporal stores (see the module docstring).
     work_group: local work size of every launch, or None (the runtime decides).
     defines: extra preprocessor defines ("NAME" or "NAME=VALUE") for every program.
     name: what the description was made for (shown by describe())."""
@@ -80,12 +87,13 @@ class Target:
     points_per_item: int = 1
     portable: bool = True
     pow: str = "poly"
+    stream_stores: bool = False
     work_group: int | None = None
     defines: tuple = ()
     name: str = "custom"
 
     def __post_init__(self):
-        for flag in ("zero_copy", "fp64", "portable"):
+        for flag in ("zero_copy", "fp64", "portable", "stream_stores"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValidationError(f"target.{flag}: expected True or False, got {getattr(self, flag)!r}")
         if self.points_per_item not in POINTS_PER_ITEM:
@@ -124,8 +132,13 @@ class Target:
             # overflowed the 8 MB stack (a segmentation fault on an AVX2 CPU).  64 was also faster:
             # 0.88-0.97x of the runtime's choice on an AVX-512 Xeon (the bench's tuning, three runs),
             # 0.86-0.99x for whole frames' shading on an AMD EPYC (docs/devices.md).
+            # Streaming stores of the colour image on its CPU device: a 1920x1080 frame of the
+            # specialise suite's sphere (1 point light) in 0.92x the kernel time (uber and
+            # specialised kernels alike) and about 0.96x the frame time, on an AMD EPYC (AVX2)
+            # with PoCL 3.0 (docs/devices.md)
             return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=width if is_cpu else 1, portable=False,
-                       work_group=64 if is_cpu else None, name="pocl-cpu" if is_cpu else "pocl")
+                       stream_stores=is_cpu, work_group=64 if is_cpu else None,
+                       name="pocl-cpu" if is_cpu else "pocl")
         if kind == "intel-cpu":
             # Intel's CPU runtime, measured (docs/devices.md; bench/tuning.py
             # measures it again on every bench run): 16 points per work-item
@@ -154,6 +167,8 @@ class Target:
             out.append("-DCLSHADE_PORTABLE")
         if self.pow == "powr":
             out.append("-DCLSHADE_POWR")
+        if self.stream_stores:
+            out.append("-DCLSHADE_STREAM_STORES")
         return tuple(out) + tuple(f"-D{d}" for d in self.defines)
 
     def describe(self) -> str:
@@ -161,6 +176,7 @@ class Target:
         return (f"{self.name}: {self.points_per_item} point{'s' if self.points_per_item > 1 else ''} per "
                 f"work-item, {'portable' if self.portable else 'PoCL 3.0'} path, pow={self.pow}, "
                 f"work-group {self.work_group or 'runtime'}, {'zero-copy' if self.zero_copy else 'copies'}, "
+                f"{'streaming' if self.stream_stores else 'plain'} image stores, "
                 f"fp64 {'yes' if self.fp64 else 'no'}"
                 + (f", defines {' '.join(self.defines)}" if self.defines else ""))
 

@@ -534,6 +534,24 @@ CLSHADE_INLINE void clshade_put_rgba(__global real *colors, size_t i, real4 c)
 #endif
 }
 
+/* Streaming stores of the colour image (Target.stream_stores: -DCLSHADE_STREAM_STORES; the
+ * pixel kernels ask for them with CLSHADE_IMAGE_OUTPUT before including this file): clang's
+ * non-temporal stores, which write whole cache lines to memory without reading them first
+ * and without evicting what the cache holds.  A frame's colour image (33 MB at 1920x1080)
+ * is larger than the cache and not read again by the kernel; the per-point colours of
+ * Gouraud and flat shading are read right after by the resolve kernels and keep plain
+ * stores.  Only where 8 points' colours are stored at once (VW >= 8): whole lines. */
+#if defined(CLSHADE_STREAM_STORES) && defined(CLSHADE_IMAGE_OUTPUT) && defined(__clang__) && VW >= 8
+#define CLSHADE_STREAMING 1
+#define CLSHADE_STREAM(value, pointer) __builtin_nontemporal_store((value), (pointer))
+#else
+#define CLSHADE_STREAMING 0
+#endif
+#if defined(CLSHADE_EXPECT_STREAMING) && defined(CLSHADE_IMAGE_OUTPUT) && !CLSHADE_STREAMING
+/* tests/test_target.py builds with this to show that the streaming stores are compiled in */
+#error "CLSHADE_EXPECT_STREAMING: this build of the image kernels has no streaming stores"
+#endif
+
 #if VW >= 8
 /* Store 8 points' colours as RGBA interleaved (32 reals from out). */
 #ifndef CLSHADE_DOUBLE
@@ -553,7 +571,12 @@ CLSHADE_INLINE void clshade_store_rgba8(__global real *out, float8 r, float8 g, 
     const float8 p15 = (float8)(rg_lo.s23, ba_lo.s23, rg_lo.s67, ba_lo.s67);
     const float8 p26 = (float8)(rg_hi.s01, ba_hi.s01, rg_hi.s45, ba_hi.s45);
     const float8 p37 = (float8)(rg_hi.s23, ba_hi.s23, rg_hi.s67, ba_hi.s67);
-#ifdef CLSHADE_PORTABLE
+#if CLSHADE_STREAMING
+    __global float4 *o = (__global float4 *)out;
+    CLSHADE_STREAM(p04.lo, o + 0); CLSHADE_STREAM(p15.lo, o + 1); CLSHADE_STREAM(p26.lo, o + 2);
+    CLSHADE_STREAM(p37.lo, o + 3); CLSHADE_STREAM(p04.hi, o + 4); CLSHADE_STREAM(p15.hi, o + 5);
+    CLSHADE_STREAM(p26.hi, o + 6); CLSHADE_STREAM(p37.hi, o + 7);
+#elif defined(CLSHADE_PORTABLE)
     vstore4(p04.lo, 0, out); vstore4(p15.lo, 1, out); vstore4(p26.lo, 2, out); vstore4(p37.lo, 3, out);
     vstore4(p04.hi, 4, out); vstore4(p15.hi, 5, out); vstore4(p26.hi, 6, out); vstore4(p37.hi, 7, out);
 #else
@@ -567,7 +590,12 @@ CLSHADE_INLINE void clshade_store_rgba8(__global real *out, double8 r, double8 g
 {
     /* one 4-vector per point, from the lanes of the channel vectors */
 #define RGBA4(j) ((double4)(r.s##j, g.s##j, b.s##j, a.s##j))
-#ifdef CLSHADE_PORTABLE
+#if CLSHADE_STREAMING
+    __global double4 *o = (__global double4 *)out;
+    CLSHADE_STREAM(RGBA4(0), o + 0); CLSHADE_STREAM(RGBA4(1), o + 1); CLSHADE_STREAM(RGBA4(2), o + 2);
+    CLSHADE_STREAM(RGBA4(3), o + 3); CLSHADE_STREAM(RGBA4(4), o + 4); CLSHADE_STREAM(RGBA4(5), o + 5);
+    CLSHADE_STREAM(RGBA4(6), o + 6); CLSHADE_STREAM(RGBA4(7), o + 7);
+#elif defined(CLSHADE_PORTABLE)
     vstore4(RGBA4(0), 0, out); vstore4(RGBA4(1), 1, out); vstore4(RGBA4(2), 2, out); vstore4(RGBA4(3), 3, out);
     vstore4(RGBA4(4), 4, out); vstore4(RGBA4(5), 5, out); vstore4(RGBA4(6), 6, out); vstore4(RGBA4(7), 7, out);
 #else

@@ -28,6 +28,8 @@
  * pixels must then lie in one tile (the host uses a narrower VW, 8 or 1,
  * unless the image width is a multiple of VW).
  */
+/* the colour image, written once: streaming stores where the target asks (lighting.h) */
+#define CLSHADE_IMAGE_OUTPUT
 #include "lighting.h"
 
 #ifndef TILE_SIZE

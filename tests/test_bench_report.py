@@ -93,7 +93,7 @@ def test_tuning_candidates_are_one_field_from_the_default():
     cands = tuning.candidates(default)
     assert cands["library default"] == {}
     assert {tuple(c) for name, c in cands.items() if name != "library default"} == {
-        ("points_per_item",), ("pow",), ("portable",), ("work_group",)}
+        ("points_per_item",), ("pow",), ("portable",), ("stream_stores",), ("work_group",)}
     widths = sorted(c["points_per_item"] for c in cands.values() if "points_per_item" in c)
     assert widths == [1, 8]
     for changes in cands.values():

@@ -28,6 +28,7 @@ def test_pocl_cpu_gets_the_pocl_path_as_wide_as_its_vectors_and_zero_copy(render
     t = renderer.target
     wide = 16 if renderer.device.native_vector_width_float >= 8 else 8      # AVX2 and AVX-512: float16 (measured)
     assert (t.portable, t.points_per_item, t.zero_copy, t.pow, t.work_group) == (False, wide, True, "poly", 64)
+    assert t.stream_stores is True                            # measured: docs/devices.md
     assert t == Target.for_device(renderer.device)
     assert renderer.vector_width(1 << 20, "float") == wide
     assert renderer.vector_width(7, "float") == 1            # fewer points than a work-item's
@@ -39,11 +40,12 @@ def test_options_name_the_paths_and_defines():
     assert Target(portable=False).options() == ()
     assert Target(portable=True, pow="powr", defines=("A", "B=2")).options() == (
         "-DCLSHADE_PORTABLE", "-DCLSHADE_POWR", "-DA", "-DB=2")
+    assert Target(portable=False, stream_stores=True).options() == ("-DCLSHADE_STREAM_STORES",)
 
 
 @pytest.mark.parametrize("changes, field", [
     ({"points_per_item": 2}, "points_per_item"), ({"points_per_item": 32}, "points_per_item"),
-    ({"pow": "native"}, "pow"), ({"zero_copy": 1}, "zero_copy"),
+    ({"pow": "native"}, "pow"), ({"zero_copy": 1}, "zero_copy"), ({"stream_stores": "yes"}, "stream_stores"),
     ({"work_group": 48}, "work_group"), ({"work_group": True}, "work_group"), ({"defines": ["X"]}, "defines"),
     ({"defines": ("-DX",)}, "defines")])
 def test_bad_fields_are_refused_by_name(changes, field):
@@ -266,3 +268,41 @@ def test_intel_cpu_gives_pocls_frames(renderer, shading, precision, tol):
         if shading == "toon" and precision == "fast":   # a pixel on a band edge may round either way
             diff = np.sort(diff.reshape(-1))[: int(diff.size * 0.995)]
         assert diff.max() <= tol, tiled
+
+
+@pytest.mark.parametrize("precision", clshade.PRECISIONS)
+@pytest.mark.parametrize("shading", clshade.SHADINGS)
+def test_streaming_image_stores_give_the_same_frames(renderer, shading, precision):
+    """Target.stream_stores changes how the pixel kernels store the colour
+    image, not what they store: the same frames bit for bit, fresh and relit,
+    tiled and brute force, wide work-items and scalar ones (which keep plain
+    stores).  On clang-built devices the float frames' 16- and 8-point
+    kernels are built with CLSHADE_EXPECT_STREAMING, which stops the build
+    unless the streaming stores are compiled in, so that this compares the
+    two store paths and not one path with itself."""
+    base = Target.for_device(renderer.device)
+    clang = runtime(renderer.device) == "pocl"
+    for width in (16, 8, 1):
+        plain = clshade.Renderer(renderer.device, target=base.replace(points_per_item=width, stream_stores=False))
+        expect = ("CLSHADE_EXPECT_STREAMING",) if clang and width >= 8 and precision != "double" else ()
+        streaming = clshade.Renderer(renderer.device, target=base.replace(points_per_item=width, stream_stores=True,
+                                                                          defines=expect))
+        for scene, tiled in ((_scene(), False), (_ranged_scene(), True)):
+            if tiled and shading not in ("phong", "toon"):
+                continue
+            want = plain.render(scene, 64, 40, shading=shading, precision=precision, tiled=tiled)
+            got = streaming.render(scene, 64, 40, shading=shading, precision=precision, tiled=tiled)
+            np.testing.assert_array_equal(got.color, want.color)
+            relit = streaming.render(scene, 64, 40, shading=shading, precision=precision, tiled=tiled,
+                                     gbuffer=got.gbuffer)
+            np.testing.assert_array_equal(relit.color, want.color)
+
+
+def test_expecting_streaming_stores_without_them_stops_the_build(renderer):
+    """The check the test above relies on can fail: with plain stores, a build
+    that expects streaming ones is refused (a KernelBuildError naming it)."""
+    if runtime(renderer.device) != "pocl":
+        pytest.skip("the check applies to clang-built kernels on PoCL")
+    t = Target.for_device(renderer.device).replace(stream_stores=False, defines=("CLSHADE_EXPECT_STREAMING",))
+    with pytest.raises(clshade.KernelBuildError, match="CLSHADE_EXPECT_STREAMING"):
+        clshade.Renderer(renderer.device, target=t).render(_scene(), 64, 40)
