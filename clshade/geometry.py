@@ -172,6 +172,11 @@ def turned_away_faces(mesh, model_view: np.ndarray, camera, arrays=None) -> np.n
     return towards_view > 1e-9 * (size * scale)
 
 
+#: Vertices from which eye_space_geometry runs the second half of the normals' pass beside
+#: the positions' (on _beside, after the hidden-face test): 518k-triangle sphere (259k
+#: vertices), AMD EPYC, 2 cores: see docs/design.md
+SPLIT_NORMALS_ROWS = 32768
+
 _BESIDE_LOCK = threading.Lock()
 _BESIDE: dict = {}
 
@@ -232,11 +237,23 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_reco
         beside = cull_hidden and obj.mesh.outward_planes is not None and \
             rows_compiled.for_rows(obj.mesh.n_faces) is not None
         turned_away = _beside().submit(turned_away_faces, obj.mesh, mv, scene.camera, arrays) if beside else None
-        verts, reaches_near = _eye_positions(mv, obj.mesh.vertices, rows(n), records, _near_limit(scene.camera),
-                                             f"objects[{index}] (eye-space vertices)")
+        # the normals' pass: its last rows beside too, for large meshes (their rows are independent)
+        eye_normals = rows(n)
+        split = n - n // 2 if n >= SPLIT_NORMALS_ROWS and rows_compiled.for_rows(n) is not None else n
+        later_normals = None if split == n else _beside().submit(
+            normals.transform_unit_rows, nm, obj.mesh.vertex_normals[split:], 0.0, eye_normals[split:],
+            None if records is None else records[split:])
+        try:
+            verts, reaches_near = _eye_positions(mv, obj.mesh.vertices, rows(n), records,
+                                                 _near_limit(scene.camera), f"objects[{index}] (eye-space vertices)")
+            normals.transform_unit_rows(nm, obj.mesh.vertex_normals[:split], out=eye_normals[:split],
+                                        records=None if records is None else records[:split])
+        finally:        # done writing into the arrays before they can go back to the pool
+            if later_normals is not None:
+                later_normals.result()
         parts.append((
             verts,
-            normals.transform_unit_rows(nm, obj.mesh.vertex_normals, out=rows(n), records=records),
+            eye_normals,
             obj.mesh.faces + offset if offset else obj.mesh.faces,
             _object_ids(obj.mesh.n_faces, index),
             _object_ids(n, index),

@@ -44,6 +44,9 @@ NO_ROWS32 = np.empty((1, 3), np.float32)
 RECORD_WIDTH = 8
 POSITION_COLUMN = 0
 NORMAL_COLUMN = 3
+#: Rows per chunk of transform_unit_rows (its scratch columns stay in L1: 128 rows of
+#: three float64 columns are 3 KB; 128 to 2048 measured alike within noise)
+UNIT_CHUNK = 128
 
 #: The flat records of eye_points and transform_unit_rows when none are made.
 NO_RECORDS = np.empty(RECORD_WIDTH, np.float32)
@@ -172,36 +175,53 @@ def _build():
         # unit_rows of apply_rows(m, p, 3, affine=False) in one pass: each row of p
         # (3N,) float64 (flat (N, 3) rows) times the (3, 3) block of m, in
         # transforms.apply_rows' order, then scaled as unit_rows scales it, into o (3N,)
-        # (not p: a separate output lets LLVM vectorise without an overlap check).  Rows
-        # whose length is out of range get the product itself and a mark in left, for
-        # the numpy code; returns how many.  rounded: rec, the flat view of
-        # (N, RECORD_WIDTH) float32 records, gets the rows rounded in its normal
-        # columns (a compile-time offset: with a run-time one LLVM leaves the loop scalar).
+        # (not p).  Rows whose length is out of range get the product itself and a mark
+        # in left, for the numpy code; returns how many.  rounded: rec, the flat view of
+        # (N, RECORD_WIDTH) float32 records, gets the rows rounded in its normal columns.
+        # In chunks of UNIT_CHUNK rows: the arithmetic into contiguous scratch columns,
+        # a loop LLVM vectorises (four rows per division and square root: written as one
+        # loop with the stores to o and rec it stayed scalar, 2.2 ms for 260k rows
+        # against 1.2-1.6), then the columns out to o, rec and left.
         m00, m01, m02 = m[0, 0], m[0, 1], m[0, 2]
         m10, m11, m12 = m[1, 0], m[1, 1], m[1, 2]
         m20, m21, m22 = m[2, 0], m[2, 1], m[2, 2]
         count = 0
-        for i in range(left.shape[0]):
-            u, v, w = p[3 * i], p[3 * i + 1], p[3 * i + 2]
-            x = (u * m00 + v * m01) + w * m02
-            y = (u * m10 + v * m11) + w * m12
-            z = (u * m20 + v * m21) + w * m22
-            length = np.sqrt(x * x + y * y + z * z)
-            plain = (length > 1e-150) & (length < 1e150)
-            keep = length > eps
-            a = (x / length if keep else 0.0) if plain else x
-            b = (y / length if keep else 0.0) if plain else y
-            d = (z / length if keep else 0.0) if plain else z
-            left[i] = not plain
-            count += not plain
-            o[3 * i] = a
-            o[3 * i + 1] = b
-            o[3 * i + 2] = d
+        n = left.shape[0]
+        col_a = np.empty(UNIT_CHUNK)
+        col_b = np.empty(UNIT_CHUNK)
+        col_d = np.empty(UNIT_CHUNK)
+        col_left = np.empty(UNIT_CHUNK, np.bool_)
+        for start in range(0, n, UNIT_CHUNK):
+            k = min(UNIT_CHUNK, n - start)
+            rows = p[3 * start:3 * (start + k)]
+            for j in range(k):
+                u, v, w = rows[3 * j], rows[3 * j + 1], rows[3 * j + 2]
+                x = (u * m00 + v * m01) + w * m02
+                y = (u * m10 + v * m11) + w * m12
+                z = (u * m20 + v * m21) + w * m22
+                length = np.sqrt(x * x + y * y + z * z)
+                plain = (length > 1e-150) & (length < 1e150)
+                keep = length > eps
+                col_a[j] = (x / length if keep else 0.0) if plain else x
+                col_b[j] = (y / length if keep else 0.0) if plain else y
+                col_d[j] = (z / length if keep else 0.0) if plain else z
+                col_left[j] = not plain
+            out = o[3 * start:3 * (start + k)]
+            for j in range(k):
+                out[3 * j] = col_a[j]
+                out[3 * j + 1] = col_b[j]
+                out[3 * j + 2] = col_d[j]
             if rounded:
-                r = RECORD_WIDTH * i + NORMAL_COLUMN
-                rec[r] = a
-                rec[r + 1] = b
-                rec[r + 2] = d
+                records = rec[RECORD_WIDTH * start:RECORD_WIDTH * (start + k)]
+                for j in range(k):
+                    r = RECORD_WIDTH * j + NORMAL_COLUMN
+                    records[r] = col_a[j]
+                    records[r + 1] = col_b[j]
+                    records[r + 2] = col_d[j]
+            marks = left[start:start + k]
+            for j in range(k):
+                marks[j] = col_left[j]
+                count += col_left[j]
         return count
 
     @jit

@@ -89,3 +89,30 @@ def test_vertex_records_are_the_eye_space_rows_rounded_with_zero_padding(monkeyp
     assert np.array_equal(records[:, 3:6], geometry.vertex_normals.astype(np.float32))
     assert not records[:, 6:].any()
     assert eye_space_geometry(scene).vertex_records is None
+
+
+@pytest.mark.parametrize("split", [True, False])
+def test_normals_made_in_two_halves_are_the_numpy_rows(monkeypatch, split):
+    """Large meshes get the second half of their normals' pass beside the
+    positions' (geometry.SPLIT_NORMALS_ROWS): the eye-space normals and the
+    records' normal columns are the numpy composition's bit for bit, both
+    halves, and the positions and hidden faces are those of one pass."""
+    from clshade import geometry, normals, rows_compiled
+    if rows_compiled.kernels() is None:
+        pytest.skip("numba unavailable")
+    monkeypatch.setattr(rows_compiled, "MIN_ROWS", 0)
+    monkeypatch.setattr(geometry, "SPLIT_NORMALS_ROWS", 1000 if split else 1 << 40)
+    mesh = clshade.shapes.sphere(1.0, 96, 48)                          # 4.5k vertices
+    scene = clshade.Scene([clshade.Object(mesh, model=transforms.translation((0.1, -0.2, 0.3)))],
+                          [clshade.PointLight((1, 2, 3))],
+                          clshade.Camera.look_at((0.3, 0.2, 3), (0, 0, 0), (0, 1, 0)))
+    got = eye_space_geometry(scene, vertex_records=True)
+    mv = scene.camera.view @ scene.objects[0].model
+    want = normals.unit_rows_numpy(transforms.apply_rows_numpy(transforms.normal_matrix(mv), mesh.vertex_normals,
+                                                                3, False))
+    assert np.array_equal(got.vertex_normals.view(np.uint64), want.view(np.uint64))
+    assert np.array_equal(got.vertex_records[:, 3:6], want.astype(np.float32))
+    assert np.array_equal(got.vertices, transforms.apply_rows_numpy(mv, mesh.vertices, 3, True))
+    monkeypatch.setattr(geometry, "SPLIT_NORMALS_ROWS", 1 << 40)
+    one_pass = eye_space_geometry(scene, vertex_records=True)
+    assert np.array_equal(got.hidden_faces, one_pass.hidden_faces) and got.hidden_faces.any()

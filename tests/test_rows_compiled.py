@@ -162,6 +162,25 @@ def test_transform_unit_rows_is_the_transform_then_unit_rows_bit_for_bit(m, v, e
     assert np.isnan(records[:, :3]).all() and np.isnan(records[:, 6:]).all()      # only its columns
 
 
+def test_transform_unit_rows_over_several_chunks():
+    """Row counts that fill several of the pass's chunks and end in a part
+    of one, with rows the numpy code must rescale at the chunks' first and
+    last rows: every row written once, in its place, the marks and the
+    count where they belong."""
+    chunk = rows_compiled.UNIT_CHUNK
+    rng = np.random.default_rng(5)
+    m = rng.normal(size=(3, 3))
+    for n in (chunk - 1, chunk, chunk + 1, 3 * chunk + 37):
+        v = rng.normal(size=(n, 3))
+        for at in sorted({0, chunk - 1, chunk, n - 1} & set(range(n))):
+            v[at] = (1e200, -1e200, 0.0) if at % 2 else (1e-200, 0.0, 1e-200)
+        records = np.full((n, RECORD), np.nan, np.float32)
+        got = normals.transform_unit_rows(m, v, 1e-12, records=records)
+        _same(got, _transformed_then_unit(m, v, 1e-12))
+        assert np.array_equal(records[:, 3:6].view(np.uint32), got.astype(np.float32).view(np.uint32))
+        assert np.isnan(records[:, :3]).all() and np.isnan(records[:, 6:]).all()
+
+
 def test_transform_unit_rows_extremes_and_fallback(monkeypatch):
     """Products whose squares overflow or underflow (scaled by the numpy
     code), exactly zero products; and the numpy fallback's result."""
