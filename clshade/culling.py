@@ -23,6 +23,10 @@ BACKENDS = ("numba", "numpy")
 TILE_SIZE = 16          # pixels per side of a shading tile (tiled deferred shading)
 
 
+#: (8, 3) which corners of a box take the high end of each axis: x slowest, z fastest
+_CORNER_IS_HIGH = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], bool)
+
+
 def object_spheres(scene) -> np.ndarray:
     """(n_objects, 4) float64 eye-space bounding spheres (cx, cy, cz, radius):
     the spheres around each mesh's transformed bounding box."""
@@ -36,7 +40,8 @@ def bounding_spheres(objects, view: np.ndarray) -> np.ndarray:
     out = np.zeros((len(objects), 4))
     for i, obj in enumerate(objects):
         lo, hi = obj.mesh.bounds
-        corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        corners = np.ones((8, 4))
+        np.copyto(corners[:, :3], np.where(_CORNER_IS_HIGH, hi, lo))
         eye = corners @ (view @ obj.model).T
         centre = eye[:, :3].mean(axis=0)
         out[i, :3] = centre

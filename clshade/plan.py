@@ -196,7 +196,7 @@ def _shadow_plan(lights, scene, shadow_map, shadow_filter) -> tuple:
 def make_plan(lights, materials, *, shading: str = "phong", specular: str = "blinn", precision: str = "float",
               specialize: bool = True, tiled=None, scene=None, aspect: float = 1.0, viewer=None,
               rasterizer=None, shadow_map: int = _shadows.DEFAULT_MAP_SIZE,
-              shadow_filter: str = _shadows.DEFAULT_FILTER) -> Plan:
+              shadow_filter: str = _shadows.DEFAULT_FILTER, spheres=None) -> Plan:
     """Plan a frame (scene given) or a point set (scene None: no culling).
 
     lights: the scene's lights; materials: every material in use; tiled: None
@@ -204,7 +204,8 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
     or "infinite" (None: from the scene's camera, local without a scene);
     rasterizer: the frame's host rasterizer, listed as a setting (None: not
     listed); shadow_map, shadow_filter: the map size and filter of lights
-    casting shadows that do not set their own (clshade.shadows)."""
+    casting shadows that do not set their own (clshade.shadows); spheres: the
+    scene's culling.object_spheres where the caller has them (None: made here)."""
     raster = (Feature("rasterizer", None, rasterizer),) if rasterizer is not None else ()
     lights = tuple(lights)
     per_pixel = shading in ("phong", "toon")
@@ -233,7 +234,8 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
     visible = frustum = None
     if scene is not None:
         frustum = culling.camera_frustum(scene.camera, aspect)
-        spheres = culling.object_spheres(scene)
+        if spheres is None:
+            spheres = culling.object_spheres(scene)
         visible = spheres[culling.spheres_in_frustum(spheres, frustum)]
     table = _LightTable(lights)
     kept, dropped = [], []

@@ -89,12 +89,14 @@ def _scene_and_size(scene, width, height) -> tuple[int, int]:
     return v.image_size(width, height)
 
 
-def check_float_range(scene: Scene, precision: str) -> None:
+def check_float_range(scene: Scene, precision: str, spheres=None) -> None:
     """Raise ValidationError where the float32 lighting would overflow: an
     object reaching beyond +-MAX_COORDINATE in eye space (distances squared
     would be Inf), or, for precision='fast', an attenuation denominator beyond
-    float32 (clshade.packing.check_fast_attenuation)."""
-    spheres = object_spheres(scene)
+    float32 (clshade.packing.check_fast_attenuation).  spheres: the scene's
+    object_spheres where the caller has them (None: made here)."""
+    if spheres is None:
+        spheres = object_spheres(scene)
     reach = np.linalg.norm(spheres[:, :3], axis=1) + spheres[:, 3]
     for i, r in enumerate(reach):
         if not r <= v.MAX_COORDINATE:
@@ -398,11 +400,11 @@ class Renderer:
                           shadow_filter=shadow_filter)
         return _with_antialiasing(self._plan(scene, width, height, s), samples, width, height, s.precision)
 
-    def _plan(self, scene: Scene, width: int, height: int, s: FrameSettings) -> Plan:
+    def _plan(self, scene: Scene, width: int, height: int, s: FrameSettings, spheres=None) -> Plan:
         plan = make_plan(scene.lights, tuple(o.material for o in scene.objects), shading=s.shading,
                          specular=s.specular, precision=s.precision, specialize=s.specialize, tiled=s.tiled,
                          scene=scene, aspect=width / height, rasterizer=s.rasterizer,
-                         shadow_map=s.shadow_map, shadow_filter=s.shadow_filter)
+                         shadow_map=s.shadow_map, shadow_filter=s.shadow_filter, spheres=spheres)
         # the outline is its own kernel: a line of the plan, not a define of the lighting variant
         return replace(plan, features=plan.features + (_outline.feature(s.outline),))
 
@@ -477,9 +479,10 @@ class Renderer:
         """Check everything a frame is given, then plan it: no kernel is built
         and nothing rasterized before the input is known to be good."""
         width, height = _scene_and_size(scene, width, height)
-        plan = self._plan(scene, width, height, settings)
+        spheres = object_spheres(scene)        # for the plan's light culling and the range check alike
+        plan = self._plan(scene, width, height, settings, spheres)
         self.check_frame_fits(width, height, settings.precision)
-        check_float_range(scene, settings.precision)
+        check_float_range(scene, settings.precision, spheres)
         check_gbuffer(gbuffer, scene, width, height, settings.real)
         return FrameJob(scene, width, height, settings, plan, gbuffer)
 
