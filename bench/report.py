@@ -254,7 +254,7 @@ def _target_text(t) -> str:
         return "–"
     wg = t.get("work_group") or "runtime"
     return (f"{t.get('points_per_item')}/item, {'portable' if t.get('portable') else 'PoCL 3.0'}, "
-            f"pow {t.get('pow')}, wg {wg}")
+            f"pow {t.get('pow')}, wg {wg}" + (", streaming stores" if t.get("stream_stores") else ""))
 
 
 def _tuning_text(data) -> str:
