@@ -6,7 +6,7 @@ import functools
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -24,7 +24,8 @@ class SceneGeometry:
     face_material: (F,) int32 index into materials (one material per object);
     vertex_material: (V,) int32 the same per vertex (objects share no vertices);
     face_normals: (F, 3) unit Newell normals; face_centroids: (F, 3)
-    (both computed on first use: only flat shading needs them);
+    (both computed on first use: only flat shading needs them; face_points
+    makes the two at once), in arrays from `arrays` (an ArrayPool) where given;
     materials: tuple of Material, one per object."""
     vertices: np.ndarray
     vertex_normals: np.ndarray
@@ -42,20 +43,50 @@ class SceneGeometry:
     # 0..2) and vertex_normals (3..5) rounded to float32, then two zeros, made in the
     # passes that made them (what the float lighting kernels read), or None
     vertex_records: np.ndarray | None = None
+    # the ArrayPool (clshade.arrays) the per-face rows below come from, or None (new arrays)
+    arrays: object = field(default=None, compare=False, repr=False)
+
+    def _face_rows(self) -> np.ndarray:
+        """An (F, 3) float64 array for per-face rows: from the pool where there is one (a
+        fresh 12 MB array for a 518k-triangle mesh costs its page faults every frame)."""
+        shape = (self.n_faces, 3)
+        return np.empty(shape) if self.arrays is None else self.arrays.empty(shape, np.float64)
 
     @cached_property
     def face_normals(self) -> np.ndarray:
-        parts = []
+        # unit_rows(apply_linear(nm, n)) per object, as one compiled pass into its rows
+        # (normals.transform_unit_rows: that composition bit for bit)
+        out = self._face_rows()
+        at = 0
         for n, nm in self.face_normal_sources:
-            eye = transforms.apply_linear(nm, n)
-            parts.append(normals.unit_rows(eye, out=eye))
-        return _joined(parts)
+            normals.transform_unit_rows(nm, n, out=out[at:at + n.shape[0]])
+            at += n.shape[0]
+        return out
 
     @cached_property
     def face_centroids(self) -> np.ndarray:
         # the model-space centroids (cached on the mesh) moved by model-view:
         # an affine map keeps centroids, and a frame then gathers no corners
-        return _joined([transforms.transform_points(mv, c) for c, mv in self.face_centroid_sources])
+        out = self._face_rows()
+        at = 0
+        for c, mv in self.face_centroid_sources:
+            transforms.apply_rows(mv, c, 3, True, out=out[at:at + c.shape[0]])
+            at += c.shape[0]
+        return out
+
+    def face_points(self) -> tuple:
+        """(face_centroids, face_normals), made together: for large meshes the
+        normals' pass runs beside the centroids' (on _beside), as in
+        eye_space_geometry."""
+        if "face_normals" not in self.__dict__ and self.n_faces >= SPLIT_NORMALS_ROWS and \
+                rows_compiled.for_rows(self.n_faces) is not None:
+            made = _beside().submit(lambda: self.face_normals)
+            try:
+                centroids = self.face_centroids
+            finally:
+                face_normals = made.result()
+            return centroids, face_normals
+        return self.face_centroids, self.face_normals
 
     @property
     def n_vertices(self) -> int:
@@ -64,13 +95,6 @@ class SceneGeometry:
     @property
     def n_faces(self) -> int:
         return self.faces.shape[0]
-
-
-def _joined(parts: list) -> np.ndarray:
-    """(sum of N_k, 3) the parts (N_k, 3) one after the other; one part as it is (no copy)."""
-    if len(parts) == 1:
-        return parts[0]
-    return np.concatenate(parts) if parts else np.zeros((0, 3))
 
 
 def _dot3(rows: np.ndarray, vector: np.ndarray) -> np.ndarray:
@@ -277,4 +301,5 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_reco
         vertices=cat[0], vertex_normals=cat[1], faces=cat[2].astype(np.int32, copy=False),
         face_material=cat[3], vertex_material=cat[4],
         materials=tuple(o.material for o in scene.objects), face_normal_sources=tuple(sources),
-        face_centroid_sources=tuple(centroid_sources), hidden_faces=hidden_faces, vertex_records=records)
+        face_centroid_sources=tuple(centroid_sources), hidden_faces=hidden_faces, vertex_records=records,
+        arrays=arrays)

@@ -325,7 +325,7 @@ class PerFace(_PerPoint):
         return sum(o.mesh.n_faces for o in objects)
 
     def points(self, geometry) -> tuple:
-        return geometry.face_centroids, geometry.face_normals, geometry.face_material
+        return (*geometry.face_points(), geometry.face_material)
 
     def resolve_args(self, memory, geometry, gbuffer, point_colors) -> dict:
         return {"face_color": point_colors}

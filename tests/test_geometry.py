@@ -116,3 +116,42 @@ def test_normals_made_in_two_halves_are_the_numpy_rows(monkeypatch, split):
     monkeypatch.setattr(geometry, "SPLIT_NORMALS_ROWS", 1 << 40)
     one_pass = eye_space_geometry(scene, vertex_records=True)
     assert np.array_equal(got.hidden_faces, one_pass.hidden_faces) and got.hidden_faces.any()
+
+
+@pytest.mark.parametrize("split", [True, False])
+def test_face_rows_are_each_objects_rows_in_place_from_the_pool(monkeypatch, split):
+    """Flat shading's per-face rows (face_points: the normals beside the
+    centroids for large meshes) are, object after object in its place, the
+    numpy transform of each mesh's centroids and the renormalised transform
+    of its face normals, bit for bit; with an ArrayPool they come from it,
+    and a geometry still held keeps its rows when the next frame's are made."""
+    from clshade import geometry, normals, rows_compiled
+    from clshade.arrays import ArrayPool
+    if rows_compiled.kernels() is None:
+        pytest.skip("numba unavailable")
+    monkeypatch.setattr(rows_compiled, "MIN_ROWS", 0)
+    monkeypatch.setattr(geometry, "SPLIT_NORMALS_ROWS", 100 if split else 1 << 40)
+    base = simple_scene()
+    objects = [clshade.Object(shapes.torus(), model=transforms.rotation(30, (1, 1, 0)) @ transforms.scaling((1, 2, 3))),
+               clshade.Object(shapes.sphere(0.5, 40, 20), model=transforms.translation((2, 0, 0)))]
+    pool = ArrayPool()
+    scenes = [clshade.Scene(objects[:1], base.lights, base.camera), clshade.Scene(objects, base.lights, base.camera)]
+    for scene in scenes:
+        geom = eye_space_geometry(scene, arrays=pool)
+        centroids, face_normals = geom.face_points()
+        assert centroids is geom.face_centroids and face_normals is geom.face_normals
+        want_c, want_n = [], []
+        for obj in scene.objects:
+            mv = scene.camera.view @ obj.model
+            want_c.append(transforms.apply_rows_numpy(mv, obj.mesh.face_centroids, 3, True))
+            want_n.append(normals.unit_rows_numpy(transforms.apply_rows_numpy(
+                transforms.normal_matrix(mv), obj.mesh.face_normals, 3, False)))
+        assert np.array_equal(centroids.view(np.uint64), np.concatenate(want_c).view(np.uint64))
+        assert np.array_equal(face_normals.view(np.uint64), np.concatenate(want_n).view(np.uint64))
+        kept = (centroids.copy(), face_normals.copy())
+        later = eye_space_geometry(scene, arrays=pool)
+        later_rows = later.face_points()
+        assert later_rows[0] is not centroids and later_rows[1] is not face_normals     # still held: not reused
+        assert np.array_equal(centroids, kept[0]) and np.array_equal(face_normals, kept[1])
+        from clshade.arrays import ALIGNMENT
+        assert centroids.ctypes.data % ALIGNMENT == 0 and face_normals.ctypes.data % ALIGNMENT == 0   # pool arrays
