@@ -24,8 +24,9 @@ class SceneGeometry:
     face_material: (F,) int32 index into materials (one material per object);
     vertex_material: (V,) int32 the same per vertex (objects share no vertices);
     face_normals: (F, 3) unit Newell normals; face_centroids: (F, 3)
-    (both computed on first use: only flat shading needs them; face_points
-    makes the two at once), in arrays from `arrays` (an ArrayPool) where given;
+    (both computed on first use: only flat shading needs them; face_planes
+    makes the two at once, as the kernel reads them), in arrays from `arrays`
+    (an ArrayPool) where given;
     materials: tuple of Material, one per object."""
     vertices: np.ndarray
     vertex_normals: np.ndarray
@@ -74,19 +75,22 @@ class SceneGeometry:
             at += c.shape[0]
         return out
 
-    def face_points(self) -> tuple:
-        """(face_centroids, face_normals), made together: for large meshes the
-        normals' pass runs beside the centroids' (on _beside), as in
-        eye_space_geometry."""
-        if "face_normals" not in self.__dict__ and self.n_faces >= SPLIT_NORMALS_ROWS and \
-                rows_compiled.for_rows(self.n_faces) is not None:
-            made = _beside().submit(lambda: self.face_normals)
+    def face_planes(self, dtype, arrays=None) -> tuple:
+        """(centroid planes, normal planes): face_centroids and face_normals as
+        (3, F) C-contiguous planes of dtype (rows_compiled.planes), what the
+        per-point lighting kernel reads, from `arrays` (an ArrayPool) where
+        given.  For large meshes the normals and their planes are made beside
+        the centroids and theirs (on _beside), as in eye_space_geometry."""
+        def normal_planes():
+            return rows_compiled.planes(self.face_normals, dtype, arrays)
+        if self.n_faces >= SPLIT_NORMALS_ROWS and rows_compiled.for_rows(self.n_faces) is not None:
+            made = _beside().submit(normal_planes)
             try:
-                centroids = self.face_centroids
-            finally:
-                face_normals = made.result()
-            return centroids, face_normals
-        return self.face_centroids, self.face_normals
+                centroids = rows_compiled.planes(self.face_centroids, dtype, arrays)
+            finally:        # done before the arrays can go back to the pool
+                normal = made.result()
+            return centroids, normal
+        return rows_compiled.planes(self.face_centroids, dtype, arrays), normal_planes()
 
     @property
     def n_vertices(self) -> int:

@@ -263,6 +263,12 @@ class _PerPoint:
         """Eye-space (positions (N, 3), normals (N, 3), material ids (N,)) of the lit points."""
         raise NotImplementedError
 
+    def point_planes(self, geometry, real, arrays) -> tuple:
+        """(positions (3, N), normals (3, N)) of the lit points as planes of dtype real
+        (what shade_vertices reads), from the ArrayPool arrays."""
+        positions, normals, _ = self.points(geometry)
+        return rows_compiled.planes(positions, real, arrays), rows_compiled.planes(normals, real, arrays)
+
     def resolve_args(self, memory, geometry, gbuffer, point_colors) -> dict:
         """The resolve kernel's own arguments: the lit points' colours and what it
         reads of the G-buffer besides face ids."""
@@ -277,13 +283,14 @@ class _PerPoint:
     def upload(self, memory, job: FrameJob, kernels: ModeKernels, geometry, gbuffer, lighting: Lighting,
                color) -> ShadingPass:
         real, n = job.settings.real, job.n_pixels
-        positions, normals, materials = self.points(geometry)
-        count = positions.shape[0]
+        position_planes, normal_planes = self.point_planes(geometry, real, memory.host)
+        materials = self.points(geometry)[2]
+        count = position_planes.shape[1]
         # written by the lighting kernel, read by the resolve
         point_colors = memory.intermediate(count * 4 * np.dtype(real).itemsize)
         light = Launch(kernels.shade, -(-count // kernels.vector_width), {
-            "n_points": count, "position": memory.upload(rows_compiled.planes(positions, real, memory.host)),
-            "normal": memory.upload(rows_compiled.planes(normals, real, memory.host)),
+            "n_points": count, "position": memory.upload(position_planes),
+            "normal": memory.upload(normal_planes),
             "material": memory.upload(materials),
             **lighting.args, "color": point_colors})
         resolve = Launch(kernels.resolve, n, {
@@ -325,7 +332,10 @@ class PerFace(_PerPoint):
         return sum(o.mesh.n_faces for o in objects)
 
     def points(self, geometry) -> tuple:
-        return (*geometry.face_points(), geometry.face_material)
+        return geometry.face_centroids, geometry.face_normals, geometry.face_material
+
+    def point_planes(self, geometry, real, arrays) -> tuple:
+        return geometry.face_planes(real, arrays)      # the normals beside the centroids
 
     def resolve_args(self, memory, geometry, gbuffer, point_colors) -> dict:
         return {"face_color": point_colors}

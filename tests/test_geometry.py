@@ -120,11 +120,12 @@ def test_normals_made_in_two_halves_are_the_numpy_rows(monkeypatch, split):
 
 @pytest.mark.parametrize("split", [True, False])
 def test_face_rows_are_each_objects_rows_in_place_from_the_pool(monkeypatch, split):
-    """Flat shading's per-face rows (face_points: the normals beside the
-    centroids for large meshes) are, object after object in its place, the
-    numpy transform of each mesh's centroids and the renormalised transform
-    of its face normals, bit for bit; with an ArrayPool they come from it,
-    and a geometry still held keeps its rows when the next frame's are made."""
+    """Flat shading's per-face rows are, object after object in its place,
+    the numpy transform of each mesh's centroids and the renormalised
+    transform of its face normals, bit for bit, and face_planes (the normals
+    beside the centroids for large meshes) their transposes in the kernel's
+    dtype; with an ArrayPool they come from it, and a geometry still held
+    keeps its rows when the next frame's are made."""
     from clshade import geometry, normals, rows_compiled
     from clshade.arrays import ArrayPool
     if rows_compiled.kernels() is None:
@@ -138,8 +139,11 @@ def test_face_rows_are_each_objects_rows_in_place_from_the_pool(monkeypatch, spl
     scenes = [clshade.Scene(objects[:1], base.lights, base.camera), clshade.Scene(objects, base.lights, base.camera)]
     for scene in scenes:
         geom = eye_space_geometry(scene, arrays=pool)
-        centroids, face_normals = geom.face_points()
-        assert centroids is geom.face_centroids and face_normals is geom.face_normals
+        planes = geom.face_planes(np.float32, pool)
+        centroids, face_normals = geom.face_centroids, geom.face_normals
+        for plane, rows in zip(planes, (centroids, face_normals)):
+            assert plane.dtype == np.float32 and plane.flags.c_contiguous
+            assert np.array_equal(plane, rows.T.astype(np.float32))
         want_c, want_n = [], []
         for obj in scene.objects:
             mv = scene.camera.view @ obj.model
@@ -150,8 +154,8 @@ def test_face_rows_are_each_objects_rows_in_place_from_the_pool(monkeypatch, spl
         assert np.array_equal(face_normals.view(np.uint64), np.concatenate(want_n).view(np.uint64))
         kept = (centroids.copy(), face_normals.copy())
         later = eye_space_geometry(scene, arrays=pool)
-        later_rows = later.face_points()
-        assert later_rows[0] is not centroids and later_rows[1] is not face_normals     # still held: not reused
+        later.face_planes(np.float64, pool)
+        assert later.face_centroids is not centroids and later.face_normals is not face_normals   # held: not reused
         assert np.array_equal(centroids, kept[0]) and np.array_equal(face_normals, kept[1])
         from clshade.arrays import ALIGNMENT
         assert centroids.ctypes.data % ALIGNMENT == 0 and face_normals.ctypes.data % ALIGNMENT == 0   # pool arrays
