@@ -75,22 +75,15 @@ class SceneGeometry:
             at += c.shape[0]
         return out
 
-    def face_planes(self, dtype, arrays=None) -> tuple:
+    def face_planes(self, dtype) -> tuple:
         """(centroid planes, normal planes): face_centroids and face_normals as
         (3, F) C-contiguous planes of dtype (rows_compiled.planes), what the
-        per-point lighting kernel reads, from `arrays` (an ArrayPool) where
-        given.  For large meshes the normals and their planes are made beside
-        the centroids and theirs (on _beside), as in eye_space_geometry."""
-        def normal_planes():
-            return rows_compiled.planes(self.face_normals, dtype, arrays)
-        if self.n_faces >= SPLIT_NORMALS_ROWS and rows_compiled.for_rows(self.n_faces) is not None:
-            made = _beside().submit(normal_planes)
-            try:
-                centroids = rows_compiled.planes(self.face_centroids, dtype, arrays)
-            finally:        # done before the arrays can go back to the pool
-                normal = made.result()
-            return centroids, normal
-        return rows_compiled.planes(self.face_centroids, dtype, arrays), normal_planes()
+        per-point lighting kernel reads, from the geometry's pool.  For large
+        meshes the normals and their planes are made beside the centroids and
+        theirs (_in_pair), as in eye_space_geometry."""
+        return _in_pair(lambda: rows_compiled.planes(self.face_centroids, dtype, self.arrays),
+                        lambda: rows_compiled.planes(self.face_normals, dtype, self.arrays),
+                        _splits(self.n_faces))
 
     @property
     def n_vertices(self) -> int:
@@ -209,6 +202,26 @@ _BESIDE_LOCK = threading.Lock()
 _BESIDE: dict = {}
 
 
+def _splits(n: int) -> bool:
+    """Whether a pass over n rows is split with the thread beside (_in_pair)."""
+    return n >= SPLIT_NORMALS_ROWS and rows_compiled.for_rows(n) is not None
+
+
+def _in_pair(first, second, beside: bool) -> tuple:
+    """(first(), second()), second on _beside while first runs here where beside
+    (both compiled passes release the GIL).  Either way both have finished when
+    this returns or raises: the arrays they write cannot go back to the pool
+    while one is still writing them."""
+    if not beside:
+        return first(), second()
+    made = _beside().submit(second)
+    try:
+        a = first()
+    finally:
+        b = made.result()
+    return a, b
+
+
 def _beside():
     """A one-thread executor of this process for work that runs beside the
     vertex passes (turned_away_faces): the compiled passes release the GIL,
@@ -265,20 +278,22 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_reco
         beside = cull_hidden and obj.mesh.outward_planes is not None and \
             rows_compiled.for_rows(obj.mesh.n_faces) is not None
         turned_away = _beside().submit(turned_away_faces, obj.mesh, mv, scene.camera, arrays) if beside else None
-        # the normals' pass: its last rows beside too, for large meshes (their rows are independent)
+        # the normals' pass in two halves for large meshes, the second beside the positions'
+        # pass and the first half (the rows are independent)
         eye_normals = rows(n)
-        split = n - n // 2 if n >= SPLIT_NORMALS_ROWS and rows_compiled.for_rows(n) is not None else n
-        later_normals = None if split == n else _beside().submit(
-            normals.transform_unit_rows, nm, obj.mesh.vertex_normals[split:], 0.0, eye_normals[split:],
-            None if records is None else records[split:])
-        try:
-            verts, reaches_near = _eye_positions(mv, obj.mesh.vertices, rows(n), records,
-                                                 _near_limit(scene.camera), f"objects[{index}] (eye-space vertices)")
-            normals.transform_unit_rows(nm, obj.mesh.vertex_normals[:split], out=eye_normals[:split],
-                                        records=None if records is None else records[:split])
-        finally:        # done writing into the arrays before they can go back to the pool
-            if later_normals is not None:
-                later_normals.result()
+        split = n - n // 2 if _splits(n) else n
+
+        def normal_rows(lo, hi):
+            normals.transform_unit_rows(nm, obj.mesh.vertex_normals[lo:hi], out=eye_normals[lo:hi],
+                                        records=None if records is None else records[lo:hi])
+
+        def positions_and_first_normals():
+            out = _eye_positions(mv, obj.mesh.vertices, rows(n), records, _near_limit(scene.camera),
+                                 f"objects[{index}] (eye-space vertices)")
+            normal_rows(0, split)
+            return out
+        (verts, reaches_near), _ = _in_pair(positions_and_first_normals,
+                                            lambda: normal_rows(split, n) if split < n else None, split < n)
         parts.append((
             verts,
             eye_normals,

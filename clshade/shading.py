@@ -335,7 +335,7 @@ class PerFace(_PerPoint):
         return geometry.face_centroids, geometry.face_normals, geometry.face_material
 
     def point_planes(self, geometry, real, arrays) -> tuple:
-        return geometry.face_planes(real, arrays)      # the normals beside the centroids
+        return geometry.face_planes(real)      # the normals beside the centroids, from the geometry's pool
 
     def resolve_args(self, memory, geometry, gbuffer, point_colors) -> dict:
         return {"face_color": point_colors}

@@ -139,7 +139,7 @@ def test_face_rows_are_each_objects_rows_in_place_from_the_pool(monkeypatch, spl
     scenes = [clshade.Scene(objects[:1], base.lights, base.camera), clshade.Scene(objects, base.lights, base.camera)]
     for scene in scenes:
         geom = eye_space_geometry(scene, arrays=pool)
-        planes = geom.face_planes(np.float32, pool)
+        planes = geom.face_planes(np.float32)
         centroids, face_normals = geom.face_centroids, geom.face_normals
         for plane, rows in zip(planes, (centroids, face_normals)):
             assert plane.dtype == np.float32 and plane.flags.c_contiguous
@@ -154,7 +154,7 @@ def test_face_rows_are_each_objects_rows_in_place_from_the_pool(monkeypatch, spl
         assert np.array_equal(face_normals.view(np.uint64), np.concatenate(want_n).view(np.uint64))
         kept = (centroids.copy(), face_normals.copy())
         later = eye_space_geometry(scene, arrays=pool)
-        later.face_planes(np.float64, pool)
+        later.face_planes(np.float64)
         assert later.face_centroids is not centroids and later.face_normals is not face_normals   # held: not reused
         assert np.array_equal(centroids, kept[0]) and np.array_equal(face_normals, kept[1])
         from clshade.arrays import ALIGNMENT
