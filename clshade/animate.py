@@ -24,11 +24,11 @@ import dataclasses
 import math
 import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from . import atomicio
 from .batch import Job, render_many
 from .errors import ValidationError
 
@@ -79,8 +79,10 @@ def _outputs(output, n: int) -> list:
         except (IndexError, KeyError, ValueError) as exc:
             raise ValidationError(f"output: expected a pattern with one {{}} field for the frame number, "
                                   f"got {text!r} ({exc})") from None
-        if n > 1 and paths[0] == paths[1]:
-            raise ValidationError(f"output: the pattern {text!r} gives every frame the same name")
+        if len(set(paths)) < n:
+            same = next(i for i in range(1, n) if paths[i] in paths[:i])
+            raise ValidationError(f"output: the pattern {text!r} gives frames {paths.index(paths[same])} and "
+                                  f"{same} the same name {str(paths[same])!r}")
         return paths
     digits = max(4, len(str(n - 1)))
     return [Path(text) / f"frame_{i:0{digits}d}.png" for i in range(n)]
@@ -311,9 +313,11 @@ def write_video(frames, path, *, fps: float = 30.0) -> Path:
     """Write an iterable of Frames (or the (H, W, 4) uint8 arrays of
     Frame.to_uint8, as render_many(..., pixels="uint8") gives them) to
     path, an .mp4 (H.264, yuv420p: even width and height) or a .gif, frame
-    by frame as they come.  The file is written to a temporary name beside
-    path and renamed over it when complete (a link at path is replaced,
-    never written through).  Returns path.  A GIF's frames are held until
+    by frame as they come.  The file is written as every clshade output is
+    (clshade.atomicio.replacing: a temporary file beside path, on disk and
+    renamed over it when complete; a link or other non-file at path is
+    refused, never written through); a missing folder is made.  Returns
+    path.  A GIF's frames are held until
     it is closed (Pillow writes GIFs whole)."""
     path = Path(path)
     suffix = path.suffix.lower()
@@ -321,8 +325,8 @@ def write_video(frames, path, *, fps: float = 30.0) -> Path:
         raise ValidationError(f"path: expected a file ending in {' or '.join(VIDEO_SUFFIXES)}, got {str(path)!r}")
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0 < fps <= 1000:
         raise ValidationError(f"fps: expected frames per second in (0, 1000], got {fps!r}")
-    if path.is_dir() and not path.is_symlink():
-        raise ValidationError(f"path: {str(path)!r} is a folder; expected a {suffix} file to write")
+    if path.parent.is_dir():
+        atomicio.check_target(path)     # before any frame is rendered or encoded
     imageio = _imageio()
     if suffix == ".mp4":
         try:
@@ -330,8 +334,13 @@ def write_video(frames, path, *, fps: float = 30.0) -> Path:
         except ImportError:
             raise ImportError("writing MP4 needs imageio-ffmpeg: pip install 'clshade[animate]'") from None
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
+    with atomicio.replacing(path) as tmp:
+        _encode(imageio, frames, str(tmp), suffix, fps)
+    return path
+
+
+def _encode(imageio, frames, tmp: str, suffix: str, fps: float) -> None:
+    """Stream frames into a new video file tmp (write_video's encoding)."""
     writer = None
     count = 0
     try:
@@ -357,16 +366,12 @@ def write_video(frames, path, *, fps: float = 30.0) -> Path:
             raise ValidationError("frames: expected at least one frame, got none")
         writer.close()
         writer = None
-        os.replace(tmp, path)
     finally:
         if writer is not None:
             try:
                 writer.close()
             except Exception:
                 pass
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
 
 
 def render_to(jobs, output, *, fps: float = 30.0, **render_kwargs):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -22,8 +23,10 @@ from .errors import ValidationError
 
 def check_target(path, name: str = "path") -> Path:
     """path as a Path, once it is known to be writable as a regular file:
-    ValidationError for an empty name, a directory or a symbolic link (even
-    a dangling one); FileNotFoundError for a folder that does not exist."""
+    ValidationError for an empty name, a directory, a symbolic link (even
+    a dangling one) or anything else that is not a regular file (a FIFO, a
+    socket, a device: replacing one with a file would break whatever uses
+    it); FileNotFoundError for a folder that does not exist."""
     if not isinstance(path, (str, os.PathLike)):
         raise ValidationError(f"{name}: expected a file path, got {type(path).__name__}")
     if os.fspath(path) in ("", "-"):
@@ -34,9 +37,33 @@ def check_target(path, name: str = "path") -> Path:
                               "(remove it or choose another name)")
     if p.is_dir():
         raise ValidationError(f"{name}: {str(p)!r} is a directory; expected a file name")
+    if p.exists() and not p.is_file():
+        raise ValidationError(f"{name}: {str(p)!r} exists and is not a regular file (a FIFO, socket or device); "
+                              "expected a file name")
     if not p.parent.is_dir():
         raise FileNotFoundError(f"{name}: folder does not exist: {str(p.parent)!r}")
     return p
+
+
+_UMASK_LOCK = threading.Lock()
+
+
+def current_umask() -> int:
+    """The process's umask, read without changing it where the system says
+    it (Linux: /proc/self/status).  Elsewhere it can only be read by setting
+    it and setting it back; that pair runs under a lock, since two threads
+    interleaving it would leave the umask at 0 for the rest of the process."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    with _UMASK_LOCK:
+        umask = os.umask(0o077)
+        os.umask(umask)
+    return umask
 
 
 def _mode_for(target: Path) -> int:
@@ -44,9 +71,7 @@ def _mode_for(target: Path) -> int:
     try:
         return target.stat().st_mode & 0o7777
     except FileNotFoundError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
+        return 0o666 & ~current_umask()
 
 
 @contextmanager

@@ -66,6 +66,7 @@ def test_orbit_center_bounds(demo):
     ({"frames": 2, "center": "middle"}, "center: expected 'camera', 'bounds' or 3 numbers"),
     ({"frames": 2, "output": "f_{}_{}.png"}, "output: expected a pattern with one {} field"),
     ({"frames": 2, "output": "f.png{0:.0}"}, "output"),
+    ({"frames": 11, "output": "f_{!s:.1}.png"}, "output: the pattern .* gives frames 1 and 10 the same name"),
 ])
 def test_orbit_bad_input(kwargs, match):
     frames = kwargs.pop("frames")
@@ -150,14 +151,32 @@ def test_write_video_frames_and_size(tmp_path, suffix):
     assert [p.name for p in tmp_path.iterdir()] == [f"v{suffix}"]        # no temporary left behind
 
 
-def test_write_video_replaces_a_link_never_writes_through(tmp_path):
+def test_write_video_refuses_links_and_writes_as_every_output(tmp_path):
+    """A video is written as clshade.atomicio writes every file: a link at the
+    name (to a file, dangling, to a folder) is refused before any frame is
+    encoded, a new file gets the umask's permissions and an old one keeps its own."""
     pytest.importorskip("imageio.v2", reason="imageio is not installed (pip install 'clshade[animate]')")
+    import os
     target = tmp_path / "precious.txt"
     target.write_text("keep")
-    link = tmp_path / "v.gif"
-    link.symlink_to(target)
-    animate.write_video(_frames(2), link)
-    assert target.read_text() == "keep" and not link.is_symlink()
+    (tmp_path / "folder").mkdir()
+    for name, points_to in (("to_file.gif", target), ("dangling.gif", tmp_path / "nowhere.gif"),
+                            ("to_folder.gif", tmp_path / "folder")):
+        (tmp_path / name).symlink_to(points_to)
+        encoded = []
+        with pytest.raises(ValidationError, match="symbolic link"):
+            animate.write_video((encoded.append(f) or f for f in _frames(2)), tmp_path / name)
+        assert encoded == [] and (tmp_path / name).is_symlink()
+    assert target.read_text() == "keep" and not (tmp_path / "nowhere.gif").exists()
+    umask = os.umask(0o022)
+    os.umask(umask)
+    animate.write_video(_frames(2), tmp_path / "new.gif")
+    assert (tmp_path / "new.gif").stat().st_mode & 0o777 == 0o666 & ~umask
+    os.chmod(tmp_path / "new.gif", 0o640)
+    animate.write_video(_frames(3), tmp_path / "new.gif")
+    assert (tmp_path / "new.gif").stat().st_mode & 0o777 == 0o640
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling.gif", "folder", "new.gif", "precious.txt",
+                                                         "to_file.gif", "to_folder.gif"]
 
 
 def test_write_video_bad_input(tmp_path):

@@ -226,6 +226,41 @@ def test_scene_save_refuses_a_symlink(tmp_path):
     assert victim.read_text() == "precious"
 
 
+def test_a_fifo_is_refused_not_replaced(small_frame, tmp_path):
+    fifo = tmp_path / "out.png"
+    os.mkfifo(fifo)
+    with pytest.raises(ValidationError, match="not a regular file"):
+        small_frame.save(fifo)
+    with pytest.raises(ValidationError, match="not a regular file"):
+        scenefile.save(scenefile.loads(SMALL_SCENE), fifo)
+    assert fifo.is_fifo()
+
+
+def test_saves_from_many_threads_leave_the_umask_and_the_modes_as_they_were(tmp_path):
+    """Reading the umask by setting it and setting it back, unguarded, lets two
+    threads interleave the pair and leave the process's umask at 0."""
+    import threading
+    from clshade import atomicio
+    old = os.umask(0o027)
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)         # switch threads as often as the interpreter allows
+    try:
+        def work(t):
+            for i in range(300):
+                atomicio.write_bytes(tmp_path / f"t{t}_{i}.bin", b"x")
+        threads = [threading.Thread(target=work, args=(t,)) for t in range(8)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+        assert atomicio.current_umask() == 0o027
+    finally:
+        sys.setswitchinterval(interval)
+        os.umask(old)
+    modes = {p.stat().st_mode & 0o777 for p in tmp_path.iterdir()}
+    assert modes == {0o640}
+
+
 # -- item 9: fast precision and an attenuation beyond float32 ---------------------------
 
 def test_fast_refuses_an_attenuation_that_overflows_float32(renderer):
