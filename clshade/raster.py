@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import os
 import threading
-import warnings
 import weakref
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -44,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import arrays as _arrays
+from . import fallback
 from .clip import clip_triangles
 from .errors import ValidationError
 from .geometry import SceneGeometry
@@ -861,7 +861,6 @@ class _LaterAttributes:
 # cannot be, or a _Compiling while a thread compiles them.
 _COMPILED: dict = {}
 _COMPILED_LOCK = threading.Lock()
-_FALLBACK_WARNED = False
 # How long the call that starts the kernels' compilation waits for them where
 # numba's on-disk cache holds them (a load: a few tenths of a second) before it
 # rasterizes with numpy instead; a compilation from scratch (seconds) is not
@@ -940,12 +939,8 @@ def _in_numba_cache(compiled) -> bool:
 
 
 def _warn_fallback(exc: Exception) -> None:
-    global _FALLBACK_WARNED
-    if not _FALLBACK_WARNED:
-        _FALLBACK_WARNED = True
-        warnings.warn(f"clshade.raster: the compiled rasterizer cannot be used "
-                      f"({type(exc).__name__}: {exc}); using backend=\"numpy\" instead",
-                      RuntimeWarning, stacklevel=4)
+    fallback.warn_compiled_unusable("the compiled rasterizer", 'backend="numpy" (the same G-buffer)', exc,
+                                    stacklevel=4)
 
 
 def _warm_up(compiled, dtype, attributes: bool) -> None:

@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import os
 import threading
-import warnings
 from typing import NamedTuple
 
 import numpy as np
+
+from . import fallback
 
 #: Fewest rows for which the callers use the compiled passes: below it numpy
 #: takes about 0.25 ms or less a frame, and a mesh that small should not pay the
@@ -355,6 +356,5 @@ def compiled_once(state: dict, lock, build, what: str, same: str):
                 state["kernels"] = build()
             except Exception as exc:      # ImportError, numba's errors, a cache it cannot use
                 state["kernels"] = None
-                warnings.warn(f"clshade: {what} unavailable ({type(exc).__name__}: {exc}); "
-                              f"using numpy ({same}, slower)", RuntimeWarning, stacklevel=4)
+                fallback.warn_compiled_unusable(what, f"numpy ({same})", exc, stacklevel=4)
         return state["kernels"]

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import clshade
-from clshade import raster, shapes
+from clshade import fallback, raster, shapes
 from clshade.geometry import eye_space_geometry
 from clshade.raster import rasterize
 from clshade.transforms import rotation, scaling, translation
@@ -392,7 +392,7 @@ def test_falls_back_to_numpy_with_one_warning(monkeypatch):
     def cannot_compile(*args):
         raise RuntimeError("no compiler here")
     monkeypatch.setattr(raster, "_COMPILED", {})
-    monkeypatch.setattr(raster, "_FALLBACK_WARNED", False)
+    monkeypatch.setattr(fallback, "_WARNED", set())
     monkeypatch.setattr(raster, "_warm_up", cannot_compile)
     scene, w, h = scenes()["torus"]
     geom = eye_space_geometry(scene)
@@ -407,24 +407,28 @@ def test_falls_back_to_numpy_with_one_warning(monkeypatch):
 
 
 RUN_ONE_FRAME = """
-import warnings, numpy as np
+import threading, warnings, numpy as np
 warnings.simplefilter("always")
 {prelude}
-import clshade
-from clshade import shapes
-from clshade.geometry import eye_space_geometry
-from clshade.raster import rasterize
-scene = clshade.Scene([clshade.Object(shapes.torus())], [], clshade.Camera.look_at((0, 1, 4), (0, 0, 0), (0, 1, 0)))
-geom = eye_space_geometry(scene)
-proj = scene.camera.projection_matrix(1.0)
 with warnings.catch_warnings(record=True) as caught:
+    import clshade
+    from clshade import shapes
+    from clshade.geometry import eye_space_geometry
+    from clshade.raster import rasterize
+    scene = clshade.Scene([clshade.Object(shapes.torus())], [],       # 4608 vertices: the compiled
+                          clshade.Camera.look_at((0, 1, 4), (0, 0, 0), (0, 1, 0)))   # vertex passes too
+    geom = eye_space_geometry(scene)
+    proj = scene.camera.projection_matrix(1.0)
     a = rasterize(geom, proj, 48, 48)
     b = rasterize(geom, proj, 48, 48)
-ref = rasterize(geom, proj, 48, 48, backend="numpy")
+    ref = rasterize(geom, proj, 48, 48, backend="numpy")
+    for t in threading.enumerate():     # the vertex passes compile on threads of their own
+        if t.name in ("clshade-compile", "clshade-raster-compile"):
+            t.join(240)
+    eye_space_geometry(scene)
 same = all(np.array_equal(getattr(a, f), getattr(ref, f)) for f in ("face_id", "depth", "bary_planes", "position_planes"))
-# the rasterizer's own warnings (the vertex passes warn for themselves, from the thread
-# that compiles them, whenever that finishes)
-mine = [w for w in caught if str(w.message).startswith("clshade.raster:")]
+# every warning of clshade's in the process: one per cause, whichever compiled pass met it first
+mine = [w for w in caught if str(w.message).startswith("clshade:")]
 print("WARNINGS", len(mine), "|".join(str(w.message) for w in mine))
 print("OTHER", len(caught) - len(mine))
 print("SAME", same, a.covered.sum())
@@ -478,7 +482,7 @@ def test_frames_use_numpy_while_the_kernels_compile(tmp_path):
 def test_falls_back_when_numba_cannot_be_imported(tmp_path):
     out = run_python(RUN_ONE_FRAME.format(prelude="import sys; sys.modules['numba'] = None"),
                      dict(os.environ), tmp_path)
-    assert "WARNINGS 1 " in out and 'backend="numpy"' in out and "numba" in out
+    assert "WARNINGS 1 " in out and "cannot be used (ModuleNotFoundError" in out and "numba" in out, out
     assert "SAME True" in out
 
 
@@ -500,7 +504,7 @@ def test_falls_back_when_numba_has_nowhere_to_cache(tmp_path):
     env = {k: val for k, val in os.environ.items() if not k.startswith("NUMBA_") and k != "XDG_CACHE_HOME"}
     env.update(HOME=str(tmp_path / "home"), PYTHONPATH=str(site))
     out = run_python(RUN_ONE_FRAME.format(prelude=""), env, tmp_path)
-    assert "WARNINGS 1 " in out and "cannot cache" in out and 'backend="numpy"' in out
+    assert "WARNINGS 1 " in out and "cannot cache" in out and ("using numpy" in out or 'backend="numpy"' in out), out
     assert "SAME True" in out
 
 

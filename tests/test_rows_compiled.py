@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra import numpy as hnp
 
-from clshade import normals, rows_compiled, transforms
+from clshade import fallback, normals, rows_compiled, transforms
 
 pytestmark = pytest.mark.skipif(rows_compiled.kernels() is None, reason="numba unavailable")
 
@@ -224,7 +224,7 @@ def test_eye_points_counts_what_the_checks_after_the_transform_find(m, p, limit,
     assert beyond == int(np.count_nonzero(want[:, 2] > z_limit))
 
 
-def test_compiled_soon_starts_the_build_and_does_not_wait_for_it():
+def test_compiled_soon_starts_the_build_and_does_not_wait_for_it(monkeypatch):
     # for_rows' callers run numpy while the passes compile: the first call starts
     # the build on a thread of its own, every call returns None until it is done,
     # the build runs once, and a failed build stays None (numpy from then on)
@@ -250,7 +250,8 @@ def test_compiled_soon_starts_the_build_and_does_not_wait_for_it():
     def broken():
         raise RuntimeError("no compiler")
     state = {}
-    with pytest.warns(RuntimeWarning, match="test passes unavailable"):
+    monkeypatch.setattr(fallback, "_WARNED", set())
+    with pytest.warns(RuntimeWarning, match="test passes cannot be used"):
         assert rows_compiled.compiled_soon(state, lock, broken, "test passes", "the same") is None
         deadline = time.monotonic() + 30
         while "kernels" not in state:
