@@ -158,6 +158,20 @@ class ProgramCache:
                 f"options: {' '.join(full)}\nbuild log:\n{log.strip() or exc}\n"
                 f"(clshade.Target.for_device chose this device's kernel path; "
                 f"Renderer(target=...) overrides it)") from None
+        except (KeyError, OSError) as exc:
+            # pyopencl keeps built programs and its argument handlers in the user cache folder;
+            # where that cannot be written it fails with an OSError, or a KeyError (it looks up
+            # PYOPENCL_CACHE_FAILURE_FATAL unguarded), neither of which says what to do
+            if isinstance(exc, KeyError):
+                if "PYOPENCL_CACHE_FAILURE_FATAL" not in str(exc):
+                    raise
+                while isinstance(exc, KeyError) and exc.__context__ is not None:
+                    exc = exc.__context__           # the cache's own failure, which pyopencl was handling
+            raise KernelBuildError(
+                f"building {name}: pyopencl could not use its cache folder ({type(exc).__name__}: {exc}). "
+                "pyopencl keeps built kernels under the user cache folder (~/.cache, or $XDG_CACHE_HOME): "
+                "make it writable, point XDG_CACHE_HOME at a writable folder, or set PYOPENCL_NO_CACHE=1 "
+                "to build without that cache (each process then builds its kernels again)") from exc
         self.builds += 1
         real = abi.real_dtype("double" if "-DCLSHADE_DOUBLE" in options else "float")
         found = {}

@@ -514,6 +514,25 @@ def test_pyopencl_ctx_that_names_no_device_gives_one_line(scene_file, tmp_path):
     assert r.returncode == 2 and "PYOPENCL_CTX" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
+def test_an_unusable_cache_folder_gives_one_line_that_says_what_to_do(scene_file, tmp_path):
+    """pyopencl keeps built kernels in the user cache folder; where it cannot
+    (HOME a file here: no folder can be made below it, even as root) it raises
+    a KeyError of its own.  The message names the folder and the way out, and
+    the way it names works."""
+    (tmp_path / "home").write_text("")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYOPENCL_") and k != "XDG_CACHE_HOME"}
+    env.update(HOME=str(tmp_path / "home"), NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    env.pop("CLSHADE_DEVICE", None)
+    command = [sys.executable, "-m", "clshade.cli", "render", str(scene_file), "-o", str(tmp_path / "a.png")]
+    r = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300, cwd=str(ROOT))
+    last = r.stderr.strip().splitlines()[-1]
+    assert r.returncode == 2 and last.startswith("clshade: error: building "), r.stderr[-2000:]
+    assert "cache folder" in last and "home/.cache" in last and "XDG_CACHE_HOME" in last, last
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
+    r = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300, cwd=str(ROOT))
+    assert r.returncode == 0 and (tmp_path / "a.png").is_file(), r.stderr[-2000:]
+
+
 @pytest.mark.parametrize("bad, message", [("lights", "lights: expected a PointLight"),
                                           ("objects", "objects: expected a clshade.Object")])
 def test_scene_with_none_names_the_argument(bad, message):
