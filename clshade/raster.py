@@ -196,6 +196,55 @@ class GBuffer:
     def normal_planes(self) -> np.ndarray:
         return self._attribute_planes()[1]
 
+    def check_arrays(self, n_faces: int, n_materials: int, name: str = "gbuffer") -> None:
+        """Raise ValidationError unless the planes this G-buffer holds fit a
+        scene of n_faces faces and n_materials materials: face_id (H, W)
+        int32 in [-1, n_faces); material_id (H, W) int32 in [-1,
+        n_materials) (face_material (F,) int32 when it is made later);
+        depth (H, W) float32, finite, in [0, 1]; every plane held (3, H, W)
+        of the G-buffer's dtype, finite, barycentrics in [0, 1].  Planes
+        left to a later callable are not made here.  The kernels index face
+        data by face id and read every plane as the dtype says, unchecked:
+        a G-buffer built by hand gets these checks (clshade.render's
+        check_gbuffer) before any kernel runs."""
+        fid = self.face_id
+        if not isinstance(fid, np.ndarray) or fid.dtype != np.int32 or fid.ndim != 2:
+            raise ValidationError(f"{name}.face_id: expected an (H, W) int32 array, got "
+                                  f"{_describe_array(fid)}")
+        shape = fid.shape
+        _check_ids(f"{name}.face_id", fid, n_faces, "faces")
+        with self._lock:
+            material, face_material, depth = self._material_id, self._face_material, self._depth
+            planes = [("bary_planes", self._bary)] + list(zip(("position_planes", "normal_planes"),
+                                                             self._attributes or (None, None)))
+        if material is not None:
+            if not isinstance(material, np.ndarray) or material.dtype != np.int32 or material.shape != shape:
+                raise ValidationError(f"{name}.material_id: expected a {shape} int32 array like face_id, got "
+                                      f"{_describe_array(material)}")
+            _check_ids(f"{name}.material_id", material, n_materials, "materials")
+        elif face_material is not None:
+            face_material = np.asarray(face_material)
+            if face_material.dtype != np.int32 or face_material.shape != (n_faces,):
+                raise ValidationError(f"{name}: face_material: expected ({n_faces},) int32, got "
+                                      f"{_describe_array(face_material)}")
+            _check_ids(f"{name}: face_material", face_material, n_materials, "materials")
+        if depth is not None:
+            if not isinstance(depth, np.ndarray) or depth.dtype != np.float32 or depth.shape != shape:
+                raise ValidationError(f"{name}.depth: expected a {shape} float32 array, got {_describe_array(depth)}")
+            if not (np.all(depth >= 0.0) and np.all(depth <= 1.0)):       # NaN fails both
+                raise ValidationError(f"{name}.depth: expected window depths in [0, 1] (1 where empty)")
+        for plane_name, plane in planes:
+            if plane is None:
+                continue
+            if not isinstance(plane, np.ndarray) or plane.dtype != self.dtype or plane.shape != (3,) + shape:
+                raise ValidationError(f"{name}.{plane_name}: expected a {(3,) + shape} {self.dtype.name} array "
+                                      f"(the G-buffer's dtype), got {_describe_array(plane)}")
+            if plane_name == "bary_planes":
+                if not (np.all(plane >= -1e-6) and np.all(plane <= 1.0 + 1e-6)):
+                    raise ValidationError(f"{name}.bary_planes: expected finite barycentrics in [0, 1]")
+            elif not np.all(np.isfinite(plane)):
+                raise ValidationError(f"{name}.{plane_name}: expected finite values")
+
     @property
     def height(self) -> int:
         return self.face_id.shape[0]
@@ -223,6 +272,16 @@ class GBuffer:
     def barycentric(self) -> np.ndarray:
         """(H, W, 3) view of bary_planes."""
         return np.moveaxis(self.bary_planes, 0, -1)
+
+
+def _describe_array(a) -> str:
+    return f"an array {a.dtype} {a.shape}" if isinstance(a, np.ndarray) else type(a).__name__
+
+
+def _check_ids(name: str, ids: np.ndarray, n: int, what: str) -> None:
+    if ids.size and (ids.min() < -1 or ids.max() >= n):
+        raise ValidationError(f"{name}: expected -1 (empty) or ids of this scene's {n} {what}, got "
+                              f"{int(ids.min())} .. {int(ids.max())}")
 
 
 def _frustum_codes(clip: np.ndarray) -> np.ndarray:

@@ -150,20 +150,29 @@ def _with_antialiasing(plan: Plan, samples: int, width: int, height: int, precis
 
 def check_gbuffer(gbuffer, scene: Scene, width: int, height: int, real) -> None:
     """Raise ValidationError unless gbuffer (None: rasterize) can be relit as
-    a width x height frame of scene in the real dtype: its size and dtype,
-    its material ids, and, for a G-buffer render() made, the camera and
-    geometry it was made from (GeometryKey)."""
+    a width x height frame of scene in the real dtype: its size and dtype;
+    for a G-buffer render() made, its material ids and the camera and
+    geometry it was made from (GeometryKey); for any other, every array it
+    holds (GBuffer.check_arrays: dtypes, shapes, face and material ids in
+    range, finite planes).  Arrays of a render()-made G-buffer changed in
+    place afterwards are not checked again."""
     if gbuffer is None:
         return
     if not isinstance(gbuffer, GBuffer):
         raise ValidationError(f"gbuffer: expected a clshade.GBuffer, got {type(gbuffer).__name__}")
+    made = getattr(gbuffer, "made_from", None)
+    if made is None:
+        # made outside render() (by hand, or by clshade.raster.rasterize): nothing records what it
+        # shows, and the kernels index face data by its ids unchecked, so its arrays are checked
+        gbuffer.check_arrays(sum(len(o.mesh.faces) for o in scene.objects), len(scene.objects))
     if gbuffer.face_id.shape != (height, width) or gbuffer.dtype != real:
         raise ValidationError(f"gbuffer: expected a {width}x{height} {np.dtype(real).name} G-buffer, got "
                               f"{gbuffer.width}x{gbuffer.height} {gbuffer.dtype}")
+    if made is None:
+        return
     if gbuffer.material_id.max(initial=-1) >= len(scene.objects):
         raise ValidationError("gbuffer: its material ids do not fit this scene's objects")
-    made = getattr(gbuffer, "made_from", None)     # None: made outside render(), nothing to compare
-    mismatch = None if made is None else made.mismatch(scene)
+    mismatch = made.mismatch(scene)
     if mismatch is not None:
         raise ValidationError(f"gbuffer: it was made from {mismatch}; a G-buffer can be "
                               "relit only with the camera and geometry it shows (new lights or "

@@ -12,6 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
+from . import abi
 from . import normals as _normals
 from . import topology as _topology
 from . import transforms
@@ -184,8 +185,10 @@ def _homogeneous(name: str, value) -> np.ndarray:
             p = np.append(p[:3] / w, 1.0)      # a point: store it with w = 1
         if not np.all(np.isfinite(p)):
             raise ValidationError(f"{name}: x/w overflows; w = {w:g} is too small")
-    elif not np.any(p[:3] != 0):
-        raise ValidationError(f"{name}: a directional light (w = 0) needs a non-zero direction")
+    elif not np.any(np.abs(p[:3]) > abi.GEOM_EPS):
+        # the kernels take a vector whose components are all this small to have no direction
+        raise ValidationError(f"{name}: a directional light (w = 0) needs a non-zero direction (a component "
+                              f"above {abi.GEOM_EPS:g} in magnitude), got {tuple(float(c) for c in p[:3])}")
     v.bounded_coordinates(name, p[:3])
     return p
 
@@ -193,7 +196,9 @@ def _homogeneous(name: str, value) -> np.ndarray:
 def _range(value, directional: bool):
     if value is None:
         return None
-    r = v.scalar("range", value, minimum=0.0, exclusive_minimum=True, maximum=1e18)
+    # from the kernels' GEOM_EPS up: a smaller range would round to 0 in float32, which the
+    # kernels read as "no range", and the window's d / range is taken with range >= GEOM_EPS
+    r = v.scalar("range", value, minimum=abi.GEOM_EPS, maximum=1e18)
     if directional:
         raise ValidationError("range: a directional light (w = 0) has no position to measure a range from")
     return r

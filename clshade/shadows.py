@@ -86,7 +86,7 @@ def check_map_size(name: str, value) -> int:
 
 
 def check_filter(name: str, value) -> str:
-    if value not in FILTERS:
+    if not isinstance(value, str) or value not in FILTERS:
         raise ValidationError(f"{name}: expected one of {', '.join(map(repr, FILTERS))}, got {value!r}")
     return value
 
@@ -189,6 +189,7 @@ def _faces(light, spec: ShadowSpec, spheres: np.ndarray, receivers: np.ndarray) 
         view = transforms.look_at(eye, centre, _up_for(towards))
         local = transforms.transform_points(view, recv[:, :3])
         half = float(np.max(np.maximum(np.abs(local[:, 0]), np.abs(local[:, 1])) + recv[:, 3])) * margin
+        half = half if half > 0 else 1.0        # a scene of zero extent (a point): any map covers it
         near, far = 0.5 * gap, depth + 2.0 * gap
         return [_Face(view, transforms.orthographic(half, 1.0, near, far), near, far, False)]
     position = np.asarray(light.position[:3], float)

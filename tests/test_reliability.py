@@ -398,6 +398,47 @@ def test_a_gbuffer_refuses_another_camera_or_geometry(renderer):
         renderer.render(cases["another mesh for objects\\[0\\]"], 24, 16, gbuffer=restored)
 
 
+def _hand_built(gb, **changes):
+    """A GBuffer made by hand from gb's arrays (copies), with some replaced."""
+    arrays = dict(face_id=gb.face_id.copy(), material_id=gb.material_id.copy(), depth=gb.depth.copy(),
+                  position_planes=gb.position_planes.copy(), normal_planes=gb.normal_planes.copy(),
+                  bary_planes=gb.bary_planes.copy())
+    arrays.update(changes)
+    return clshade.GBuffer(**arrays)
+
+
+def test_a_hand_built_gbuffer_has_its_arrays_checked_before_any_kernel(renderer):
+    """The kernels index face data by face id and read each plane as its dtype
+    says, unchecked: an id past the last face crashed the flat and Gouraud
+    resolves (a segmentation fault), NaN planes gave NaN images."""
+    from conftest import simple_scene
+    scene = simple_scene()
+    gb = renderer.render(scene, 24, 16).gbuffer
+    n_faces = len(scene.objects[0].mesh.faces)
+    for shading in ("flat", "gouraud", "phong"):         # a good hand-built one relights as the original
+        assert np.array_equal(renderer.render(scene, 24, 16, shading=shading, gbuffer=_hand_built(gb)).color,
+                              renderer.render(scene, 24, 16, shading=shading, gbuffer=gb).color)
+    covered = gb.face_id >= 0
+    nan = gb.bary_planes.copy()
+    nan[:, covered] = np.nan
+    cases = [
+        (dict(face_id=np.where(covered, n_faces, -1).astype(np.int32)), r"face_id: expected -1 \(empty\) or ids"),
+        (dict(face_id=np.where(covered, -2, -1).astype(np.int32)), r"face_id: expected -1 \(empty\) or ids"),
+        (dict(face_id=gb.face_id.astype(np.float32)), r"face_id: expected an \(H, W\) int32 array"),
+        (dict(face_id=gb.face_id.reshape(-1)), r"face_id: expected an \(H, W\) int32 array"),
+        (dict(material_id=np.where(covered, 1, -1).astype(np.int32)), "material_id: expected -1 .* 1 materials"),
+        (dict(depth=np.full(gb.face_id.shape, np.nan, np.float32)), r"depth: expected window depths in \[0, 1\]"),
+        (dict(bary_planes=nan), r"bary_planes: expected finite barycentrics"),
+        (dict(bary_planes=gb.bary_planes[:, :, :10].copy()), r"bary_planes: expected a \(3, 16, 24\) float32"),
+        (dict(position_planes=gb.position_planes.astype(np.float64)), "position_planes: expected .* float32"),
+        (dict(normal_planes=np.full_like(gb.normal_planes, np.inf)), "normal_planes: expected finite values"),
+    ]
+    for changes, message in cases:
+        for shading in ("flat", "gouraud", "phong"):
+            with pytest.raises(ValidationError, match="gbuffer." + message):
+                renderer.render(scene, 24, 16, shading=shading, gbuffer=_hand_built(gb, **changes))
+
+
 def test_the_gbuffer_check_costs_nothing_per_frame():
     import time
     from conftest import simple_scene

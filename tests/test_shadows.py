@@ -279,12 +279,24 @@ def test_ray_visibility_simple_cases():
     ({"shadow_map": 1000}, "shadow_map: expected a power of two in [16, 8192]"),
     ({"shadow_map": 8}, "shadow_map: expected a power of two"),
     ({"shadow_filter": "pcf4"}, "shadow_filter: expected one of 'none', 'pcf3', 'pcf5'"),
+    ({"shadow_filter": ["pcf3"]}, "shadow_filter: expected one of 'none', 'pcf3', 'pcf5'"),    # unhashable
 ])
 def test_bad_light_settings_name_the_argument(kwargs, message):
     with pytest.raises(ValidationError, match=message.replace("[", r"\[").replace("]", r"\]")):
         clshade.PointLight((0, 1, 0), **kwargs)
     with pytest.raises(ValidationError, match=message.split(":")[0]):
         clshade.SpotLight((0, 1, 0), (0, -1, 0), 30, **kwargs)
+
+
+def test_a_scene_of_zero_extent_casts_its_shadows_without_dividing_by_zero(renderer):
+    """Every vertex at one point: the directional map's half-height came out 0
+    and its orthographic projection divided by it (ZeroDivisionError)."""
+    point = clshade.Mesh(np.zeros((3, 3)), [[0, 1, 2]])
+    cam = clshade.Camera.look_at((0, 0, 4), (0, 0, 0), (0, 1, 0))
+    for light in (clshade.PointLight((0, 0, 1, 0), shadows=True), clshade.PointLight((0, 1, 2), shadows=True),
+                  clshade.SpotLight((0, 1, 2), (0, -1, -2), 30, shadows=True)):
+        frame = renderer.render(clshade.Scene([clshade.Object(point)], [light], cam), 32, 24)
+        assert np.all(frame.color[..., :3] == 0.0) and np.all(frame.color[..., 3] == 1.0)     # background
 
 
 def test_bad_render_settings_fail_before_any_kernel(renderer):

@@ -69,6 +69,9 @@ def test_bad_material(kw, name):
     (dict(position=(1, 2)), "position"),
     (dict(position=(1, np.nan, 2)), "position"),
     (dict(position=(0, 0, 0, 0)), "position"),                 # directional with no direction
+    (dict(position=(0, 0, 1e-31, 0)), "position"),             # too small: the kernels see no direction
+    (dict(position=(1, 2, 3), range=0), "range"),
+    (dict(position=(1, 2, 3), range=1e-50), "range"),          # rounds to 0 in float32: "no range"
     (dict(position=(1e19, 0, 0)), "position"),                 # overflows float lighting
     (dict(position=(1, 2, 3), attenuation=(0, 0, 0)), "attenuation"),
     (dict(position=(1, 2, 3), attenuation=(1, -0.1, 0)), "attenuation"),
@@ -90,6 +93,22 @@ def test_bad_spot_light(kw, name):
     args = dict(position=(0, 3, 0), direction=(0, -1, 0), cutoff=30, exponent=2)
     args.update(kw)
     raises(name, clshade.SpotLight, **args)
+
+
+def test_the_smallest_range_and_direction_light_as_the_reference(renderer):
+    """A range of 1e-30 (the smallest allowed) reaches nothing; a directional
+    light's direction of 1e-29 lights as its unit direction, in every build."""
+    from clshade import reference
+    p, n = np.array([[0.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 1.0]])
+    material = clshade.Material()
+    for lights in ([clshade.PointLight((0, 0, 1.5), range=1e-30)],
+                   [clshade.PointLight((0, 0, 1e-29, 0))]):
+        want = reference.shade_points(p, n, material, lights)
+        for precision in ("float", "double"):
+            for specialize in (True, False):
+                got = renderer.shade_points(p, n, material, lights, precision=precision, specialize=specialize)
+                np.testing.assert_allclose(got, want, atol=1e-6)
+    assert reference.shade_points(p, n, material, [clshade.PointLight((0, 0, 1e-29, 0))])[0, 0] > 1.0
 
 
 def test_spot_cutoff_edges_accepted():
