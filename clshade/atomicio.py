@@ -42,6 +42,8 @@ def check_target(path, name: str = "path") -> Path:
                               "expected a file name")
     if not p.parent.is_dir():
         raise FileNotFoundError(f"{name}: folder does not exist: {str(p.parent)!r}")
+    if not os.access(p.parent, os.W_OK | os.X_OK):      # said before anything is rendered to write there
+        raise PermissionError(f"{name}: cannot write in folder {str(p.parent)!r}")
     return p
 
 
@@ -82,7 +84,11 @@ def replacing(path, name: str = "path"):
     exception (KeyboardInterrupt included) it is removed and path is left as
     it was."""
     target = check_target(path, name)
-    fd, tmp = tempfile.mkstemp(dir=str(target.parent), prefix=f".{target.name}.", suffix=f".tmp{target.suffix}")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=str(target.parent), prefix=f".{target.name}.", suffix=f".tmp{target.suffix}")
+    except OSError as exc:      # its message would name the temporary file, not the argument
+        raise type(exc)(exc.errno, f"{name}: cannot create a file beside {str(target)!r} ({exc.strerror})") \
+            from None
     tmp = Path(tmp)
     try:
         os.close(fd)

@@ -17,7 +17,7 @@ import os
 
 import pyopencl as cl
 
-from .errors import NoOpenCLError
+from .errors import NoOpenCLError, ValidationError
 from .icd import register_intel_cpu
 
 # before anything enumerates platforms: the ICD loader reads its environment once
@@ -94,6 +94,9 @@ def find_device(device=None):
     if device is not None:
         if not isinstance(device, str):
             raise TypeError(f"device: expected None, a pyopencl.Device or a name substring, got {type(device).__name__}")
+        if not device.strip():      # "" is in every name: it would pick whichever device comes first
+            raise ValidationError("device: expected a device or platform name substring (see `clshade devices`), "
+                                  "got an empty name; None chooses the default")
         hits = [d for d in devices if _matches(d, device)]
         if not hits:
             # one line: the command line prints errors on one line

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import normals as _normals
+from . import validate as v
 from .errors import ValidationError
 
 #: Name of the cell array that carries the source polygon id through triangulation.
@@ -358,6 +359,7 @@ def from_pyvista(cls, polydata, *, keep_normals: bool = False, crease_angle=None
     faces meet at more than this angle (Mesh.with_creases); it computes its
     own vertex normals, so it cannot be combined with keep_normals.
     """
+    keep_normals = v.flag("keep_normals", keep_normals)
     if crease_angle is not None:
         from .creases import check_angle
         check_angle("crease_angle", crease_angle)
@@ -454,6 +456,7 @@ def read(cls, path, *, keep_normals: bool = False):
     that is not a mesh pyvista can read or that has no polygons.
     """
     import pyvista as pv
+    keep_normals = v.flag("keep_normals", keep_normals)
     if not isinstance(path, (str, os.PathLike)):
         raise ValidationError(f"path: expected a file path (str or os.PathLike), got {type(path).__name__}")
     p = Path(path)

@@ -220,11 +220,12 @@ class Renderer:
     def __init__(self, device=None, *, target: Target | None = None, skip_hidden_faces: bool = True,
                  rasterizer: str = DEFAULT_RASTERIZER, zero_copy: bool | None = None,
                  vector_width: int | None = None):
-        self.skip_hidden_faces = bool(skip_hidden_faces)
+        self.skip_hidden_faces = v.flag("skip_hidden_faces", skip_hidden_faces)
         self.rasterizer = check_rasterizer(rasterizer)
         if zero_copy not in (None, True, False):
             raise ValidationError(f"zero_copy: expected None (decide), True or False, got {zero_copy!r}")
-        if vector_width not in (None, 1):
+        if vector_width is not None and (isinstance(vector_width, (bool, np.bool_)) or
+                                         not isinstance(vector_width, (int, np.integer)) or vector_width != 1):
             raise ValidationError(f"vector_width: expected None (decide) or 1 (scalar kernels), got {vector_width!r}")
         if target is not None and not isinstance(target, Target):
             raise ValidationError(f"target: expected None or a clshade.Target, got {type(target).__name__}")
@@ -324,6 +325,7 @@ class Renderer:
         viewer: 'local' (E = normalize(-p), as under a perspective camera) or
         'infinite' (E = (0, 0, 1), as under an orthographic camera).
         Returns (N, 4) RGBA, float32 (float64 for precision='double')."""
+        specialize = v.flag("specialize", specialize)
         p = v.bounded_coordinates("positions", v.finite_array("positions", positions, (None, 3)))
         # unit length in float64 first: a normal of length 1e39 or 1e-300 would
         # not survive the cast to float32 (Inf or 0), and must light as its direction
@@ -371,7 +373,7 @@ class Renderer:
         if colors.size and np.max(np.abs(colors)) > v.MAX_COLOUR:
             raise ValidationError(f"vertex_colors: components must lie within +-{v.MAX_COLOUR:g} "
                                   f"(float32 must hold their blends), got {np.max(np.abs(colors)):g}")
-        f = np.asarray(faces)
+        f = v.as_array("faces", faces)
         if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
             raise ValidationError(f"faces: expected (F, 3) integer vertex ids, got {f.shape} {f.dtype}")
         if f.size and (f.min() < 0 or f.max() >= colors.shape[0]):

@@ -34,7 +34,7 @@ class Mesh:
         self.vertices = v.finite_array("vertices", vertices, (None, 3))
         if self.vertices.shape[0] == 0:
             raise ValidationError("vertices: expected at least one vertex, got an empty array")
-        f = np.asarray(faces)
+        f = v.as_array("faces", faces)
         if f.ndim != 2 or f.shape[1] != 3:
             raise ValidationError(f"faces: expected shape (M, 3) of vertex indices, got {f.shape}")
         if f.shape[0] == 0:

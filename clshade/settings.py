@@ -62,7 +62,7 @@ class FrameSettings:
 
 
 def check_tiled(tiled):
-    if tiled not in (None, True, False):
+    if tiled is not None and not isinstance(tiled, (bool, np.bool_)):
         raise ValidationError(f"tiled: expected None (decide), True or False, got {tiled!r}")
     return tiled
 
@@ -88,8 +88,7 @@ def frame_settings(*, shading="phong", specular="blinn", precision="float", toon
     bands = toon_bands(toon) if shading == "toon" else None
     if shading == "toon" and bands is None:
         raise ValidationError("toon: shading='toon' needs bands (True or a sequence), got None")
-    if not isinstance(specialize, (bool, np.bool_)):
-        raise ValidationError(f"specialize: expected True or False, got {specialize!r}")
+    v.flag("specialize", specialize)
     from . import shadows
     shadow_map = shadows.DEFAULT_MAP_SIZE if shadow_map is None else shadows.check_map_size("shadow_map", shadow_map)
     shadow_filter = shadows.DEFAULT_FILTER if shadow_filter is None else \

@@ -73,7 +73,7 @@ CUBE_AXES = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)
 
 def check_switch(name: str, value) -> bool:
     if not isinstance(value, (bool, np.bool_)):
-        raise ValidationError(f"{name}: expected true or false, got {value!r}")
+        raise ValidationError(f"{name}: expected true or false, got {value!r}")     # a scene file's words too
     return bool(value)
 
 

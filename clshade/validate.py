@@ -23,11 +23,17 @@ MAX_COORDINATE = 1e18
 MAX_COLOUR = 1e12
 
 
-def _as_float_array(name: str, value) -> np.ndarray:
+def as_array(name: str, value) -> np.ndarray:
+    """np.asarray(value), with a ValidationError naming the argument where
+    numpy cannot make one array of it (ragged rows and the like)."""
     try:
-        arr = np.asarray(value)
-    except Exception as exc:  # ragged sequences and the like
+        return np.asarray(value)
+    except Exception as exc:
         raise ValidationError(f"{name}: expected a numeric array, got {type(value).__name__} ({exc})") from None
+
+
+def _as_float_array(name: str, value) -> np.ndarray:
+    arr = as_array(name, value)
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
         raise ValidationError(f"{name}: expected a numeric array, got dtype {arr.dtype}")
     if np.issubdtype(arr.dtype, np.complexfloating):
@@ -103,6 +109,14 @@ def rgba(name: str, value) -> np.ndarray:
     if arr[3] > 1:
         raise ValidationError(f"{name}: alpha must lie in [0, 1], got {arr[3]:g}")
     return arr
+
+
+def flag(name: str, value) -> bool:
+    """True or False (a numpy bool too), not anything with a truth value: a
+    string such as "no" or an array would otherwise pass as one."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValidationError(f"{name}: expected True or False, got {value!r}")
+    return bool(value)
 
 
 def choice(name: str, value, options: tuple) -> str:

@@ -1,5 +1,7 @@
 """Bad input: every public constructor and function rejects it before any
 kernel runs, with a ValidationError that names the argument."""
+import os
+
 import numpy as np
 import pytest
 
@@ -233,3 +235,38 @@ def test_nothing_runs_before_validation(renderer, monkeypatch):
         with pytest.raises(clshade.ValidationError, match=next(iter(setting)) if "toon" not in setting else "toon"):
             renderer.render(simple_scene(), 16, 16, **setting)
     assert calls == []
+
+
+# -- arguments that numpy or Python would take some other way ------------------------
+def test_switches_take_true_or_false_only(renderer):
+    """A string such as "no" is truthy, an array has no single truth value:
+    each switch names itself instead of running as True or failing in numpy."""
+    p, n = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])
+    for bad in ("no", None, 0, np.array([True, False])):
+        raises("specialize", renderer.shade_points, p, n, clshade.Material(), [], specialize=bad)
+        raises("skip_hidden_faces", clshade.Renderer, renderer.device, skip_hidden_faces=bad)
+        raises("keep_normals", clshade.Mesh.from_pyvista, shapes.sphere().to_pyvista(), keep_normals=bad)
+    raises("tiled", renderer.render, simple_scene(), 16, 16, tiled=np.array([1, 2]))
+    for bad in (True, np.array([1, 1]), 1.0):
+        raises("vector_width", clshade.Renderer, renderer.device, vector_width=bad)
+    assert clshade.Renderer(renderer.device, vector_width=1).target.points_per_item == 1
+
+
+def test_ragged_faces_name_the_argument(renderer):
+    raises("faces", clshade.Mesh, V, [[0, 1, 2], [0, 1]])
+    raises("faces", renderer.interpolate_colors, [0], [[1, 0, 0]], [[0, 1, 2], [0]], np.ones((3, 4)))
+
+
+def test_an_empty_device_name_is_refused_not_taken_as_any_device():
+    raises("device", clshade.Renderer, "")
+    raises("device", clshade.Renderer, "   ")
+
+
+def test_a_folder_that_cannot_hold_the_file_is_named_not_the_temporary(tmp_path):
+    from clshade import atomicio
+    if not os.path.isdir("/proc"):
+        pytest.skip("no /proc here")
+    with pytest.raises(OSError) as info:                   # /proc takes no new files, even from root
+        atomicio.write_bytes("/proc/clshade.png", b"x", name="path")
+    assert "path: cannot create a file beside '/proc/clshade.png'" in str(info.value)
+    assert ".tmp" not in str(info.value)
