@@ -39,6 +39,7 @@ submitted.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import os
 import threading
 import time
@@ -48,9 +49,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import ValidationError
+from .scene import Camera
+from .settings import frame_settings
 
 #: What a failed job's slot holds with on_error="yield", and what BatchError lists.
 __all__ = ["Job", "JobError", "BatchError", "render_many", "run_job", "worker_renderer", "resolve"]
+
+
+#: The Renderer.render arguments a Job's settings may hold (not gbuffer: a
+#: job is rendered from its scene).
+JOB_SETTINGS = frozenset(inspect.signature(frame_settings).parameters) | {"samples"}
 
 
 @dataclass(frozen=True)
@@ -74,6 +82,34 @@ class Job:
     camera: object = None
     edits: tuple = ()
     output: object = None
+
+    def __post_init__(self):
+        # checked where the job is made: in a worker the mistake would show only after its frame
+        # (an output name the format cannot be told from), or as Python's own unpacking errors
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ValidationError(f"job.{name}: expected None or a whole number of pixels >= 1, got {value!r}")
+        if not isinstance(self.settings, dict):
+            raise ValidationError(f"job.settings: expected a dict of Renderer.render arguments, "
+                                  f"got {type(self.settings).__name__}")
+        unknown = sorted(set(self.settings) - JOB_SETTINGS, key=str)
+        if unknown:
+            raise ValidationError(f"job.settings: {', '.join(map(repr, unknown))}: expected Renderer.render "
+                                  f"arguments ({', '.join(sorted(JOB_SETTINGS))})")
+        if self.camera is not None and not isinstance(self.camera, Camera):
+            raise ValidationError(f"job.camera: expected a clshade.Camera, got {type(self.camera).__name__}")
+        edits = self.edits
+        if isinstance(edits, (str, bytes)) or not isinstance(edits, Iterable) or not all(
+                isinstance(e, (tuple, list)) and len(e) == 2 and isinstance(e[0], str) for e in edits):
+            raise ValidationError(f"job.edits: expected (parameter, value) pairs such as "
+                                  f"(('lights[0].position', (1, 2, 3)),), got {edits!r}")
+        object.__setattr__(self, "edits", tuple(tuple(e) for e in edits))
+        if self.output is not None:
+            if not isinstance(self.output, (str, os.PathLike)):
+                raise ValidationError(f"job.output: expected an image file path, got {type(self.output).__name__}")
+            from .imageio_formats import format_of
+            format_of(self.output, name="job.output")
 
 
 class JobError(Exception):
@@ -170,7 +206,7 @@ def resolve(job: Job) -> tuple:
     """(scene, width, height, render keyword arguments) of a job, with its
     camera and edits applied; ValidationError names what is wrong."""
     from . import scenefile
-    from .scene import Camera, Scene
+    from .scene import Scene
     if not isinstance(job, Job):
         raise ValidationError(f"job: expected a clshade.batch.Job, got {type(job).__name__}")
     source = job.scene
@@ -191,13 +227,8 @@ def resolve(job: Job) -> tuple:
         scene, kwargs, width, height = source, {}, job.width, job.height
         if width is None or height is None:
             raise ValidationError("job.width, job.height: a job with a bare Scene needs both (pixels)")
-    if not isinstance(job.settings, dict):
-        raise ValidationError(f"job.settings: expected a dict of Renderer.render arguments, "
-                              f"got {type(job.settings).__name__}")
-    kwargs.update(job.settings)
+    kwargs.update(job.settings)         # the job's fields were checked when it was made (Job.__post_init__)
     if job.camera is not None:
-        if not isinstance(job.camera, Camera):
-            raise ValidationError(f"job.camera: expected a clshade.Camera, got {type(job.camera).__name__}")
         scene = dataclasses.replace(scene, camera=job.camera)
     if job.edits:
         from .animate import apply_edit

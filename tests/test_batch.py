@@ -157,7 +157,29 @@ def test_bad_jobs_named():
     with pytest.raises(ValidationError, match="job.scene: expected"):
         batch.resolve(batch.Job(42))
     with pytest.raises(ValidationError, match="job.camera"):
-        batch.resolve(batch.Job(str(DEMO), camera="front"))
+        batch.Job(str(DEMO), camera="front")
+
+
+@pytest.mark.parametrize("fields, match", [
+    ({"edits": ("x",)}, r"job.edits: expected \(parameter, value\) pairs"),
+    ({"edits": "lights[0].position"}, r"job.edits: expected \(parameter, value\) pairs"),
+    ({"output": 5}, "job.output: expected an image file path, got int"),
+    ({"output": "frame.gif"}, "job.output: unknown image format '.gif'"),     # told now, not after its frame
+    ({"settings": {"foo": 1}}, "job.settings: 'foo': expected Renderer.render arguments"),
+    ({"settings": {"gbuffer": None}}, "job.settings: 'gbuffer'"),
+    ({"settings": [("shading", "flat")]}, "job.settings: expected a dict"),
+    ({"width": 0}, "job.width: expected None or a whole number of pixels"),
+    ({"height": True}, "job.height: expected None or a whole number of pixels"),
+])
+def test_a_job_is_checked_when_it_is_made(fields, match):
+    with pytest.raises(ValidationError, match=match):
+        batch.Job(str(DEMO), **fields)
+
+
+def test_a_job_edits_list_becomes_pairs_it_can_apply():
+    job = batch.Job(str(DEMO), 32, 24, edits=[["lights[0].position", (1, 2, 3)]])
+    assert job.edits == (("lights[0].position", (1, 2, 3)),)
+    assert batch.resolve(job)[0].lights[0].position[:3] == (1.0, 2.0, 3.0)
 
 
 def test_no_jobs_no_pool():
