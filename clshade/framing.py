@@ -45,14 +45,12 @@ def fit(scene_or_objects, *, direction=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), fov
     scene_or_objects, which it shows whole with margin (>= 1: the sphere's
     radius times margin fits the view) on an image of width/height aspect."""
     from .scene import Camera
-    d = v.vector("direction", direction, 3)
-    if not np.linalg.norm(d) > 0:
-        raise ValidationError("direction: expected a non-zero view direction")
-    d = d / np.linalg.norm(d)
+    d = v.unit_vector("direction", direction, "view direction")
     fov = v.scalar("fov_y", fov_y, minimum=0.0, exclusive_minimum=True)
     if not fov < 180:
         raise ValidationError(f"fov_y: expected degrees in (0, 180), got {fov:g}")
-    margin = v.scalar("margin", margin, minimum=1.0)
+    # at most a million radii: beyond, the camera would stand where float coordinates fail
+    margin = v.scalar("margin", margin, minimum=1.0, maximum=1e6)
     aspect = v.scalar("aspect", aspect, minimum=0.0, exclusive_minimum=True)
     v.choice("projection", projection, ("perspective", "orthographic"))
     centre, radius = bounding_sphere(scene_or_objects)

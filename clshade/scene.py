@@ -335,15 +335,15 @@ class Camera:
     far: float = 100.0
 
     def __post_init__(self):
-        eye = v.vector("eye", self.eye, 3)
-        at = v.vector("at", self.at, 3)
+        eye = v.bounded_coordinates("eye", v.vector("eye", self.eye, 3))
+        at = v.bounded_coordinates("at", v.vector("at", self.at, 3))
         up = v.vector("up", self.up, 3)
         f = at - eye
-        if not np.linalg.norm(f) > 0:
+        if not np.max(np.abs(f)) > 0:
             raise ValidationError("eye, at: the camera needs eye != at (no view direction)")
-        if not np.linalg.norm(up) > 0:
-            raise ValidationError("up: expected a non-zero up vector")
-        sin_angle = np.linalg.norm(np.cross(f / np.linalg.norm(f), up / np.linalg.norm(up)))
+        # unit vectors scaled first: the up vector may be of any magnitude
+        sin_angle = np.linalg.norm(np.cross(v.unit_vector("eye, at", f, "view direction"),
+                                            v.unit_vector("up", up, "up vector")))
         if sin_angle < 1e-6:
             raise ValidationError("up: must not be parallel to the view direction (at - eye)")
         v.choice("projection", self.projection, ("perspective", "orthographic"))

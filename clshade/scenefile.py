@@ -440,8 +440,8 @@ def _rotations(where: str, value) -> np.ndarray:
     m = np.eye(4)
     for key, r in items:
         angle, *axis = _numbers(key, r, (4,))
-        if not np.linalg.norm(axis) > 0:
-            _fail(key, "expected [angle, x, y, z] with a non-zero axis, got a zero axis")
+        if not (np.all(np.isfinite(axis)) and np.max(np.abs(axis)) > 0):
+            _fail(key, f"expected [angle, x, y, z] with a finite non-zero axis, got {axis}")
         m = transforms.rotation(angle, axis) @ m          # later rotations apply after earlier ones
     return m
 
@@ -526,8 +526,8 @@ def _light(where: str, t) -> PointLight | SpotLight:
     kwargs.update(_shadow_settings(where, t))
     if kind == "directional":
         d = _numbers(f"{where}.direction", _required(where, t, "direction", "an array of 3 numbers"), (3,))
-        if not np.linalg.norm(d) > 0:
-            _fail(f"{where}.direction", "expected a non-zero direction, got a zero vector")
+        if not (np.all(np.isfinite(d)) and np.max(np.abs(d)) > 0):
+            _fail(f"{where}.direction", f"expected a finite non-zero direction, got {d}")
         return _wrap(where, PointLight, (-d[0], -d[1], -d[2], 0.0), **kwargs)
     kwargs["position"] = _numbers(f"{where}.position",
                                   _required(where, t, "position", "an array of 3 (or homogeneous 4) numbers"), (3, 4))

@@ -16,6 +16,11 @@ def look_at(eye: np.ndarray, at: np.ndarray, up: np.ndarray) -> np.ndarray:
     """View matrix (4, 4) float64 taking world points to eye space (eye at the origin)."""
     f = at - eye
     f = f / np.linalg.norm(f)
+    largest = np.max(np.abs(up))
+    if not 2.0 ** -400 <= largest <= 2.0 ** 400:
+        # scaled by a power of two, which is exact: the same s for every up, and no overflow of its
+        # cross product (up of 1e308) or underflow of its length (up of 1e-300)
+        up = np.ldexp(up, -int(np.frexp(largest)[1]))
     s = np.cross(f, up)
     s = s / np.linalg.norm(s)
     u = np.cross(s, f)
@@ -138,6 +143,9 @@ def scaling(factors) -> np.ndarray:
 def rotation(angle_deg: float, axis) -> np.ndarray:
     """(4, 4) float64 rotation by angle_deg about axis (3,) (right-handed, Rodrigues)."""
     a = np.asarray(axis, dtype=np.float64)
+    # scaled by a power of two first (exact: the same bits wherever the plain length works), as an
+    # axis of 1e300 or 1e-300 has a length of inf or 0
+    a = np.ldexp(a, -int(np.frexp(np.max(np.abs(a)))[1]))
     a = a / np.linalg.norm(a)
     t = np.radians(angle_deg)
     k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])

@@ -119,6 +119,20 @@ def flag(name: str, value) -> bool:
     return bool(value)
 
 
+def unit_vector(name: str, value, what: str = "direction") -> np.ndarray:
+    """(3,) float64 unit vector along value, a finite non-zero 3-vector of any
+    magnitude: scaled by a power of two near its largest component before
+    its length is taken, so that neither 1e300 nor 1e-300 overflows or
+    underflows to a vector that looks zero or parallel to something (the
+    scaling is exact: the same bits as value / |value| wherever that works)."""
+    arr = vector(name, value, 3)
+    largest = np.max(np.abs(arr))
+    if not largest > 0:
+        raise ValidationError(f"{name}: expected a non-zero {what}, got a zero vector")
+    arr = np.ldexp(arr, -int(np.frexp(largest)[1]))
+    return arr / np.linalg.norm(arr)
+
+
 def choice(name: str, value, options: tuple) -> str:
     """One of a fixed set of names."""
     if not isinstance(value, str) or value not in options:

@@ -270,3 +270,55 @@ def test_a_folder_that_cannot_hold_the_file_is_named_not_the_temporary(tmp_path)
         atomicio.write_bytes("/proc/clshade.png", b"x", name="path")
     assert "path: cannot create a file beside '/proc/clshade.png'" in str(info.value)
     assert ".tmp" not in str(info.value)
+
+
+def test_vectors_of_any_magnitude_are_judged_by_their_direction():
+    """An up vector, a view direction or an axis of 1e300 or 1e-300 had a length
+    of inf or 0 in float64: errors named the wrong argument ("up: parallel")
+    or a rotation came out as the identity."""
+    from clshade import transforms
+    base = clshade.Camera.look_at((0, 0, 3), (0, 0, 0), (0, 1, 0))
+    for up in ((0, 1e-300, 0), (0, 1e308, 0), (1e-300, 1e-300, 0), (1e308, 1e308, 0)):
+        cam = clshade.Camera.look_at((0, 0, 3), (0, 0, 0), up)
+        unit = np.asarray(up) / np.max(np.abs(up))
+        want = clshade.Camera.look_at((0, 0, 3), (0, 0, 0), tuple(unit)).view
+        np.testing.assert_allclose(cam.view, want, rtol=0, atol=1e-15)
+    assert np.array_equal(clshade.Camera.look_at((0, 0, 3), (0, 0, 0), (0, 2.0 ** 500, 0)).view, base.view)
+    raises("eye", clshade.Camera.look_at, (0, 0, 1e300), (0, 0, 0), (0, 1, 0))
+    raises("up", clshade.Camera.look_at, (0, 0, 3), (0, 0, 0), (0, 0, 1e-300))      # parallel, of any size
+    objs = [clshade.Object(shapes.sphere(1.0, 8, 4))]
+    assert np.array_equal(clshade.Camera.fit(objs, direction=(0, 0, -1e300)).view,
+                          clshade.Camera.fit(objs, direction=(0, 0, -1)).view)
+    raises("margin", clshade.Camera.fit, objs, margin=1e300)
+    for axis in ((0, 0, 1e300), (0, 0, 1e-300)):
+        np.testing.assert_array_equal(transforms.rotation(30, axis), transforms.rotation(30, (0, 0, 1)))
+    np.testing.assert_array_equal(transforms.rotation(30, (1, 2, 3)),        # the plain length's bits
+                                  _rodrigues(30, np.array([1.0, 2.0, 3.0]) / np.linalg.norm([1.0, 2.0, 3.0])))
+
+
+def _rodrigues(angle, a):
+    t = np.radians(angle)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    m = np.eye(4)
+    m[:3, :3] = np.eye(3) + np.sin(t) * k + (1 - np.cos(t)) * (k @ k)
+    return m
+
+
+def test_scene_file_directions_that_are_not_finite_are_named():
+    from clshade import scenefile
+    text = """
+[camera]
+eye = [0, 0, 3]
+at = [0, 0, 0]
+up = [0, 1, 0]
+[[objects]]
+mesh = "sphere"
+rotate = [30, 0, nan, 1]
+[[lights]]
+type = "directional"
+direction = [nan, 0, 0]
+"""
+    with pytest.raises(clshade.ValidationError, match=r"rotate: expected \[angle, x, y, z\] with a finite non-zero"):
+        scenefile.loads(text)
+    with pytest.raises(clshade.ValidationError, match="direction: expected a finite non-zero direction"):
+        scenefile.loads(text.replace("rotate = [30, 0, nan, 1]", "rotate = [30, 0, 0, 1]"))
