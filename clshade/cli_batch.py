@@ -108,7 +108,8 @@ def _run(args, jobs, output, fps):
     except BatchError as exc:
         for failure in exc.failures:
             print(f"clshade: error: {failure}", file=sys.stderr)
-        print(f"clshade: error: {len(exc.failures)} of {exc.total} frames failed; the others were written", file=sys.stderr)
+        others = "none was written" if len(exc.failures) == exc.total else "the others were written"
+        print(f"clshade: error: {len(exc.failures)} of {exc.total} frames failed; {others}", file=sys.stderr)
         return 1
     finally:
         if client is not None:

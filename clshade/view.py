@@ -18,6 +18,7 @@ import dataclasses
 
 import numpy as np
 
+from . import validate as v
 from .errors import ValidationError
 from .scene import Camera, Material, Mesh, Object, PointLight, Scene, SpotLight
 
@@ -87,8 +88,8 @@ def error_map(a, b) -> np.ndarray:
     a, b: clshade.Frame or (H, W, 3|4) float arrays of the same size (e.g.
     the Gouraud and the Phong frame of one scene)."""
     from .frame import Frame
-    ca = a.color if isinstance(a, Frame) else np.asarray(a, dtype=np.float64)
-    cb = b.color if isinstance(b, Frame) else np.asarray(b, dtype=np.float64)
+    ca = a.color if isinstance(a, Frame) else v.finite_array("a", a, (None, None, None))
+    cb = b.color if isinstance(b, Frame) else v.finite_array("b", b, (None, None, None))
     if ca.ndim != 3 or ca.shape[2] < 3 or ca.shape[:2] != cb.shape[:2] or cb.ndim != 3 or cb.shape[2] < 3:
         raise ValidationError(f"a, b: expected two (H, W, 3|4) images of one size, got {ca.shape} and {cb.shape}")
     return np.abs(ca[..., :3].astype(np.float64) - cb[..., :3]).max(axis=-1).astype(np.float32)

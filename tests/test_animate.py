@@ -232,3 +232,13 @@ def test_cli_bad_input_exit_2(tmp_path, capsys):
     assert main(["animate", str(DEMO), "-o", str(tmp_path / "t.mp4"), "--workers", "2",
                  "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "give --workers" in capsys.readouterr().err
+
+
+def test_animate_says_none_was_written_when_every_frame_failed(tmp_path, capsys):
+    from clshade import cli
+    (tmp_path / "file").write_text("")
+    out = tmp_path / "file" / "frames"                  # below a file: no frame can be written
+    assert cli.main(["animate", str(DEMO), "--frames", "2", "--size", "32x24", "--workers", "1", "--no-progress",
+                     "-o", str(out)]) != 0
+    err = capsys.readouterr().err
+    assert "2 of 2 frames failed; none was written" in err, err

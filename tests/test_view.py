@@ -138,3 +138,15 @@ def test_viewer_re_renders_at_a_new_window_size(renderer, scene):
         assert viewer.last_frame.color.shape[:2] == (H, 2 * W)
     finally:
         viewer.close()
+
+
+def test_error_map_refuses_what_is_not_a_finite_image():
+    import clshade
+    from clshade import view
+    good = np.zeros((4, 5, 4))
+    for bad in ("x", np.full((4, 5, 4), np.nan), [[1, 2], [3]]):
+        with pytest.raises(clshade.ValidationError, match="^a: "):
+            view.error_map(bad, good)
+        with pytest.raises(clshade.ValidationError, match="^b: "):
+            view.error_map(good, bad)
+    assert view.error_map(good, good + 0.5).tolist() == np.full((4, 5), 0.5, np.float32).tolist()
