@@ -29,8 +29,11 @@ def check_target(path, name: str = "path") -> Path:
     it); FileNotFoundError for a folder that does not exist."""
     if not isinstance(path, (str, os.PathLike)):
         raise ValidationError(f"{name}: expected a file path, got {type(path).__name__}")
-    if os.fspath(path) in ("", "-"):
-        raise ValidationError(f"{name}: expected a file name, got {os.fspath(path)!r}")
+    text = os.fspath(path)
+    if text in ("", "-"):
+        raise ValidationError(f"{name}: expected a file name, got {text!r}")
+    if text.endswith(("/", os.sep)):         # a folder's name: Path would drop the slash and write a file
+        raise ValidationError(f"{name}: expected a file name, got the folder name {text!r}")
     p = Path(path)
     if p.is_symlink():
         raise ValidationError(f"{name}: {str(p)!r} is a symbolic link; clshade does not write through links "

@@ -231,6 +231,8 @@ def _compare(args) -> int:
     out = Path(args.output)
     if args.output in ("", "-") or (out.exists() and not out.is_dir()):
         raise ValidationError(f"-o: expected a folder to write to, got {args.output!r}")
+    if out.is_symlink() and not out.exists():
+        raise ValidationError(f"-o: {args.output!r} is a symbolic link to nothing; expected a folder to write to")
     if out.is_dir():
         for name in _COMPARE_FILES:     # a link or folder in the way: refused before anything is written
             check_target(out / name, f"-o: {name}")

@@ -823,3 +823,19 @@ def test_view_screenshot_is_written_whole_and_not_through_links(scene_file, tmp_
     code, err = _cli(["view", scene_file, "--screenshot", tmp_path / "shot.txt"], capsys)
     assert code == 2 and ".png" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml", "shot.png", "victim.txt"]
+
+
+def test_a_name_ending_in_a_slash_is_refused_not_taken_as_a_file(tmp_path):
+    from clshade import atomicio
+    with pytest.raises(ValidationError, match="expected a file name, got the folder name"):
+        atomicio.write_bytes(str(tmp_path / "x.png") + "/", b"x")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_compare_into_a_dangling_link_gives_one_line(scene_file, tmp_path, capsys):
+    from clshade import cli
+    (tmp_path / "out").symlink_to(tmp_path / "nowhere")
+    assert cli.main(["compare", str(scene_file), "-o", str(tmp_path / "out"), "--no-montage"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "symbolic link to nothing" in err, err
+    assert not (tmp_path / "nowhere").exists()
