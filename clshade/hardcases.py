@@ -124,8 +124,9 @@ def _far_by_hand(grid, light):
 CASES: tuple = (
     PointCase("zero-length normal", ON_AXIS, [[0, 0, 0]], (_light((0, 0, 0)),),
               expect=[grey(AMBIENT_ONLY)], note="no direction: ambient only"),
-    PointCase("denormal normal", ON_AXIS, [[1e-40, 0, 0]], (_light((0, 0, 0)),),
-              expect=[grey(AMBIENT_ONLY)], note="below 1e-30 counts as zero in every build"),
+    PointCase("denormal normal", ON_AXIS, [[0, 0, 1e-40]], (_light((0, 0, 0)),),
+              expect=[grey(HEAD_ON)], note="not zero: its direction (made unit length on the host, "
+                                           "scaled by its largest component first)"),
     PointCase("tiny normal 1e-20", ON_AXIS, [[0, 0, 1e-20]], (_light((0, 0, 0)),),
               expect=[grey(HEAD_ON)], note="short but representable: a full direction"),
     PointCase("normal away from the eye", ON_AXIS, [[0, 0, -1]], (_light((0, 0, 0)),),

@@ -17,10 +17,11 @@ from .scene import SpotLight
 from .settings import PRECISIONS, SHADINGS, SPECULAR_MODELS, VIEWERS
 
 
-def _unit(vec: np.ndarray):
-    """Unit vectors of (N, 3) rows and their lengths; rows with no direction give 0, 0."""
+def _unit(vec: np.ndarray, floor: float = GEOM_EPS):
+    """Unit vectors of (N, 3) rows and their lengths; rows with no direction
+    (largest component at most floor) give 0, 0."""
     m = np.max(np.abs(vec), axis=1)
-    ok = m > GEOM_EPS
+    ok = m > floor
     scaled = vec / np.where(ok, m, 1.0)[:, None]
     length = np.sqrt(np.sum(scaled * scaled, axis=1))
     unit = np.where(ok[:, None], scaled / np.where(ok, length, 1.0)[:, None], 0.0)
@@ -91,6 +92,22 @@ def ray_visibility(points, light, triangles) -> np.ndarray:
 def shade_points(positions, normals, material, lights, *, specular="blinn", toon=None,
                  precision="float", viewer="local", visibility=None) -> np.ndarray:
     """Reference lighting at eye-space points; same signature as Renderer.shade_points.
+
+    positions, normals: (N, 3); lights in eye space.  A normal of any
+    non-zero length lights as its direction (Renderer.shade_points makes
+    the normals it is given unit length on the host); a zero normal has
+    none: ambient only.  The rest as _shade_surface."""
+    p = v.finite_array("positions", positions, (None, 3))
+    n = v.finite_array("normals", normals, (p.shape[0], 3))
+    return _shade_surface(p, _unit(n, 0.0)[0], material, lights, specular=specular, toon=toon,
+                          precision=precision, viewer=viewer, visibility=visibility)
+
+
+def _shade_surface(positions, normals, material, lights, *, specular="blinn", toon=None,
+                   precision="float", viewer="local", visibility=None) -> np.ndarray:
+    """Reference lighting at eye-space points with normals as the kernels see
+    them on a surface (a frame's interpolated normals): a normal whose
+    largest component is at most GEOM_EPS has no direction.
 
     positions, normals: (N, 3); lights in eye space.  viewer: "local" (E =
     normalize(-p), perspective cameras) or "infinite" (E = (0, 0, 1),
@@ -201,17 +218,17 @@ def render(scene, width: int, height: int, shading: str = "phong", specular: str
         if shading in ("phong", "toon"):
             pts = gb.position[covered][sel]
             nrm = gb.normal[covered][sel]
-            lit = shade_points(pts, nrm, material, lights, specular=specular,
-                               toon=toon if shading == "toon" else None, viewer=viewer, visibility=shadows(pts))
+            lit = _shade_surface(pts, nrm, material, lights, specular=specular,
+                                 toon=toon if shading == "toon" else None, viewer=viewer, visibility=shadows(pts))
         elif shading == "gouraud":
             corners = geom.faces[face[sel]]
-            vcol = shade_points(geom.vertices, geom.vertex_normals, material, lights, specular=specular,
-                               viewer=viewer, visibility=shadows(geom.vertices))
+            vcol = _shade_surface(geom.vertices, geom.vertex_normals, material, lights, specular=specular,
+                                  viewer=viewer, visibility=shadows(geom.vertices))
             bary = gb.barycentric[covered][sel]
             lit = np.einsum("ni,nij->nj", bary, vcol[corners])
         else:
-            fcol = shade_points(geom.face_centroids, geom.face_normals, material, lights, specular=specular,
-                               viewer=viewer, visibility=shadows(geom.face_centroids))
+            fcol = _shade_surface(geom.face_centroids, geom.face_normals, material, lights, specular=specular,
+                                  viewer=viewer, visibility=shadows(geom.face_centroids))
             lit = fcol[face[sel]]
         block = color[covered]
         block[sel] = lit

@@ -231,11 +231,12 @@ typedef int intv;
 #define TO_REALV CLSHADE_CAT(convert_float, VW)
 #define TO_INTV CLSHADE_CAT(convert_int, VW)
 #endif
-/* log2(x) for x > 0 (float): exponent from the bits, and for the mantissa m
+/* log2(x) - shift for a normal float x > 0 (float): exponent from the bits,
+ * less the whole number shift (exactly, in integers), and for the mantissa m
  * in [sqrt(1/2), sqrt(2)) the series log(m) = 2 atanh(s), s = (m-1)/(m+1),
  * |s| <= 0.172, to s^11 (relative error below 1e-8).  PoCL's pow() is a
- * scalar library call that costs ~40x this. */
-CLSHADE_INLINE realv clshade_log2f(realv x)
+ * scalar library call that costs ~40x this.  x = 0 gives a finite number. */
+CLSHADE_INLINE realv clshade_log2f(realv x, const int shift)
 {
     /* x = 2^e m with m in [sqrt(1/2), sqrt(2)), in integer arithmetic only:
      * adding 0x3f800000 - 0x3f3504f4 carries into the exponent exactly when
@@ -244,7 +245,7 @@ CLSHADE_INLINE realv clshade_log2f(realv x)
      * into an integer: Oclgrind 21.10 evaluates -(int8)(a > b), and the
      * zero-extension clang makes of it, as 255 instead of 1 (docs/devices.md). */
     const intv bits = AS_INTV(x) + (0x3f800000 - 0x3f3504f4);
-    const intv e = (bits >> 23) - 127;
+    const intv e = (bits >> 23) - (127 + shift);
     const realv m = AS_REALV((bits & 0x007fffff) + 0x3f3504f4);
     const realv s = (m - 1.0f) / (m + 1.0f);
     const realv s2 = s * s;
@@ -283,9 +284,15 @@ CLSHADE_INLINE realv clshade_pow01(realv x, realv y)
     x = SEL(x >= 1.0f - 2e-7f, 1, x);
 #endif
 #ifdef CLSHADE_POWR
-    const realv p = powr(R_MAX(x, RV(1e-30f)), y);
+    const realv p = powr(SEL(x > 0, x, 1), y);     /* powr(0, 0) is NaN; 0 is answered below */
 #else
-    const realv p = clshade_exp2f(y * clshade_log2f(R_MAX(x, RV(1e-30f))));
+    /* clshade_log2f reads a normal float's exponent: every base x in [0, 1] is
+     * scaled by 2^64 (exact; denormals, down to 1.4e-45, become normal) and
+     * 64 comes off its exponent in integers, so a normal base gets the same
+     * bits as unscaled.  (A floor at 1e-30, as before, gave (1e-30)^y for
+     * every smaller base: 0.50 for (1e-35)^0.01 = 0.45.)  x = 0 is answered
+     * below. */
+    const realv p = clshade_exp2f(y * clshade_log2f(x * 0x1.0p64f, 64));
 #endif
 #endif
     return SEL(y == 0, 1, SEL(x > 0, p, 0));

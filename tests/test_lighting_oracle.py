@@ -58,3 +58,40 @@ def test_output_alpha_is_material_diffuse_alpha(renderer, rng):
 def test_no_lights_gives_black_with_alpha(renderer):
     got = renderer.shade_points([[0, 0, -1]], [[0, 0, 1]], clshade.Material(), [])
     np.testing.assert_array_equal(got, [[0, 0, 0, 1]])
+
+
+PRECISION_TOLS = [("float", FLOAT_TOL), ("fast", FAST_TOL), ("double", DOUBLE_TOL)]
+
+
+@pytest.mark.parametrize("precision, tol", PRECISION_TOLS)
+def test_normals_of_any_non_zero_length_light_as_their_direction(renderer, precision, tol):
+    """The host makes shade_points' normals unit length whatever their size
+    (1e-31 and 1e-40 too); the reference did so only above GEOM_EPS and read
+    them as no normal (ambient only), 1.0 away from the kernels."""
+    m = clshade.Material(ambient=(0.1, 0.1, 0.1), diffuse=(1, 1, 1, 1), specular=(0, 0, 0), shininess=10)
+    lights = [clshade.PointLight((0, 0, 0))]
+    p = np.array([[0.0, 0.0, -5.0]] * 4)
+    n = np.array([[0, 0, 1e-31], [0, 0, 1e-40], [0, 0, 1.0], [0, 0, 0]])
+    want = reference.shade_points(p, n, m, lights)
+    assert np.allclose(want[:3, :3], want[2, :3]) and want[0, 0] > 1.0 and want[3, 0] < 0.1
+    for specialize in (True, False):
+        got = renderer.shade_points(p, n, m, lights, precision=precision, specialize=specialize)
+        np.testing.assert_allclose(got, want, atol=tol, rtol=0)
+
+
+@pytest.mark.parametrize("precision, tol", PRECISION_TOLS)
+def test_powers_of_bases_below_1e_30_and_of_denormals(renderer, precision, tol):
+    """x^y for 0 < x < 1e-30: the float kernels floored x at 1e-30 before the
+    power, (1e-35)^0.01 coming out 0.50 against 0.45; bases below float32's
+    normal range (denormals) need the scaled logarithm.  (Not below about 1e-42:
+    float32 holds such a cosine to a few bits only, an input error the power
+    passes on, not the kernel's.)"""
+    m = clshade.Material(ambient=(0, 0, 0), diffuse=(1, 1, 1, 1), specular=(0, 0, 0), shininess=1)
+    p = np.array([[0.0, 0.0, -5.0]])
+    n = np.array([[1.0, 0.0, 0.0]])
+    for cos_phi in (1e-35, 1e-40, 3e-30, 0.5):
+        for exponent in (0.01, 0.5):
+            spot = clshade.SpotLight((1, 0, -5), (-cos_phi, 1, 0), 90, exponent, ambient=(0, 0, 0))
+            want = reference.shade_points(p, n, m, [spot])
+            got = renderer.shade_points(p, n, m, [spot], precision=precision)
+            np.testing.assert_allclose(got, want, atol=tol, rtol=0, err_msg=f"cos_phi {cos_phi}, exponent {exponent}")

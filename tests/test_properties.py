@@ -68,9 +68,10 @@ def well_conditioned(p, n, lights, margin):
     """Points away from the model's discontinuities (L.N = 0 gates specular,
     the cone's edge, L = -E), where float and float64 must agree."""
     ok = np.ones(p.shape[0], bool)
-    nn = np.linalg.norm(n, axis=1)
-    ok &= (nn == 0) | (nn > 1e-25)
-    N = n / np.where(nn > 0, nn, 1)[:, None]
+    scale = np.max(np.abs(n), axis=1)            # normals of any length count: the host scales them
+    scaled = n / np.where(scale > 0, scale, 1)[:, None]
+    nn = np.linalg.norm(scaled, axis=1)
+    N = scaled / np.where(nn > 0, nn, 1)[:, None]
     E = -p / np.maximum(np.linalg.norm(p, axis=1), 1e-300)[:, None]
     ok &= np.linalg.norm(p, axis=1) > 1e-3
     for light in lights:
