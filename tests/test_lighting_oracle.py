@@ -95,3 +95,31 @@ def test_powers_of_bases_below_1e_30_and_of_denormals(renderer, precision, tol):
             want = reference.shade_points(p, n, m, [spot])
             got = renderer.shade_points(p, n, m, [spot], precision=precision)
             np.testing.assert_allclose(got, want, atol=tol, rtol=0, err_msg=f"cos_phi {cos_phi}, exponent {exponent}")
+
+
+#: The float builds' error near a highlight, relative to max(1, |colour|), per unit of shininess:
+#: N.H (or R.E) rounded to float32 carries a relative error of a few 1e-8 (R.E, made of more
+#: roundings, several 1e-7), which x^shininess multiplies by shininess (its condition number).
+#: Measured on this scene: Blinn 0.9e-7 (fast 2e-7), Phong 3.6e-7 (fast 7.7e-7) per unit of
+#: shininess.  docs/design.md, section 3.
+HIGHLIGHT_TOL_PER_SHININESS = 1e-6
+
+
+@pytest.mark.parametrize("specular", ["blinn", "phong"])
+@pytest.mark.parametrize("precision, tol", [("float", FLOAT_TOL), ("fast", FAST_TOL)])
+def test_float_error_near_a_highlight_stays_within_its_conditioning(renderer, specular, precision, tol):
+    """Around a highlight of shininess s the float result is within
+    max(tol, s * 1e-6) of the float64 reference (the bound the contract
+    states), and the double build within 1e-9 whatever s."""
+    theta = np.linspace(-0.08, 0.08, 161)
+    n = np.stack([np.sin(theta), np.zeros_like(theta), np.cos(theta)], axis=1)
+    p = np.tile([[0.0, 0.0, -5.0]], (theta.size, 1))
+    lights = [clshade.PointLight((0, 0, 0), ambient=(0, 0, 0))]
+    for shininess in (32.0, 128.0, 1e3, 1e4):
+        m = clshade.Material(ambient=(0, 0, 0), diffuse=(0, 0, 0, 1), specular=(1, 1, 1), shininess=shininess)
+        want = reference.shade_points(p, n, m, lights, specular=specular)
+        got = renderer.shade_points(p, n, m, lights, specular=specular, precision=precision).astype(np.float64)
+        bound = max(tol, shininess * HIGHLIGHT_TOL_PER_SHININESS)
+        assert np.max(np.abs(got - want) / np.maximum(1.0, np.abs(want))) <= bound, shininess
+        dbl = renderer.shade_points(p, n, m, lights, specular=specular, precision="double")
+        assert np.max(np.abs(dbl - want)) <= DOUBLE_TOL
