@@ -12,16 +12,23 @@ from . import rows_compiled
 _CHUNK = 8192         # rows per batch of apply_rows
 
 
+def scaled_for_length(vec: np.ndarray) -> np.ndarray:
+    """vec (float64) times a power of two that brings its largest component
+    near 1 where that component lies outside [2^-400, 2^400], else vec as it
+    is.  The scaling is exact, so a direction taken from the result (a
+    length, a cross product) has the same bits as from vec wherever vec's own
+    squares neither overflow (1e308) nor underflow (1e-300)."""
+    largest = np.max(np.abs(vec))
+    if 2.0 ** -400 <= largest <= 2.0 ** 400 or not 0 < largest < np.inf:
+        return vec
+    return np.ldexp(vec, -int(np.frexp(largest)[1]))
+
+
 def look_at(eye: np.ndarray, at: np.ndarray, up: np.ndarray) -> np.ndarray:
     """View matrix (4, 4) float64 taking world points to eye space (eye at the origin)."""
     f = at - eye
     f = f / np.linalg.norm(f)
-    largest = np.max(np.abs(up))
-    if not 2.0 ** -400 <= largest <= 2.0 ** 400:
-        # scaled by a power of two, which is exact: the same s for every up, and no overflow of its
-        # cross product (up of 1e308) or underflow of its length (up of 1e-300)
-        up = np.ldexp(up, -int(np.frexp(largest)[1]))
-    s = np.cross(f, up)
+    s = np.cross(f, scaled_for_length(up))       # an up of 1e308 or 1e-300 too
     s = s / np.linalg.norm(s)
     u = np.cross(s, f)
     m = np.eye(4)
@@ -143,9 +150,7 @@ def scaling(factors) -> np.ndarray:
 def rotation(angle_deg: float, axis) -> np.ndarray:
     """(4, 4) float64 rotation by angle_deg about axis (3,) (right-handed, Rodrigues)."""
     a = np.asarray(axis, dtype=np.float64)
-    # scaled by a power of two first (exact: the same bits wherever the plain length works), as an
-    # axis of 1e300 or 1e-300 has a length of inf or 0
-    a = np.ldexp(a, -int(np.frexp(np.max(np.abs(a)))[1]))
+    a = scaled_for_length(a)          # an axis of 1e300 or 1e-300 has a length of inf or 0
     a = a / np.linalg.norm(a)
     t = np.radians(angle_deg)
     k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])

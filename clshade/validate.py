@@ -10,7 +10,7 @@ import numbers
 
 import numpy as np
 
-from . import rows_compiled
+from . import rows_compiled, transforms
 from .errors import ValidationError
 
 #: Coordinates beyond this magnitude could overflow float32 when the lighting
@@ -121,15 +121,13 @@ def flag(name: str, value) -> bool:
 
 def unit_vector(name: str, value, what: str = "direction") -> np.ndarray:
     """(3,) float64 unit vector along value, a finite non-zero 3-vector of any
-    magnitude: scaled by a power of two near its largest component before
-    its length is taken, so that neither 1e300 nor 1e-300 overflows or
-    underflows to a vector that looks zero or parallel to something (the
-    scaling is exact: the same bits as value / |value| wherever that works)."""
+    magnitude: scaled first (transforms.scaled_for_length), so that neither
+    1e300 nor 1e-300 overflows or underflows to a vector that looks zero or
+    parallel to something."""
     arr = vector(name, value, 3)
-    largest = np.max(np.abs(arr))
-    if not largest > 0:
+    if not np.max(np.abs(arr)) > 0:
         raise ValidationError(f"{name}: expected a non-zero {what}, got a zero vector")
-    arr = np.ldexp(arr, -int(np.frexp(largest)[1]))
+    arr = transforms.scaled_for_length(arr)
     return arr / np.linalg.norm(arr)
 
 
