@@ -65,12 +65,36 @@ from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_N
 BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
 SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions);
                         # at most 255 (scan_bands packs columns into 8 bits)
+ROW_LANES = 8           # vector rows: the widest box a row of which _row_step tests and writes at once
 PREFETCH_FACES = 32     # how many triangles ahead scan_bands asks for face rows,
 PREFETCH_CORNERS = 16   # and for corners' window coordinates
 # bytes of scratch buffers kept between frames (_ScratchPool): enough for a 2M-triangle mesh's
 SCRATCH_KEEP = 320 << 20
 
 _jit = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+
+def _compile_target_features() -> str:
+    """The CPU features numba compiles for: NUMBA_CPU_FEATURES where set (a
+    portable build), else the host's (LLVM's "+avx2,+avx512f,..." list)."""
+    if numba.config.CPU_FEATURES:
+        return numba.config.CPU_FEATURES
+    if numba.config.CPU_NAME:               # a named CPU without a feature list: assume the least
+        return ""
+    try:
+        import llvmlite.binding as llvm
+        return llvm.get_host_cpu_features().flatten()
+    except Exception:                       # pragma: no cover - llvmlite without the query
+        return ""
+
+
+# Narrow boxes a row at a time (_row_step) where stores can be masked by lane in hardware
+# (AVX-512 with 256-bit forms): on a 518k-triangle sphere at 1080p the raster took 0.79-0.84x
+# the time of the pixel-by-pixel path (AMD Zen 4, paired calls in turns).  Without them the
+# row's lanes would be stored as load, blend and store, which measured no faster (0.97-0.99x)
+# than the pixel path, and AVX2's masked stores are slow on AMD's earlier cores: the pixel
+# path stays there.
+VECTOR_ROWS = all(f"+{flag}" in _compile_target_features().split(",") for flag in ("avx512f", "avx512vl"))
 
 
 @intrinsic
@@ -198,6 +222,97 @@ def _span_step(typingctx, best_depth, best_face, best_slot, best_q, k, z_first, 
                         builder.store(builder.select(win, value, _load_kept(builder, pointer, 8)), pointer, align=8)
         return context.get_dummy_value()
     return sig, codegen
+
+
+def _masked_store(builder, value, pointer, mask, align):
+    """Store the lanes of vector `value` at pointer where mask (a vector of i1) is set
+    (LLVM's llvm.masked.store; one instruction with AVX-512)."""
+    vector_type = value.type
+    element = {ir.DoubleType(): "f64", ir.FloatType(): "f32", ir.IntType(32): "i32"}[vector_type.element]
+    store = cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(ir.VoidType(), [vector_type, pointer.type, ir.IntType(32), mask.type]),
+        f"llvm.masked.store.v{vector_type.count}{element}.p0")
+    builder.call(store, [value, pointer, ir.IntType(32)(align), mask])
+
+
+def _make_row_step(lanes: int):
+    """An intrinsic for scan_bands' narrow path: one row of a box at most
+    `lanes` columns wide (bw), its columns as lanes: band buffer entries k + c (c < lanes; the buffers as
+    _span_step's, with ROW_LANES entries of slack past the band's pixels: every
+    lane is loaded).  Column c is covered iff E_i = n_i + sx_i c >= 0 for the
+    three edges (n_i: the edge function minus its bias at the row's column 0;
+    exact integers), raster._spans' test; the covered columns (contiguous) make
+    the row's span, whose first column f starts the depth:
+    z = (z_row + zx f) + zx (c - f), raster._fragments' operations (z_row:
+    z0 + zy row).  Then _span_step's depth test, and where the triangle wins,
+    depth, face, slot and (when want_bary) q_i = (E_i + bias_i) ws_i are stored
+    (masked stores: the other lanes are left as they are)."""
+    @intrinsic
+    def row_step(typingctx, best_depth, best_face, best_slot, best_q, k, bw, n0, sx0, bias0, ws0,
+                 n1, sx1, bias1, ws1, n2, sx2, bias2, ws2, z_row, zx, face, slot, want_bary):
+        buffers = ((best_depth, types.float32, 1), (best_face, types.int32, 1), (best_slot, types.int32, 1),
+                   (best_q, types.float64, 2))
+        if not all(isinstance(a, types.Array) and a.layout == "C" and a.dtype == d and a.ndim == n
+                   for a, d, n in buffers):
+            return None             # the vector loads and stores assume these (a typing error otherwise)
+        sig = types.void(best_depth, best_face, best_slot, best_q, types.intp, types.int64,
+                         *([types.float64] * 14), types.int32, types.int32, types.boolean)
+
+        def codegen(context, builder, signature, args):
+            (_, _, _, a_q, k_, bw_, n0_, sx0_, bias0_, ws0_, n1_, sx1_, bias1_, ws1_,
+             n2_, sx2_, bias2_, ws2_, z_row_, zx_, face_, slot_, want_bary_) = args
+            f32, f64, i32, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
+            v_f64, v_f32, v_i32, v_i64 = (ir.VectorType(t, lanes) for t in (f64, f32, i32, i64))
+
+            def vector_pointer(i, element):
+                data = context.make_array(signature.args[i])(context, builder, args[i]).data
+                return builder.bitcast(builder.gep(data, [k_]), ir.VectorType(element, lanes).as_pointer())
+
+            def splat(x, vector_type=v_f64):
+                return _broadcast(builder, x, vector_type)
+
+            def constant(x):
+                return ir.Constant(v_f64, [x] * lanes)
+            column = ir.Constant(v_f64, [float(c) for c in range(lanes)])
+            covered = builder.icmp_signed("<", ir.Constant(v_i64, list(range(lanes))), splat(bw_, v_i64))
+            edges = []
+            for n, sx in ((n0_, sx0_), (n1_, sx1_), (n2_, sx2_)):
+                e = builder.fadd(splat(n), builder.fmul(splat(sx), column))          # exact integers
+                edges.append(e)
+                covered = builder.and_(covered, builder.fcmp_ordered(">=", e, constant(0.0)))
+            # the span's first column (lanes where none is covered: then no lane is stored)
+            bits = builder.zext(builder.bitcast(covered, ir.IntType(lanes)), i64)
+            first = builder.sitofp(builder.cttz(bits, ir.Constant(ir.IntType(1), 0)), f64)
+            z_first = builder.fadd(z_row_, builder.fmul(zx_, first))
+            z = builder.fadd(splat(z_first), builder.fmul(splat(zx_), builder.fsub(column, splat(first))))
+            inside = builder.and_(builder.fcmp_ordered(">=", z, constant(-1.0)),
+                                  builder.fcmp_ordered("<=", z, constant(1.0)))
+            dz = builder.fptrunc(builder.fmul(builder.fadd(z, constant(1.0)), constant(0.5)), v_f32)
+            p_depth, p_face, p_slot = vector_pointer(0, f32), vector_pointer(1, i32), vector_pointer(2, i32)
+            old_depth = builder.load(p_depth, align=4)       # element alignment only: a box starts anywhere
+            old_face = builder.load(p_face, align=4)
+            faces = splat(face_, v_i32)
+            nearer = builder.or_(builder.fcmp_ordered("<", dz, old_depth),
+                                 builder.and_(builder.fcmp_ordered("==", dz, old_depth),
+                                              builder.icmp_signed("<", faces, old_face)))
+            win = builder.and_(builder.and_(covered, inside), nearer)
+            _masked_store(builder, dz, p_depth, win, 4)
+            _masked_store(builder, faces, p_face, win, 4)
+            _masked_store(builder, splat(slot_, v_i32), p_slot, win, 4)
+            with builder.if_then(builder.icmp_unsigned("!=", want_bary_, ir.Constant(want_bary_.type, 0))):
+                q = context.make_array(signature.args[3])(context, builder, a_q)
+                plane = cgutils.unpack_tuple(builder, q.shape, 2)[1]
+                for i, (e, bias, ws) in enumerate(zip(edges, (bias0_, bias1_, bias2_), (ws0_, ws1_, ws2_))):
+                    pointer = builder.bitcast(builder.gep(q.data, [builder.add(builder.mul(plane, i64(i)), k_)]),
+                                              v_f64.as_pointer())
+                    _masked_store(builder, builder.fmul(builder.fadd(e, splat(bias)), splat(ws)), pointer, win, 8)
+            return context.get_dummy_value()
+        return sig, codegen
+    return row_step
+
+
+_row_step4 = _make_row_step(4)             # boxes of 1 to 4 columns: most of a fine mesh's
+_row_step8 = _make_row_step(ROW_LANES)     # the rest of the narrow ones
 
 
 @numba.njit(inline="always")
@@ -454,7 +569,7 @@ def fill_band_items(lo, hi, bands, first_id, band_start, items):
 
 
 @_jit
-def scan_bands(next_band, band_shift, small_box, offsets, items, n_faces, faces, win,
+def scan_bands(next_band, band_shift, small_box, vector_rows, offsets, items, n_faces, faces, win,
                piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, width, height,
                face_id, want_material, material_id, want_depth, depth, want_bary, bary, best_depth, best_face,
                best_slot, best_q, slot_tri):
@@ -475,7 +590,10 @@ def scan_bands(next_band, band_shift, small_box, offsets, items, n_faces, faces,
     corners have the original face's barycentrics piece_bary[p] (3, 3).
     Each triangle is set up here (raster._setup's operations, in its
     order) in every band it reaches, then scanned on the band's rows
-    (triangles at most small_box pixels wide test each pixel of their box).
+    (triangles at most small_box pixels wide test each pixel of their box:
+    with vector_rows, those at most ROW_LANES wide a row at a time,
+    _row_step4 and _row_step8, which need ROW_LANES entries of slack at the
+    end of each band buffer).
     Bands no triangle reaches are filled with the empty values at once.
     Scratch, per band, with P = 2**band_shift * W entries: best_depth
     (float32), best_face, best_slot (int32) and best_q (3, P) float64: the
@@ -561,6 +679,27 @@ def scan_bands(next_band, band_shift, small_box, offsets, items, n_faces, faces,
             ws1 = w1 / area
             ws2 = w2 / area
             slot_tri[slot] = t
+            if bw <= small_box and vector_rows and bw <= ROW_LANES:
+                # a row at a time, its columns as lanes: no branch per pixel, and one store per
+                # plane and row
+                k_row = (y0 + row_a - gy0) * width + x0
+                if bw <= 4:
+                    for row in range(row_a, row_b + 1):
+                        row_f = float(row)
+                        _row_step4(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
+                                   e0 + sy0 * row_f, sx0, bias0, ws0, e1 + sy1 * row_f, sx1, bias1, ws1,
+                                   e2 + sy2 * row_f, sx2, bias2, ws2, z0 + zy * row_f, zx, np.int32(face),
+                                   np.int32(slot), want_bary)
+                        k_row += width
+                    continue
+                for row in range(row_a, row_b + 1):
+                    row_f = float(row)
+                    _row_step8(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
+                               e0 + sy0 * row_f, sx0, bias0, ws0, e1 + sy1 * row_f, sx1, bias1, ws1,
+                               e2 + sy2 * row_f, sx2, bias2, ws2, z0 + zy * row_f, zx, np.int32(face),
+                               np.int32(slot), want_bary)
+                    k_row += width
+                continue
             if bw <= small_box:
                 # Narrow boxes, in two passes.  First every pixel of the box is tested without
                 # branches (covered iff E_i >= 0 for all i: integers below 2**53, stepped along
@@ -932,8 +1071,9 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
     # tasks started after the bands are gone return at once
     next_band = np.zeros(1, np.int64)
     most = max(int(per_band.max(initial=0)), 1)
-    band_specs = [((width << shift,), np.float32), ((width << shift,), np.int32), ((width << shift,), np.int32),
-                  ((3, width << shift), np.float64), ((most,), np.int32)]
+    band_px = (width << shift) + ROW_LANES       # the slack _row_step's lanes may reach past the last pixel
+    band_specs = [((band_px,), np.float32), ((band_px,), np.int32), ((band_px,), np.int32),
+                  ((3, band_px), np.float64), ((most,), np.int32)]
     per_thread = {}
 
     def band_scratch():
@@ -944,7 +1084,7 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
             per_thread[key] = _scratch(buffers, band_specs)
         return per_thread[key]
     map_tasks(lambda _: scan_bands(
-        next_band, shift, SMALL_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
+        next_band, shift, SMALL_BOX, VECTOR_ROWS, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
         piece_z, piece_face, piece_bary, face_material, width, height, out["face_id"], out["material_id"] is not None,
         np.zeros((1, 1), np.int32) if out["material_id"] is None else out["material_id"],
         out["depth"] is not None, np.zeros((1, 1), np.float32) if out["depth"] is None else out["depth"],
