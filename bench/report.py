@@ -401,6 +401,8 @@ def tuning_section(data) -> list:
                      f(r.get("max_abs_diff_vs_default"))])
     md += [table(["candidate", "target", "kernel (median, IQR, min–max, n)", "vs default", "max abs diff vs default"],
                  rows), ""]
+    for r in tn.get("not_buildable", []):
+        md += [f"Not tried: {r['name']} ({r['reason']}).", ""]
     md += [("The library default was the fastest candidate." if tn.get("default_is_choice") else
             f"Fastest: {tn.get('choice')} ({ratio(tn.get('choice_vs_default'))} of the default's time); the suites "
             "above still use the library default."), ""]

@@ -82,6 +82,11 @@ def tune(device, quick: bool = False) -> dict:
     scene = common.screen_filling_scene(LIGHTS)
     default = Target.for_device(device)
     cands = candidates(default)
+    # candidates the device is known not to build (clshade.Target.build_problem) are recorded, not tried:
+    # PoCL's compiler aborts the whole process on some of them
+    not_buildable = [{"name": name, "changes": changes, "reason": default.replace(**changes).build_problem(device)}
+                     for name, changes in cands.items() if default.replace(**changes).build_problem(device)]
+    cands = {name: changes for name, changes in cands.items() if name not in {r["name"] for r in not_buildable}}
     bar = progress_bar(len(cands) + rounds, "tuning")
     rows, renderers, frames = [], {}, {}
     gbuffer = None                         # one rasterization for every candidate: later ones relight it
@@ -136,6 +141,7 @@ def tune(device, quick: bool = False) -> dict:
         "max_abs_diff_allowed": MAX_ABS_DIFF,
         "library_default": default.as_dict(),
         "candidates": rows,
+        "not_buildable": not_buildable,
         "choice": best["name"] if best else None,
         "choice_target": best["target"] if best else None,
         "default_is_choice": bool(best and best["name"] == "library default"),

@@ -172,6 +172,18 @@ class ProgramCache:
                 "pyopencl keeps built kernels under the user cache folder (~/.cache, or $XDG_CACHE_HOME): "
                 "make it writable, point XDG_CACHE_HOME at a writable folder, or set PYOPENCL_NO_CACHE=1 "
                 "to build without that cache (each process then builds its kernels again)") from exc
+        if not kernels and "__kernel" in text:
+            # seen with PoCL 3.0 on an AVX-512 CPU, whose compiler aborts on some 16-point kernels:
+            # a program loaded from its kernel cache reported a good build and held no kernels
+            try:
+                log = program.get_build_info(self.device, cl.program_build_info.LOG).strip()
+            except cl.Error:
+                log = ""
+            raise KernelBuildError(
+                f"building {name} for {self.device.name.strip()}: the runtime reported success but made "
+                f"none of its kernels\noptions: {' '.join(full)}\nbuild log:\n{log or '(empty)'}\n"
+                f"(a runtime's kernel cache may hold a failed build: PoCL keeps it in ~/.cache/pocl; "
+                f"Renderer(target=...) chooses another kernel path: {self.target.describe()})")
         self.builds += 1
         real = abi.real_dtype("double" if "-DCLSHADE_DOUBLE" in options else "float")
         found = {}

@@ -235,6 +235,9 @@ class Renderer:
             target = target.replace(zero_copy=bool(zero_copy))
         if vector_width is not None:
             target = target.replace(points_per_item=vector_width)
+        problem = target.build_problem(self.device)
+        if problem is not None:
+            raise ValidationError(f"target: {problem}")
         self.target = target
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context,

@@ -49,6 +49,40 @@ POWS = ("poly", "powr")
 LAUNCH_MULTIPLE = 64
 
 
+def host_has_avx512() -> bool:
+    """Whether this machine's CPU has AVX-512 (avx512f in /proc/cpuinfo's
+    flags; False where there is no /proc/cpuinfo)."""
+    global _AVX512
+    if _AVX512 is None:
+        try:
+            with open("/proc/cpuinfo") as fh:
+                _AVX512 = any(line.startswith("flags") and "avx512f" in line.split() for line in fh)
+        except OSError:
+            _AVX512 = False
+    return _AVX512
+
+
+_AVX512 = None
+
+# CPUs LLVM 14 (PoCL 3.0's) compiles for with AVX-512
+_AVX512_CPU_NAMES = ("skylake-avx512", "cascadelake", "cooperlake", "cannonlake", "icelake-client",
+                     "icelake-server", "tigerlake", "sapphirerapids", "rocketlake", "alderlake-avx512", "knl", "knm")
+
+
+def pocl_avx512_mismatch(device) -> bool:
+    """Whether device is PoCL's CPU device on an AVX-512 machine whose CPU PoCL's
+    LLVM compiles for as one without AVX-512 (the CPU name at the end of the
+    device's version, "... HSTR: pthread-x86_64-unknown-linux-gnu-znver3" on
+    an AMD Zen 4, which LLVM 14 does not know).  PoCL then links kernel-library
+    functions built for AVX-512 into kernels compiled without it, and some
+    kernels break (Target.build_problem)."""
+    import pyopencl as cl
+    if runtime(device) != "pocl" or not device.type & cl.device_type.CPU or not host_has_avx512():
+        return False
+    cpu = str(getattr(device, "version", "")).strip().rsplit("-", 1)[-1].lower()
+    return cpu not in _AVX512_CPU_NAMES
+
+
 def runtime(device) -> str:
     """Which OpenCL implementation runs device: 'pocl', 'intel-cpu', 'oclgrind' or 'other'."""
     import pyopencl as cl
@@ -126,6 +160,8 @@ class Target:
             # 0.96x on one with 8-float vectors (AVX2, AMD EPYC), for a build about
             # 5% longer; float8 where the vectors are narrower (not measured)
             width = 16 if int(getattr(device, "native_vector_width_float", 0) or 0) >= 8 else 8
+            if is_cpu and pocl_avx512_mismatch(device):
+                width = 8               # 16 points break there (build_problem)
             # Work-groups of 64 on its CPU device: PoCL runs a work-group as a loop on one worker
             # thread and keeps per-work-item data on that thread's stack, and at the sizes it picks
             # itself (4064 work-items for a 1920x1080 frame) the portable path's 16-point kernels
@@ -155,6 +191,32 @@ class Target:
             return cls(zero_copy=False, fp64=fp64, points_per_item=1, portable=True, name="oclgrind")
         return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=1, portable=True,
                    name="cpu" if is_cpu else "gpu")
+
+    def build_problem(self, device) -> str | None:
+        """Why this target's kernels cannot be trusted on device, where that is
+        known before building (None: nothing is known against it).  On PoCL's
+        CPU device of an AVX-512 machine that PoCL compiles for as a CPU
+        without AVX-512 (pocl_avx512_mismatch; seen on an AMD EPYC, Zen 4,
+        which PoCL 3.0's LLVM 14 calls znver3), kernels calling the vector
+        functions of its kernel library, built for AVX-512, break: at 16
+        points per work-item the compiler aborts the process ("LLVM ERROR:
+        Cannot select: ... X86ISD::FILD", "Cannot emit physreg copy
+        instruction") or does not finish within minutes, and shadowed frames'
+        programs, loaded again from PoCL's kernel cache, hold no kernels; the
+        portable path's double-precision frames come out wrong (1.88 off in a
+        colour channel) at every width.  8 points on the PoCL 3.0 path, which
+        Target.for_device chooses there, build and agree with the reference."""
+        if not pocl_avx512_mismatch(device):
+            return None
+        if self.points_per_item == 16:
+            return ("points_per_item=16 cannot be used with PoCL 3.0 on this AVX-512 CPU, which it compiles for "
+                    "as one without AVX-512 (its compiler aborts the process on some of those kernels): use "
+                    "points_per_item=8, which Target.for_device chooses here")
+        if self.portable:
+            return ("portable=True cannot be used with PoCL 3.0 on this AVX-512 CPU, which it compiles for as one "
+                    "without AVX-512 (double-precision frames come out wrong): use the PoCL 3.0 path "
+                    "(portable=False), which Target.for_device chooses")
+        return None
 
     def replace(self, **changes) -> "Target":
         """A copy with some fields changed (validated again)."""

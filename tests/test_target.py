@@ -10,9 +10,18 @@ import pytest
 import clshade
 from clshade import icd, reference
 from clshade.device import find_device, is_simulator
-from clshade.target import Target, runtime
+from clshade.target import Target, pocl_avx512_mismatch, runtime
 
 from conftest import DOUBLE_TOL, FAST_TOL, FLOAT_TOL, simple_scene
+
+
+def _renderer_or_skip(device, target):
+    """A Renderer of target, or a skip where the device is known not to build it
+    (Target.build_problem: PoCL's 16-point kernels on some AVX-512 CPUs)."""
+    problem = target.build_problem(device)
+    if problem:
+        pytest.skip(problem)
+    return clshade.Renderer(device, target=target)
 
 
 def _scene():
@@ -27,6 +36,8 @@ def test_pocl_cpu_gets_the_pocl_path_as_wide_as_its_vectors_and_zero_copy(render
         pytest.skip("the suite's device is not PoCL's CPU device")
     t = renderer.target
     wide = 16 if renderer.device.native_vector_width_float >= 8 else 8      # AVX2 and AVX-512: float16 (measured)
+    if pocl_avx512_mismatch(renderer.device):
+        wide = 8                                    # where 16 points break (Target.build_problem)
     assert (t.portable, t.points_per_item, t.zero_copy, t.pow, t.work_group) == (False, wide, True, "poly", 64)
     assert t.stream_stores is True                            # measured: docs/devices.md
     assert t == Target.for_device(renderer.device)
@@ -53,6 +64,42 @@ def test_bad_fields_are_refused_by_name(changes, field):
         Target(**changes)
 
 
+class _FakeDevice:
+    """What Target.build_problem reads of a device."""
+    def __init__(self, platform, cpu="znver3", device_type=cl.device_type.CPU):
+        self.platform = type("Platform", (), {"name": platform})()
+        self.type = device_type
+        self.version = f"OpenCL 3.0 PoCL HSTR: pthread-x86_64-unknown-linux-gnu-{cpu}"
+
+
+@pytest.mark.parametrize("avx512", [False, True])
+def test_targets_pocl_cannot_build_on_some_avx512_cpus_are_named(monkeypatch, avx512):
+    from clshade import target as target_module
+    monkeypatch.setattr(target_module, "_AVX512", avx512)
+    mismatch = _FakeDevice("Portable Computing Language", "znver3")         # an AVX-512 Zen 4, as LLVM 14 sees it
+    known = _FakeDevice("Portable Computing Language", "sapphirerapids")    # compiled for with AVX-512
+    intel = _FakeDevice("Intel(R) OpenCL")
+    base = Target(points_per_item=8, portable=False, pow="poly")
+    for width in (1, 8, 16):
+        for portable in (False, True):
+            t = base.replace(points_per_item=width, portable=portable)
+            problem = t.build_problem(mismatch)
+            assert (problem is not None) == (avx512 and (width == 16 or portable)), (width, portable)
+            if problem:
+                assert ("points_per_item=16" if width == 16 else "portable=True") in problem and "AVX-512" in problem
+            assert t.build_problem(known) is None and t.build_problem(intel) is None
+    assert base.replace(pow="powr").build_problem(mismatch) is None
+
+
+def test_a_build_that_makes_no_kernels_is_a_kernel_build_error(renderer, monkeypatch):
+    # PoCL 3.0 on an AVX-512 CPU once answered a program from its cache with a good
+    # build and no kernels; the frame then failed with KeyError: 'shade_barycentrics'
+    monkeypatch.setattr(cl.Program, "all_kernels", lambda self: [])
+    r = clshade.Renderer(renderer.device)
+    with pytest.raises(clshade.KernelBuildError, match="made none of its kernels"):
+        r.render(_scene(), 16, 16)
+
+
 def test_renderer_takes_a_target_and_the_shorthands_override_it(renderer):
     t = Target.for_device(renderer.device).replace(points_per_item=1, zero_copy=False)
     r = clshade.Renderer(renderer.device, target=t)
@@ -75,14 +122,23 @@ def test_portable_and_pocl_paths_agree_within_the_contract(renderer, shading, pr
     tol = {"float": FLOAT_TOL, "fast": FAST_TOL, "double": DOUBLE_TOL}[precision]
     want, _ = reference.render(scene, 48, 32, shading=shading)
     frames = {}
-    for name, target in {"pocl": base.replace(portable=False), "portable": base.replace(portable=True),
-                         "powr": base.replace(portable=True, pow="powr")}.items():
+    targets = {"pocl": base.replace(portable=False), "portable": base.replace(portable=True),
+               "powr": base.replace(portable=True, pow="powr")}
+    if targets["portable"].build_problem(renderer.device):
+        # PoCL on some AVX-512 CPUs, where the portable path breaks: refused before any kernel
+        # is built, and powr is checked on the PoCL 3.0 path
+        with pytest.raises(clshade.ValidationError, match="portable=True cannot be used"):
+            clshade.Renderer(renderer.device, target=targets.pop("portable"))
+        targets["powr"] = base.replace(pow="powr")
+    for name, target in targets.items():
         r = clshade.Renderer(renderer.device, target=target)
         frames[name] = r.render(scene, 48, 32, shading=shading, precision=precision).color
         diff = np.abs(frames[name] - want)
         if shading == "toon":     # pixels on a band edge may round either way
             diff = np.sort(diff.reshape(-1))[: int(diff.size * 0.995)]
         assert diff.max() <= tol, name
+    if "portable" not in frames:
+        return
     if precision != "fast":
         # sqrt and fabs are IEEE either way, and the loads and stores move the same bits
         np.testing.assert_array_equal(frames["pocl"], frames["portable"])
@@ -98,10 +154,14 @@ def test_the_portable_path_renders_full_size_frames_on_pocl(renderer):
     if runtime(renderer.device) != "pocl" or not renderer.device.type & cl.device_type.CPU:
         pytest.skip("the suite's device is not PoCL's CPU device")
     scene = _scene()
+    portable = Target.for_device(renderer.device).replace(portable=True, points_per_item=16)
+    if portable.build_problem(renderer.device):
+        # an AVX-512 CPU, where PoCL's compiler aborts on these kernels: refused before any is built
+        with pytest.raises(clshade.ValidationError, match="points_per_item=16 cannot be used"):
+            clshade.Renderer(renderer.device, target=portable)
+        return
     frames = {}
-    for name, target in {"pocl": Target.for_device(renderer.device),
-                         "portable": Target.for_device(renderer.device).replace(portable=True, points_per_item=16)
-                         }.items():
+    for name, target in {"pocl": Target.for_device(renderer.device), "portable": portable}.items():
         r = clshade.Renderer(renderer.device, target=target)
         fresh = r.render(scene, 960, 540)
         frames[name] = (fresh.color, r.render(scene, 960, 540, gbuffer=fresh.gbuffer).color)
@@ -124,7 +184,7 @@ def test_every_points_per_item_gives_the_scalar_frame(renderer, width, shading):
     tiled (rows of 64, a multiple of every width) and brute force alike, and
     are checked against the float64 reference as well."""
     base = Target.for_device(renderer.device)
-    wide = clshade.Renderer(renderer.device, target=base.replace(points_per_item=width))
+    wide = _renderer_or_skip(renderer.device, base.replace(points_per_item=width))
     scalar = clshade.Renderer(renderer.device, target=base.replace(points_per_item=1))
     assert wide.vector_width(64 * 40, "float", row=64) == width
     for scene, tiled in ((_scene(), False), (_ranged_scene(), True)):
@@ -164,7 +224,7 @@ def test_16_points_per_item_shades_every_point_count(renderer, n):
     """shade_points with a 16-wide target around its widths: fewer than 16
     points fall back to 8 or 1, the last work-item shifts back; every point
     against the float64 reference."""
-    r = clshade.Renderer(renderer.device, target=Target.for_device(renderer.device).replace(points_per_item=16))
+    r = _renderer_or_skip(renderer.device, Target.for_device(renderer.device).replace(points_per_item=16))
     assert r.vector_width(n, "float") == (16 if n >= 16 else 8 if n >= 8 else 1)
     rng = np.random.default_rng(n)
     p = rng.normal(size=(n, 3)) - [0, 0, 3]
@@ -176,7 +236,7 @@ def test_16_points_per_item_shades_every_point_count(renderer, n):
 
 
 def test_a_16_wide_target_falls_back_to_8_then_1(renderer):
-    r = clshade.Renderer(renderer.device, target=Target.for_device(renderer.device).replace(points_per_item=16))
+    r = _renderer_or_skip(renderer.device, Target.for_device(renderer.device).replace(points_per_item=16))
     assert r.vector_width(1 << 20, "float") == 16
     assert r.vector_width(1 << 20, "float", row=40) == 8      # rows of 40 would split 16-point work-items
     assert r.vector_width(1 << 20, "float", row=20) == 1
@@ -283,6 +343,8 @@ def test_streaming_image_stores_give_the_same_frames(renderer, shading, precisio
     base = Target.for_device(renderer.device)
     clang = runtime(renderer.device) == "pocl"
     for width in (16, 8, 1):
+        if base.replace(points_per_item=width).build_problem(renderer.device):
+            continue                # PoCL's 16-point kernels on some AVX-512 CPUs (Target.build_problem)
         plain = clshade.Renderer(renderer.device, target=base.replace(points_per_item=width, stream_stores=False))
         expect = ("CLSHADE_EXPECT_STREAMING",) if clang and width >= 8 and precision != "double" else ()
         streaming = clshade.Renderer(renderer.device, target=base.replace(points_per_item=width, stream_stores=True,
