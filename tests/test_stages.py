@@ -7,6 +7,7 @@ import pytest
 
 import clshade
 from clshade import cli, frame as frame_module
+from clshade.target import Target
 
 from conftest import simple_scene
 
@@ -70,8 +71,8 @@ def test_the_switches_that_replace_private_hooks_are_checked(renderer):
         clshade.Renderer(renderer.device, vector_width=4)
     scalar = clshade.Renderer(renderer.device, vector_width=1)
     assert scalar.vector_width(1 << 20, "float") == 1
-    wide = 16 if renderer.device.native_vector_width_float >= 8 else 8          # PoCL's measured width
-    assert renderer.vector_width(1 << 20, "float") == (wide if renderer.device.type & cl.device_type.CPU else 1)
+    # the width Target.for_device chose for the device
+    assert renderer.vector_width(1 << 20, "float") == Target.for_device(renderer.device).points_per_item
 
 
 SCENE = """
