@@ -160,8 +160,6 @@ class Target:
             # 0.96x on one with 8-float vectors (AVX2, AMD EPYC), for a build about
             # 5% longer; float8 where the vectors are narrower (not measured)
             width = 16 if int(getattr(device, "native_vector_width_float", 0) or 0) >= 8 else 8
-            if is_cpu and pocl_avx512_mismatch(device):
-                width = 8               # 16 points break there (build_problem)
             # Work-groups of 64 on its CPU device: PoCL runs a work-group as a loop on one worker
             # thread and keeps per-work-item data on that thread's stack, and at the sizes it picks
             # itself (4064 work-items for a 1920x1080 frame) the portable path's 16-point kernels
@@ -198,24 +196,24 @@ class Target:
         CPU device of an AVX-512 machine that PoCL compiles for as a CPU
         without AVX-512 (pocl_avx512_mismatch; seen on an AMD EPYC, Zen 4,
         which PoCL 3.0's LLVM 14 calls znver3), kernels calling the vector
-        functions of its kernel library, built for AVX-512, break: at 16
-        points per work-item the compiler aborts the process ("LLVM ERROR:
-        Cannot select: ... X86ISD::FILD", "Cannot emit physreg copy
-        instruction") or does not finish within minutes, and shadowed frames'
-        programs, loaded again from PoCL's kernel cache, hold no kernels; the
-        portable path's double-precision frames come out wrong (1.88 off in a
-        colour channel) at every width.  8 points on the PoCL 3.0 path, which
-        Target.for_device chooses there, build and agree with the reference."""
+        functions of its kernel library, built for AVX-512, break: the
+        portable path's 16-point kernels abort the process ("LLVM ERROR:
+        Cannot emit physreg copy instruction"), its double-precision frames
+        come out wrong (1.88 off in a colour channel) at every width, and
+        pow="powr" at 16 points does not finish building within minutes.
+        The PoCL 3.0 path (clang builtins and vector conversions), which
+        Target.for_device chooses there, builds and agrees with the reference
+        (its shadowed frames at 8 points: Renderer.vector_width)."""
         if not pocl_avx512_mismatch(device):
             return None
-        if self.points_per_item == 16:
-            return ("points_per_item=16 cannot be used with PoCL 3.0 on this AVX-512 CPU, which it compiles for "
-                    "as one without AVX-512 (its compiler aborts the process on some of those kernels): use "
-                    "points_per_item=8, which Target.for_device chooses here")
         if self.portable:
             return ("portable=True cannot be used with PoCL 3.0 on this AVX-512 CPU, which it compiles for as one "
-                    "without AVX-512 (double-precision frames come out wrong): use the PoCL 3.0 path "
-                    "(portable=False), which Target.for_device chooses")
+                    "without AVX-512 (its compiler aborts the process on the 16-point kernels, and double-precision "
+                    "frames come out wrong): use the PoCL 3.0 path (portable=False), which Target.for_device chooses")
+        if self.pow == "powr" and self.points_per_item == 16:
+            return ("points_per_item=16 with pow='powr' cannot be built by PoCL 3.0 on this AVX-512 CPU, which it "
+                    "compiles for as one without AVX-512 (its compiler does not finish): use points_per_item=8, or "
+                    "pow='poly', which Target.for_device chooses")
         return None
 
     def replace(self, **changes) -> "Target":

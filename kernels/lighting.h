@@ -228,8 +228,20 @@ typedef int intv;
 #else
 #define AS_INTV CLSHADE_CAT(as_int, VW)
 #define AS_REALV CLSHADE_CAT(as_float, VW)
+/* clang's vector conversions where the compiler is clang (every runtime
+ * clshade has met), on both kernel paths: PoCL 3.0 links convert_floatN and
+ * convert_intN from a kernel library built for the host's vector extensions,
+ * and on AVX-512 CPUs its LLVM 14 does not know (an AMD Zen 4) it then
+ * aborts the process compiling the 16-point float kernels ("LLVM ERROR:
+ * Cannot select: ... X86ISD::FILD"; docs/devices.md); the builtin is the same
+ * conversion (to nearest, toward zero), compiled for the kernel's target */
+#if defined(__clang__)
+#define TO_REALV(x) __builtin_convertvector((x), realv)
+#define TO_INTV(x) __builtin_convertvector((x), intv)
+#else
 #define TO_REALV CLSHADE_CAT(convert_float, VW)
 #define TO_INTV CLSHADE_CAT(convert_int, VW)
+#endif
 #endif
 /* log2(x) - shift for a normal float x > 0 (float): exponent from the bits,
  * less the whole number shift (exactly, in integers), and for the mantissa m

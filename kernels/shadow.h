@@ -114,9 +114,10 @@ CLSHADE_INLINE real clshade_shadow1(real px, real py, real pz, real ndotl,
 }
 
 #if VW > 1 && !defined(CLSHADE_DOUBLE)
-/* intv of a realv, truncated (clang's vector conversion where there is clang:
- * PoCL 3.0's convert_intN is an out-of-line call) */
-#if defined(__clang__) && !defined(CLSHADE_PORTABLE)
+/* intv of a realv, truncated (clang's vector conversion where there is clang,
+ * both paths, as lighting.h's TO_INTV: PoCL 3.0's convert_intN is an
+ * out-of-line call, and on some AVX-512 CPUs one its compiler aborts on) */
+#if defined(__clang__)
 #define S_TO_INT(x) __builtin_convertvector((x), intv)
 #define S_TO_REAL(x) __builtin_convertvector((x), realv)
 #else

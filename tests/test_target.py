@@ -36,8 +36,6 @@ def test_pocl_cpu_gets_the_pocl_path_as_wide_as_its_vectors_and_zero_copy(render
         pytest.skip("the suite's device is not PoCL's CPU device")
     t = renderer.target
     wide = 16 if renderer.device.native_vector_width_float >= 8 else 8      # AVX2 and AVX-512: float16 (measured)
-    if pocl_avx512_mismatch(renderer.device):
-        wide = 8                                    # where 16 points break (Target.build_problem)
     assert (t.portable, t.points_per_item, t.zero_copy, t.pow, t.work_group) == (False, wide, True, "poly", 64)
     assert t.stream_stores is True                            # measured: docs/devices.md
     assert t == Target.for_device(renderer.device)
@@ -45,6 +43,9 @@ def test_pocl_cpu_gets_the_pocl_path_as_wide_as_its_vectors_and_zero_copy(render
     assert renderer.vector_width(7, "float") == 1            # fewer points than a work-item's
     assert renderer.vector_width(1 << 20, "double") == 1
     assert renderer.vector_width(1 << 20, "float", row=20) == 1   # rows would split a work-item's pixels
+    # shadowed frames: 8 where PoCL's 16-point shadow programs break (AVX-512 CPUs it does not know)
+    assert renderer.vector_width(1 << 20, "float", shadows=True) == (8 if pocl_avx512_mismatch(renderer.device)
+                                                                      else wide)
 
 
 def test_options_name_the_paths_and_defines():
@@ -82,13 +83,14 @@ def test_targets_pocl_cannot_build_on_some_avx512_cpus_are_named(monkeypatch, av
     base = Target(points_per_item=8, portable=False, pow="poly")
     for width in (1, 8, 16):
         for portable in (False, True):
-            t = base.replace(points_per_item=width, portable=portable)
-            problem = t.build_problem(mismatch)
-            assert (problem is not None) == (avx512 and (width == 16 or portable)), (width, portable)
-            if problem:
-                assert ("points_per_item=16" if width == 16 else "portable=True") in problem and "AVX-512" in problem
-            assert t.build_problem(known) is None and t.build_problem(intel) is None
-    assert base.replace(pow="powr").build_problem(mismatch) is None
+            for pow_ in ("poly", "powr"):
+                t = base.replace(points_per_item=width, portable=portable, pow=pow_)
+                problem = t.build_problem(mismatch)
+                refused = avx512 and (portable or (pow_ == "powr" and width == 16))
+                assert (problem is not None) == refused, (width, portable, pow_)
+                if problem:
+                    assert ("portable=True" if portable else "pow='powr'") in problem and "AVX-512" in problem
+                assert t.build_problem(known) is None and t.build_problem(intel) is None
 
 
 def test_a_build_that_makes_no_kernels_is_a_kernel_build_error(renderer, monkeypatch):
@@ -129,7 +131,7 @@ def test_portable_and_pocl_paths_agree_within_the_contract(renderer, shading, pr
         # is built, and powr is checked on the PoCL 3.0 path
         with pytest.raises(clshade.ValidationError, match="portable=True cannot be used"):
             clshade.Renderer(renderer.device, target=targets.pop("portable"))
-        targets["powr"] = base.replace(pow="powr")
+        targets["powr"] = base.replace(pow="powr", points_per_item=8)     # 16 do not build there
     for name, target in targets.items():
         r = clshade.Renderer(renderer.device, target=target)
         frames[name] = r.render(scene, 48, 32, shading=shading, precision=precision).color
@@ -157,7 +159,7 @@ def test_the_portable_path_renders_full_size_frames_on_pocl(renderer):
     portable = Target.for_device(renderer.device).replace(portable=True, points_per_item=16)
     if portable.build_problem(renderer.device):
         # an AVX-512 CPU, where PoCL's compiler aborts on these kernels: refused before any is built
-        with pytest.raises(clshade.ValidationError, match="points_per_item=16 cannot be used"):
+        with pytest.raises(clshade.ValidationError, match="portable=True cannot be used"):
             clshade.Renderer(renderer.device, target=portable)
         return
     frames = {}
