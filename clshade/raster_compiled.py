@@ -89,7 +89,7 @@ def _compile_target_features() -> str:
 
 
 # Narrow boxes a row at a time (_row_step) where stores can be masked by lane in hardware
-# (AVX-512 with 256-bit forms): on a 518k-triangle sphere at 1080p the raster took 0.79-0.84x
+# (AVX-512 with 256-bit forms): on a 518k-triangle sphere at 1080p the raster took 0.74-0.84x
 # the time of the pixel-by-pixel path (AMD Zen 4, paired calls in turns).  Without them the
 # row's lanes would be stored as load, blend and store, which measured no faster (0.97-0.99x)
 # than the pixel path, and AVX2's masked stores are slow on AMD's earlier cores: the pixel
