@@ -89,8 +89,9 @@ def _compile_target_features() -> str:
 
 
 # Narrow boxes a row at a time (_row_step) where stores can be masked by lane in hardware
-# (AVX-512 with 256-bit forms): on a 518k-triangle sphere at 1080p the raster took 0.74-0.84x
-# the time of the pixel-by-pixel path (AMD Zen 4, paired calls in turns).  Without them the
+# (AVX-512 with 256-bit forms): on a 518k-triangle sphere at 1080p the raster took 0.74-0.91x
+# the time of the pixel-by-pixel path (AMD Zen 4, paired calls in turns; 0.74 when the host was
+# quiet, 0.86-0.91 under load from elsewhere).  Without them the
 # row's lanes would be stored as load, blend and store, which measured no faster (0.97-0.99x)
 # than the pixel path, and AVX2's masked stores are slow on AMD's earlier cores: the pixel
 # path stays there.
@@ -148,6 +149,32 @@ def _load_kept(builder, pointer, align):
     return builder.load(opaque, align=align)
 
 
+def _lane_pointer(context, builder, signature, args, i, element, offset, lanes):
+    """A pointer to `lanes` elements of type `element` at flat index offset of
+    array argument i of an intrinsic (LLVM IR)."""
+    data = context.make_array(signature.args[i])(context, builder, args[i]).data
+    return builder.bitcast(builder.gep(data, [offset]), ir.VectorType(element, lanes).as_pointer())
+
+
+def _depth_wins(builder, z, old_depth, faces, old_face):
+    """The scalar loop's depth test, lane by lane (LLVM IR): z, the lanes' NDC
+    depths (float64 vector); old_depth, old_face the band buffers' values
+    (float32, int32 vectors); faces the triangle's id in every lane.  Returns
+    (dz, wins): the depth to store, float32((z + 1) / 2), and the lanes where
+    z lies in [-1, 1] and (dz, face) is below (old_depth, old_face)."""
+    vector_type = z.type
+
+    def constant(x):
+        return ir.Constant(vector_type, [x] * vector_type.count)
+    inside = builder.and_(builder.fcmp_ordered(">=", z, constant(-1.0)), builder.fcmp_ordered("<=", z, constant(1.0)))
+    dz = builder.fptrunc(builder.fmul(builder.fadd(z, constant(1.0)), constant(0.5)),
+                         ir.VectorType(ir.FloatType(), vector_type.count))
+    nearer = builder.or_(builder.fcmp_ordered("<", dz, old_depth),
+                         builder.and_(builder.fcmp_ordered("==", dz, old_depth),
+                                      builder.icmp_signed("<", faces, old_face)))
+    return dz, builder.and_(inside, nearer)
+
+
 @intrinsic
 def _span_step(typingctx, best_depth, best_face, best_slot, best_q, k, z_first, zx, t0, face, slot, want_bary,
                m0, sx0, ws0, m1, sx1, ws1, m2, sx2, ws2, c0):
@@ -174,29 +201,20 @@ def _span_step(typingctx, best_depth, best_face, best_slot, best_q, k, z_first, 
          m0_, sx0_, ws0_, m1_, sx1_, ws1_, m2_, sx2_, ws2_, c0_) = args
         lanes = _SPAN_LANES
         f32, f64, i32, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
-        v_f64, v_f32, v_i32 = ir.VectorType(f64, lanes), ir.VectorType(f32, lanes), ir.VectorType(i32, lanes)
+        v_f64, v_i32 = ir.VectorType(f64, lanes), ir.VectorType(i32, lanes)
 
         def vector_pointer(i, element, offset):
-            data = context.make_array(signature.args[i])(context, builder, args[i]).data
-            return builder.bitcast(builder.gep(data, [offset]), ir.VectorType(element, lanes).as_pointer())
+            return _lane_pointer(context, builder, signature, args, i, element, offset, lanes)
 
         def splat(x, vector_type=v_f64):
             return _broadcast(builder, x, vector_type)
-
-        def constant(x):
-            return ir.Constant(v_f64, [x] * lanes)
         lane = ir.Constant(v_f64, [float(j) for j in range(lanes)])
         z = builder.fadd(splat(z_first_), builder.fmul(splat(zx_), builder.fadd(splat(t0_), lane)))
-        inside = builder.and_(builder.fcmp_ordered(">=", z, constant(-1.0)), builder.fcmp_ordered("<=", z, constant(1.0)))
-        dz = builder.fptrunc(builder.fmul(builder.fadd(z, constant(1.0)), constant(0.5)), v_f32)
         p_depth, p_face, p_slot = vector_pointer(0, f32, k_), vector_pointer(1, i32, k_), vector_pointer(2, i32, k_)
         # element alignment only: a span starts at any pixel
         old_depth, old_face, old_slot = (_load_kept(builder, p, 4) for p in (p_depth, p_face, p_slot))
         faces, slots = splat(face_, v_i32), splat(slot_, v_i32)
-        nearer = builder.or_(builder.fcmp_ordered("<", dz, old_depth),
-                             builder.and_(builder.fcmp_ordered("==", dz, old_depth),
-                                          builder.icmp_signed("<", faces, old_face)))
-        win = builder.and_(inside, nearer)
+        dz, win = _depth_wins(builder, z, old_depth, faces, old_face)
         new_face, new_slot = builder.select(win, faces, old_face), builder.select(win, slots, old_slot)
         builder.store(builder.select(win, dz, old_depth), p_depth, align=4)
         builder.store(new_face, p_face, align=4)
@@ -262,11 +280,10 @@ def _make_row_step(lanes: int):
             (_, _, _, a_q, k_, bw_, n0_, sx0_, bias0_, ws0_, n1_, sx1_, bias1_, ws1_,
              n2_, sx2_, bias2_, ws2_, z_row_, zx_, face_, slot_, want_bary_) = args
             f32, f64, i32, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
-            v_f64, v_f32, v_i32, v_i64 = (ir.VectorType(t, lanes) for t in (f64, f32, i32, i64))
+            v_f64, v_i32, v_i64 = (ir.VectorType(t, lanes) for t in (f64, i32, i64))
 
             def vector_pointer(i, element):
-                data = context.make_array(signature.args[i])(context, builder, args[i]).data
-                return builder.bitcast(builder.gep(data, [k_]), ir.VectorType(element, lanes).as_pointer())
+                return _lane_pointer(context, builder, signature, args, i, element, k_, lanes)
 
             def splat(x, vector_type=v_f64):
                 return _broadcast(builder, x, vector_type)
@@ -285,17 +302,12 @@ def _make_row_step(lanes: int):
             first = builder.sitofp(builder.cttz(bits, ir.Constant(ir.IntType(1), 0)), f64)
             z_first = builder.fadd(z_row_, builder.fmul(zx_, first))
             z = builder.fadd(splat(z_first), builder.fmul(splat(zx_), builder.fsub(column, splat(first))))
-            inside = builder.and_(builder.fcmp_ordered(">=", z, constant(-1.0)),
-                                  builder.fcmp_ordered("<=", z, constant(1.0)))
-            dz = builder.fptrunc(builder.fmul(builder.fadd(z, constant(1.0)), constant(0.5)), v_f32)
             p_depth, p_face, p_slot = vector_pointer(0, f32), vector_pointer(1, i32), vector_pointer(2, i32)
             old_depth = builder.load(p_depth, align=4)       # element alignment only: a box starts anywhere
             old_face = builder.load(p_face, align=4)
             faces = splat(face_, v_i32)
-            nearer = builder.or_(builder.fcmp_ordered("<", dz, old_depth),
-                                 builder.and_(builder.fcmp_ordered("==", dz, old_depth),
-                                              builder.icmp_signed("<", faces, old_face)))
-            win = builder.and_(builder.and_(covered, inside), nearer)
+            dz, wins = _depth_wins(builder, z, old_depth, faces, old_face)
+            win = builder.and_(covered, wins)
             _masked_store(builder, dz, p_depth, win, 4)
             _masked_store(builder, faces, p_face, win, 4)
             _masked_store(builder, splat(slot_, v_i32), p_slot, win, 4)
