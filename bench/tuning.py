@@ -84,9 +84,9 @@ def tune(device, quick: bool = False) -> dict:
     cands = candidates(default)
     # candidates the device is known not to build (clshade.Target.build_problem) are recorded, not tried:
     # PoCL's compiler aborts the whole process on some of them
-    not_buildable = [{"name": name, "changes": changes, "reason": default.replace(**changes).build_problem(device)}
-                     for name, changes in cands.items() if default.replace(**changes).build_problem(device)]
-    cands = {name: changes for name, changes in cands.items() if name not in {r["name"] for r in not_buildable}}
+    problems = {name: default.replace(**changes).build_problem(device) for name, changes in cands.items()}
+    not_buildable = [{"name": name, "changes": cands[name], "reason": why} for name, why in problems.items() if why]
+    cands = {name: changes for name, changes in cands.items() if not problems[name]}
     bar = progress_bar(len(cands) + rounds, "tuning")
     rows, renderers, frames = [], {}, {}
     gbuffer = None                         # one rasterization for every candidate: later ones relight it
