@@ -65,7 +65,9 @@ from .raster import (GUARD_BAND, OUT_BOTTOM, OUT_FAR, OUT_GUARD, OUT_LEFT, OUT_N
 BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; its buffers stay in cache
 SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions);
                         # at most 255 (scan_bands packs columns into 8 bits)
-ROW_LANES = 8           # vector rows: the widest box a row of which _row_step tests and writes at once
+ROW_BOX = 16            # vector rows: boxes at most this many pixels wide take a row at a time
+ROW_LANES = 16          # the widest row step (_row_step16): the band buffers' slack past the last pixel
+MASKED_SPAN_LANES = 8   # pixels per _span_step8 (vector rows: wider boxes' spans)
 PREFETCH_FACES = 32     # how many triangles ahead scan_bands asks for face rows,
 PREFETCH_CORNERS = 16   # and for corners' window coordinates
 # bytes of scratch buffers kept between frames (_ScratchPool): enough for a 2M-triangle mesh's
@@ -88,13 +90,17 @@ def _compile_target_features() -> str:
         return ""
 
 
-# Narrow boxes a row at a time (_row_step) where stores can be masked by lane in hardware
-# (AVX-512 with 256-bit forms): on a 518k-triangle sphere at 1080p the raster took 0.74-0.91x
-# the time of the pixel-by-pixel path (AMD Zen 4, paired calls in turns; 0.74 when the host was
-# quiet, 0.86-0.91 under load from elsewhere).  Without them the
-# row's lanes would be stored as load, blend and store, which measured no faster (0.97-0.99x)
-# than the pixel path, and AVX2's masked stores are slow on AMD's earlier cores: the pixel
-# path stays there.
+# Boxes up to ROW_BOX wide a row at a time (_row_step4/8/16), and wider boxes' spans eight
+# pixels at a time with the last step masked (_span_step8), where stores can be masked by lane
+# in hardware (AVX-512 with 256-bit forms).  On AMD Zen 4, paired calls in turns: boxes of at
+# most 8 a row at a time took 0.74-0.91x the time of the pixel-by-pixel path on a 518k-triangle
+# sphere at 1080p (0.74 when the host was quiet, 0.86-0.91 under load from elsewhere); rows up
+# to 16 wide and the masked spans then took 0.90x the time of that on a 65k-triangle sphere
+# filling the frame (boxes 8 to 23 pixels wide, spans of 3 or 4 pixels: the four-pixel span
+# steps and the scalar loop after them, with its branch per pixel, had most of them).
+# Without hardware masks the lanes would be stored as load, blend and store, which measured no
+# faster (0.97-0.99x) than the pixel path, and AVX2's masked stores are slow on AMD's earlier
+# cores: the pixel path and the four-pixel span steps stay there.
 VECTOR_ROWS = all(f"+{flag}" in _compile_target_features().split(",") for flag in ("avx512f", "avx512vl"))
 
 
@@ -253,10 +259,78 @@ def _masked_store(builder, value, pointer, mask, align):
     builder.call(store, [value, pointer, ir.IntType(32)(align), mask])
 
 
+def _store_winners(context, builder, signature, args, k, dz, faces, slot, win, want_bary, weights):
+    """The stores of a masked step (_row_step, _span_step8; LLVM IR): where mask `win` (a
+    vector of i1) is set, depth dz (float32 vector), the face ids `faces` (int32 vector) and
+    the slot (an int32) into band buffer entries k + j of the intrinsic's array arguments 0-2
+    (best_depth, best_face, best_slot) and, when want_bary, the three weight vectors that
+    weights() makes (float64) into the planes of argument 3 (best_q (3, P)).  Lanes where win
+    is not set are left as they are."""
+    lanes = faces.type.count
+    f32, f64, i32, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
+    _masked_store(builder, dz, _lane_pointer(context, builder, signature, args, 0, f32, k, lanes), win, 4)
+    _masked_store(builder, faces, _lane_pointer(context, builder, signature, args, 1, i32, k, lanes), win, 4)
+    _masked_store(builder, _broadcast(builder, slot, ir.VectorType(i32, lanes)),
+                  _lane_pointer(context, builder, signature, args, 2, i32, k, lanes), win, 4)
+    with builder.if_then(builder.icmp_unsigned("!=", want_bary, ir.Constant(want_bary.type, 0))):
+        q = context.make_array(signature.args[3])(context, builder, args[3])
+        plane = cgutils.unpack_tuple(builder, q.shape, 2)[1]
+        for i, value in enumerate(weights()):
+            pointer = builder.bitcast(builder.gep(q.data, [builder.add(builder.mul(plane, i64(i)), k)]),
+                                      ir.VectorType(f64, lanes).as_pointer())
+            _masked_store(builder, value, pointer, win, 8)
+
+
+def _step_buffers_typed(best_depth, best_face, best_slot, best_q) -> bool:
+    """Whether the band buffers have the types the masked steps' vector loads and stores assume."""
+    buffers = ((best_depth, types.float32, 1), (best_face, types.int32, 1), (best_slot, types.int32, 1),
+               (best_q, types.float64, 2))
+    return all(isinstance(a, types.Array) and a.layout == "C" and a.dtype == d and a.ndim == n for a, d, n in buffers)
+
+
+@intrinsic
+def _span_step8(typingctx, best_depth, best_face, best_slot, best_q, k, n, z_first, zx, t0, face, slot, want_bary,
+                m0, sx0, ws0, m1, sx1, ws1, m2, sx2, ws2, c0):
+    """_span_step for MASKED_SPAN_LANES pixels, of which the first n (1 to 8) are the span's:
+    the same operations lane by lane (depth z_first + zx (t0 + j), the depth test, weights
+    q_i = (m_i + sx_i (c0 + j)) ws_i), and the winning lanes among the first n are stored
+    with masked stores (_store_winners), which neither read the old weights nor touch the
+    other lanes.  Every lane's depth and face are loaded: the band buffers need
+    MASKED_SPAN_LANES entries of slack past their last pixel."""
+    if not _step_buffers_typed(best_depth, best_face, best_slot, best_q):
+        return None             # a typing error otherwise
+    sig = types.void(best_depth, best_face, best_slot, best_q, types.intp, types.int64, types.float64, types.float64,
+                     types.float64, types.int32, types.int32, types.boolean, *([types.float64] * 10))
+
+    def codegen(context, builder, signature, args):
+        (_, _, _, _, k_, n_, z_first_, zx_, t0_, face_, slot_, want_bary_,
+         m0_, sx0_, ws0_, m1_, sx1_, ws1_, m2_, sx2_, ws2_, c0_) = args
+        lanes = MASKED_SPAN_LANES
+        f32, f64, i32, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
+        v_f64, v_i32, v_i64 = (ir.VectorType(t, lanes) for t in (f64, i32, i64))
+
+        def splat(x, vector_type=v_f64):
+            return _broadcast(builder, x, vector_type)
+        lane = ir.Constant(v_f64, [float(j) for j in range(lanes)])
+        in_span = builder.icmp_signed("<", ir.Constant(v_i64, list(range(lanes))), splat(n_, v_i64))
+        z = builder.fadd(splat(z_first_), builder.fmul(splat(zx_), builder.fadd(splat(t0_), lane)))
+        old_depth = builder.load(_lane_pointer(context, builder, signature, args, 0, f32, k_, lanes), align=4)
+        old_face = builder.load(_lane_pointer(context, builder, signature, args, 1, i32, k_, lanes), align=4)
+        faces = splat(face_, v_i32)
+        dz, wins = _depth_wins(builder, z, old_depth, faces, old_face)
+        column = builder.fadd(splat(c0_), lane)
+        _store_winners(context, builder, signature, args, k_, dz, faces, slot_, builder.and_(in_span, wins),
+                       want_bary_, lambda: [builder.fmul(builder.fadd(splat(m), builder.fmul(splat(sx), column)),
+                                                         splat(ws))
+                                            for m, sx, ws in ((m0_, sx0_, ws0_), (m1_, sx1_, ws1_), (m2_, sx2_, ws2_))])
+        return context.get_dummy_value()
+    return sig, codegen
+
+
 def _make_row_step(lanes: int):
-    """An intrinsic for scan_bands' narrow path: one row of a box at most
+    """An intrinsic for scan_bands' vector rows: one row of a box at most
     `lanes` columns wide (bw), its columns as lanes: band buffer entries k + c (c < lanes; the buffers as
-    _span_step's, with ROW_LANES entries of slack past the band's pixels: every
+    _span_step's, with `lanes` entries of slack past the band's pixels: every
     lane is loaded).  Column c is covered iff E_i = n_i + sx_i c >= 0 for the
     three edges (n_i: the edge function minus its bias at the row's column 0;
     exact integers), raster._spans' test; the covered columns (contiguous) make
@@ -264,26 +338,20 @@ def _make_row_step(lanes: int):
     z = (z_row + zx f) + zx (c - f), raster._fragments' operations (z_row:
     z0 + zy row).  Then _span_step's depth test, and where the triangle wins,
     depth, face, slot and (when want_bary) q_i = (E_i + bias_i) ws_i are stored
-    (masked stores: the other lanes are left as they are)."""
+    (_store_winners: the other lanes are left as they are)."""
     @intrinsic
     def row_step(typingctx, best_depth, best_face, best_slot, best_q, k, bw, n0, sx0, bias0, ws0,
                  n1, sx1, bias1, ws1, n2, sx2, bias2, ws2, z_row, zx, face, slot, want_bary):
-        buffers = ((best_depth, types.float32, 1), (best_face, types.int32, 1), (best_slot, types.int32, 1),
-                   (best_q, types.float64, 2))
-        if not all(isinstance(a, types.Array) and a.layout == "C" and a.dtype == d and a.ndim == n
-                   for a, d, n in buffers):
-            return None             # the vector loads and stores assume these (a typing error otherwise)
+        if not _step_buffers_typed(best_depth, best_face, best_slot, best_q):
+            return None             # a typing error otherwise
         sig = types.void(best_depth, best_face, best_slot, best_q, types.intp, types.int64,
                          *([types.float64] * 14), types.int32, types.int32, types.boolean)
 
         def codegen(context, builder, signature, args):
-            (_, _, _, a_q, k_, bw_, n0_, sx0_, bias0_, ws0_, n1_, sx1_, bias1_, ws1_,
+            (_, _, _, _, k_, bw_, n0_, sx0_, bias0_, ws0_, n1_, sx1_, bias1_, ws1_,
              n2_, sx2_, bias2_, ws2_, z_row_, zx_, face_, slot_, want_bary_) = args
             f32, f64, i32, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
             v_f64, v_i32, v_i64 = (ir.VectorType(t, lanes) for t in (f64, i32, i64))
-
-            def vector_pointer(i, element):
-                return _lane_pointer(context, builder, signature, args, i, element, k_, lanes)
 
             def splat(x, vector_type=v_f64):
                 return _broadcast(builder, x, vector_type)
@@ -302,29 +370,23 @@ def _make_row_step(lanes: int):
             first = builder.sitofp(builder.cttz(bits, ir.Constant(ir.IntType(1), 0)), f64)
             z_first = builder.fadd(z_row_, builder.fmul(zx_, first))
             z = builder.fadd(splat(z_first), builder.fmul(splat(zx_), builder.fsub(column, splat(first))))
-            p_depth, p_face, p_slot = vector_pointer(0, f32), vector_pointer(1, i32), vector_pointer(2, i32)
-            old_depth = builder.load(p_depth, align=4)       # element alignment only: a box starts anywhere
-            old_face = builder.load(p_face, align=4)
+            # element alignment only: a box starts anywhere
+            old_depth = builder.load(_lane_pointer(context, builder, signature, args, 0, f32, k_, lanes), align=4)
+            old_face = builder.load(_lane_pointer(context, builder, signature, args, 1, i32, k_, lanes), align=4)
             faces = splat(face_, v_i32)
             dz, wins = _depth_wins(builder, z, old_depth, faces, old_face)
-            win = builder.and_(covered, wins)
-            _masked_store(builder, dz, p_depth, win, 4)
-            _masked_store(builder, faces, p_face, win, 4)
-            _masked_store(builder, splat(slot_, v_i32), p_slot, win, 4)
-            with builder.if_then(builder.icmp_unsigned("!=", want_bary_, ir.Constant(want_bary_.type, 0))):
-                q = context.make_array(signature.args[3])(context, builder, a_q)
-                plane = cgutils.unpack_tuple(builder, q.shape, 2)[1]
-                for i, (e, bias, ws) in enumerate(zip(edges, (bias0_, bias1_, bias2_), (ws0_, ws1_, ws2_))):
-                    pointer = builder.bitcast(builder.gep(q.data, [builder.add(builder.mul(plane, i64(i)), k_)]),
-                                              v_f64.as_pointer())
-                    _masked_store(builder, builder.fmul(builder.fadd(e, splat(bias)), splat(ws)), pointer, win, 8)
+            _store_winners(context, builder, signature, args, k_, dz, faces, slot_, builder.and_(covered, wins),
+                           want_bary_, lambda: [builder.fmul(builder.fadd(e, splat(bias)), splat(ws))
+                                                for e, bias, ws in zip(edges, (bias0_, bias1_, bias2_),
+                                                                       (ws0_, ws1_, ws2_))])
             return context.get_dummy_value()
         return sig, codegen
     return row_step
 
 
 _row_step4 = _make_row_step(4)             # boxes of 1 to 4 columns: most of a fine mesh's
-_row_step8 = _make_row_step(ROW_LANES)     # the rest of the narrow ones
+_row_step8 = _make_row_step(8)
+_row_step16 = _make_row_step(ROW_LANES)    # 9 to ROW_BOX columns
 
 
 @numba.njit(inline="always")
@@ -581,7 +643,7 @@ def fill_band_items(lo, hi, bands, first_id, band_start, items):
 
 
 @_jit
-def scan_bands(next_band, band_shift, small_box, vector_rows, offsets, items, n_faces, faces, win,
+def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, items, n_faces, faces, win,
                piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, width, height,
                face_id, want_material, material_id, want_depth, depth, want_bary, bary, best_depth, best_face,
                best_slot, best_q, slot_tri):
@@ -601,11 +663,14 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, offsets, items, n_
     p = t - n_faces (piece_* (Q, 3) float64, piece_face (Q,) int32), whose
     corners have the original face's barycentrics piece_bary[p] (3, 3).
     Each triangle is set up here (raster._setup's operations, in its
-    order) in every band it reaches, then scanned on the band's rows
-    (triangles at most small_box pixels wide test each pixel of their box:
-    with vector_rows, those at most ROW_LANES wide a row at a time,
-    _row_step4 and _row_step8, which need ROW_LANES entries of slack at the
-    end of each band buffer).
+    order) in every band it reaches, then scanned on the band's rows.
+    Without vector_rows, triangles at most small_box pixels wide test each
+    pixel of their box, wider ones step their spans (_span_step, four
+    pixels at a time, then the scalar loop).  With vector_rows, those at
+    most min(row_box, ROW_LANES) wide take a row of their box at a time
+    (_row_step4, 8 and 16), wider ones step their spans eight pixels at a
+    time (_span_step8, the last step masked); both need ROW_LANES entries
+    of slack at the end of each band buffer.
     Bands no triangle reaches are filled with the empty values at once.
     Scratch, per band, with P = 2**band_shift * W entries: best_depth
     (float32), best_face, best_slot (int32) and best_q (3, P) float64: the
@@ -691,28 +756,31 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, offsets, items, n_
             ws1 = w1 / area
             ws2 = w2 / area
             slot_tri[slot] = t
-            if bw <= small_box and vector_rows and bw <= ROW_LANES:
+            if vector_rows and bw <= row_box and bw <= ROW_LANES:
                 # a row at a time, its columns as lanes: no branch per pixel, and one store per
-                # plane and row
+                # plane and row (the width's test is the same for every row of the triangle)
                 k_row = (y0 + row_a - gy0) * width + x0
-                if bw <= 4:
-                    for row in range(row_a, row_b + 1):
-                        row_f = float(row)
-                        _row_step4(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
-                                   e0 + sy0 * row_f, sx0, bias0, ws0, e1 + sy1 * row_f, sx1, bias1, ws1,
-                                   e2 + sy2 * row_f, sx2, bias2, ws2, z0 + zy * row_f, zx, np.int32(face),
-                                   np.int32(slot), want_bary)
-                        k_row += width
-                    continue
                 for row in range(row_a, row_b + 1):
                     row_f = float(row)
-                    _row_step8(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
-                               e0 + sy0 * row_f, sx0, bias0, ws0, e1 + sy1 * row_f, sx1, bias1, ws1,
-                               e2 + sy2 * row_f, sx2, bias2, ws2, z0 + zy * row_f, zx, np.int32(face),
-                               np.int32(slot), want_bary)
+                    n0 = e0 + sy0 * row_f
+                    n1 = e1 + sy1 * row_f
+                    n2 = e2 + sy2 * row_f
+                    z_row = z0 + zy * row_f
+                    if bw <= 4:
+                        _row_step4(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
+                                   n0, sx0, bias0, ws0, n1, sx1, bias1, ws1, n2, sx2, bias2, ws2, z_row, zx,
+                                   np.int32(face), np.int32(slot), want_bary)
+                    elif bw <= 8:
+                        _row_step8(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
+                                   n0, sx0, bias0, ws0, n1, sx1, bias1, ws1, n2, sx2, bias2, ws2, z_row, zx,
+                                   np.int32(face), np.int32(slot), want_bary)
+                    else:
+                        _row_step16(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
+                                    n0, sx0, bias0, ws0, n1, sx1, bias1, ws1, n2, sx2, bias2, ws2, z_row, zx,
+                                    np.int32(face), np.int32(slot), want_bary)
                     k_row += width
                 continue
-            if bw <= small_box:
+            if bw <= small_box and not vector_rows:
                 # Narrow boxes, in two passes.  First every pixel of the box is tested without
                 # branches (covered iff E_i >= 0 for all i: integers below 2**53, stepped along
                 # the row by adding sx_i, exact), and the covered ones are appended to a short
@@ -798,6 +866,15 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, offsets, items, n_
                 m1 = n1 + bias1
                 m2 = n2 + bias2
                 last = int(hi)
+                if vector_rows:
+                    # MASKED_SPAN_LANES pixels at a time, the last step masked at the span's end
+                    c = first
+                    while c <= last:
+                        _span_step8(best_depth, best_face, best_slot, best_q, np.intp(base + c),
+                                    np.int64(last - c + 1), z_first, zx, float(c - first), np.int32(face),
+                                    np.int32(slot), want_bary, m0, sx0, ws0, m1, sx1, ws1, m2, sx2, ws2, float(c))
+                        c += MASKED_SPAN_LANES
+                    continue
                 if last - first + 1 >= _SPAN_LANES:
                     # spans of _SPAN_LANES pixels or more, _SPAN_LANES at a time; the last step
                     # ends at the span's last pixel, overlapping the one before (its pixels there
@@ -1083,7 +1160,7 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
     # tasks started after the bands are gone return at once
     next_band = np.zeros(1, np.int64)
     most = max(int(per_band.max(initial=0)), 1)
-    band_px = (width << shift) + ROW_LANES       # the slack _row_step's lanes may reach past the last pixel
+    band_px = (width << shift) + ROW_LANES       # the slack the masked steps' lanes may reach past the last pixel
     band_specs = [((band_px,), np.float32), ((band_px,), np.int32), ((band_px,), np.int32),
                   ((3, band_px), np.float64), ((most,), np.int32)]
     per_thread = {}
@@ -1096,7 +1173,7 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
             per_thread[key] = _scratch(buffers, band_specs)
         return per_thread[key]
     map_tasks(lambda _: scan_bands(
-        next_band, shift, SMALL_BOX, VECTOR_ROWS, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
+        next_band, shift, SMALL_BOX, VECTOR_ROWS, ROW_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
         piece_z, piece_face, piece_bary, face_material, width, height, out["face_id"], out["material_id"] is not None,
         np.zeros((1, 1), np.int32) if out["material_id"] is None else out["material_id"],
         out["depth"] is not None, np.zeros((1, 1), np.float32) if out["depth"] is None else out["depth"],

@@ -209,18 +209,20 @@ def test_same_gbuffer_for_every_thread_count_and_band(monkeypatch, threads, band
     assert_bitwise_equal(ref, rasterize(geom, proj, w, h, threads=threads))
 
 
-@pytest.mark.parametrize("vector_rows", [False, True])
+@pytest.mark.parametrize("vector_rows, row_box", [(False, 16), (True, 0), (True, 4), (True, 8), (True, 16)])
 @pytest.mark.parametrize("small_box", [0, 2, 10 ** 6])
 @pytest.mark.parametrize("name", ["camera in the torus's hole", "pixel-centre fan (fill rule)",
                                   "slivers and zero-area triangles", "huge tilted plane (guard band)",
                                   "sub-pixel triangles", "tall and narrow", "coincident squares (depth ties)"])
-def test_both_span_paths_give_the_same_gbuffer(monkeypatch, name, small_box, vector_rows):
+def test_both_span_paths_give_the_same_gbuffer(monkeypatch, name, small_box, vector_rows, row_box):
     # narrow triangles test every pixel of their box (or, with vector rows, a row of
-    # it at a time), wider ones step their spans row by row: each path alone gives
-    # the reference G-buffer
+    # it at a time, up to row_box columns), wider ones step their spans row by row:
+    # each path alone gives the reference G-buffer (small_box has no effect with vector
+    # rows; row_box 0 sends every triangle through the masked span steps)
     from clshade import raster_compiled
     monkeypatch.setattr(raster_compiled, "SMALL_BOX", small_box)
     monkeypatch.setattr(raster_compiled, "VECTOR_ROWS", vector_rows)
+    monkeypatch.setattr(raster_compiled, "ROW_BOX", row_box)
     scene, w, h = scenes()[name]
     both_backends(scene, w, h)
 
@@ -257,13 +259,18 @@ def span_step_scenes():
     }
 
 
-@pytest.mark.parametrize("small_box, vector_rows", [(0, False), (8, False), (8, True)])
+@pytest.mark.parametrize("small_box, vector_rows, row_box", [(0, False, 16), (8, False, 16), (8, True, 16),
+                                                            (8, True, 0)])
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 @pytest.mark.parametrize("name", list(span_step_scenes()))
-def test_spans_four_pixels_at_a_time_give_the_same_gbuffer(monkeypatch, name, dtype, small_box, vector_rows):
+def test_spans_four_pixels_at_a_time_give_the_same_gbuffer(monkeypatch, name, dtype, small_box, vector_rows,
+                                                           row_box):
+    # the four-pixel span steps (small_box 0: every triangle through them) and, with
+    # vector rows, the eight-pixel masked ones (row_box 0: every triangle through them)
     from clshade import raster_compiled
-    monkeypatch.setattr(raster_compiled, "SMALL_BOX", small_box)     # 0: every triangle through the spans
+    monkeypatch.setattr(raster_compiled, "SMALL_BOX", small_box)
     monkeypatch.setattr(raster_compiled, "VECTOR_ROWS", vector_rows)
+    monkeypatch.setattr(raster_compiled, "ROW_BOX", row_box)
     scene, w, h = span_step_scenes()[name]
     ref, _ = both_backends(scene, w, h, dtype, cull_hidden=False)
     assert ref.covered.mean() > 0.2, name                               # about something
@@ -387,26 +394,29 @@ def random_scene(draw):
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=random_scene(), dtype=st.sampled_from([np.float32, np.float64]), threads=st.sampled_from([1, 2]),
-       vector_rows=st.booleans())
-def test_random_meshes_and_cameras(case, dtype, threads, vector_rows):
+       vector_rows=st.booleans(), row_box=st.sampled_from([0, 8, 16]))
+def test_random_meshes_and_cameras(case, dtype, threads, vector_rows, row_box):
     from clshade import raster_compiled
     scene, w, h = case
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(raster_compiled, "VECTOR_ROWS", vector_rows)
+        patch.setattr(raster_compiled, "ROW_BOX", row_box)
         both_backends(scene, w, h, dtype, threads=threads)
 
 
 @pytest.mark.parametrize("vector_rows", [False, True])
+@pytest.mark.parametrize("sphere", [(0.7, 64, 32), (2.0, 12, 6)])
 @pytest.mark.parametrize("width, height", [(40, 40), (37, 16), (33, 17), (61, 5)])
-def test_narrow_boxes_at_the_last_pixels_of_a_band(monkeypatch, vector_rows, width, height):
-    # small triangles over the image's right and bottom edges: a vector row's lanes
-    # reach past the box, the image's last column and the band's last pixel (the band
-    # buffers' slack), and only the box's covered pixels may change
+def test_narrow_boxes_at_the_last_pixels_of_a_band(monkeypatch, vector_rows, sphere, width, height):
+    # small triangles (and, on the coarse sphere, boxes up to 24 pixels wide: the 16-lane
+    # rows and the masked span steps) over the image's right and bottom edges: a vector
+    # step's lanes reach past the box, the image's last column and the band's last pixel
+    # (the band buffers' slack), and only the box's covered pixels may change
     from clshade import raster_compiled
     monkeypatch.setattr(raster_compiled, "VECTOR_ROWS", vector_rows)
     half_height = 4 * np.tan(np.radians(22.5))      # simple_scene's camera: 4 away, 45 degrees
     corner = translation((half_height * width / height, -half_height, 0))
-    scene = simple_scene(mesh=shapes.sphere(0.7, 64, 32), model=corner)    # centred on the bottom right corner
+    scene = simple_scene(mesh=shapes.sphere(*sphere), model=corner)    # centred on the bottom right corner
     ref, _ = both_backends(scene, width, height)
     assert ref.covered[-1, -1] and not ref.covered[0, 0]
 
