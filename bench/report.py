@@ -88,6 +88,16 @@ NOISE_CAVEAT = ("**Noise.** Every time is a median of repeated runs with its IQR
                 "faults (the 8-light Gouraud vs Phong ratio read 1.94x that way, 2.56x without).")
 
 
+def _startup_text(run: dict, spread: dict | None) -> str:
+    """A start-up record's process-start-to-first-frame time: with the spread
+    over its repeated processes where the suite ran several (the record is
+    the run of median time), else the one run's."""
+    sp = (spread or {}).get("process_start_to_first_frame_s")
+    if sp and sp.get("n", 0) > 1:
+        return _spread_text(sp, 1, "s")
+    return f"{run['process_start_to_first_frame_s']:.2f} s"
+
+
 def _moderngl_row(ee, mesh="sphere", lights=1):
     row = _row(ee.get("rows", []), mesh=mesh) or {}
     return _row(row.get("moderngl_rows", []), lights=lights) or {}
@@ -191,7 +201,7 @@ def targets(data) -> list:
         cold = rs.get("startup_cold", {})
         if "process_start_to_first_frame_s" in cold:
             out.append(("issue 12: first frame of a fresh install (empty PoCL and numba caches), from process start",
-                        f"{cold['process_start_to_first_frame_s']:.2f} s"
+                        _startup_text(cold, rs.get("startup_cold_spread"))
                         + (f" (raster by {cold['first_frame_rasterizer']})" if cold.get("first_frame_rasterizer")
                            else ""), "≤ 3 s", cold["process_start_to_first_frame_s"] <= 3))
             if "process_start_to_compiled_raster_s" in cold:
@@ -202,7 +212,7 @@ def targets(data) -> list:
         warm = rs.get("startup_warm_cache", {})
         if "process_start_to_first_frame_s" in warm:
             out.append(("issue 12: first frame of a later process (caches filled), from process start",
-                        f"{warm['process_start_to_first_frame_s']:.2f} s", "≤ 1 s",
+                        _startup_text(warm, rs.get("startup_warm_cache_spread")), "≤ 1 s",
                         warm["process_start_to_first_frame_s"] <= 1))
         if rs.get("cached_variant_build_s") is not None:
             added = rs["cached_variant_build_s"]
@@ -940,6 +950,9 @@ def device_section(data, base: Path = HERE) -> str:
         for key, label in (("startup_cold", "fresh install (empty PoCL and numba caches)"),
                            ("startup_warm_cache", "later process (caches filled)")):
             s = rs.get(key, {})
+            runs = (rs.get(f"{key}_spread") or {}).get("process_start_to_first_frame_s", {}).get("n", 1)
+            if runs > 1:
+                label += f", the median of {runs} processes"
             if "first_frame_s" in s:
                 raster_txt = f", raster {s['first_frame_raster_s']:.2f} s" if "first_frame_raster_s" in s else ""
                 numba_txt = ""

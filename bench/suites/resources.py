@@ -20,7 +20,14 @@ start-up: a fresh install, with empty caches: PoCL's kernel cache
           second process on the now filled caches (what every later program
           start sees); and in-process, the build time of a variant already
           built (0 by the cache).  Where numba is absent or clshade does not
-          use it, the record says so."""
+          use it, the record says so.
+          A process start is one sample of a noisy machine (a single later
+          process measured 0.59 s in one hour and 1.12 s in another on the
+          same 2 vCPUs), so the fresh install is measured COLD_RUNS times
+          (each in new cache folders) and the later process LATER_RUNS times
+          (on the last fresh install's caches): the records are the runs of
+          median process-start-to-first-frame time, next to the spread of
+          those times over all runs (startup_*_spread)."""
 from __future__ import annotations
 
 import json
@@ -35,6 +42,8 @@ import numpy as np
 from .. import common, rasterizers
 
 NAME = "resources"
+COLD_RUNS = 3           # fresh installs, each taking until numba has compiled (10-20 s here)
+LATER_RUNS = 7
 REPO = Path(__file__).resolve().parents[2]
 
 MEMORY_SCRIPT = r"""
@@ -134,6 +143,27 @@ def _python(script, args, env_extra=None, timeout=900):
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def _python_or_error(script, args, env_extra=None) -> dict:
+    try:
+        return _python(script, args, env_extra)
+    except Exception as exc:
+        return {"error": str(exc)[-500:]}
+
+
+def _median_run(runs: list) -> tuple:
+    """(the run of median process-start-to-first-frame time, or the first
+    error; common.spread of that time and of its parts over the runs that
+    worked)."""
+    good = sorted((r for r in runs if "process_start_to_first_frame_s" in r),
+                  key=lambda r: r["process_start_to_first_frame_s"])
+    if not good:
+        return (runs[0] if runs else {"error": "not run"}), {}
+    keys = ("process_start_to_first_frame_s", "import_s", "renderer_s", "first_frame_s", "first_frame_raster_s")
+    spreads = {key: common.spread([r[key] for r in good if key in r]) for key in keys}
+    spreads["failed_runs"] = len(runs) - len(good)
+    return good[(len(good) - 1) // 2], spreads
+
+
 def _device_arg(ctx) -> str:
     return ctx.device.name.strip()
 
@@ -151,22 +181,25 @@ def run(ctx) -> dict:
     except Exception as exc:
         out["memory"] = {"error": str(exc)[-500:]}
     bar.advance("memory")
-    with tempfile.TemporaryDirectory(prefix="clshade-pocl-cache-") as cache, \
-            tempfile.TemporaryDirectory(prefix="clshade-numba-cache-") as numba_cache:
-        # Fresh cache folders stand for a fresh install; they isolate the
-        # measurement and are not something a user needs to set.
-        env = {"POCL_CACHE_DIR": cache, "POCL_KERNEL_CACHE": "1", "NUMBA_CACHE_DIR": numba_cache}
-        try:
-            out["startup_cold"] = _python(STARTUP_SCRIPT, [device], env)
-        except Exception as exc:
-            out["startup_cold"] = {"error": str(exc)[-500:]}
-        bar.advance("start-up, empty caches")
-        try:
-            out["startup_warm_cache"] = _python(STARTUP_SCRIPT, [device], env)
-        except Exception as exc:
-            out["startup_warm_cache"] = {"error": str(exc)[-500:]}
-        out["numba_cache_files"] = sum(1 for p in Path(numba_cache).rglob("*") if p.is_file())
-        bar.advance("start-up, caches filled")
+    cold_runs, later_runs = (1, 3) if ctx.quick else (COLD_RUNS, LATER_RUNS)
+    cold, later, numba_cache_files = [], [], None
+    for k in range(cold_runs):
+        with tempfile.TemporaryDirectory(prefix="clshade-pocl-cache-") as cache, \
+                tempfile.TemporaryDirectory(prefix="clshade-numba-cache-") as numba_cache:
+            # Fresh cache folders stand for a fresh install; they isolate the
+            # measurement and are not something a user needs to set.
+            env = {"POCL_CACHE_DIR": cache, "POCL_KERNEL_CACHE": "1", "NUMBA_CACHE_DIR": numba_cache}
+            cold.append(_python_or_error(STARTUP_SCRIPT, [device], env))
+            bar.advance(f"start-up, empty caches ({k + 1} of {cold_runs})", 1 if k + 1 == cold_runs else 0)
+            if k + 1 < cold_runs:
+                continue
+            for _ in range(later_runs):
+                later.append(_python_or_error(STARTUP_SCRIPT, [device], env))
+            numba_cache_files = sum(1 for p in Path(numba_cache).rglob("*") if p.is_file())
+    out["startup_cold"], out["startup_cold_spread"] = _median_run(cold)
+    out["startup_warm_cache"], out["startup_warm_cache_spread"] = _median_run(later)
+    out["numba_cache_files"] = numba_cache_files
+    bar.advance("start-up, caches filled")
     # in-process: a variant already built
     from clshade import shapes
     scene = common.object_scene(shapes.sphere(1.0, 32, 16), kind="sphere")
