@@ -41,7 +41,7 @@ from .settings import (DEFAULT_RASTERIZER, PRECISIONS, SHADINGS, SPECULAR_MODELS
                        FrameSettings, check_rasterizer, frame_settings)
 from .shading import MODES, FrameJob, Launch, frame_lighting, lighting_args
 from .shadows import ShadowCache, make_maps
-from .target import LAUNCH_MULTIPLE, Target, pocl_avx512_mismatch
+from .target import LAUNCH_MULTIPLE, Target
 
 #: Bytes per pixel a frame holds at once, in units of the real type's size:
 #: G-buffer planes (position, normal, barycentrics: 9), colour (4) on host and
@@ -239,7 +239,6 @@ class Renderer:
         if problem is not None:
             raise ValidationError(f"target: {problem}")
         self.target = target
-        self._shadows_at_most_8 = pocl_avx512_mismatch(self.device)
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context,
                                      properties=cl.command_queue_properties.PROFILING_ENABLE)
@@ -296,7 +295,7 @@ class Renderer:
             raise ValidationError(f"width, height: a {width}x{height} {precision} frame needs "
                                   + " and ".join(problems) + "; render a smaller image")
 
-    def vector_width(self, n: int, precision: str, row: int | None = None, shadows: bool = False) -> int:
+    def vector_width(self, n: int, precision: str, row: int | None = None) -> int:
         """Points per work-item (lighting.h's VW): the target's points_per_item
         (8 or 16, explicit SIMD, on CPU devices whose OpenCL vectorisers give
         up on the lighting loop or do worse with it; 1 on GPUs, which spread
@@ -304,16 +303,10 @@ class Renderer:
         fit, 8 if it does (a target of 16), else 1: for fewer points than a
         work-item's, for tiled shading when rows (of length row) would split
         a work-item's pixels between tiles; and 1 for double precision
-        (PoCL 3.0's double8 pow() returns Inf and NaN).  shadows: the
-        kernels read shadow maps, which on PoCL's CPU device of an AVX-512
-        machine it compiles for as an older CPU take 8 points at most (their
-        16-point programs, loaded from PoCL's kernel cache, hold no kernels:
-        clshade.target.pocl_avx512_mismatch)."""
+        (PoCL 3.0's double8 pow() returns Inf and NaN)."""
         vw = self.target.points_per_item
         if vw == 1 or precision == "double":
             return 1
-        if shadows and vw > 8 and self._shadows_at_most_8:
-            vw = 8
         # the target's width, then 8 (the other wide build every CPU target was
         # measured with), never a width between the target's and 8 nor 4
         for width in (vw, 8) if vw > 8 else (vw,):

@@ -196,8 +196,7 @@ class PerPixel:
 
     def build(self, renderer, job: FrameJob) -> ModeKernels:
         s, plan = job.settings, job.plan
-        vw = renderer.vector_width(job.n_pixels, s.precision, job.width if plan.tiled else None,
-                                   shadows="SHADOWS" in plan.defines)
+        vw = renderer.vector_width(job.n_pixels, s.precision, job.width if plan.tiled else None)
         name = "shade_barycentrics" if self.attributes_on_device(job) else "shade_pixels"
         defines = ("CLSHADE_ONE_MATERIAL",) if self.one_material(job) else ()
         return ModeKernels(vw, lighting_kernels(renderer.programs, "shade_pixels.cl", s, plan, vw, s.toon,
@@ -277,7 +276,7 @@ class _PerPoint:
 
     def build(self, renderer, job: FrameJob) -> ModeKernels:
         s = job.settings
-        vw = renderer.vector_width(self.count(job.scene.objects), s.precision, shadows="SHADOWS" in job.plan.defines)
+        vw = renderer.vector_width(self.count(job.scene.objects), s.precision)
         kernels = lighting_kernels(renderer.programs, "shade_vertices.cl", s, job.plan, vw, False)
         return ModeKernels(vw, kernels["shade_vertices"], resolve=kernels[self.resolve])
 

@@ -202,8 +202,7 @@ class Target:
         come out wrong (1.88 off in a colour channel) at every width, and
         pow="powr" at 16 points does not finish building within minutes.
         The PoCL 3.0 path (clang builtins and vector conversions), which
-        Target.for_device chooses there, builds and agrees with the reference
-        (its shadowed frames at 8 points: Renderer.vector_width)."""
+        Target.for_device chooses there, builds and agrees with the reference."""
         if not pocl_avx512_mismatch(device):
             return None
         if self.portable:

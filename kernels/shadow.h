@@ -130,6 +130,21 @@ CLSHADE_INLINE realv clshade_gather(__global const real *p, intv idx)
 {
     return (realv)(CLSHADE_LANES(CLSHADE_SHADOW_LANE, idx));
 }
+/* any(x) for an intv: whether some lane has its sign bit set, as ORs of its
+ * halves (swizzles, no library call: PoCL 3.0's any() is one, from the
+ * kernel library it builds for the host's extensions, which on some AVX-512
+ * CPUs leaves a 16-point program with no kernels; see S_TO_INT) */
+#if VW == 16
+CLSHADE_INLINE int clshade_any(int16 x) { const int8 a = x.lo | x.hi; const int4 b = a.lo | a.hi;
+                                          const int2 c = b.lo | b.hi; return (c.x | c.y) < 0; }
+#elif VW == 8
+CLSHADE_INLINE int clshade_any(int8 x) { const int4 b = x.lo | x.hi; const int2 c = b.lo | b.hi;
+                                         return (c.x | c.y) < 0; }
+#elif VW == 4
+CLSHADE_INLINE int clshade_any(int4 x) { const int2 c = x.lo | x.hi; return (c.x | c.y) < 0; }
+#else
+CLSHADE_INLINE int clshade_any(int2 x) { return (x.x | x.y) < 0; }
+#endif
 /* integer min and clamp to [0, hi] as selects (library calls on PoCL 3.0) */
 #define S_IMIN(a, b) ((a) < (b) ? (a) : (intv)(b))
 #define S_ICLAMP(a, hi) S_IMIN(((a) > 0 ? (a) : (intv)0), hi)
@@ -151,7 +166,7 @@ CLSHADE_INLINE realv clshade_shadow_flat(realv px, realv py, realv pz, realv ndo
     /* lit without a lookup: N.L <= 0, behind the map's eye, or off the map */
     const intv skip = !(ndotl > (real)0) | !(w > GEOM_EPS)
                     | !(u >= (real)-1 & u <= (real)1 & v >= (real)-1 & v <= (real)1);
-    if (!any(~skip)) return RV(1);
+    if (!clshade_any(~skip)) return RV(1);
     const real half_size = (real)0.5 * (real)size;
     const realv us = SEL(skip, (real)0, u), vs = SEL(skip, (real)0, v);
     const intv tx = S_IMIN(S_TO_INT((us + (real)1) * half_size), size - 1);
@@ -175,7 +190,7 @@ CLSHADE_INLINE realv clshade_shadow_flat(realv px, realv py, realv pz, realv ndo
         __global const real *bounds = map + (size_t)size * (size_t)size;
         const intv lit_all = skip | (z <= clshade_gather(bounds, at));
         const intv dark = z > clshade_gather(bounds + 1, at);
-        if (!any(~(lit_all | dark))) return SEL(lit_all, (real)1, (real)0);
+        if (!clshade_any(~(lit_all | dark))) return SEL(lit_all, (real)1, (real)0);
     }
     intv lit = 0;
     for (int j = -r; j <= r; ++j) {

@@ -17,6 +17,7 @@ import pytest
 import clshade
 from clshade import abi, reference, shadows, shapes, transforms
 from clshade.errors import ValidationError
+from clshade.target import Target
 from clshade.geometry import eye_space_geometry
 
 W, H = 96, 72
@@ -511,3 +512,33 @@ def test_block_bounds_change_no_pixel(renderer, monkeypatch, light, filt, shadin
     assert shadowed.any()
     assert np.array_equal(with_bounds.color, taps.color)
 
+
+
+@pytest.mark.parametrize("width", [8, 16])
+@pytest.mark.parametrize("light", [SPOT, POINT], ids=["spot", "point"])
+@pytest.mark.parametrize("shading", ["phong", "gouraud"])
+def test_every_points_per_item_gives_the_scalar_shadowed_frame(renderer, width, light, shading):
+    """Shadowed frames at 8 and 16 points per work-item (a spot's map looked
+    up by clshade_shadow_flat's vector steps, a point light's cube map lane
+    by lane) are the scalar work-items' frames within docs/design.md's 2e-6,
+    on the default device's own target (on PoCL's CPU device of an AVX-512
+    CPU its LLVM does not know, 16-point shadowed programs once built with
+    no kernels: its any() was a library call; the kernels now OR the halves)."""
+    base = Target.for_device(renderer.device)
+    if base.points_per_item < width:
+        pytest.skip(f"the device's target has {base.points_per_item} points per work-item")
+    problem = base.replace(points_per_item=width).build_problem(renderer.device)
+    if problem:
+        pytest.skip(problem)
+    wide = clshade.Renderer(renderer.device, target=base.replace(points_per_item=width))
+    scalar = clshade.Renderer(renderer.device, target=base.replace(points_per_item=1))
+    # a fine floor, so that Gouraud's vertices fall in the shadow too
+    objects = [clshade.Object(SPHERE, clshade.Material(), model=transforms.translation((0, 1.5, 0))),
+               clshade.Object(shapes.plane(10.0, 40), FLOOR)]
+    got = wide.render(scene(on(light), objects), W, H, shading=shading, shadow_map=512)
+    want = scalar.render(scene(on(light), objects), W, H, shading=shading, shadow_map=512)
+    assert "SHADOWS" in got.plan.defines
+    assert np.abs(got.color - want.color).max() <= 2e-6
+    # about something: the shadow darkens part of the floor
+    unshadowed = scalar.render(scene(light, objects), W, H, shading=shading).color
+    assert ((unshadowed - want.color)[..., 0] > 0.05).sum() > 50

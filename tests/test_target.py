@@ -10,7 +10,7 @@ import pytest
 import clshade
 from clshade import icd, reference
 from clshade.device import find_device, is_simulator
-from clshade.target import Target, pocl_avx512_mismatch, runtime
+from clshade.target import Target, runtime
 
 from conftest import DOUBLE_TOL, FAST_TOL, FLOAT_TOL, simple_scene
 
@@ -43,9 +43,6 @@ def test_pocl_cpu_gets_the_pocl_path_as_wide_as_its_vectors_and_zero_copy(render
     assert renderer.vector_width(7, "float") == 1            # fewer points than a work-item's
     assert renderer.vector_width(1 << 20, "double") == 1
     assert renderer.vector_width(1 << 20, "float", row=20) == 1   # rows would split a work-item's pixels
-    # shadowed frames: 8 where PoCL's 16-point shadow programs break (AVX-512 CPUs it does not know)
-    assert renderer.vector_width(1 << 20, "float", shadows=True) == (8 if pocl_avx512_mismatch(renderer.device)
-                                                                      else wide)
 
 
 def test_options_name_the_paths_and_defines():
