@@ -20,7 +20,7 @@ Kernel paths (kernels/lighting.h):
 - ``stream_stores``: the pixel kernels write the colour image with
   non-temporal stores (``-DCLSHADE_STREAM_STORES``; clang's
   ``__builtin_nontemporal_store``, where the compiler is clang and a
-  work-item stores 8 points or more): whole cache lines to memory, without
+  work-item stores 16 points or more): whole cache lines to memory, without
   reading them first or evicting the G-buffer from the cache.  The image is
   the same bit for bit.
 - ``pow``: float powers with clshade's own log2/exp2 polynomials

@@ -559,8 +559,10 @@ CLSHADE_INLINE void clshade_put_rgba(__global real *colors, size_t i, real4 c)
  * and without evicting what the cache holds.  A frame's colour image (33 MB at 1920x1080)
  * is larger than the cache and not read again by the kernel; the per-point colours of
  * Gouraud and flat shading are read right after by the resolve kernels and keep plain
- * stores.  Only where 8 points' colours are stored at once (VW >= 8): whole lines. */
-#if defined(CLSHADE_STREAM_STORES) && defined(CLSHADE_IMAGE_OUTPUT) && defined(__clang__) && VW >= 8
+ * stores.  Only where 16 points' colours are stored at once (VW >= 16: four whole lines):
+ * with 8 points per work-item PoCL 3.0's kernel took 5x the time of plain stores on an AMD
+ * Zen 4 (66 against 13.4 ms, 1080p, one light), as fast as plain ones at 16 (docs/devices.md). */
+#if defined(CLSHADE_STREAM_STORES) && defined(CLSHADE_IMAGE_OUTPUT) && defined(__clang__) && VW >= 16
 #define CLSHADE_STREAMING 1
 #define CLSHADE_STREAM(value, pointer) __builtin_nontemporal_store((value), (pointer))
 #else

@@ -335,8 +335,8 @@ def test_streaming_image_stores_give_the_same_frames(renderer, shading, precisio
     """Target.stream_stores changes how the pixel kernels store the colour
     image, not what they store: the same frames bit for bit, fresh and relit,
     tiled and brute force, wide work-items and scalar ones (which keep plain
-    stores).  On clang-built devices the float frames' 16- and 8-point
-    kernels are built with CLSHADE_EXPECT_STREAMING, which stops the build
+    stores, as 8-point ones do).  On clang-built devices the float frames'
+    16-point kernels are built with CLSHADE_EXPECT_STREAMING, which stops the build
     unless the streaming stores are compiled in, so that this compares the
     two store paths and not one path with itself."""
     base = Target.for_device(renderer.device)
@@ -345,7 +345,7 @@ def test_streaming_image_stores_give_the_same_frames(renderer, shading, precisio
         if base.replace(points_per_item=width).build_problem(renderer.device):
             continue                # PoCL's 16-point kernels on some AVX-512 CPUs (Target.build_problem)
         plain = clshade.Renderer(renderer.device, target=base.replace(points_per_item=width, stream_stores=False))
-        expect = ("CLSHADE_EXPECT_STREAMING",) if clang and width >= 8 and precision != "double" else ()
+        expect = ("CLSHADE_EXPECT_STREAMING",) if clang and width >= 16 and precision != "double" else ()
         streaming = clshade.Renderer(renderer.device, target=base.replace(points_per_item=width, stream_stores=True,
                                                                           defines=expect))
         for scene, tiled in ((_scene(), False), (_ranged_scene(), True)):
