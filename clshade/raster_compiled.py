@@ -181,6 +181,13 @@ def _depth_wins(builder, z, old_depth, faces, old_face):
     return dz, builder.and_(inside, nearer)
 
 
+def _step_buffers_typed(best_depth, best_face, best_slot, best_q) -> bool:
+    """Whether the band buffers have the types the vector steps' loads and stores assume."""
+    buffers = ((best_depth, types.float32, 1), (best_face, types.int32, 1), (best_slot, types.int32, 1),
+               (best_q, types.float64, 2))
+    return all(isinstance(a, types.Array) and a.layout == "C" and a.dtype == d and a.ndim == n for a, d, n in buffers)
+
+
 @intrinsic
 def _span_step(typingctx, best_depth, best_face, best_slot, best_q, k, z_first, zx, t0, face, slot, want_bary,
                m0, sx0, ws0, m1, sx1, ws1, m2, sx2, ws2, c0):
@@ -195,10 +202,8 @@ def _span_step(typingctx, best_depth, best_face, best_slot, best_q, k, z_first, 
     branch per pixel).  The weights are stored without reading the old ones where the
     triangle now holds all the lanes (lanes it won in an earlier step get the same values
     again), which is nearly always: the old weights' lines are mostly not in cache."""
-    buffers = ((best_depth, types.float32, 1), (best_face, types.int32, 1), (best_slot, types.int32, 1),
-               (best_q, types.float64, 2))
-    if not all(isinstance(a, types.Array) and a.layout == "C" and a.dtype == d and a.ndim == n for a, d, n in buffers):
-        return None             # the vector loads and stores assume these (a typing error otherwise)
+    if not _step_buffers_typed(best_depth, best_face, best_slot, best_q):
+        return None             # a typing error otherwise
     sig = types.void(best_depth, best_face, best_slot, best_q, types.intp, types.float64, types.float64,
                      types.float64, types.int32, types.int32, types.boolean, *([types.float64] * 10))
 
@@ -279,13 +284,6 @@ def _store_winners(context, builder, signature, args, k, dz, faces, slot, win, w
             pointer = builder.bitcast(builder.gep(q.data, [builder.add(builder.mul(plane, i64(i)), k)]),
                                       ir.VectorType(f64, lanes).as_pointer())
             _masked_store(builder, value, pointer, win, 8)
-
-
-def _step_buffers_typed(best_depth, best_face, best_slot, best_q) -> bool:
-    """Whether the band buffers have the types the masked steps' vector loads and stores assume."""
-    buffers = ((best_depth, types.float32, 1), (best_face, types.int32, 1), (best_slot, types.int32, 1),
-               (best_q, types.float64, 2))
-    return all(isinstance(a, types.Array) and a.layout == "C" and a.dtype == d and a.ndim == n for a, d, n in buffers)
 
 
 @intrinsic

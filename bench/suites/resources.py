@@ -176,10 +176,7 @@ def run(ctx) -> dict:
     else:
         mem_args = (3840, 2160, *common.SPHERE_2M)
     out = {}
-    try:
-        out["memory"] = _python(MEMORY_SCRIPT, [*mem_args, device])
-    except Exception as exc:
-        out["memory"] = {"error": str(exc)[-500:]}
+    out["memory"] = _python_or_error(MEMORY_SCRIPT, [*mem_args, device])
     bar.advance("memory")
     cold_runs, later_runs = (1, 3) if ctx.quick else (COLD_RUNS, LATER_RUNS)
     cold, later, numba_cache_files = [], [], None
