@@ -173,8 +173,9 @@ class ProgramCache:
                 "make it writable, point XDG_CACHE_HOME at a writable folder, or set PYOPENCL_NO_CACHE=1 "
                 "to build without that cache (each process then builds its kernels again)") from exc
         if not kernels and "__kernel" in text:
-            # seen with PoCL 3.0 on an AVX-512 CPU, whose compiler aborts on some 16-point kernels:
-            # a program loaded from its kernel cache reported a good build and held no kernels
+            # seen with PoCL 3.0 on an AVX-512 CPU it compiles for as an older one (kernel-library
+            # functions built for AVX-512 in its kernels): programs built fresh, or loaded from its
+            # kernel cache, reported a good build and held no kernels
             try:
                 log = program.get_build_info(self.device, cl.program_build_info.LOG).strip()
             except cl.Error:
