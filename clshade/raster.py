@@ -33,6 +33,7 @@ these array operations); the result does not depend on the thread count.
 """
 from __future__ import annotations
 
+import itertools
 import os
 import threading
 import weakref
@@ -631,32 +632,71 @@ _POOLS_LOCK = threading.Lock()
 _WORKER_PREFIX = "clshade-raster"
 
 
+class _Workers(ThreadPoolExecutor):
+    """A thread pool that says how many workers it has (_map sizes its work by it)."""
+
+    def __init__(self, workers: int, **kwargs):
+        super().__init__(workers, **kwargs)
+        self.workers = workers
+
+
 @contextmanager
 def _pool(threads: int, tasks: int = 2):
-    """A thread pool of `threads` workers while the block runs, or None where
-    it would not help (one thread, or fewer than two tasks).  The pool is
-    shared by every call (concurrent ones too: their tasks never wait on
-    other tasks), except from a task of that pool itself, which gets one of
-    its own (waiting on the shared one there could wait for ever), and after
-    a fork (the child has none of the parent's threads)."""
+    """A thread pool of threads - 1 workers while the block runs (_map's
+    caller is the other thread), or None where it would not help (one
+    thread, or fewer than two tasks).  The pool is shared by every call
+    (concurrent ones too: no task waits for a task that has not started),
+    except from a task of that pool itself, which gets one of its own
+    (waiting on the shared one there could wait for ever), and after a fork
+    (the child has none of the parent's threads)."""
     if threads <= 1 or tasks <= 1:
         yield None
         return
     if threading.current_thread().name.startswith(_WORKER_PREFIX):
-        with ThreadPoolExecutor(threads) as pool:
+        with _Workers(threads - 1) as pool:
             yield pool
         return
     with _POOLS_LOCK:
         pid, pool = _POOLS.get(threads, (None, None))
         if pid != os.getpid():
-            pool = ThreadPoolExecutor(threads, thread_name_prefix=_WORKER_PREFIX)
+            pool = _Workers(threads - 1, thread_name_prefix=_WORKER_PREFIX)
             _POOLS[threads] = (os.getpid(), pool)
     yield pool
 
 
-def _map(pool: ThreadPoolExecutor | None, fn, items) -> list:
-    """[fn(item) for item in items], on the pool's threads when there is one."""
-    return list(pool.map(fn, items)) if pool is not None else [fn(item) for item in items]
+def _map(pool: _Workers | None, fn, items) -> list:
+    """[fn(item) for item in items], on the pool's threads and the caller's
+    when there is a pool.  The caller takes items too, rather than waiting:
+    its thread is already running, where a worker takes tens of
+    microseconds to wake, and it is one of the threads the pool was sized
+    for.  Returns once every item is done, even when one raised (then the
+    first error is raised): the items may write into buffers the caller
+    reuses after."""
+    items = list(items)
+    if pool is None or len(items) <= 1:
+        return [fn(item) for item in items]
+    results = [None] * len(items)
+    taken = itertools.count()       # next() on it is atomic: each item goes to one thread
+
+    def take_items():
+        for i in iter(taken.__next__, None):
+            if i >= len(items):
+                return
+            results[i] = fn(items[i])
+    helpers = [pool.submit(take_items) for _ in range(min(pool.workers, len(items) - 1))]
+    error = None
+    try:
+        take_items()
+    except BaseException as exc:    # noqa: B036 -- raised below, once the helpers are done
+        error = exc
+    for helper in helpers:
+        try:
+            helper.result()
+        except BaseException as exc:    # noqa: B036
+            error = error or exc
+    if error is not None:
+        raise error
+    return results
 
 
 def _face_blocks(n_faces: int, threads: int) -> list:
@@ -1054,7 +1094,7 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
         compiled.scan(contiguous(geometry.vertices), contiguous(projection), faces,
                       None if geometry.hidden_faces is None else contiguous(geometry.hidden_faces, bool),
                       _read_only(contiguous(geometry.face_material, np.int32)), width, height, clip_faces, out,
-                      vertex_attributes, lambda fn, items: _map(pool, fn, items), 1 if pool is None else 4 * threads)
+                      vertex_attributes, lambda fn, items: _map(pool, fn, items), 1 if pool is None else threads)
     later_bary = None if barycentrics else \
         (lambda: rasterize(geometry, projection, width, height, dtype, threads, attributes=False,
                            material_ids=False, depth=False).bary_planes)

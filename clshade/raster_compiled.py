@@ -50,6 +50,7 @@ file, or where that is not writable in the user-wide cache directory
 from __future__ import annotations
 
 import math
+import platform
 import threading
 
 import numba
@@ -131,6 +132,59 @@ def _claim(typingctx, counter):
         data = context.make_array(signature.args[0])(context, builder, args[0]).data
         return builder.atomic_rmw("add", data, ir.Constant(ir.IntType(64), 1), "monotonic")
     return types.int64(counter), codegen
+
+
+_X86 = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686")
+
+
+def _counter_pointer(context, builder, signature, args):
+    """A pointer to element args[1] of the C-contiguous int64 array args[0] (LLVM IR)."""
+    data = context.make_array(signature.args[0])(context, builder, args[0]).data
+    return builder.gep(data, [args[1]])
+
+
+@intrinsic
+def _fetch_add(typingctx, counters, index, value):
+    """counters[index] before adding value to it (int64), atomically, with
+    acquire and release ordering: what this thread wrote before is seen by a
+    thread that reads the new count (_load_acquire), and what the threads
+    that counted before wrote is seen here."""
+    def codegen(context, builder, signature, args):
+        pointer = _counter_pointer(context, builder, signature, args)
+        return builder.atomic_rmw("add", pointer, args[2], "acq_rel")
+    return types.int64(counters, types.intp, types.int64), codegen
+
+
+@intrinsic
+def _load_acquire(typingctx, counters, index):
+    """counters[index] (int64), read atomically with acquire ordering: a
+    fresh value on every call (a plain load in a waiting loop may be read
+    once), and what was written before the value was stored is seen."""
+    def codegen(context, builder, signature, args):
+        return builder.load_atomic(_counter_pointer(context, builder, signature, args), "acquire", 8)
+    return types.int64(counters, types.intp), codegen
+
+
+@intrinsic
+def _store_release(typingctx, counters, index, value):
+    """counters[index] = value (int64), atomically with release ordering."""
+    def codegen(context, builder, signature, args):
+        builder.store_atomic(args[2], _counter_pointer(context, builder, signature, args), "release", 8)
+        return context.get_dummy_value()
+    return types.void(counters, types.intp, types.int64), codegen
+
+
+@intrinsic
+def _spin_pause(typingctx):
+    """The CPU's spin-wait hint (x86 `pause`; none elsewhere): a waiting loop
+    then leaves the core's other hardware thread most of its resources."""
+    def codegen(context, builder, signature, args):
+        if _X86:        # an intrinsic: numba's JIT has no assembler for inline asm
+            pause = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), []),
+                                                   "llvm.x86.sse2.pause")
+            builder.call(pause, [])
+        return context.get_dummy_value()
+    return types.void(), codegen
 
 
 _SPAN_LANES = 4        # pixels per _span_step (AVX2: four float64 lanes a register)
@@ -644,7 +698,7 @@ def fill_band_items(lo, hi, bands, first_id, band_start, items):
 def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, items, n_faces, faces, win,
                piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, width, height,
                face_id, want_material, material_id, want_depth, depth, want_bary, bary, best_depth, best_face,
-               best_slot, best_q, slot_tri):
+               best_slot, best_q):
     """Rasterize bands into the G-buffer arrays, taking them one at a time
     from the counter next_band (1,) int64 shared with the other threads
     running this function (_claim: each band goes to one thread; the band
@@ -673,8 +727,8 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
     Scratch, per band, with P = 2**band_shift * W entries: best_depth
     (float32), best_face, best_slot (int32) and best_q (3, P) float64: the
     nearest fragment's depth, face, band slot of its triangle and
-    perspective weights q_i = E_i / (w_i A); slot_tri (N,) int32 with N at
-    least the band's triangle count: the triangle of each slot."""
+    perspective weights q_i = E_i / (w_i A).  A slot is the triangle's place
+    in the band's list: slot s holds triangle items[offsets[b] + s]."""
     n_bands = offsets.shape[0] - 1
     band_rows = 1 << band_shift
     # the narrow path's covered pixels of one triangle (at most band_rows rows of small_box
@@ -753,7 +807,6 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
             ws0 = w0 / area
             ws1 = w1 / area
             ws2 = w2 / area
-            slot_tri[slot] = t
             if vector_rows and bw <= row_box and bw <= ROW_LANES:
                 # a row at a time, its columns as lanes: no branch per pixel, and one store per
                 # plane and row (the width's test is the same for every row of the triangle)
@@ -904,7 +957,7 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
                                 best_q[1, k] = (m1 + sx1 * c_f) * ws1
                                 best_q[2, k] = (m2 + sx2 * c_f) * ws2
         _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material, material_id, want_depth, depth,
-                    want_bary, bary, pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary)
+                    want_bary, bary, pieces, best_depth, best_face, best_slot, best_q, items[first_item:], piece_bary)
 
 
 @numba.njit(inline="always")
@@ -923,13 +976,14 @@ def _write_empty_band(gy0, gy1, face_id, want_material, material_id, want_depth,
 
 @numba.njit(inline="always")
 def _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material, material_id, want_depth, depth,
-                want_bary, bary, pieces, best_depth, best_face, best_slot, best_q, slot_tri, piece_bary):
+                want_bary, bary, pieces, best_depth, best_face, best_slot, best_q, band_items, piece_bary):
     """Write a band's nearest fragments (scan_bands' scratch) into image rows
     gy0..gy1 of the G-buffer.  Each plane is written by a loop of its own,
     without branches, over views that start at the loop's first pixel: with
     indices that cannot be negative, the compiler vectorises these loops
     with plain vector loads and stores (numba's negative-index wrap-around
-    otherwise makes them gathers and scatters)."""
+    otherwise makes them gathers and scatters).  band_items: the band's
+    triangles by slot (scan_bands' items from the band's first)."""
     for y in range(gy0, gy1 + 1):
         k0 = (y - gy0) * width
         row_face = best_face[k0:k0 + width]
@@ -986,7 +1040,7 @@ def _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material,
         for x in range(x_first, x_last + 1):
             if best_face[k0 + x] < 0:
                 continue
-            t = slot_tri[best_slot[k0 + x]]
+            t = band_items[best_slot[k0 + x]]
             if t < n_faces:
                 continue
             q0 = best_q[0, k0 + x]
@@ -1001,6 +1055,109 @@ def _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material,
             bary[0, y, x] = ((0.0 + b0 * piece_bary[p, 0, 0]) + b1 * piece_bary[p, 1, 0]) + b2 * piece_bary[p, 2, 0]
             bary[1, y, x] = ((0.0 + b0 * piece_bary[p, 0, 1]) + b1 * piece_bary[p, 1, 1]) + b2 * piece_bary[p, 2, 1]
             bary[2, y, x] = ((0.0 + b0 * piece_bary[p, 0, 2]) + b1 * piece_bary[p, 1, 2]) + b2 * piece_bary[p, 2, 2]
+
+
+# frame_passes' shared counters: indices into its sync (SYNC_SIZE,) int64 array, each on a
+# 64-byte line of its own, so that one counter's traffic does not slow the others'
+_PROJECT_NEXT, _PROJECT_DONE, _BIN_NEXT, _BIN_DONE, _LISTS, _FILL_NEXT, _FILL_DONE, _BAND_NEXT = range(0, 64, 8)
+SYNC_SIZE = 64
+# sync[_LISTS]: the band lists' state once the faces are binned
+LISTS_READY = 1         # filled and scanned by frame_passes
+LISTS_CLIP = 2          # some faces are to be clipped first: the caller clips them and goes on
+LISTS_GROW = 3          # the lists need more entries than items holds: the caller makes room and goes on
+PASS_CHUNK = 8192       # vertices or faces a thread takes at a time in frame_passes
+
+
+@numba.njit(inline="always")
+def _wait_for(sync, index, value):
+    """Spin until sync[index] reaches value (the threads it waits for are all running)."""
+    while _load_acquire(sync, index) < value:
+        _spin_pause()
+
+
+@_jit
+def frame_passes(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
+                 band_shift, bands, counts, n_clipped, clipped, offsets, starts, items, small_box, vector_rows,
+                 row_box, piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, face_id,
+                 want_material, material_id, want_depth, depth, want_bary, bary, best_depth, best_face, best_slot,
+                 best_q):
+    """The passes of a frame (project_window, bin_faces, the band lists'
+    offsets, fill_band_items, scan_bands), run by every thread that calls
+    this with the same arguments, in one call each: no return to Python
+    between passes.  The threads take the work of each pass in chunks of
+    `chunk` vertices or faces (chunk c: c * chunk onwards) from the
+    counters in sync (SYNC_SIZE,) int64 (zeros at first), then wait until
+    every chunk is done.  Each pass's work is taken, not dealt out, so the
+    result depends neither on the number of threads nor on when each
+    starts, and no thread waits for a thread that has not started (a task
+    queued behind other work finds the passes done, or helps).  chunk:
+    PASS_CHUNK, or smaller in tests.
+
+    Chunk c counts its triangles per band in counts[c] (C + 1, B) int64
+    (zeros; the last row: the clipped pieces, filled by the caller) and its
+    faces to clip in n_clipped[c] (C,) int64 (clipped[c * chunk:] as
+    bin_faces writes them).  The thread that bins the last chunk writes
+    offsets (B + 1,) and starts (C + 1, B) int64 (band b's slots for chunk
+    c from starts[c, b]: faces ascending, then the pieces), then
+    sync[_LISTS]: LISTS_READY, or LISTS_CLIP or LISTS_GROW (see there), on
+    which every thread returns without filling or scanning.  go_on: skip to
+    the fill (the caller has clipped the faces, binned and filled the
+    pieces and made offsets, starts and items, and sync's fill and band
+    counters are still zeros).  The other arguments are those of the passes
+    (items (N,) int32: N at least the lists' length, offsets[B]); best_*
+    are this thread's band buffers."""
+    n_vertices = vertices.shape[0]
+    n_faces = faces.shape[0]
+    n_chunks = counts.shape[0] - 1
+    n_bands = counts.shape[1]
+    if not go_on:
+        n_vertex_chunks = max(1, (n_vertices + chunk - 1) // chunk)
+        while True:
+            c = _fetch_add(sync, _PROJECT_NEXT, 1)
+            if c >= n_vertex_chunks:
+                break
+            project_window(c * chunk, min((c + 1) * chunk, n_vertices), vertices, projection, width,
+                           height, codes, win)
+            _fetch_add(sync, _PROJECT_DONE, 1)
+        _wait_for(sync, _PROJECT_DONE, n_vertex_chunks)
+        while True:
+            c = _fetch_add(sync, _BIN_NEXT, 1)
+            if c >= n_chunks:
+                break
+            n_clipped[c] = bin_faces(c * chunk, min((c + 1) * chunk, n_faces), faces, codes, hidden,
+                                     skip_hidden, win, width, height, band_shift, bands, counts[c], clipped)
+            if _fetch_add(sync, _BIN_DONE, 1) == n_chunks - 1:
+                # the last chunk binned: the lists' layout, by this thread alone (B (C + 1) sums)
+                state = LISTS_READY
+                for k in range(n_chunks):
+                    if n_clipped[k] > 0:
+                        state = LISTS_CLIP
+                if state == LISTS_READY:
+                    at = 0
+                    for b in range(n_bands):
+                        offsets[b] = at
+                        for k in range(n_chunks + 1):
+                            starts[k, b] = at
+                            at += counts[k, b]
+                    offsets[n_bands] = at
+                    if at > items.shape[0]:
+                        state = LISTS_GROW
+                _store_release(sync, _LISTS, state)
+        while _load_acquire(sync, _LISTS) == 0:
+            _spin_pause()
+        if _load_acquire(sync, _LISTS) != LISTS_READY:
+            return
+    while True:
+        c = _fetch_add(sync, _FILL_NEXT, 1)
+        if c >= n_chunks:
+            break
+        fill_band_items(c * chunk, min((c + 1) * chunk, n_faces), bands, 0, starts[c], items)
+        _fetch_add(sync, _FILL_DONE, 1)
+    _wait_for(sync, _FILL_DONE, n_chunks)
+    scan_bands(sync[_BAND_NEXT:_BAND_NEXT + 1], band_shift, small_box, vector_rows, row_box, offsets, items,
+               n_faces, faces, win, piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material,
+               width, height, face_id, want_material, material_id, want_depth, depth, want_bary, bary, best_depth,
+               best_face, best_slot, best_q)
 
 
 @_jit
@@ -1084,7 +1241,7 @@ def _ranges(n: int, n_tasks: int, least: int = 4096) -> list:
 
 
 def scan(vertices, projection, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes,
-         map_tasks, n_tasks):
+         map_tasks, n_threads):
     """Rasterize into the G-buffer arrays `out`.
 
     vertices: (V, 3) float64 eye-space vertices; projection: (4, 4) float64
@@ -1098,12 +1255,13 @@ def scan(vertices, projection, faces, hidden, face_material, width, height, clip
     position, normal ((3, H, W), one float dtype; material_id, depth or
     bary None: that plane not made; position None: no attributes made).  vertex_attributes: (positions,
     normals) (V, 3) in that dtype, or None.
-    map_tasks(fn, items): [fn(item) for item in items], on a thread pool or
-    not; n_tasks: how many pieces of work to make of each pass."""
+    map_tasks(fn, items): [fn(item) for item in items], on a thread pool of
+    n_threads threads or not (n_threads 1); frame_passes runs one task per
+    thread, and the other passes make 4 n_threads pieces of their work."""
     buffers = []
     try:
         _scan(vertices, projection, faces, hidden, face_material, width, height, clip_faces, out,
-              vertex_attributes, map_tasks, n_tasks, buffers)
+              vertex_attributes, map_tasks, n_threads, buffers)
     finally:
         for buf in buffers:
             _SCRATCH.give(buf)
@@ -1117,66 +1275,76 @@ def _scratch(buffers: list, specs) -> list:
     return _carve(buf, specs)
 
 
+def _items_capacity(n_faces: int, n_bands: int) -> int:
+    """Band-list entries to make room for before the faces are binned: a
+    triangle in 1.5 bands on average, and every band reached twice more
+    (frame_passes says LISTS_GROW where a frame needs more)."""
+    return n_faces + n_faces // 2 + 2 * n_bands
+
+
 def _scan(vertices, projection, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes,
-          map_tasks, n_tasks, buffers):
+          map_tasks, n_threads, buffers):
     n_vertices = vertices.shape[0]
     n_faces = faces.shape[0]
-    codes, win, bands, clipped = _scratch(buffers, [((n_vertices,), np.uint8), ((n_vertices, 4), np.float64),
-                                                    ((n_faces,), np.int64), ((n_faces,), np.int32)])
-    map_tasks(lambda r: project_window(*r, vertices, projection, width, height, codes, win),
-              _ranges(n_vertices, n_tasks))
     shift = BAND_SHIFT
     n_bands = (height + (1 << shift) - 1) >> shift
-    ranges = _ranges(n_faces, n_tasks)
-    counts = np.zeros((len(ranges) + 1, n_bands), np.int64)     # per task and band: triangles; last: the pieces
+    chunk = PASS_CHUNK
+    n_chunks = max(1, -(-n_faces // chunk))
+    codes, win, bands, clipped, items = _scratch(
+        buffers, [((n_vertices,), np.uint8), ((n_vertices, 4), np.float64), ((n_faces,), np.int64),
+                  ((n_faces,), np.int32), ((_items_capacity(n_faces, n_bands),), np.int32)])
+    counts = np.zeros((n_chunks + 1, n_bands), np.int64)     # per chunk and band: triangles; last: the pieces
+    n_clipped = np.zeros(n_chunks, np.int64)
+    offsets = np.empty(n_bands + 1, np.int64)
+    starts = np.empty((n_chunks + 1, n_bands), np.int64)
+    sync = np.zeros(SYNC_SIZE, np.int64)
     hidden_or_none = np.zeros(1, np.bool_) if hidden is None else hidden
-    n_clipped = map_tasks(lambda k: bin_faces(*ranges[k], faces, codes, hidden_or_none, hidden is not None, win,
-                                              width, height, shift, bands, counts[k], clipped), range(len(ranges)))
-    if sum(n_clipped):
-        clipped = np.concatenate([clipped[lo:lo + n] for (lo, _), n in zip(ranges, n_clipped)])
-        clip, = _scratch(buffers, [((n_vertices, 4), np.float64)])
-        map_tasks(lambda r: clip_space(*r, vertices, projection, clip), _ranges(n_vertices, n_tasks))
-        (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clip, clipped)
-    else:
-        piece_x = piece_y = piece_inv_w = piece_z = np.zeros((0, 3))
-        piece_face, piece_bary = np.zeros(0, np.int32), np.zeros((0, 3, 3))
-    piece_bands = np.empty(piece_face.shape[0], np.int64)
-    bin_pieces(piece_x, piece_y, width, height, shift, piece_bands, counts[-1])
-    # where each task's triangles go in each band: bands in order, tasks in order within a band
-    # (faces ascending, then the pieces: the order the numpy code scans them in)
-    per_band = counts.sum(axis=0)
-    offsets = np.zeros(n_bands + 1, np.int64)
-    np.cumsum(per_band, out=offsets[1:])
-    starts = offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
-    items, = _scratch(buffers, [((int(offsets[-1]),), np.int32)])
-    map_tasks(lambda k: fill_band_items(*ranges[k], bands, 0, starts[k], items), range(len(ranges)))
-    fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, starts[-1], items)
-
+    no_pieces = (np.zeros((0, 3)),) * 4 + (np.zeros(0, np.int32), np.zeros((0, 3, 3)))
     bary = out["bary"]
-    # the tasks take bands from one counter as they go, so a thread that finishes early takes
-    # more (fixed sets of bands per task left one thread busy for 2.5 ms of a 15 ms pass);
-    # tasks started after the bands are gone return at once
-    next_band = np.zeros(1, np.int64)
-    most = max(int(per_band.max(initial=0)), 1)
+    planes = (out["face_id"], out["material_id"] is not None,
+              np.zeros((1, 1), np.int32) if out["material_id"] is None else out["material_id"],
+              out["depth"] is not None, np.zeros((1, 1), np.float32) if out["depth"] is None else out["depth"],
+              bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary)
     band_px = (width << shift) + ROW_LANES       # the slack the masked steps' lanes may reach past the last pixel
-    band_specs = [((band_px,), np.float32), ((band_px,), np.int32), ((band_px,), np.int32),
-                  ((3, band_px), np.float64), ((most,), np.int32)]
+    band_specs = [((band_px,), np.float32), ((band_px,), np.int32), ((band_px,), np.int32), ((3, band_px), np.float64)]
     per_thread = {}
 
     def band_scratch():
-        # one set of band buffers per worker thread, whichever tasks it runs: the
-        # next task then finds them in the core's cache
+        # one set of band buffers per thread, whichever tasks it runs: the next task
+        # then finds them in the core's cache
         key = threading.get_ident()
         if key not in per_thread:
             per_thread[key] = _scratch(buffers, band_specs)
         return per_thread[key]
-    map_tasks(lambda _: scan_bands(
-        next_band, shift, SMALL_BOX, VECTOR_ROWS, ROW_BOX, offsets, items, n_faces, faces, win, piece_x, piece_y, piece_inv_w,
-        piece_z, piece_face, piece_bary, face_material, width, height, out["face_id"], out["material_id"] is not None,
-        np.zeros((1, 1), np.int32) if out["material_id"] is None else out["material_id"],
-        out["depth"] is not None, np.zeros((1, 1), np.float32) if out["depth"] is None else out["depth"],
-        bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary, *band_scratch()),
-        range(max(1, min(n_tasks, n_bands))))
+
+    def passes(go_on, pieces, offsets, starts, items):
+        # one task per thread: frame_passes shares each pass's work out among them
+        map_tasks(lambda _: frame_passes(
+            go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden_or_none, hidden is not None,
+            shift, bands, counts, n_clipped, clipped, offsets, starts, items, SMALL_BOX, VECTOR_ROWS, ROW_BOX,
+            *pieces, face_material, *planes, *band_scratch()), range(max(1, n_threads)))
+    passes(False, no_pieces, offsets, starts, items)
+    state = sync[_LISTS]
+    if state == LISTS_CLIP:
+        # the faces to clip, ascending, and their pieces (clshade.raster's clipping), scanned after the faces
+        clipped = np.concatenate([clipped[c * chunk:c * chunk + n] for c, n in enumerate(n_clipped)])
+        clip, = _scratch(buffers, [((n_vertices, 4), np.float64)])
+        map_tasks(lambda r: clip_space(*r, vertices, projection, clip), _ranges(n_vertices, 4 * n_threads))
+        (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clip, clipped)
+        pieces = (piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary)
+        piece_bands = np.empty(piece_face.shape[0], np.int64)
+        bin_pieces(piece_x, piece_y, width, height, shift, piece_bands, counts[-1])
+        # frame_passes' layout, the pieces after each band's faces
+        np.cumsum(counts.sum(axis=0), out=offsets[1:])
+        offsets[0] = 0
+        starts = offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
+        if offsets[-1] > items.shape[0]:
+            items, = _scratch(buffers, [((int(offsets[-1]),), np.int32)])
+        fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, starts[-1], items)
+        passes(True, pieces, offsets, starts, items)
+    elif state == LISTS_GROW:
+        items, = _scratch(buffers, [((int(offsets[-1]),), np.int32)])
+        passes(True, no_pieces, offsets, starts, items)
     if out["position"] is not None:
         map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],
-                                             out["normal"]), _ranges(height, n_tasks, least=16))
+                                             out["normal"]), _ranges(height, 4 * n_threads, least=16))

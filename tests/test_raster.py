@@ -338,3 +338,35 @@ def test_a_flat_frame_relit_per_pixel_equals_a_phong_render(renderer):
     assert "barycentric" in flat.gbuffer.pending                     # flat shading read face ids only
     relit = renderer.render(scene, 64, 48, shading="phong", gbuffer=flat.gbuffer)
     assert np.array_equal(relit.color, renderer.render(scene, 64, 48, shading="phong").color)
+
+
+def test_thread_pool_map_keeps_the_order_and_waits_for_every_item_before_raising():
+    # _map runs items on the pool's workers and the caller's thread; an item that
+    # raises is raised only once the other items are done (they may write into
+    # buffers the caller hands on after)
+    import threading
+    import time
+    from clshade import raster
+    with raster._pool(3) as pool:
+        assert pool.workers == 2
+        ran_on = set()
+
+        def square(i):
+            ran_on.add(threading.get_ident())
+            time.sleep(0.002)
+            return i * i
+        assert raster._map(pool, square, range(24)) == [i * i for i in range(24)]
+        assert len(ran_on) >= 2
+        done = []
+
+        def fails_first(i):
+            if i == 0:
+                raise ValueError("item 0")
+            time.sleep(0.005)
+            done.append(i)
+        with pytest.raises(ValueError, match="item 0"):
+            raster._map(pool, fails_first, range(10))
+        assert sorted(done) == list(range(1, 10))
+    with raster._pool(1) as none:
+        assert none is None
+        assert raster._map(none, lambda i: -i, range(3)) == [0, -1, -2]
