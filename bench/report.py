@@ -315,18 +315,37 @@ def device_rows(all_data) -> list:
     return rows
 
 
+def device_labels(all_data) -> list:
+    """One label per results file, in all_data's order, for the cross-device
+    plot: the runtime (the first word of the file's slug) and the device as
+    the Devices table names it, with the host CPU where the device's name
+    does not include it, and the slug where two labels would still read the
+    same.  Results files of several machines sit side by side (two PoCL CPU
+    devices, two Intel ones), so the runtime alone does not tell them apart."""
+    labels = []
+    for data in all_data:
+        env = _env(data)
+        device = str(env.get("device", data.get("device", data.get("slug", "?"))))
+        cpu = str(env.get("cpu_model") or "")
+        host = f" on {cpu}" if cpu and cpu not in device else ""
+        labels.append(f"{str(data.get('slug', '?')).split('-')[0]}: {device}{host}"[:48])
+    return [f"{label} [{data.get('slug', i)}]" if labels.count(label) > 1 else label
+            for i, (label, data) in enumerate(zip(labels, all_data))]
+
+
 def devices_plot(all_data, path) -> bool:
     """Kernel throughput against light count (throughput suite, float) and
     the Phong frame's stages (stages suite), one line and one bar per
-    device.  False when no results file has either suite."""
+    results file, labelled by device_labels.  False when no results file
+    has either suite."""
     ordered = [d for d in device_order(all_data) if _suite(d, "throughput") or _suite(d, "stages")]
     if not ordered:
         return False
     plt = _plt()
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 3.8))
+    labels = dict(zip(map(id, ordered), device_labels(ordered)))
     for data in ordered:
-        label = _env(data).get("device", data.get("slug"))
-        label = f"{data.get('slug', label).split('-')[0]}: {label}"[:48]
+        label = labels[id(data)]
         tp = _suite(data, "throughput")
         if tp:
             rows = sorted(tp["rows"], key=lambda r: r["lights"])
@@ -345,7 +364,8 @@ def devices_plot(all_data, path) -> bool:
     staged = [(d, r) for d, r in staged if r]
     parts = ("raster", "upload", "shade", "download")
     if staged:
-        names = [f"{d.get('slug', '?').split('-')[0]}" for d, _ in staged]
+        # a bar per results file: matplotlib draws bars of one name over each other
+        names = [labels[id(d)] for d, _ in staged]
         left = [0.0] * len(staged)
         for part in parts:
             vals = [r[f"{part}_s"] * 1e3 for _, r in staged]
@@ -355,6 +375,7 @@ def devices_plot(all_data, path) -> bool:
         bx.barh(names, other, left=left, label="other")
         st = _suite(staged[0][0], "stages")
         bx.set_title(f"Phong frame, {st['size'][0]}x{st['size'][1]}, {st['triangles']} triangles", fontsize=9)
+        bx.invert_yaxis()                   # top to bottom in the Devices table's order
         bx.set_xlabel("ms (median)")
         bx.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     fig.tight_layout()

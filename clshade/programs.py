@@ -133,9 +133,10 @@ class ProgramCache:
         prelude, with kernels/ on the include path), not cached.  Kernels that
         clshade.abi declares get their scalar argument types."""
         if "-DCLSHADE_DOUBLE" in options and not self.supports_double():
-            raise PrecisionError(
-                f"precision='double' needs cl_khr_fp64, which {self.device.name.strip()} "
-                f"does not support; use precision='float'")
+            has_fp64 = "cl_khr_fp64" in self.device.extensions.split()
+            why = ("this Renderer's target has fp64=False" if has_fp64 else
+                   f"{self.device.name.strip()} does not support it")
+            raise PrecisionError(f"precision='double' needs cl_khr_fp64, and {why}; use precision='float'")
         # -w: many-light variants fully unroll their light loops, and from about
         # 30 lights clang reports "loop not unrolled" for some, which is no
         # fault (the loop runs as a loop); CLSHADE_KERNEL_WARNINGS=1 shows them

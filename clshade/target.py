@@ -196,24 +196,41 @@ class Target:
         CPU device of an AVX-512 machine that PoCL compiles for as a CPU
         without AVX-512 (pocl_avx512_mismatch; seen on an AMD EPYC, Zen 4,
         which PoCL 3.0's LLVM 14 calls znver3), kernels calling the vector
-        functions of its kernel library, built for AVX-512, break: the
-        portable path's 16-point kernels abort the process ("LLVM ERROR:
-        Cannot emit physreg copy instruction"), its double-precision frames
-        come out wrong (1.88 off in a colour channel) at every width, and
-        pow="powr" at 16 points does not finish building within minutes.
-        The PoCL 3.0 path (clang builtins and vector conversions), which
-        Target.for_device chooses there, builds and agrees with the reference."""
+        functions of its kernel library, built for AVX-512, break, and these
+        targets are refused (measured there, each build in a process of its
+        own, fresh and from PoCL's cache; docs/devices.md):
+
+        - the portable path at 16 points: the compiler aborts the process
+          ("LLVM ERROR: Cannot emit physreg copy instruction"), and from the
+          cache the program holds no kernels;
+        - the portable path with fp64: its double-precision Phong and toon
+          frames come out wrong (1.88 off in a colour channel, no error), at
+          every width (double runs 1 point per work-item);
+        - pow="powr" at 16 points: the build does not finish within minutes.
+
+        The portable path's float and fast frames at 1 and 8 points per
+        work-item (powr too) build and are the PoCL 3.0 path's frames (bit for
+        bit with the polynomial pow), so a portable target with fp64=False and
+        points_per_item 1, 4 or 8 is allowed.  The PoCL 3.0 path (clang
+        builtins and vector conversions), which Target.for_device chooses
+        there, builds at every width and agrees with the reference."""
         if not pocl_avx512_mismatch(device):
             return None
-        if self.portable:
-            return ("portable=True cannot be used with PoCL 3.0 on this AVX-512 CPU, which it compiles for as one "
-                    "without AVX-512 (its compiler aborts the process on the 16-point kernels, and double-precision "
-                    "frames come out wrong): use the PoCL 3.0 path (portable=False), which Target.for_device chooses")
-        if self.pow == "powr" and self.points_per_item == 16:
-            return ("points_per_item=16 with pow='powr' cannot be built by PoCL 3.0 on this AVX-512 CPU, which it "
-                    "compiles for as one without AVX-512 (its compiler does not finish): use points_per_item=8, or "
-                    "pow='poly', which Target.for_device chooses")
-        return None
+        why = []
+        if self.portable and self.points_per_item == 16:
+            why.append("portable=True with points_per_item=16 cannot be built (the compiler aborts the process: "
+                       "'Cannot emit physreg copy instruction'); use points_per_item=8 or 1")
+        if self.portable and self.fp64:
+            why.append("portable=True with fp64=True gives wrong double-precision frames (Phong and toon off by up "
+                       "to 1.88 in a colour channel, with no error); set fp64=False (float and fast frames only)")
+        if not self.portable and self.pow == "powr" and self.points_per_item == 16:
+            why.append("points_per_item=16 with pow='powr' cannot be built (the compiler does not finish); use "
+                       "points_per_item=8, or pow='poly'")
+        if not why:
+            return None
+        return ("PoCL 3.0 compiles for this AVX-512 CPU as one without AVX-512, and links its kernel library's "
+                "AVX-512 functions into the kernels: " + "; ".join(why) + ". Target.for_device's target there "
+                "(the PoCL 3.0 path, portable=False, pow='poly') builds at every width and is right")
 
     def replace(self, **changes) -> "Target":
         """A copy with some fields changed (validated again)."""

@@ -162,13 +162,13 @@ def test_model_matrix_normals_not_modelview(renderer):
     frame_vs_reference(renderer, scene, 48, 48, "phong", "float")
 
 
-def test_double_needs_fp64(renderer, monkeypatch):
-    from clshade.programs import ProgramCache
-    cache = ProgramCache(renderer.context)
-    monkeypatch.setattr(cache, "supports_double", lambda: False)
-    monkeypatch.setattr(renderer, "programs", cache)
+def test_double_needs_fp64(renderer):
+    # a device without double precision, through the public switch (Target.fp64)
+    no_fp64 = clshade.Renderer(renderer.device, target=renderer.target.replace(fp64=False))
     with pytest.raises(clshade.PrecisionError, match="cl_khr_fp64"):
-        renderer.shade_points([[0, 0, -1]], [[0, 0, 1]], clshade.Material(), [], precision="double")
+        no_fp64.shade_points([[0, 0, -1]], [[0, 0, 1]], clshade.Material(), [], precision="double")
+    with pytest.raises(clshade.PrecisionError, match="cl_khr_fp64"):
+        no_fp64.render(simple_scene(), 16, 16, precision="double")
 
 
 def test_every_catalogue_case_has_a_hand_answer():

@@ -10,7 +10,7 @@ import pytest
 import clshade
 from clshade import icd, reference
 from clshade.device import find_device, is_simulator
-from clshade.target import Target, runtime
+from clshade.target import Target, pocl_avx512_mismatch, runtime
 
 from conftest import DOUBLE_TOL, FAST_TOL, FLOAT_TOL, simple_scene
 
@@ -78,16 +78,25 @@ def test_targets_pocl_cannot_build_on_some_avx512_cpus_are_named(monkeypatch, av
     known = _FakeDevice("Portable Computing Language", "sapphirerapids")    # compiled for with AVX-512
     intel = _FakeDevice("Intel(R) OpenCL")
     base = Target(points_per_item=8, portable=False, pow="poly")
-    for width in (1, 8, 16):
+    for width in (1, 4, 8, 16):
         for portable in (False, True):
             for pow_ in ("poly", "powr"):
-                t = base.replace(points_per_item=width, portable=portable, pow=pow_)
-                problem = t.build_problem(mismatch)
-                refused = avx512 and (portable or (pow_ == "powr" and width == 16))
-                assert (problem is not None) == refused, (width, portable, pow_)
-                if problem:
-                    assert ("portable=True" if portable else "pow='powr'") in problem and "AVX-512" in problem
-                assert t.build_problem(known) is None and t.build_problem(intel) is None
+                for fp64 in (False, True):
+                    t = base.replace(points_per_item=width, portable=portable, pow=pow_, fp64=fp64)
+                    problem = t.build_problem(mismatch)
+                    # what breaks there (docs/devices.md): the portable path at 16 points (the compiler
+                    # aborts) and in double precision (wrong frames), powr at 16 points (never finishes)
+                    aborts = portable and width == 16
+                    wrong_double = portable and fp64
+                    hangs = not portable and pow_ == "powr" and width == 16
+                    assert (problem is not None) == (avx512 and (aborts or wrong_double or hangs)), \
+                        (width, portable, pow_, fp64)
+                    if problem:
+                        assert "AVX-512" in problem
+                        assert ("portable=True with points_per_item=16" in problem) == aborts
+                        assert ("portable=True with fp64=True" in problem) == wrong_double
+                        assert ("pow='powr'" in problem) == hangs
+                    assert t.build_problem(known) is None and t.build_problem(intel) is None
 
 
 def test_a_build_that_makes_no_kernels_is_a_kernel_build_error(renderer, monkeypatch):
@@ -115,34 +124,51 @@ def test_renderer_takes_a_target_and_the_shorthands_override_it(renderer):
 def test_portable_and_pocl_paths_agree_within_the_contract(renderer, shading, precision):
     """The same frames from the PoCL 3.0 path (clang builtins, element loads),
     the portable path (OpenCL's sqrt, fabs, vload/vstore) and the portable
-    path with OpenCL's powr, against each other and the float64 reference."""
+    path with OpenCL's powr, against each other and the float64 reference.
+    On PoCL's CPU device of an AVX-512 CPU it compiles for as one without
+    AVX-512 (pocl_avx512_mismatch) the paths are compared at the widths the
+    portable path builds at there, 1 and 8 points per work-item, with
+    fp64=False; its 16-point and fp64 targets are refused before anything
+    is built, and its double frames are a PrecisionError (Target.build_problem)."""
     scene = _scene()
     base = Target.for_device(renderer.device)
     tol = {"float": FLOAT_TOL, "fast": FAST_TOL, "double": DOUBLE_TOL}[precision]
     want, _ = reference.render(scene, 48, 32, shading=shading)
-    frames = {}
-    targets = {"pocl": base.replace(portable=False), "portable": base.replace(portable=True),
-               "powr": base.replace(portable=True, pow="powr")}
-    if targets["portable"].build_problem(renderer.device):
-        # PoCL on some AVX-512 CPUs, where the portable path breaks: refused before any kernel
-        # is built, and powr is checked on the PoCL 3.0 path
-        with pytest.raises(clshade.ValidationError, match="portable=True cannot be used"):
-            clshade.Renderer(renderer.device, target=targets.pop("portable"))
-        targets["powr"] = base.replace(pow="powr", points_per_item=8)     # 16 do not build there
-    for name, target in targets.items():
-        r = clshade.Renderer(renderer.device, target=target)
-        frames[name] = r.render(scene, 48, 32, shading=shading, precision=precision).color
-        diff = np.abs(frames[name] - want)
-        if shading == "toon":     # pixels on a band edge may round either way
-            diff = np.sort(diff.reshape(-1))[: int(diff.size * 0.995)]
-        assert diff.max() <= tol, name
-    if "portable" not in frames:
-        return
-    if precision != "fast":
-        # sqrt and fabs are IEEE either way, and the loads and stores move the same bits
-        np.testing.assert_array_equal(frames["pocl"], frames["portable"])
+    if pocl_avx512_mismatch(renderer.device):
+        for refused, why in ((base.replace(portable=True), "portable=True with points_per_item=16"),
+                             (base.replace(portable=True, points_per_item=8), "portable=True with fp64=True")):
+            with pytest.raises(clshade.ValidationError, match=why):
+                clshade.Renderer(renderer.device, target=refused)
+        setups = [(1, False), (8, False)]
     else:
-        assert np.abs(frames["pocl"] - frames["portable"]).max() <= FAST_TOL
+        setups = [(base.points_per_item, base.fp64)]
+    compared = 0
+    for width, fp64 in setups:
+        targets = {"pocl": base.replace(portable=False, points_per_item=width),
+                   "portable": base.replace(portable=True, points_per_item=width, fp64=fp64),
+                   "powr": base.replace(portable=True, pow="powr", points_per_item=width, fp64=fp64)}
+        frames = {}
+        for name, target in targets.items():
+            r = clshade.Renderer(renderer.device, target=target)
+            if precision == "double" and not target.fp64:
+                with pytest.raises(clshade.PrecisionError):
+                    r.render(scene, 48, 32, shading=shading, precision=precision)
+                continue
+            frames[name] = r.render(scene, 48, 32, shading=shading, precision=precision).color
+            diff = np.abs(frames[name] - want)
+            if shading == "toon":     # pixels on a band edge may round either way
+                diff = np.sort(diff.reshape(-1))[: int(diff.size * 0.995)]
+            assert diff.max() <= tol, (name, width)
+        if "portable" not in frames:
+            continue
+        compared += 1
+        if precision != "fast":
+            # sqrt and fabs are IEEE either way, and the loads and stores move the same bits
+            np.testing.assert_array_equal(frames["pocl"], frames["portable"], err_msg=f"{width} points")
+        else:
+            assert np.abs(frames["pocl"] - frames["portable"]).max() <= FAST_TOL, width
+    # the paths were compared wherever the portable target allows the precision
+    assert compared == sum(1 for _, fp64 in setups if fp64 or precision != "double")
 
 
 def test_the_portable_path_renders_full_size_frames_on_pocl(renderer):
@@ -156,7 +182,7 @@ def test_the_portable_path_renders_full_size_frames_on_pocl(renderer):
     portable = Target.for_device(renderer.device).replace(portable=True, points_per_item=16)
     if portable.build_problem(renderer.device):
         # an AVX-512 CPU, where PoCL's compiler aborts on these kernels: refused before any is built
-        with pytest.raises(clshade.ValidationError, match="portable=True cannot be used"):
+        with pytest.raises(clshade.ValidationError, match="portable=True with points_per_item=16"):
             clshade.Renderer(renderer.device, target=portable)
         return
     frames = {}
