@@ -67,7 +67,7 @@ BAND_SHIFT = 4          # a band is 2**BAND_SHIFT image rows: the unit of work; 
 SMALL_BOX = 8           # triangles at most this many pixels wide test each pixel of their box (no divisions);
                         # at most 255 (scan_bands packs columns into 8 bits)
 ROW_BOX = 16            # vector rows: boxes at most this many pixels wide take a row at a time
-ROW_LANES = 16          # the widest row step (_row_step16): the band buffers' slack past the last pixel
+ROW_LANES = 16          # the widest vector rows (_box_rows16): the band buffers' slack past the last pixel
 MASKED_SPAN_LANES = 8   # pixels per _span_step8 (vector rows: wider boxes' spans)
 PREFETCH_FACES = 32     # how many triangles ahead scan_bands asks for face rows,
 PREFETCH_CORNERS = 16   # and for corners' window coordinates
@@ -91,7 +91,7 @@ def _compile_target_features() -> str:
         return ""
 
 
-# Boxes up to ROW_BOX wide a row at a time (_row_step4/8/16), and wider boxes' spans eight
+# Boxes up to ROW_BOX wide a row at a time (_box_rows4/8/16), and wider boxes' spans eight
 # pixels at a time with the last step masked (_span_step8), where stores can be masked by lane
 # in hardware (AVX-512 with 256-bit forms).  On AMD Zen 4, paired calls in turns: boxes of at
 # most 8 a row at a time took 0.74-0.91x the time of the pixel-by-pixel path on a 518k-triangle
@@ -319,7 +319,7 @@ def _masked_store(builder, value, pointer, mask, align):
 
 
 def _store_winners(context, builder, signature, args, k, dz, faces, slot, win, want_bary, weights):
-    """The stores of a masked step (_row_step, _span_step8; LLVM IR): where mask `win` (a
+    """The stores of a masked step (_box_rows, _span_step8; LLVM IR): where mask `win` (a
     vector of i1) is set, depth dz (float32 vector), the face ids `faces` (int32 vector) and
     the slot (an int32) into band buffer entries k + j of the intrinsic's array arguments 0-2
     (best_depth, best_face, best_slot) and, when want_bary, the three weight vectors that
@@ -379,29 +379,34 @@ def _span_step8(typingctx, best_depth, best_face, best_slot, best_q, k, n, z_fir
     return sig, codegen
 
 
-def _make_row_step(lanes: int):
-    """An intrinsic for scan_bands' vector rows: one row of a box at most
-    `lanes` columns wide (bw), its columns as lanes: band buffer entries k + c (c < lanes; the buffers as
-    _span_step's, with `lanes` entries of slack past the band's pixels: every
-    lane is loaded).  Column c is covered iff E_i = n_i + sx_i c >= 0 for the
-    three edges (n_i: the edge function minus its bias at the row's column 0;
-    exact integers), raster._spans' test; the covered columns (contiguous) make
-    the row's span, whose first column f starts the depth:
-    z = (z_row + zx f) + zx (c - f), raster._fragments' operations (z_row:
-    z0 + zy row).  Then _span_step's depth test, and where the triangle wins,
-    depth, face, slot and (when want_bary) q_i = (E_i + bias_i) ws_i are stored
-    (_store_winners: the other lanes are left as they are)."""
+def _make_box_rows(lanes: int):
+    """An intrinsic for scan_bands' vector rows: rows of a box at most `lanes`
+    columns wide (bw), one after the other, each row's columns as lanes.  Row
+    r (r < n_rows) is local row row0 + r of the triangle's box, band buffer
+    entries k + r width + c (c < lanes; the buffers as _span_step's, with
+    `lanes` entries of slack past the band's pixels: every lane is loaded).
+    Column c of local row y is covered iff E_i = (e_i + sy_i y) + sx_i c >= 0
+    for the three edges (e_i: the edge function minus its bias at the box's
+    first pixel; exact integers), raster._spans' test; the edge vectors are
+    made once and stepped by sy_i from row to row (exact, so the same
+    values).  A row's covered columns (contiguous) make its span, whose first
+    column f starts the depth: z = (z_row + zx f) + zx (c - f), raster.
+    _fragments' operations (z_row: z0 + zy y).  Then _span_step's depth
+    test, and where the triangle wins, depth, face, slot and (when
+    want_bary) q_i = (E_i + bias_i) ws_i are stored (_store_winners: the
+    other lanes are left as they are)."""
     @intrinsic
-    def row_step(typingctx, best_depth, best_face, best_slot, best_q, k, bw, n0, sx0, bias0, ws0,
-                 n1, sx1, bias1, ws1, n2, sx2, bias2, ws2, z_row, zx, face, slot, want_bary):
+    def box_rows(typingctx, best_depth, best_face, best_slot, best_q, k, width, n_rows, bw, row0,
+                 e0, sx0, sy0, bias0, ws0, e1, sx1, sy1, bias1, ws1, e2, sx2, sy2, bias2, ws2,
+                 z0, zy, zx, face, slot, want_bary):
         if not _step_buffers_typed(best_depth, best_face, best_slot, best_q):
             return None             # a typing error otherwise
-        sig = types.void(best_depth, best_face, best_slot, best_q, types.intp, types.int64,
-                         *([types.float64] * 14), types.int32, types.int32, types.boolean)
+        sig = types.void(best_depth, best_face, best_slot, best_q, types.intp, types.intp, types.intp, types.int64,
+                         *([types.float64] * 19), types.int32, types.int32, types.boolean)
 
         def codegen(context, builder, signature, args):
-            (_, _, _, _, k_, bw_, n0_, sx0_, bias0_, ws0_, n1_, sx1_, bias1_, ws1_,
-             n2_, sx2_, bias2_, ws2_, z_row_, zx_, face_, slot_, want_bary_) = args
+            (_, _, _, _, k_, width_, n_rows_, bw_, row0_, e0_, sx0_, sy0_, bias0_, ws0_, e1_, sx1_, sy1_, bias1_,
+             ws1_, e2_, sx2_, sy2_, bias2_, ws2_, z0_, zy_, zx_, face_, slot_, want_bary_) = args
             f32, f64, i32, i64 = ir.FloatType(), ir.DoubleType(), ir.IntType(32), ir.IntType(64)
             v_f64, v_i32, v_i64 = (ir.VectorType(t, lanes) for t in (f64, i32, i64))
 
@@ -411,34 +416,50 @@ def _make_row_step(lanes: int):
             def constant(x):
                 return ir.Constant(v_f64, [x] * lanes)
             column = ir.Constant(v_f64, [float(c) for c in range(lanes)])
-            covered = builder.icmp_signed("<", ir.Constant(v_i64, list(range(lanes))), splat(bw_, v_i64))
-            edges = []
-            for n, sx in ((n0_, sx0_), (n1_, sx1_), (n2_, sx2_)):
-                e = builder.fadd(splat(n), builder.fmul(splat(sx), column))          # exact integers
-                edges.append(e)
-                covered = builder.and_(covered, builder.fcmp_ordered(">=", e, constant(0.0)))
-            # the span's first column (lanes where none is covered: then no lane is stored)
-            bits = builder.zext(builder.bitcast(covered, ir.IntType(lanes)), i64)
-            first = builder.sitofp(builder.cttz(bits, ir.Constant(ir.IntType(1), 0)), f64)
-            z_first = builder.fadd(z_row_, builder.fmul(zx_, first))
-            z = builder.fadd(splat(z_first), builder.fmul(splat(zx_), builder.fsub(column, splat(first))))
-            # element alignment only: a box starts anywhere
-            old_depth = builder.load(_lane_pointer(context, builder, signature, args, 0, f32, k_, lanes), align=4)
-            old_face = builder.load(_lane_pointer(context, builder, signature, args, 1, i32, k_, lanes), align=4)
+            in_box = builder.icmp_signed("<", ir.Constant(v_i64, list(range(lanes))), splat(bw_, v_i64))
+            edge_steps = ((e0_, sx0_, sy0_), (e1_, sx1_, sy1_), (e2_, sx2_, sy2_))
+            # the first row's edge vectors, kept in slots that LLVM turns into registers
+            edge_slots = []
+            for e, sx, sy in edge_steps:
+                cell = cgutils.alloca_once(builder, v_f64)
+                n_first = builder.fadd(e, builder.fmul(sy, row0_))                    # exact integers
+                builder.store(builder.fadd(splat(n_first), builder.fmul(splat(sx), column)), cell)
+                edge_slots.append(cell)
             faces = splat(face_, v_i32)
-            dz, wins = _depth_wins(builder, z, old_depth, faces, old_face)
-            _store_winners(context, builder, signature, args, k_, dz, faces, slot_, builder.and_(covered, wins),
-                           want_bary_, lambda: [builder.fmul(builder.fadd(e, splat(bias)), splat(ws))
-                                                for e, bias, ws in zip(edges, (bias0_, bias1_, bias2_),
-                                                                       (ws0_, ws1_, ws2_))])
+            with cgutils.for_range(builder, n_rows_) as loop:
+                r = loop.index
+                row_f = builder.fadd(row0_, builder.sitofp(r, f64))
+                k_row = builder.add(k_, builder.mul(r, width_))
+                edges = [builder.load(s) for s in edge_slots]
+                covered = in_box
+                for e in edges:
+                    covered = builder.and_(covered, builder.fcmp_ordered(">=", e, constant(0.0)))
+                # the span's first column (rows where none is covered: then no lane is stored)
+                bits = builder.zext(builder.bitcast(covered, ir.IntType(lanes)), i64)
+                first = builder.sitofp(builder.cttz(bits, ir.Constant(ir.IntType(1), 0)), f64)
+                z_row = builder.fadd(z0_, builder.fmul(zy_, row_f))
+                z_first = builder.fadd(z_row, builder.fmul(zx_, first))
+                z = builder.fadd(splat(z_first), builder.fmul(splat(zx_), builder.fsub(column, splat(first))))
+                # element alignment only: a box starts anywhere
+                old_depth = builder.load(_lane_pointer(context, builder, signature, args, 0, f32, k_row, lanes),
+                                         align=4)
+                old_face = builder.load(_lane_pointer(context, builder, signature, args, 1, i32, k_row, lanes),
+                                        align=4)
+                dz, wins = _depth_wins(builder, z, old_depth, faces, old_face)
+                _store_winners(context, builder, signature, args, k_row, dz, faces, slot_,
+                               builder.and_(covered, wins), want_bary_,
+                               lambda: [builder.fmul(builder.fadd(e, splat(bias)), splat(ws))
+                                        for e, bias, ws in zip(edges, (bias0_, bias1_, bias2_), (ws0_, ws1_, ws2_))])
+                for e, (_, _, sy), s in zip(edges, edge_steps, edge_slots):
+                    builder.store(builder.fadd(e, splat(sy)), s)
             return context.get_dummy_value()
         return sig, codegen
-    return row_step
+    return box_rows
 
 
-_row_step4 = _make_row_step(4)             # boxes of 1 to 4 columns: most of a fine mesh's
-_row_step8 = _make_row_step(8)
-_row_step16 = _make_row_step(ROW_LANES)    # 9 to ROW_BOX columns
+_box_rows4 = _make_box_rows(4)             # boxes of 1 to 4 columns: most of a fine mesh's
+_box_rows8 = _make_box_rows(8)
+_box_rows16 = _make_box_rows(ROW_LANES)    # 9 to ROW_BOX columns
 
 
 @numba.njit(inline="always")
@@ -720,7 +741,7 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
     pixel of their box, wider ones step their spans (_span_step, four
     pixels at a time, then the scalar loop).  With vector_rows, those at
     most min(row_box, ROW_LANES) wide take a row of their box at a time
-    (_row_step4, 8 and 16), wider ones step their spans eight pixels at a
+    (_box_rows4, 8 and 16: all its rows in one call), wider ones step their spans eight pixels at a
     time (_span_step8, the last step masked); both need ROW_LANES entries
     of slack at the end of each band buffer.
     Bands no triangle reaches are filled with the empty values at once.
@@ -811,25 +832,22 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
                 # a row at a time, its columns as lanes: no branch per pixel, and one store per
                 # plane and row (the width's test is the same for every row of the triangle)
                 k_row = (y0 + row_a - gy0) * width + x0
-                for row in range(row_a, row_b + 1):
-                    row_f = float(row)
-                    n0 = e0 + sy0 * row_f
-                    n1 = e1 + sy1 * row_f
-                    n2 = e2 + sy2 * row_f
-                    z_row = z0 + zy * row_f
-                    if bw <= 4:
-                        _row_step4(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
-                                   n0, sx0, bias0, ws0, n1, sx1, bias1, ws1, n2, sx2, bias2, ws2, z_row, zx,
-                                   np.int32(face), np.int32(slot), want_bary)
-                    elif bw <= 8:
-                        _row_step8(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
-                                   n0, sx0, bias0, ws0, n1, sx1, bias1, ws1, n2, sx2, bias2, ws2, z_row, zx,
-                                   np.int32(face), np.int32(slot), want_bary)
-                    else:
-                        _row_step16(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.int64(bw),
-                                    n0, sx0, bias0, ws0, n1, sx1, bias1, ws1, n2, sx2, bias2, ws2, z_row, zx,
-                                    np.int32(face), np.int32(slot), want_bary)
-                    k_row += width
+                n_rows = row_b - row_a + 1
+                if bw <= 4:
+                    _box_rows4(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.intp(width),
+                               np.intp(n_rows), np.int64(bw), float(row_a), e0, sx0, sy0, bias0, ws0,
+                               e1, sx1, sy1, bias1, ws1, e2, sx2, sy2, bias2, ws2, z0, zy, zx,
+                               np.int32(face), np.int32(slot), want_bary)
+                elif bw <= 8:
+                    _box_rows8(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.intp(width),
+                               np.intp(n_rows), np.int64(bw), float(row_a), e0, sx0, sy0, bias0, ws0,
+                               e1, sx1, sy1, bias1, ws1, e2, sx2, sy2, bias2, ws2, z0, zy, zx,
+                               np.int32(face), np.int32(slot), want_bary)
+                else:
+                    _box_rows16(best_depth, best_face, best_slot, best_q, np.intp(k_row), np.intp(width),
+                                np.intp(n_rows), np.int64(bw), float(row_a), e0, sx0, sy0, bias0, ws0,
+                                e1, sx1, sy1, bias1, ws1, e2, sx2, sy2, bias2, ws2, z0, zy, zx,
+                                np.int32(face), np.int32(slot), want_bary)
                 continue
             if bw <= small_box and not vector_rows:
                 # Narrow boxes, in two passes.  First every pixel of the box is tested without
