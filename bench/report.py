@@ -278,7 +278,17 @@ def _tuning_text(data) -> str:
 
 DEVICES_HEADER = ["device", "runtime", "target (library default)", "kernel 1 light", "kernel 8 lights",
                   "kernel 64 lights", "Mpix·light/s, 8 lights", "8 lights vs PoCL", "Phong frame (stages)",
-                  "tuning (8 lights)"]
+                  "tuning (8 lights)", "measured"]
+
+
+def _measured_text(data) -> str:
+    """When a results file's suites ran (their days) and which ran: rows
+    from different days or machines sit side by side in the Devices table,
+    and a row from older code, or from a run of a few suites, should say so."""
+    suites = data.get("suites", {})
+    days = sorted({str(s.get("env", {}).get("date", ""))[:10] for s in suites.values() if isinstance(s, dict)} - {""})
+    when = (days[0] if len(days) == 1 else f"{days[0]} to {days[-1]}") if days else "date not recorded"
+    return f"{when}; suites: {', '.join(suites) if len(suites) < 4 else f'{len(suites)}'}"
 
 
 def device_rows(all_data) -> list:
@@ -311,7 +321,7 @@ def device_rows(all_data) -> list:
         rows.append([f"{env.get('device', data.get('device'))}{quick}",
                      f"{env.get('platform', '?')}: {version}"[:80],
                      _target_text(env.get("target")), *k, f(r8.get("mpix_light_per_s")), ratio(vs), frame,
-                     _tuning_text(data)])
+                     _tuning_text(data), _measured_text(data)])
     return rows
 
 
@@ -399,7 +409,8 @@ def devices_section(all_data, base: Path, image_rel: str = "images") -> list:
           "bench/tuning.py). Kernel: the throughput suite's float kernel on a covered "
           f"{size} G-buffer, device time (median, IQR, min–max, n); `vs PoCL`: PoCL's 8-light kernel time on the "
           f"same CPU over this device's (above 1: faster). Frame: the stages suite's Phong frame ({frame}), wall clock, "
-          "the default rasterizer. Each device's row comes from its own run (the dates in its results file): "
+          "the default rasterizer. Each device's row comes from its own run (`measured`: the days its suites "
+          "ran, and which suites, or how many): "
           "a ratio between rows compares runs, which on a shared machine differ by more than their IQRs; "
           "docs/devices.md has the devices' kernels timed in turns in one process.", "", table(DEVICES_HEADER, rows), ""]
     (base / "images").mkdir(parents=True, exist_ok=True)

@@ -57,9 +57,22 @@ def test_one_row_per_device_pocl_first_and_its_ratio(tmp_path):
     col = report.DEVICES_HEADER.index("8 lights vs PoCL")
     assert rows[0][col] == "1.00×" and rows[1][col] == "0.80×"          # 20 ms / 25 ms
     assert "16/item, portable" in rows[1][report.DEVICES_HEADER.index("target (library default)")]
-    assert "8 points per work-item" in rows[1][-1] and rows[0][-1] == "not run"
+    tuned = report.DEVICES_HEADER.index("tuning (8 lights)")
+    assert "8 points per work-item" in rows[1][tuned] and rows[0][tuned] == "not run"
     assert report.devices_plot([intel, pocl], tmp_path / "devices.png")
     assert (tmp_path / "devices.png").stat().st_size > 1000
+
+
+def test_each_device_row_says_when_its_suites_ran_and_which():
+    # rows from older runs, or from a run of a few suites, sit beside new full ones
+    old = _results("pocl-cpu", "PoCL CPU", 0.020, Target(portable=False).as_dict())
+    for name, day in (("throughput", "2026-12-15T10:00:00+00:00"), ("stages", "2026-12-16T09:00:00+00:00")):
+        old["suites"][name]["env"] = {**old["suites"][name]["env"], "date": day}
+    undated = _results("intel-r-cpu", "Intel CPU", 0.025, Target().as_dict())
+    col = report.DEVICES_HEADER.index("measured")
+    rows = report.device_rows([old, undated])
+    assert rows[0][col] == "2026-12-15 to 2026-12-16; suites: throughput, stages"
+    assert rows[1][col] == "date not recorded; suites: throughput, stages"
 
 
 def test_each_device_is_compared_with_pocl_on_its_own_cpu():
