@@ -9,9 +9,13 @@ computed here, in clshade.transforms.apply_rows' order of operations (which
 raster._clip_space uses), so both back ends get the same clip-space
 vertices bit for bit.
 
-The kernels are compiled with nogil, and clshade.raster runs them on a
-thread pool.  Each repeats the numpy code's float64 operations in its order
-(fastmath stays off, so no multiply-add is fused).  `scan` runs:
+The kernels are compiled with nogil.  Each repeats the numpy code's
+float64 operations in its order (fastmath stays off, so no multiply-add is
+fused).  `scan` runs steps 1-3 in one call of frame_passes on each thread
+(clshade.raster's pool and the caller's thread): the threads take each
+step's work in chunks from atomic counters and wait for the step's end
+there, with no return to Python between steps (except to clip faces, which
+is numpy's code):
 1. project_window: outcodes and window coordinates of the vertices
    (raster._clip_space, _frustum_codes, _project); the clip-space positions
    are kept (clip_space) only when some face is clipped.
@@ -19,7 +23,7 @@ thread pool.  Each repeats the numpy code's float64 operations in its order
    first (raster._classify, hidden faces skipped), and the bands of
    2**BAND_SHIFT image rows each triangle's pixel box reaches, counted per
    band; then fill_band_items: each band's triangles, in ascending order (a
-   prefix sum over the counts says where each task writes; no atomics).
+   prefix sum over the counts says where each chunk of faces writes).
    Faces come first, as face ids; the clipped pieces after them.
 3. scan_bands: each band owns its pixels.  It sets up each of its
    triangles (raster._setup, _span_bounds, _barycentric_weights: edge
