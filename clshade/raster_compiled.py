@@ -1079,15 +1079,15 @@ def _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material,
             bary[2, y, x] = ((0.0 + b0 * piece_bary[p, 0, 2]) + b1 * piece_bary[p, 1, 2]) + b2 * piece_bary[p, 2, 2]
 
 
-# frame_passes' shared counters: indices into its sync (SYNC_SIZE,) int64 array, each on a
+# band_lists' shared counters: indices into its sync (SYNC_SIZE,) int64 array, each on a
 # 64-byte line of its own, so that one counter's traffic does not slow the others'
 _PROJECT_NEXT, _PROJECT_DONE, _BIN_NEXT, _BIN_DONE, _LISTS, _FILL_NEXT, _FILL_DONE, _BAND_NEXT = range(0, 64, 8)
 SYNC_SIZE = 64
 # sync[_LISTS]: the band lists' state once the faces are binned
-LISTS_READY = 1         # filled and scanned by frame_passes
+LISTS_READY = 1         # filled by band_lists, then scanned
 LISTS_CLIP = 2          # some faces are to be clipped first: the caller clips them and goes on
 LISTS_GROW = 3          # the lists need more entries than items holds: the caller makes room and goes on
-PASS_CHUNK = 8192       # vertices or faces a thread takes at a time in frame_passes
+PASS_CHUNK = 8192       # vertices or faces a thread takes at a time in band_lists
 
 
 @numba.njit(inline="always")
@@ -1098,22 +1098,20 @@ def _wait_for(sync, index, value):
 
 
 @_jit
-def frame_passes(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
-                 band_shift, bands, counts, n_clipped, clipped, offsets, starts, items, small_box, vector_rows,
-                 row_box, piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, face_id,
-                 want_material, material_id, want_depth, depth, want_bary, bary, best_depth, best_face, best_slot,
-                 best_q):
-    """The passes of a frame (project_window, bin_faces, the band lists'
-    offsets, fill_band_items, scan_bands), run by every thread that calls
-    this with the same arguments, in one call each: no return to Python
-    between passes.  The threads take the work of each pass in chunks of
-    `chunk` vertices or faces (chunk c: c * chunk onwards) from the
-    counters in sync (SYNC_SIZE,) int64 (zeros at first), then wait until
-    every chunk is done.  Each pass's work is taken, not dealt out, so the
-    result depends neither on the number of threads nor on when each
-    starts, and no thread waits for a thread that has not started (a task
-    queued behind other work finds the passes done, or helps).  chunk:
-    PASS_CHUNK, or smaller in tests.
+def band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
+               band_shift, bands, counts, n_clipped, clipped, offsets, starts, items):
+    """The passes before a scan (project_window, bin_faces, the band lists'
+    offsets, fill_band_items), run by every thread that calls this with the
+    same arguments, in one call each, with no return to Python between
+    passes; returns whether the lists are ready, for the scan that follows
+    (frame_passes, raster_depth.depth_passes).  The threads take the work of
+    each pass in chunks of `chunk` vertices or faces (chunk c: c * chunk
+    onwards) from the counters in sync (SYNC_SIZE,) int64 (zeros at first),
+    then wait until every chunk is done.  Each pass's work is taken, not
+    dealt out, so the lists depend neither on the number of threads nor on
+    when each starts, and no thread waits for a thread that has not started
+    (a task queued behind other work finds the passes done, or helps).
+    chunk: PASS_CHUNK, or smaller in tests.
 
     Chunk c counts its triangles per band in counts[c] (C + 1, B) int64
     (zeros; the last row: the clipped pieces, filled by the caller) and its
@@ -1122,12 +1120,12 @@ def frame_passes(go_on, sync, chunk, vertices, projection, width, height, codes,
     offsets (B + 1,) and starts (C + 1, B) int64 (band b's slots for chunk
     c from starts[c, b]: faces ascending, then the pieces), then
     sync[_LISTS]: LISTS_READY, or LISTS_CLIP or LISTS_GROW (see there), on
-    which every thread returns without filling or scanning.  go_on: skip to
-    the fill (the caller has clipped the faces, binned and filled the
-    pieces and made offsets, starts and items, and sync's fill and band
-    counters are still zeros).  The other arguments are those of the passes
-    (items (N,) int32: N at least the lists' length, offsets[B]); best_*
-    are this thread's band buffers."""
+    which every thread returns False without filling (BandLists.go_on
+    goes on from there).  go_on: skip to the fill (the caller has clipped
+    the faces, binned and filled the pieces and made offsets, starts and
+    items, and sync's fill and band counters are still zeros).  The other
+    arguments are the passes' (items (N,) int32: N at least the lists'
+    length, offsets[B])."""
     n_vertices = vertices.shape[0]
     n_faces = faces.shape[0]
     n_chunks = counts.shape[0] - 1
@@ -1168,7 +1166,7 @@ def frame_passes(go_on, sync, chunk, vertices, projection, width, height, codes,
         while _load_acquire(sync, _LISTS) == 0:
             _spin_pause()
         if _load_acquire(sync, _LISTS) != LISTS_READY:
-            return
+            return False
     while True:
         c = _fetch_add(sync, _FILL_NEXT, 1)
         if c >= n_chunks:
@@ -1176,10 +1174,24 @@ def frame_passes(go_on, sync, chunk, vertices, projection, width, height, codes,
         fill_band_items(c * chunk, min((c + 1) * chunk, n_faces), bands, 0, starts[c], items)
         _fetch_add(sync, _FILL_DONE, 1)
     _wait_for(sync, _FILL_DONE, n_chunks)
-    scan_bands(sync[_BAND_NEXT:_BAND_NEXT + 1], band_shift, small_box, vector_rows, row_box, offsets, items,
-               n_faces, faces, win, piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material,
-               width, height, face_id, want_material, material_id, want_depth, depth, want_bary, bary, best_depth,
-               best_face, best_slot, best_q)
+    return True
+
+
+@_jit
+def frame_passes(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
+                 band_shift, bands, counts, n_clipped, clipped, offsets, starts, items, small_box, vector_rows,
+                 row_box, piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, face_id,
+                 want_material, material_id, want_depth, depth, want_bary, bary, best_depth, best_face, best_slot,
+                 best_q):
+    """A frame's passes, in one call on each thread that runs it: band_lists
+    (its arguments first), then scan_bands (the rest; best_* are this
+    thread's band buffers), the threads taking bands from sync[_BAND_NEXT]."""
+    if band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
+                  band_shift, bands, counts, n_clipped, clipped, offsets, starts, items):
+        scan_bands(sync[_BAND_NEXT:_BAND_NEXT + 1], band_shift, small_box, vector_rows, row_box, offsets, items,
+                   faces.shape[0], faces, win, piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary,
+                   face_material, width, height, face_id, want_material, material_id, want_depth, depth, want_bary,
+                   bary, best_depth, best_face, best_slot, best_q)
 
 
 @_jit
@@ -1300,34 +1312,85 @@ def _scratch(buffers: list, specs) -> list:
 def _items_capacity(n_faces: int, n_bands: int) -> int:
     """Band-list entries to make room for before the faces are binned: a
     triangle in 1.5 bands on average, and every band reached twice more
-    (frame_passes says LISTS_GROW where a frame needs more)."""
+    (band_lists says LISTS_GROW where a frame needs more)."""
     return n_faces + n_faces // 2 + 2 * n_bands
+
+
+class BandLists:
+    """One frame's band lists, their scratch (from the pool, into buffers)
+    and the counters band_lists shares its work by: args(go_on) are
+    band_lists' arguments, the first of frame_passes' and
+    raster_depth.depth_passes'.  vertices (V, 3) float64, projection (4, 4)
+    float64, faces (F, 3) int32, all C-contiguous; hidden (F,) bool or None."""
+
+    def __init__(self, buffers: list, vertices, projection, faces, hidden, width: int, height: int):
+        self.vertices, self.projection, self.faces = vertices, projection, faces
+        self.width, self.height = width, height
+        n_vertices, n_faces = vertices.shape[0], faces.shape[0]
+        self.shift = BAND_SHIFT
+        n_bands = (height + (1 << self.shift) - 1) >> self.shift
+        self.chunk = PASS_CHUNK
+        n_chunks = max(1, -(-n_faces // self.chunk))
+        self.codes, self.win, self.bands, self.clipped, self.items = _scratch(
+            buffers, [((n_vertices,), np.uint8), ((n_vertices, 4), np.float64), ((n_faces,), np.int64),
+                      ((n_faces,), np.int32), ((_items_capacity(n_faces, n_bands),), np.int32)])
+        self.counts = np.zeros((n_chunks + 1, n_bands), np.int64)   # per chunk and band; last row: the pieces
+        self.n_clipped = np.zeros(n_chunks, np.int64)
+        self.offsets = np.empty(n_bands + 1, np.int64)
+        self.starts = np.empty((n_chunks + 1, n_bands), np.int64)
+        self.sync = np.zeros(SYNC_SIZE, np.int64)
+        self.skip_hidden = hidden is not None
+        self.hidden = np.ascontiguousarray(hidden, np.bool_) if self.skip_hidden else np.zeros(1, np.bool_)
+
+    def args(self, go_on: bool) -> tuple:
+        return (go_on, self.sync, self.chunk, self.vertices, self.projection, self.width, self.height, self.codes,
+                self.win, self.faces, self.hidden, self.skip_hidden, self.shift, self.bands, self.counts,
+                self.n_clipped, self.clipped, self.offsets, self.starts, self.items)
+
+    def go_on(self, buffers: list, clip_faces, map_tasks, n_threads: int):
+        """After the first passes (args(False) on every thread): None where
+        they made the lists and scanned; else (pieces or None), args(True)
+        then ready for the same passes again.  Where faces are to be clipped
+        (LISTS_CLIP), pieces is clip_faces(clip (V, 4) float64 clip-space
+        vertices, clipped (C,) int32 faces, ascending), whose first item is
+        the pieces' (X, Y, inv_w, z) (Q, 3) float64 corners: they are binned
+        and filled after each band's faces.  Where the lists need more room
+        (LISTS_GROW), it is made and pieces is None."""
+        state = self.sync[_LISTS]
+        if state == LISTS_READY:
+            return None
+        if state == LISTS_GROW:
+            self.items, = _scratch(buffers, [((int(self.offsets[-1]),), np.int32)])
+            return (None,)
+        chunk, n_faces = self.chunk, self.faces.shape[0]
+        clipped = np.concatenate([self.clipped[c * chunk:c * chunk + n] for c, n in enumerate(self.n_clipped)])
+        clip, = _scratch(buffers, [((self.vertices.shape[0], 4), np.float64)])
+        map_tasks(lambda r: clip_space(*r, self.vertices, self.projection, clip),
+                  _ranges(self.vertices.shape[0], 4 * n_threads))
+        pieces = clip_faces(clip, clipped)
+        piece_x, piece_y = pieces[0][:2]
+        piece_bands = np.empty(piece_x.shape[0], np.int64)
+        bin_pieces(piece_x, piece_y, self.width, self.height, self.shift, piece_bands, self.counts[-1])
+        # band_lists' layout, the pieces after each band's faces
+        counts = self.counts
+        np.cumsum(counts.sum(axis=0), out=self.offsets[1:])
+        self.offsets[0] = 0
+        self.starts = self.offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
+        if self.offsets[-1] > self.items.shape[0]:
+            self.items, = _scratch(buffers, [((int(self.offsets[-1]),), np.int32)])
+        fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, self.starts[-1], self.items)
+        return (pieces,)
 
 
 def _scan(vertices, projection, faces, hidden, face_material, width, height, clip_faces, out, vertex_attributes,
           map_tasks, n_threads, buffers):
-    n_vertices = vertices.shape[0]
-    n_faces = faces.shape[0]
-    shift = BAND_SHIFT
-    n_bands = (height + (1 << shift) - 1) >> shift
-    chunk = PASS_CHUNK
-    n_chunks = max(1, -(-n_faces // chunk))
-    codes, win, bands, clipped, items = _scratch(
-        buffers, [((n_vertices,), np.uint8), ((n_vertices, 4), np.float64), ((n_faces,), np.int64),
-                  ((n_faces,), np.int32), ((_items_capacity(n_faces, n_bands),), np.int32)])
-    counts = np.zeros((n_chunks + 1, n_bands), np.int64)     # per chunk and band: triangles; last: the pieces
-    n_clipped = np.zeros(n_chunks, np.int64)
-    offsets = np.empty(n_bands + 1, np.int64)
-    starts = np.empty((n_chunks + 1, n_bands), np.int64)
-    sync = np.zeros(SYNC_SIZE, np.int64)
-    hidden_or_none = np.zeros(1, np.bool_) if hidden is None else hidden
-    no_pieces = (np.zeros((0, 3)),) * 4 + (np.zeros(0, np.int32), np.zeros((0, 3, 3)))
+    lists = BandLists(buffers, vertices, projection, faces, hidden, width, height)
     bary = out["bary"]
     planes = (out["face_id"], out["material_id"] is not None,
               np.zeros((1, 1), np.int32) if out["material_id"] is None else out["material_id"],
               out["depth"] is not None, np.zeros((1, 1), np.float32) if out["depth"] is None else out["depth"],
               bary is not None, np.zeros((3, 1, 1), np.float32) if bary is None else bary)
-    band_px = (width << shift) + ROW_LANES       # the slack the masked steps' lanes may reach past the last pixel
+    band_px = (width << lists.shift) + ROW_LANES     # the slack the masked steps' lanes may reach past the last pixel
     band_specs = [((band_px,), np.float32), ((band_px,), np.int32), ((band_px,), np.int32), ((3, band_px), np.float64)]
     per_thread = {}
 
@@ -1339,34 +1402,16 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
             per_thread[key] = _scratch(buffers, band_specs)
         return per_thread[key]
 
-    def passes(go_on, pieces, offsets, starts, items):
-        # one task per thread: frame_passes shares each pass's work out among them
-        map_tasks(lambda _: frame_passes(
-            go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden_or_none, hidden is not None,
-            shift, bands, counts, n_clipped, clipped, offsets, starts, items, SMALL_BOX, VECTOR_ROWS, ROW_BOX,
-            *pieces, face_material, *planes, *band_scratch()), range(max(1, n_threads)))
-    passes(False, no_pieces, offsets, starts, items)
-    state = sync[_LISTS]
-    if state == LISTS_CLIP:
-        # the faces to clip, ascending, and their pieces (clshade.raster's clipping), scanned after the faces
-        clipped = np.concatenate([clipped[c * chunk:c * chunk + n] for c, n in enumerate(n_clipped)])
-        clip, = _scratch(buffers, [((n_vertices, 4), np.float64)])
-        map_tasks(lambda r: clip_space(*r, vertices, projection, clip), _ranges(n_vertices, 4 * n_threads))
-        (piece_x, piece_y, piece_inv_w, piece_z), piece_face, piece_bary = clip_faces(clip, clipped)
-        pieces = (piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary)
-        piece_bands = np.empty(piece_face.shape[0], np.int64)
-        bin_pieces(piece_x, piece_y, width, height, shift, piece_bands, counts[-1])
-        # frame_passes' layout, the pieces after each band's faces
-        np.cumsum(counts.sum(axis=0), out=offsets[1:])
-        offsets[0] = 0
-        starts = offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
-        if offsets[-1] > items.shape[0]:
-            items, = _scratch(buffers, [((int(offsets[-1]),), np.int32)])
-        fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, starts[-1], items)
-        passes(True, pieces, offsets, starts, items)
-    elif state == LISTS_GROW:
-        items, = _scratch(buffers, [((int(offsets[-1]),), np.int32)])
-        passes(True, no_pieces, offsets, starts, items)
+    def passes(go_on, pieces):
+        # one task per thread: band_lists shares each pass's work out among them
+        map_tasks(lambda _: frame_passes(*lists.args(go_on), SMALL_BOX, VECTOR_ROWS, ROW_BOX, *pieces,
+                                         face_material, *planes, *band_scratch()), range(max(1, n_threads)))
+    no_pieces = (np.zeros((0, 3)),) * 4 + (np.zeros(0, np.int32), np.zeros((0, 3, 3)))
+    passes(False, no_pieces)
+    more = lists.go_on(buffers, clip_faces, map_tasks, n_threads)
+    if more is not None:
+        pieces, = more
+        passes(True, no_pieces if pieces is None else (*pieces[0], *pieces[1:]))
     if out["position"] is not None:
         map_tasks(lambda r: interpolate_rows(*r, out["face_id"], bary, faces, *vertex_attributes, out["position"],
                                              out["normal"]), _ranges(height, 4 * n_threads, least=16))

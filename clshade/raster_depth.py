@@ -4,9 +4,11 @@ only each pixel's nearest depth.
 
 A shadow map needs the depth of the nearest surface per texel and nothing
 else: no face id, material id or barycentrics.  depth_map runs the same
-steps 1-2 as raster_compiled.scan (project_window, bin_faces, the
-near-plane and guard-band clipping through clshade.raster's numpy
-clipping, bin_pieces, fill_band_items) and then scan_depth_bands, which
+steps 1-2 as raster_compiled.scan (raster_compiled.band_lists and
+BandLists: project_window, bin_faces, the near-plane and guard-band
+clipping through clshade.raster's numpy clipping, bin_pieces,
+fill_band_items) and then scan_depth_bands, in one call of depth_passes
+on each thread; scan_depth_bands
 sets up each band's triangles with raster_compiled.scan_bands'
 operations (the same fixed-point corners, top-left rule and depth plane),
 covers the same pixels and computes the same float32 window depth at
@@ -224,6 +226,21 @@ def scan_depth_bands(next_band, band_shift, small_box, offsets, items, n_faces, 
 
 
 @_jit
+def depth_passes(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
+                 band_shift, bands, counts, n_clipped, clipped, offsets, starts, items, small_box, piece_x, piece_y,
+                 piece_z, mode, near, far, empty_value, out, extent, best, row_lo, row_hi):
+    """A shadow map's passes, in one call on each thread that runs it:
+    raster_compiled.band_lists (its arguments first), then scan_depth_bands
+    (the rest; best, row_lo, row_hi this thread's scratch), the threads
+    taking bands from sync[raster_compiled._BAND_NEXT]."""
+    if rc.band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden,
+                     skip_hidden, band_shift, bands, counts, n_clipped, clipped, offsets, starts, items):
+        scan_depth_bands(sync[rc._BAND_NEXT:rc._BAND_NEXT + 1], band_shift, small_box, offsets, items,
+                         faces.shape[0], faces, win, piece_x, piece_y, piece_z, width, height, mode, near, far,
+                         empty_value, out, extent, best, row_lo, row_hi)
+
+
+@_jit
 def turned_away(normal, offset, size, viewpoint, scale, directional, out):
     """out (M,) bool: for each face plane (normal (M, 3), offset, size (M,)
     float64, clshade.topology.outward_planes), whether it turns away from a
@@ -320,9 +337,9 @@ def depth_map(vertices, projection, faces, hidden, width, height, out, mode=WIND
     buffers: list = []
     try:
         with _pool(threads) as pool:
-            n_tasks = 1 if pool is None else 4 * threads
             _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, out, extent, mode, near,
-                        far, empty_value, lambda fn, items: _map(pool, fn, items), n_tasks, buffers)
+                        far, empty_value, lambda fn, items: _map(pool, fn, items), 1 if pool is None else threads,
+                        buffers)
     finally:
         for buf in buffers:
             rc._SCRATCH.give(buf)
@@ -330,44 +347,20 @@ def depth_map(vertices, projection, faces, hidden, width, height, out, mode=WIND
 
 
 def _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, out, extent, mode, near, far,
-                empty_value, map_tasks, n_tasks, buffers):
-    # raster_compiled._scan's steps 1-2 (window coordinates, bins), then the depth-only scan
-    scratch = lambda specs: rc._scratch(buffers, specs)      # noqa: E731
-    n_vertices = vertices.shape[0]
-    n_faces = faces.shape[0]
-    codes, win, bands, clipped = scratch([((n_vertices,), np.uint8), ((n_vertices, 4), np.float64),
-                                          ((n_faces,), np.int64), ((n_faces,), np.int32)])
-    map_tasks(lambda r: rc.project_window(*r, vertices, projection, width, height, codes, win),
-              rc._ranges(n_vertices, n_tasks))
-    shift = rc.BAND_SHIFT
-    n_bands = (height + (1 << shift) - 1) >> shift
-    ranges = rc._ranges(n_faces, n_tasks)
-    counts = np.zeros((len(ranges) + 1, n_bands), np.int64)     # per task and band; last: the pieces
-    skip = hidden is not None
-    hidden_or_none = np.ascontiguousarray(hidden, np.bool_) if skip else np.zeros(1, np.bool_)
-    n_clipped = map_tasks(lambda k: rc.bin_faces(*ranges[k], faces, codes, hidden_or_none, skip, win, width, height,
-                                                 shift, bands, counts[k], clipped), range(len(ranges)))
-    if sum(n_clipped):
-        clipped = np.concatenate([clipped[lo:lo + n] for (lo, _), n in zip(ranges, n_clipped)])
-        clip, = scratch([((n_vertices, 4), np.float64)])
-        map_tasks(lambda r: rc.clip_space(*r, vertices, projection, clip), rc._ranges(n_vertices, n_tasks))
-        (piece_x, piece_y, _, piece_z), _ = clip_faces(clip, clipped)
-    else:
-        piece_x = piece_y = piece_z = np.zeros((0, 3))
-    piece_bands = np.empty(piece_x.shape[0], np.int64)
-    rc.bin_pieces(piece_x, piece_y, width, height, shift, piece_bands, counts[-1])
-    offsets = np.zeros(n_bands + 1, np.int64)
-    np.cumsum(counts.sum(axis=0), out=offsets[1:])
-    starts = offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
-    items, = scratch([((int(offsets[-1]),), np.int32)])
-    map_tasks(lambda k: rc.fill_band_items(*ranges[k], bands, 0, starts[k], items), range(len(ranges)))
-    rc.fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, starts[-1], items)
+                empty_value, map_tasks, n_threads, buffers):
+    # raster_compiled's band lists, then the depth-only scan: one call of depth_passes a thread
+    lists = rc.BandLists(buffers, vertices, projection, faces, hidden, width, height)
+    scan = (mode, float(near), float(far), np.float32(empty_value), out, extent)
 
-    # the tasks take bands from one counter as they go (scan_bands' reason); tasks started
-    # after the bands are gone return at once
-    next_band = np.zeros(1, np.int64)
-    map_tasks(lambda _: scan_depth_bands(next_band, shift, rc.SMALL_BOX, offsets, items, n_faces, faces, win,
-                                         piece_x, piece_y, piece_z, width, height, mode, float(near), float(far),
-                                         np.float32(empty_value), out, extent, np.empty(width << shift, np.float32),
-                                         np.empty(1 << shift, np.int64), np.empty(1 << shift, np.int64)),
-              range(max(1, min(n_tasks, n_bands))))
+    def passes(go_on, piece_x, piece_y, piece_z):
+        map_tasks(lambda _: depth_passes(*lists.args(go_on), rc.SMALL_BOX, piece_x, piece_y, piece_z, *scan,
+                                         np.empty(width << lists.shift, np.float32),
+                                         np.empty(1 << lists.shift, np.int64), np.empty(1 << lists.shift, np.int64)),
+                  range(max(1, n_threads)))
+    none = np.zeros((0, 3))
+    passes(False, none, none, none)
+    more = lists.go_on(buffers, clip_faces, map_tasks, n_threads)
+    if more is not None:
+        pieces, = more
+        piece_x, piece_y, _, piece_z = (none,) * 4 if pieces is None else pieces[0]
+        passes(True, piece_x, piece_y, piece_z)

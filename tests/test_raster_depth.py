@@ -78,6 +78,20 @@ def test_every_thread_count_and_band(monkeypatch, threads, band_shift):
     assert_same_depth(depth_only(geom, proj, w, h, threads=threads), gb)
 
 
+@pytest.mark.parametrize("chunk, room", [(1, "none"), (5, "usual"), (8192, "none")])
+@pytest.mark.parametrize("threads", [1, 3])
+def test_passes_in_chunks_and_lists_made_room_for(monkeypatch, chunk, room, threads):
+    # depth_passes makes its band lists as the G-buffer's frame_passes does (raster_compiled.band_lists):
+    # down to one face a chunk, handing back to clip or to make room for the lists
+    monkeypatch.setattr(raster_compiled, "PASS_CHUNK", chunk)
+    if room == "none":
+        monkeypatch.setattr(raster_compiled, "_items_capacity", lambda n_faces, n_bands: 0)
+    for name in ("camera in the torus's hole", "huge tilted plane (guard band)", "torus"):
+        scene, w, h = scenes()[name]
+        geom, proj, gb = reference(scene, w, h)
+        assert_same_depth(depth_only(geom, proj, w, h, threads=threads), gb)
+
+
 @pytest.mark.parametrize("small_box", [0, 2, 10 ** 6])
 @pytest.mark.parametrize("name", ["pixel-centre fan (fill rule)", "slivers and zero-area triangles",
                                   "huge tilted plane (guard band)", "sub-pixel triangles"])
