@@ -108,6 +108,10 @@ class _LightTable:
                                                      for name in ("ambient", "diffuse", "specular"))
         self.attenuation = packing.light_rows(lights, "attenuation", 3)
 
+    def dark(self) -> np.ndarray:
+        """(n,) bool: the lights whose diffuse and specular colours are all zero."""
+        return ~np.any(self.diffuse != 0, axis=1) & ~np.any(self.specular != 0, axis=1)
+
 
 class _LightReach:
     """What the drop tests need of every positional light, computed for all of
@@ -135,9 +139,8 @@ class _LightReach:
         None for every other one (colours not all zero, and directional, or
         neither range-limited nor a spot, or range-limited, in the frustum
         and within range of a visible sphere, and not a spot)."""
-        dark = ~np.any(table.diffuse != 0, axis=1) & ~np.any(table.specular != 0, axis=1)
         out_of_reach = table.has_range & ~table.directional & ~(self.in_frustum & self.reaches)
-        return dark | out_of_reach | (table.spot & ~table.directional)
+        return table.dark() | out_of_reach | (table.spot & ~table.directional)
 
 
 def _drop_reason(light, scene, visible_spheres, view, reach: _LightReach, i: int) -> str | None:
@@ -231,17 +234,22 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
                     rasterizer, specs)
 
     view = scene.camera.view if scene is not None else np.eye(4)
-    visible = frustum = None
-    if scene is not None:
+    table = _LightTable(lights)
+    kept, dropped = [], []
+    visible = reach = None
+    if scene is not None and bool(np.any(table.has_range | table.spot)):
+        # the tests that look at the visible objects are for range-limited lights and spots
+        # only: without any, the frustum, the objects' bounds and the light-to-object distances
+        # are not needed (about 0.1 ms of a one-light frame's plan)
         frustum = culling.camera_frustum(scene.camera, aspect)
         if spheres is None:
             spheres = culling.object_spheres(scene)
         visible = spheres[culling.spheres_in_frustum(spheres, frustum)]
-    table = _LightTable(lights)
-    kept, dropped = [], []
-    reach = _LightReach(table, visible, frustum, view) if scene is not None else None
-    # only the lights the drop tests may drop go through them one by one
-    maybe = reach.may_drop(table) if reach is not None else np.ones(len(lights), bool)
+        reach = _LightReach(table, visible, frustum, view)
+    # only the lights the drop tests may drop go through them one by one (without range-limited
+    # lights and spots, _LightReach.may_drop's test is that of dark lights alone)
+    maybe = reach.may_drop(table) if reach is not None else \
+        table.dark() if scene is not None else np.ones(len(lights), bool)
     for i, light in enumerate(lights):
         why = _drop_reason(light, scene, visible, view, reach, i) if maybe[i] else None
         if why is None:
