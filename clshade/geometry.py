@@ -246,6 +246,17 @@ def _object_ids(n: int, index: int) -> np.ndarray:
     return ids
 
 
+def _joined(column, arrays) -> np.ndarray:
+    """The objects' arrays of one kind, end to end: in an array of the pool
+    (page-aligned: a zero-copy device wraps it as it is, where Intel's CPU
+    runtime copies a misaligned one on every upload; kept for later frames),
+    or a new one where there is no pool."""
+    if arrays is None:
+        return np.concatenate(column)
+    out = arrays.empty((sum(c.shape[0] for c in column),) + column[0].shape[1:], np.result_type(*column))
+    return np.concatenate(column, out=out)
+
+
 def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_records: bool = False) -> SceneGeometry:
     """Transform every object of scene into eye space (positions by model-view,
     normals by its inverse-transpose) and concatenate them.  cull_hidden:
@@ -311,7 +322,7 @@ def eye_space_geometry(scene, cull_hidden: bool = True, arrays=None, vertex_reco
                           if cull_hidden else None)
         offset += obj.mesh.n_vertices
     # one object (the common case): its arrays as they are, no copies
-    cat = [column[0] if len(column) == 1 else np.concatenate(column) for column in zip(*parts)]
+    cat = [column[0] if len(column) == 1 else _joined(column, arrays) for column in zip(*parts)]
     hidden_faces = None
     if any(h is not None for h in hidden):
         hidden_faces = np.concatenate([h if h is not None else np.zeros(o.mesh.n_faces, bool)

@@ -13,6 +13,7 @@ from functools import cached_property
 import numpy as np
 
 from . import abi
+from . import arrays as _arrays
 from . import normals as _normals
 from . import topology as _topology
 from . import transforms
@@ -45,7 +46,11 @@ class Mesh:
             bad = f.min() if f.min() < 0 else f.max()
             raise ValidationError(
                 f"faces: vertex indices must lie in [0, {self.vertices.shape[0]}), found {int(bad)}")
-        self.faces = f.astype(np.int32)
+        # int32, in memory aligned as a device's zero-copy buffers want it (clshade.arrays): Intel's
+        # CPU runtime copies a misaligned host array on every frame that uploads it (the 518k
+        # sphere's faces took 3 ms of each of its frames), where an aligned one is wrapped as it is
+        self.faces = _arrays.aligned_empty(f.shape, np.int32)
+        self.faces[...] = f
         self._given_vertex_normals = None if vertex_normals is None else \
             v.finite_array("vertex_normals", vertex_normals, (self.vertices.shape[0], 3))
         self._given_face_normals = None if face_normals is None else \

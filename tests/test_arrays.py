@@ -201,3 +201,23 @@ def test_a_frames_arrays_are_aligned_for_the_device(renderer):
     for name, a in (("color", frame.color), ("face_id", gb.face_id), ("material_id", gb.material_id),
                     ("bary", gb.bary_planes)):
         assert _offset(a, align) == 0, name
+
+
+def test_the_faces_a_frame_uploads_are_aligned_for_the_device(renderer):
+    """A Phong frame also wraps the scene's faces (the device interpolates
+    through them): a mesh's own faces (one object) and the faces of several
+    objects end to end (from the renderer's pool) start at the device's base
+    address alignment, which Intel's CPU runtime needs to wrap them without
+    copying them on every frame."""
+    align = max(renderer.device.mem_base_addr_align // 8, 1)
+    misaligned = np.zeros(3 * 40 + 1, np.int32)[1:].reshape(40, 3)     # 4 bytes past numpy's alignment
+    assert _offset(misaligned, align) != 0
+    mesh = clshade.Mesh(shapes.torus().vertices, misaligned % shapes.torus().n_vertices)
+    assert _offset(mesh.faces, align) == 0 and mesh.faces.dtype == np.int32
+    assert np.array_equal(mesh.faces, misaligned % shapes.torus().n_vertices)
+    two = clshade.Scene([clshade.Object(shapes.torus()), clshade.Object(shapes.cube(1.0))],
+                        simple_scene().lights, simple_scene().camera)
+    geometry = eye_space_geometry(two, arrays=renderer.memory.host)
+    assert _offset(geometry.faces, align) == 0
+    assert np.array_equal(geometry.faces, np.concatenate([shapes.torus().faces,
+                                                          shapes.cube(1.0).faces + shapes.torus().n_vertices]))
