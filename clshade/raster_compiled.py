@@ -11,11 +11,11 @@ vertices bit for bit.
 
 The kernels are compiled with nogil.  Each repeats the numpy code's
 float64 operations in its order (fastmath stays off, so no multiply-add is
-fused).  `scan` runs steps 1-3 in one call of frame_passes on each thread
+fused).  `scan` runs steps 1-2 in one call of band_lists on each thread
 (clshade.raster's pool and the caller's thread): the threads take each
 step's work in chunks from atomic counters and wait for the step's end
 there, with no return to Python between steps (except to clip faces, which
-is numpy's code):
+is numpy's code); each thread then goes on to step 3:
 1. project_window: outcodes and window coordinates of the vertices
    (raster._clip_space, _frustum_codes, _project); the clip-space positions
    are kept (clip_space) only when some face is clipped.
@@ -1103,8 +1103,9 @@ def band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, w
     """The passes before a scan (project_window, bin_faces, the band lists'
     offsets, fill_band_items), run by every thread that calls this with the
     same arguments, in one call each, with no return to Python between
-    passes; returns whether the lists are ready, for the scan that follows
-    (frame_passes, raster_depth.depth_passes).  The threads take the work of
+    passes; returns whether the lists are ready, for the scan the thread
+    goes on to (scan_bands, raster_depth.scan_depth_bands, taking bands from
+    sync[_BAND_NEXT]).  The threads take the work of
     each pass in chunks of `chunk` vertices or faces (chunk c: c * chunk
     onwards) from the counters in sync (SYNC_SIZE,) int64 (zeros at first),
     then wait until every chunk is done.  Each pass's work is taken, not
@@ -1175,23 +1176,6 @@ def band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, w
         _fetch_add(sync, _FILL_DONE, 1)
     _wait_for(sync, _FILL_DONE, n_chunks)
     return True
-
-
-@_jit
-def frame_passes(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
-                 band_shift, bands, counts, n_clipped, clipped, offsets, starts, items, small_box, vector_rows,
-                 row_box, piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, face_id,
-                 want_material, material_id, want_depth, depth, want_bary, bary, best_depth, best_face, best_slot,
-                 best_q):
-    """A frame's passes, in one call on each thread that runs it: band_lists
-    (its arguments first), then scan_bands (the rest; best_* are this
-    thread's band buffers), the threads taking bands from sync[_BAND_NEXT]."""
-    if band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
-                  band_shift, bands, counts, n_clipped, clipped, offsets, starts, items):
-        scan_bands(sync[_BAND_NEXT:_BAND_NEXT + 1], band_shift, small_box, vector_rows, row_box, offsets, items,
-                   faces.shape[0], faces, win, piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary,
-                   face_material, width, height, face_id, want_material, material_id, want_depth, depth, want_bary,
-                   bary, best_depth, best_face, best_slot, best_q)
 
 
 @_jit
@@ -1290,8 +1274,9 @@ def scan(vertices, projection, faces, hidden, face_material, width, height, clip
     bary None: that plane not made; position None: no attributes made).  vertex_attributes: (positions,
     normals) (V, 3) in that dtype, or None.
     map_tasks(fn, items): [fn(item) for item in items], on a thread pool of
-    n_threads threads or not (n_threads 1); frame_passes runs one task per
-    thread, and the other passes make 4 n_threads pieces of their work."""
+    n_threads threads or not (n_threads 1); band_lists and the scan run one
+    task per thread, and the other passes make 4 n_threads pieces of their
+    work."""
     buffers = []
     try:
         _scan(vertices, projection, faces, hidden, face_material, width, height, clip_faces, out,
@@ -1319,8 +1304,7 @@ def _items_capacity(n_faces: int, n_bands: int) -> int:
 class BandLists:
     """One frame's band lists, their scratch (from the pool, into buffers)
     and the counters band_lists shares its work by: args(go_on) are
-    band_lists' arguments, the first of frame_passes' and
-    raster_depth.depth_passes'.  vertices (V, 3) float64, projection (4, 4)
+    band_lists' arguments.  vertices (V, 3) float64, projection (4, 4)
     float64, faces (F, 3) int32, all C-contiguous; hidden (F,) bool or None."""
 
     def __init__(self, buffers: list, vertices, projection, faces, hidden, width: int, height: int):
@@ -1402,10 +1386,17 @@ def _scan(vertices, projection, faces, hidden, face_material, width, height, cli
             per_thread[key] = _scratch(buffers, band_specs)
         return per_thread[key]
 
+    def task(go_on, pieces):
+        # one task per thread: band_lists shares each pass's work out among them, then the
+        # thread goes on to the scan (two calls from Python: as one compiled function, LLVM
+        # optimised scan_bands again inlined into it, 4-5 s more of a fresh install's compile)
+        if band_lists(*lists.args(go_on)):
+            scan_bands(lists.sync[_BAND_NEXT:_BAND_NEXT + 1], lists.shift, SMALL_BOX, VECTOR_ROWS, ROW_BOX,
+                       lists.offsets, lists.items, faces.shape[0], faces, lists.win, *pieces, face_material,
+                       width, height, *planes, *band_scratch())
+
     def passes(go_on, pieces):
-        # one task per thread: band_lists shares each pass's work out among them
-        map_tasks(lambda _: frame_passes(*lists.args(go_on), SMALL_BOX, VECTOR_ROWS, ROW_BOX, *pieces,
-                                         face_material, *planes, *band_scratch()), range(max(1, n_threads)))
+        map_tasks(lambda _: task(go_on, pieces), range(max(1, n_threads)))
     no_pieces = (np.zeros((0, 3)),) * 4 + (np.zeros(0, np.int32), np.zeros((0, 3, 3)))
     passes(False, no_pieces)
     more = lists.go_on(buffers, clip_faces, map_tasks, n_threads)

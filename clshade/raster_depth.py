@@ -7,9 +7,8 @@ else: no face id, material id or barycentrics.  depth_map runs the same
 steps 1-2 as raster_compiled.scan (raster_compiled.band_lists and
 BandLists: project_window, bin_faces, the near-plane and guard-band
 clipping through clshade.raster's numpy clipping, bin_pieces,
-fill_band_items) and then scan_depth_bands, in one call of depth_passes
-on each thread; scan_depth_bands
-sets up each band's triangles with raster_compiled.scan_bands'
+fill_band_items) and then scan_depth_bands, both on each thread;
+scan_depth_bands sets up each band's triangles with raster_compiled.scan_bands'
 operations (the same fixed-point corners, top-left rule and depth plane),
 covers the same pixels and computes the same float32 window depth at
 each, in the same order of operations.  The full rasterizer keeps the
@@ -226,21 +225,6 @@ def scan_depth_bands(next_band, band_shift, small_box, offsets, items, n_faces, 
 
 
 @_jit
-def depth_passes(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
-                 band_shift, bands, counts, n_clipped, clipped, offsets, starts, items, small_box, piece_x, piece_y,
-                 piece_z, mode, near, far, empty_value, out, extent, best, row_lo, row_hi):
-    """A shadow map's passes, in one call on each thread that runs it:
-    raster_compiled.band_lists (its arguments first), then scan_depth_bands
-    (the rest; best, row_lo, row_hi this thread's scratch), the threads
-    taking bands from sync[raster_compiled._BAND_NEXT]."""
-    if rc.band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden,
-                     skip_hidden, band_shift, bands, counts, n_clipped, clipped, offsets, starts, items):
-        scan_depth_bands(sync[rc._BAND_NEXT:rc._BAND_NEXT + 1], band_shift, small_box, offsets, items,
-                         faces.shape[0], faces, win, piece_x, piece_y, piece_z, width, height, mode, near, far,
-                         empty_value, out, extent, best, row_lo, row_hi)
-
-
-@_jit
 def turned_away(normal, offset, size, viewpoint, scale, directional, out):
     """out (M,) bool: for each face plane (normal (M, 3), offset, size (M,)
     float64, clshade.topology.outward_planes), whether it turns away from a
@@ -348,15 +332,20 @@ def depth_map(vertices, projection, faces, hidden, width, height, out, mode=WIND
 
 def _scan_depth(vertices, projection, faces, hidden, width, height, clip_faces, out, extent, mode, near, far,
                 empty_value, map_tasks, n_threads, buffers):
-    # raster_compiled's band lists, then the depth-only scan: one call of depth_passes a thread
+    # raster_compiled's band lists, then the depth-only scan, on each thread
     lists = rc.BandLists(buffers, vertices, projection, faces, hidden, width, height)
     scan = (mode, float(near), float(far), np.float32(empty_value), out, extent)
 
+    def task(go_on, piece_x, piece_y, piece_z):
+        # as raster_compiled._scan's tasks: band_lists, then this thread's part of the scan
+        if rc.band_lists(*lists.args(go_on)):
+            scan_depth_bands(lists.sync[rc._BAND_NEXT:rc._BAND_NEXT + 1], lists.shift, rc.SMALL_BOX, lists.offsets,
+                             lists.items, faces.shape[0], faces, lists.win, piece_x, piece_y, piece_z, width, height,
+                             *scan, np.empty(width << lists.shift, np.float32), np.empty(1 << lists.shift, np.int64),
+                             np.empty(1 << lists.shift, np.int64))
+
     def passes(go_on, piece_x, piece_y, piece_z):
-        map_tasks(lambda _: depth_passes(*lists.args(go_on), rc.SMALL_BOX, piece_x, piece_y, piece_z, *scan,
-                                         np.empty(width << lists.shift, np.float32),
-                                         np.empty(1 << lists.shift, np.int64), np.empty(1 << lists.shift, np.int64)),
-                  range(max(1, n_threads)))
+        map_tasks(lambda _: task(go_on, piece_x, piece_y, piece_z), range(max(1, n_threads)))
     none = np.zeros((0, 3))
     passes(False, none, none, none)
     more = lists.go_on(buffers, clip_faces, map_tasks, n_threads)

@@ -212,7 +212,7 @@ def test_same_gbuffer_for_every_thread_count_and_band(monkeypatch, threads, band
 @pytest.mark.parametrize("chunk, room", [(1, "none"), (7, "none"), (64, "usual"), (8192, "none")])
 @pytest.mark.parametrize("threads", [1, 3])
 def test_passes_in_chunks_and_lists_made_room_for(monkeypatch, chunk, room, threads):
-    # frame_passes shares the vertices and faces out in chunks (here down to one face a
+    # band_lists shares the vertices and faces out in chunks (here down to one face a
     # chunk), lays the band lists out chunk by chunk, and hands back to the caller where
     # faces need clipping or the lists need more room than it was given (room "none":
     # every frame): every way gives the numpy G-buffer
@@ -612,7 +612,7 @@ def test_frames_after_the_warm_up_compile_nothing_more():
     # type of its own: a one-object scene's face materials are read-only, a
     # concatenated scene's and the warm-up's are not.  Every frame passes them one
     # way, so the warm-up's compilation serves them all (passed as they came, the
-    # first frame after the warm-up compiled its passes again, about 5 s)
+    # first frame after the warm-up compiled scan_bands again, about 5 s)
     from clshade import raster_compiled
     one = simple_scene(mesh=shapes.sphere(1.0, 16, 8))
     two = clshade.Scene([clshade.Object(shapes.sphere(1.0, 16, 8)),
@@ -625,6 +625,6 @@ def test_frames_after_the_warm_up_compile_nothing_more():
         made.append(rasterize(geom, scene.camera.projection_matrix(1.0), 40, 40))
     raster._warm_up(raster_compiled, np.float32, False)
     assert [gb.rasterizer for gb in made] == ["numba", "numba"]
-    bary = list(inspect.signature(raster_compiled.frame_passes.py_func).parameters).index("bary")
-    float32_planes = [sig for sig in raster_compiled.frame_passes.signatures if "float32, 3d" in str(sig[bary])]
+    bary = list(inspect.signature(raster_compiled.scan_bands.py_func).parameters).index("bary")
+    float32_planes = [sig for sig in raster_compiled.scan_bands.signatures if "float32, 3d" in str(sig[bary])]
     assert len(float32_planes) == 1, float32_planes

@@ -81,7 +81,7 @@ def test_every_thread_count_and_band(monkeypatch, threads, band_shift):
 @pytest.mark.parametrize("chunk, room", [(1, "none"), (5, "usual"), (8192, "none")])
 @pytest.mark.parametrize("threads", [1, 3])
 def test_passes_in_chunks_and_lists_made_room_for(monkeypatch, chunk, room, threads):
-    # depth_passes makes its band lists as the G-buffer's frame_passes does (raster_compiled.band_lists):
+    # the depth maps make their band lists as the G-buffer does (raster_compiled.band_lists):
     # down to one face a chunk, handing back to clip or to make room for the lists
     monkeypatch.setattr(raster_compiled, "PASS_CHUNK", chunk)
     if room == "none":
