@@ -126,18 +126,6 @@ def _prefetch(typingctx, array, index):
     return types.void(array, types.intp), codegen
 
 
-@intrinsic
-def _claim(typingctx, counter):
-    """The next value of counter[0] (a C-contiguous int64 array), taken by
-    this thread: an atomic fetch-and-add of 1 (LLVM's atomicrmw add,
-    monotonic), so that threads sharing the counter each get different
-    values, in the order they ask."""
-    def codegen(context, builder, signature, args):
-        data = context.make_array(signature.args[0])(context, builder, args[0]).data
-        return builder.atomic_rmw("add", data, ir.Constant(ir.IntType(64), 1), "monotonic")
-    return types.int64(counter), codegen
-
-
 _X86 = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686")
 
 
@@ -726,7 +714,7 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
                best_slot, best_q):
     """Rasterize bands into the G-buffer arrays, taking them one at a time
     from the counter next_band (1,) int64 shared with the other threads
-    running this function (_claim: each band goes to one thread; the band
+    running this function (_fetch_add: each band goes to one thread; the band
     order is ascending, so the last ones taken, the image's bottom rows,
     are often empty and quick), until none is left:
     face_id (H, W) int32, when want_material material_id (H, W) int32,
@@ -760,7 +748,7 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
     # columns): local row << 8 | column
     cand_at = np.empty(band_rows * small_box, np.int64)
     while True:
-        band = _claim(next_band)
+        band = _fetch_add(next_band, 0, 1)
         if band >= n_bands:
             break
         gy0 = band << band_shift

@@ -76,7 +76,7 @@ def scan_depth_bands(next_band, band_shift, small_box, offsets, items, n_faces, 
     cand_at = np.empty(band_rows * small_box, np.int64)
     best[:] = np.inf
     while True:
-        band = rc._claim(next_band)
+        band = rc._fetch_add(next_band, 0, 1)
         if band >= n_bands:
             break
         gy0 = band << band_shift
