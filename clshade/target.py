@@ -186,7 +186,10 @@ class Target:
         if kind == "oclgrind":
             # a simulator: the portable path (it cannot link LLVM intrinsics),
             # scalar work-items, copies (every access is checked either way)
-            return cls(zero_copy=False, fp64=fp64, points_per_item=1, portable=True, name="oclgrind")
+            # (lane-wise colour stores at 4 points or more: its uninitialised-value check
+            # crashes on, or misreports, the transposing shuffles; kernels/lighting.h)
+            return cls(zero_copy=False, fp64=fp64, points_per_item=1, portable=True,
+                       defines=("CLSHADE_LANEWISE_STORES",), name="oclgrind")
         return cls(zero_copy=is_cpu, fp64=fp64, points_per_item=1, portable=True,
                    name="cpu" if is_cpu else "gpu")
 

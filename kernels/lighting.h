@@ -47,6 +47,8 @@
  *   CLSHADE_POWR       float powers with OpenCL's powr() instead of clshade's
  *                      own log2/exp2 polynomials
  *   CLSHADE_NO_BUILTINS  no clang builtins (implied by CLSHADE_PORTABLE)
+ *   CLSHADE_LANEWISE_STORES  the colour image stored lane by lane (Oclgrind's
+ *                      target; see clshade_store_rgba)
  *
  * Numerical contract (docs/design.md, section 3; the constants come from
  * clshade/abi.py, which clshade/reference.py shares):
@@ -629,11 +631,21 @@ CLSHADE_INLINE void clshade_store_rgba8(__global real *out, double8 r, double8 g
 #endif
 #endif
 
-/* Store VW points' colours as RGBA interleaved (4 * VW reals from out). */
+/* Store VW points' colours as RGBA interleaved (4 * VW reals from out).
+ * With CLSHADE_LANEWISE_STORES (Target.for_device's Oclgrind target), each
+ * lane's four reals are stored one by one: Oclgrind 21.10's uninitialised-
+ * value check crashes on the transposing shuffles below, or reports lanes
+ * of them uninitialised that are not (docs/devices.md); the same values. */
+#if VW > 1 && defined(CLSHADE_LANEWISE_STORES)
+#define CLSHADE_PUT_LANE(j, p) (p[4 * (j)] = CLSHADE_S##j(r), p[4 * (j) + 1] = CLSHADE_S##j(g), \
+                                p[4 * (j) + 2] = CLSHADE_S##j(b), p[4 * (j) + 3] = CLSHADE_S##j(a))
+#endif
 CLSHADE_INLINE void clshade_store_rgba(__global real *out, realv r, realv g, realv b, realv a)
 {
 #if VW == 1
     clshade_put_rgba(out, 0, (real4)(r, g, b, a));
+#elif defined(CLSHADE_LANEWISE_STORES)
+    CLSHADE_LANES(CLSHADE_PUT_LANE, out);
 #elif VW == 4
     clshade_put_rgba(out, 0, (real4)(r.s0, g.s0, b.s0, a.s0));
     clshade_put_rgba(out, 1, (real4)(r.s1, g.s1, b.s1, a.s1));

@@ -71,11 +71,9 @@ def diagnostics(stderr: str) -> list:
 
 def _run_case(name: str, tmp: Path) -> tuple:
     """(return code, stderr, results) of one case in its own process."""
-    checks = {"OCLGRIND_DATA_RACES": "1"}
-    # Oclgrind 21.10's uninitialised-value plugin crashes (a segmentation
-    # fault in the simulator) on the 8-wide store's swizzles (docs/devices.md)
-    if not name.endswith("-8wide"):
-        checks["OCLGRIND_UNINITIALIZED"] = "1"
+    # every case, 8-wide ones included (Oclgrind's target stores the colours lane
+    # by lane, which its uninitialised-value check runs without crashing: docs/devices.md)
+    checks = {"OCLGRIND_DATA_RACES": "1", "OCLGRIND_UNINITIALIZED": "1"}
     out = tmp / f"{name}.npz"
     proc = subprocess.run([sys.executable, str(RUNNER), str(out), name], env=_environment(checks),
                           capture_output=True, text=True, timeout=300)
