@@ -445,9 +445,12 @@ def tuning_section(data) -> list:
                  rows), ""]
     for r in tn.get("not_buildable", []):
         md += [f"Not tried: {r['name']} ({r['reason']}).", ""]
-    md += [("The library default was the fastest candidate." if tn.get("default_is_choice") else
-            f"Fastest: {tn.get('choice')} ({ratio(tn.get('choice_vs_default'))} of the default's time); the suites "
-            "above still use the library default."), ""]
+    if not tn.get("choice"):
+        md += ["No candidate could be timed: each row gives its error.", ""]
+    else:
+        md += [("The library default was the fastest candidate." if tn.get("default_is_choice") else
+                f"Fastest: {tn.get('choice')} ({ratio(tn.get('choice_vs_default'))} of the default's time); the "
+                "suites above still use the library default."), ""]
     return md
 
 

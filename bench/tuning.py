@@ -75,6 +75,21 @@ def candidates(default: Target) -> dict:
     return out
 
 
+def timed_in_turns(launches: dict, rounds: int, after_round=lambda k: None) -> dict:
+    """{name: [seconds, one per round]}: each round calls every launch once
+    (a callable returning its seconds), the order rotating by one each round
+    so that no candidate always goes first.  No launches (every candidate
+    failed to build): {} after the same number of after_round calls."""
+    names = list(launches)
+    times = {name: [] for name in names}
+    for k in range(rounds):
+        turn = k % len(names) if names else 0
+        for name in names[turn:] + names[:turn]:
+            times[name].append(launches[name]())
+        after_round(k)
+    return times
+
+
 def tune(device, quick: bool = False) -> dict:
     """Measure the candidates on device; the record the results file keeps."""
     width, height = (480, 270) if quick else (960, 540)
@@ -108,13 +123,8 @@ def tune(device, quick: bool = False) -> dict:
             row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
         rows.append(row)
         bar.advance(name)
-    names = list(renderers)
-    times = {name: [] for name in names}
-    for k in range(rounds):
-        order = names[k % len(names):] + names[: k % len(names)]
-        for name in order:
-            times[name].append(renderers[name].once())
-        bar.advance(f"round {k + 1}")
+    times = timed_in_turns({name: r.once for name, r in renderers.items()}, rounds,
+                           lambda k: bar.advance(f"round {k + 1}"))
     bar.close()
     base = frames.get("library default")
     for row in rows:

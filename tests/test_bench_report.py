@@ -113,6 +113,28 @@ def test_tuning_candidates_are_one_field_from_the_default():
         default.replace(**changes)        # every candidate is a valid target
 
 
+def test_tuning_rounds_rotate_the_order_and_survive_no_buildable_candidate():
+    calls = []
+
+    def launch(name):
+        return lambda: calls.append(name) or 0.001
+    rounds = []
+    times = tuning.timed_in_turns({n: launch(n) for n in "abc"}, 4, rounds.append)
+    assert calls == list("abc" "bca" "cab" "abc") and rounds == [0, 1, 2, 3]
+    assert {n: len(t) for n, t in times.items()} == {"a": 4, "b": 4, "c": 4}
+    rounds.clear()
+    assert tuning.timed_in_turns({}, 3, rounds.append) == {} and rounds == [0, 1, 2]
+
+
+def test_the_tuning_table_when_no_candidate_built():
+    record = {**_tuning(25, 30), "choice": None, "default_is_choice": False, "choice_vs_default": None,
+              "candidates": [{"name": "library default", "target": Target().as_dict(),
+                              "error": "KernelBuildError: building shade_pixels.cl"}]}
+    tn = "\n".join(report.tuning_section({"tuning": record}))
+    assert "KernelBuildError: building shade_pixels.cl" in tn
+    assert "No candidate could be timed" in tn and "Fastest" not in tn and "(chosen)" not in tn
+
+
 def test_tuning_times_every_candidate_on_one_relit_gbuffer(renderer):
     """Every candidate, the library default first, is timed on the shade_pixels
     launch of the same relit G-buffer and keeps the default's frame (a fresh
