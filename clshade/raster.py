@@ -91,14 +91,20 @@ class GBuffer:
     use: Gouraud and flat shading do not read them, and per-pixel shading
     interpolates on the device.  The barycentric planes may be left to
     `barycentrics` (a callable returning them) in the same way: flat shading
-    reads only face ids.  dtype: the planes' float type.  rasterizer: the
+    reads only face ids.  bary_background_unset: the rasterizer left the
+    barycentric planes unwritten where face_id is -1 (both back ends do: a
+    frame's kernels read them only where covered, or discard what they
+    read elsewhere, and at 3840x2160 zeroing them took 2-3 ms of a 37 ms
+    raster); bary_planes zeroes those pixels on its first use, so every
+    reader of it sees zeros there, and bary_planes_where_covered gives the
+    planes as they are.  dtype: the planes' float type.  rasterizer: the
     backend that made it ("numba", "numpy"; "" when not made by rasterize):
     a "numba" call rasterizes with numpy while the compiled kernels are
     still compiling (the same G-buffer, bit for bit)."""
 
     def __init__(self, face_id, material_id, depth, position_planes=None, normal_planes=None,
                  bary_planes=None, *, interpolate=None, barycentrics=None, dtype=None, rasterizer: str = "",
-                 face_material=None, later_depth=None):
+                 face_material=None, later_depth=None, bary_background_unset: bool = False):
         if material_id is None and face_material is None:
             raise TypeError("GBuffer: give material_id, or face_material")
         if depth is None and later_depth is None:
@@ -117,6 +123,7 @@ class GBuffer:
         self.dtype = np.dtype(bary_planes.dtype if bary_planes is not None else dtype)
         self._bary = bary_planes
         self._barycentrics = barycentrics
+        self._bary_background_unset = bool(bary_background_unset)
         self._attributes = None if position_planes is None else (position_planes, normal_planes)
         self._interpolate = interpolate
         self.rasterizer = rasterizer
@@ -151,13 +158,31 @@ class GBuffer:
 
     @property
     def bary_planes(self) -> np.ndarray:
-        """(3, H, W) barycentric planes.  A G-buffer made without them (a flat
-        frame's) makes them on first use by rasterizing the whole scene
-        again, which gives the planes bit for bit but costs a full raster."""
+        """(3, H, W) barycentric planes, zero where empty.  A G-buffer made
+        without them (a flat frame's) makes them on first use by rasterizing
+        the whole scene again, which gives the planes bit for bit but costs a
+        full raster."""
+        with self._lock:
+            planes = self.bary_planes_where_covered
+            if self._bary_background_unset:
+                # the zeros the rasterizer left out, where no kernel needed them
+                np.copyto(planes, 0, where=(self.face_id < 0)[None])
+                self._bary_background_unset = False
+            return planes
+
+    @property
+    def bary_planes_where_covered(self) -> np.ndarray:
+        """(3, H, W) barycentric planes whose values are defined where
+        face_id >= 0 only (elsewhere: whatever the arrays held, unless
+        bary_planes has been read), made as bary_planes makes them but
+        never zeroed: for the kernels and passes that read barycentrics at
+        covered pixels only, or discard what they read elsewhere."""
         with self._lock:
             if self._bary is None:
                 self._bary = self._barycentrics()
                 self._barycentrics = None           # let the geometry go
+                # made by a rasterize call: its own G-buffer's public planes, zeros included
+                self._bary_background_unset = False
             return self._bary
 
     def _attribute_planes(self) -> tuple:
@@ -170,7 +195,8 @@ class GBuffer:
     def __getstate__(self):
         # pickled with every plane made (no lock, no closure over the geometry)
         state = dict(self.__dict__, _attributes=self._attribute_planes(), _interpolate=None,
-                     _bary=self.bary_planes, _barycentrics=None, _material_id=self.material_id, _face_material=None,
+                     _bary=self.bary_planes, _barycentrics=None, _bary_background_unset=False,
+                     _material_id=self.material_id, _face_material=None,
                      _depth=self.depth, _later_depth=None)
         del state["_lock"]
         return state
@@ -216,7 +242,8 @@ class GBuffer:
         _check_ids(f"{name}.face_id", fid, n_faces, "faces")
         with self._lock:
             material, face_material, depth = self._material_id, self._face_material, self._depth
-            planes = [("bary_planes", self._bary)] + list(zip(("position_planes", "normal_planes"),
+            # the checks read every pixel: planes left unwritten where empty are zeroed first
+            planes = [("bary_planes", self.bary_planes if self._bary is not None else None)] + list(zip(("position_planes", "normal_planes"),
                                                              self._attributes or (None, None)))
         if material is not None:
             if not isinstance(material, np.ndarray) or material.dtype != np.int32 or material.shape != shape:
@@ -889,8 +916,9 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
         out = {"face_id": filled(n_pix, np.int32, EMPTY),
                "material_id": filled(n_pix, np.int32, EMPTY) if material_ids else None,
                # position, normal, barycentric (the first two only when made now)
-               "planes": [filled((3, n_pix), dtype, 0) if attributes or (k == 2 and barycentrics) else None
-                          for k in range(3)],
+               # (the barycentric plane is written where covered only: GBuffer.bary_planes zeroes the rest)
+               "planes": [empty((3, n_pix), dtype) if k == 2 and barycentrics else
+                          filled((3, n_pix), dtype, 0) if attributes else None for k in range(3)],
                **(_attribute_columns(geometry, dtype) if attributes else {})}
 
         def claim(block):
@@ -923,6 +951,7 @@ def rasterize(geometry: SceneGeometry, projection: np.ndarray, width: int, heigh
                  depth=depth_plane, position_planes=planes[0],
                  normal_planes=planes[1], bary_planes=planes[2], dtype=dtype, barycentrics=later_bary,
                  interpolate=None if attributes else _LaterAttributes(geometry, threads), rasterizer="numpy",
+                 bary_background_unset=barycentrics,
                  later_depth=None if depth else _later_depth(geometry, projection, width, height, threads, "numpy"))
     if not attributes:
         gb._interpolate.gbuffer = weakref.ref(gb)
@@ -1080,7 +1109,7 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
         pieces_clip, pieces_bary, pieces_face = _clip_pieces(clip[faces[clipped]], clipped)
         return (tuple(contiguous(a) for a in _project(pieces_clip, width, height)),
                 contiguous(pieces_face, np.int32), contiguous(pieces_bary))
-    # every pixel is written by the kernels: no fill passes here
+    # every pixel is written by the kernels (the barycentric planes where covered only): no fill passes here
     empty = arrays.empty
     out = {"face_id": empty((height, width), np.int32),
            "material_id": empty((height, width), np.int32) if material_ids else None,
@@ -1103,6 +1132,7 @@ def _rasterize_compiled(compiled, geometry: SceneGeometry, projection: np.ndarra
                  position_planes=out["position"], normal_planes=out["normal"], bary_planes=out["bary"],
                  dtype=dtype, barycentrics=later_bary,
                  interpolate=None if attributes else _LaterAttributes(geometry, threads), rasterizer="numba",
+                 bary_background_unset=barycentrics,
                  later_depth=None if depth else _later_depth(geometry, projection, width, height, threads, "numba"))
     if not attributes:
         gb._interpolate.gbuffer = weakref.ref(gb)

@@ -720,7 +720,8 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
     face_id (H, W) int32, when want_material material_id (H, W) int32,
     when want_depth depth (H, W) float32 and, when want_bary, the
     barycentric planes bary (3, H, W) (float32 or float64).  Every pixel of
-    the bands is written (empty: -1, -1, 1, zeros).
+    the bands is written (empty: -1, -1, 1), the barycentric planes where
+    covered and between the covered pixels of a row (zeros there) only.
 
     Band b's triangles are items[offsets[b]:offsets[b + 1]] (fill_band_items):
     t < n_faces is face t, its corners' window coordinates win[faces[t]]
@@ -756,7 +757,7 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
         n_pix = (gy1 - gy0 + 1) * width
         first_item = offsets[band]
         if first_item == offsets[band + 1]:
-            _write_empty_band(gy0, gy1, face_id, want_material, material_id, want_depth, depth, want_bary, bary)
+            _write_empty_band(gy0, gy1, face_id, want_material, material_id, want_depth, depth)
             continue
         for k in range(n_pix):
             best_depth[k] = np.inf
@@ -971,17 +972,16 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
 
 
 @numba.njit(inline="always")
-def _write_empty_band(gy0, gy1, face_id, want_material, material_id, want_depth, depth, want_bary, bary):
-    """Image rows gy0..gy1 of the G-buffer as no triangle covers them."""
+def _write_empty_band(gy0, gy1, face_id, want_material, material_id, want_depth, depth):
+    """Image rows gy0..gy1 of the G-buffer as no triangle covers them (the
+    barycentric planes are left as they are: GBuffer.bary_planes zeroes them
+    where empty on first use)."""
     for y in range(gy0, gy1 + 1):
         face_id[y, :] = -1
         if want_material:
             material_id[y, :] = -1
         if want_depth:
             depth[y, :] = 1.0
-        if want_bary:
-            for i in range(3):
-                bary[i, y, :] = 0.0
 
 
 @numba.njit(inline="always")
@@ -1017,12 +1017,9 @@ def _write_band(gy0, gy1, width, n_faces, face_material, face_id, want_material,
             for x in range(width):
                 face = row_face[x]
                 out_material[x] = face_material[face] if face >= 0 else -1
-        if not want_bary:
-            continue
-        for i in range(3):
-            bary[i, y, :x_first] = 0.0
-            bary[i, y, x_last + 1:] = 0.0
-        if x_first > x_last:
+        # the barycentric planes between the row's first and last covered pixel only: the
+        # pixels outside are empty, and GBuffer.bary_planes zeroes them on first use
+        if not want_bary or x_first > x_last:
             continue
         # raster._write_winners: perspective-correct barycentrics b_i = q_i / sum(q)
         # (empty pixels: 0 / 1), stored rounded to the planes' dtype

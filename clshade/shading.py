@@ -139,9 +139,10 @@ def frame_lighting(memory, job: FrameJob, gbuffer, shadow=None, geometry=None) -
         # a spotlight without ambient lights nothing outside its cone, so its cone may cull it too
         cone_only = [not any(light.ambient[:3]) for light in plan.tile_lights]
         boxes = None
-        if geometry is not None and "position" in gbuffer.pending and gbuffer.bary_planes is not None:
+        if geometry is not None and "position" in gbuffer.pending:
             # the kernel interpolates the planes itself: the host need not make them for the boxes
-            boxes = tile_boxes_interpolated(gbuffer.face_id, gbuffer.bary_planes, geometry.faces,
+            # (which read the barycentrics of covered pixels only)
+            boxes = tile_boxes_interpolated(gbuffer.face_id, gbuffer.bary_planes_where_covered, geometry.faces,
                                             geometry.vertices, TILE_SIZE)
         planes, covered = (gbuffer.position_planes, gbuffer.covered) if boxes is None else (None, None)
         lighting.tiles_x, lighting.tile_offsets, lighting.tile_ids = tile_light_lists(
@@ -212,8 +213,9 @@ class PerPixel:
             face_id = memory.upload(gbuffer.face_id.reshape(-1))
             if self.one_material(job):
                 material = face_id          # CLSHADE_ONE_MATERIAL: -1 where empty, material 0 elsewhere
-            points = {"face_id": face_id,
-                      "bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
+            # (shade_barycentrics discards what it reads of empty pixels' barycentrics)
+            points = {"face_id": face_id, "bary": memory.upload(gbuffer.bary_planes_where_covered),
+                      "faces": memory.upload(geometry.faces.reshape(-1)),
                       "vertex_records": _vertex_records(geometry, real, memory)}
         else:
             points = {"position": memory.upload(gbuffer.position_planes),
@@ -316,8 +318,9 @@ class PerVertex(_PerPoint):
         return geometry.vertices, geometry.vertex_normals, geometry.vertex_material
 
     def resolve_args(self, memory, geometry, gbuffer, point_colors) -> dict:
-        return {"bary": memory.upload(gbuffer.bary_planes), "faces": memory.upload(geometry.faces.reshape(-1)),
-                "vertex_color": point_colors}
+        # (gouraud_resolve reads covered pixels' barycentrics only)
+        return {"bary": memory.upload(gbuffer.bary_planes_where_covered),
+                "faces": memory.upload(geometry.faces.reshape(-1)), "vertex_color": point_colors}
 
 
 class PerFace(_PerPoint):

@@ -14,7 +14,8 @@
  *
  * shade_barycentrics is the same per-pixel shading on the rasterizer's own
  * output: the covering face per pixel (face_id, -1 where none) and its
- * perspective-correct barycentrics (3 planes of n_pixels reals), with the
+ * perspective-correct barycentrics (3 planes of n_pixels reals, used where
+ * covered only: elsewhere they may hold anything), with the
  * mesh's eye-space vertex positions and normals (8 reals per vertex: see
  * clshade_corner_components).  It interpolates each
  * pixel's position and normal as the host's GBuffer.position_planes and
@@ -264,7 +265,17 @@ __kernel void shade_barycentrics(SHADE_BARYCENTRICS_PARAMS)
         c1[j] = faces[3 * face + 1];
         c2[j] = faces[3 * face + 2];
     }
-    const realv b0 = LOADV(bary, base), b1 = LOADV(bary, n + base), b2 = LOADV(bary, 2 * n + base);
+    realv b0 = LOADV(bary, base), b1 = LOADV(bary, n + base), b2 = LOADV(bary, 2 * n + base);
+#if VW > 1
+    /* background lanes' barycentrics are whatever the planes held there (the
+     * rasterizer leaves them unwritten): zeros instead, so that those lanes,
+     * whose colour is replaced, compute on ordinary numbers (no NaN or
+     * denormal operands) */
+#define CLSHADE_LIT_LANE(j, l) l[j]
+    const intv covered = (intv)(CLSHADE_LANES(CLSHADE_LIT_LANE, lit)) != 0;
+#undef CLSHADE_LIT_LANE
+    b0 = covered ? b0 : RV(0); b1 = covered ? b1 : RV(0); b2 = covered ? b2 : RV(0);
+#endif
     realv p[3], q[3];
     clshade_interpolate_records(vertex_records, c0, c1, c2, b0, b1, b2, p, q);
     clshade_shade_lanes(base, mat, lit, p[0], p[1], p[2], q[0], q[1], q[2], bg_r, bg_g, bg_b, bg_a,

@@ -628,3 +628,61 @@ def test_frames_after_the_warm_up_compile_nothing_more():
     bary = list(inspect.signature(raster_compiled.scan_bands.py_func).parameters).index("bary")
     float32_planes = [sig for sig in raster_compiled.scan_bands.signatures if "float32, 3d" in str(sig[bary])]
     assert len(float32_planes) == 1, float32_planes
+
+
+class _ArraysHoldingGarbage:
+    """An array pool (rasterize's `arrays`) whose arrays hold what a reused
+    array may hold: NaN in float arrays, 7 in integer ones."""
+
+    def empty(self, shape, dtype):
+        a = np.empty(shape, dtype)
+        a.fill(np.nan if np.issubdtype(np.dtype(dtype), np.floating) else 7)
+        return a
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_barycentric_planes_left_unwritten_where_empty_read_as_zeros(backend):
+    """Both back ends write the barycentric planes where covered only (and
+    between a row's covered pixels): on arrays that held garbage, the planes
+    as the kernels get them (bary_planes_where_covered) still hold it at
+    empty pixels outside the covered spans, and bary_planes, the planes every
+    other reader gets, has zeros at every empty pixel and the values of a
+    G-buffer made on fresh arrays elsewhere."""
+    scene = simple_scene(mesh=shapes.torus(1.0, 0.4, 24, 12))
+    geometry = eye_space_geometry(scene)
+    projection = scene.camera.projection_matrix(80 / 60)
+    fresh = rasterize(geometry, projection, 80, 60, attributes=False, backend="numpy")
+    gb = rasterize(geometry, projection, 80, 60, attributes=False, backend=backend,
+                   arrays=_ArraysHoldingGarbage())
+    assert gb.rasterizer == backend
+    empty = gb.face_id < 0
+    assert empty.any() and (~empty).any()
+    raw = gb.bary_planes_where_covered
+    assert np.isnan(raw[:, empty]).any()                   # left as they were
+    assert np.isfinite(raw[:, ~empty]).all()
+    planes = gb.bary_planes
+    assert planes is raw                                   # zeroed in place, once
+    assert np.all(planes[:, empty] == 0)
+    assert np.array_equal(planes, fresh.bary_planes)
+    assert np.array_equal(gb.face_id, fresh.face_id)
+
+
+def test_a_frame_on_reused_arrays_holding_garbage_is_the_fresh_frame():
+    """A Phong frame whose G-buffer arrays come back from the renderer's pool
+    holding NaN where the pixels are now empty (shade_barycentrics reads them
+    in work-items with covered pixels too, and must replace them): the same
+    image, bit for bit, as on fresh arrays, and finite."""
+    scene = simple_scene(mesh=shapes.torus(1.0, 0.4, 48, 24))
+    renderer = clshade.Renderer()
+    reference = renderer.render(scene, 160, 120).color.copy()
+    frame = renderer.render(scene, 160, 120)
+    raw = frame.gbuffer.bary_planes_where_covered
+    raw[:, frame.gbuffer.face_id < 0] = np.nan              # what a reused array might hold there
+    address = raw.__array_interface__["data"][0]
+    del frame, raw
+    again = renderer.render(scene, 160, 120)
+    reused = again.gbuffer.bary_planes_where_covered
+    assert reused.__array_interface__["data"][0] == address   # the pool handed the array back
+    assert np.isnan(reused[:, again.gbuffer.face_id < 0]).any()
+    assert np.isfinite(again.color).all()
+    assert np.array_equal(again.color, reference)
