@@ -112,6 +112,20 @@ def headlines(data) -> list:
                           f"moderngl {gl.get('moderngl')}, {gl.get('gl_renderer')} (Mesa {gl.get('mesa_version')})",
                           f"variant {m['moderngl_best']}, RGBA32F readback, per-fragment Blinn-Phong; {size}",
                           f"endtoend.rows[mesh=sphere].moderngl_rows[lights={m['lights']}].vs_moderngl"))
+    ra = _suite(data, "raster")
+    if ra:
+        # the host rasterizer's compiled back end against the numpy reference (issue 12's targets)
+        size = (ra.get("triangles") or {}).get("size") or [1920, 1080]
+        r520 = _row((ra.get("triangles") or {}).get("rows"), mesh="sphere 520k") or {}
+        t4 = ra.get("target_4k_2m") or {}
+        for (w, h), row, record in ((size, r520, "raster.triangles.rows[mesh=sphere 520k].numba_speedup"),
+                                    ((t4.get("width"), t4.get("height")), t4, "raster.target_4k_2m.numba_speedup")):
+            if row.get("numba_speedup") is None:
+                continue
+            out.append(_h(f"raster, numba vs numpy, {row.get('triangles', '?')}-triangle sphere at {w}x{h}",
+                          row["numba_speedup"], "×", f"numba {_sp(row.get('numba'))}; numpy {_sp(row.get('numpy'))}",
+                          "clshade's numpy rasterizer (the reference: the same G-buffer bit for bit)",
+                          "float32 planes, barycentrics made, the default thread count", record))
     return out
 
 
