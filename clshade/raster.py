@@ -243,8 +243,9 @@ class GBuffer:
         with self._lock:
             material, face_material, depth = self._material_id, self._face_material, self._depth
             # the checks read every pixel: planes left unwritten where empty are zeroed first
-            planes = [("bary_planes", self.bary_planes if self._bary is not None else None)] + list(zip(("position_planes", "normal_planes"),
-                                                             self._attributes or (None, None)))
+            bary = self.bary_planes if self._bary is not None else None
+            planes = [("bary_planes", bary)] + list(zip(("position_planes", "normal_planes"),
+                                                        self._attributes or (None, None)))
         if material is not None:
             if not isinstance(material, np.ndarray) or material.dtype != np.int32 or material.shape != shape:
                 raise ValidationError(f"{name}.material_id: expected a {shape} int32 array like face_id, got "

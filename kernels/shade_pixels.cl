@@ -75,6 +75,16 @@ CLSHADE_INLINE int clshade_begin_pixels(size_t n, __global const int *material, 
     return any_lit;
 }
 
+#if VW > 1
+/* The lanes that are covered (lit[j] != 0, from clshade_begin_pixels) as a mask vector. */
+CLSHADE_INLINE intv clshade_lit_lanes(const int *lit)
+{
+#define CLSHADE_LIT_LANE(j, l) l[j]
+    return (intv)(CLSHADE_LANES(CLSHADE_LIT_LANE, lit)) != 0;
+#undef CLSHADE_LIT_LANE
+}
+#endif
+
 /* Light VW pixels from base on, at eye-space positions p* and (unnormalised)
  * normals n*, and store their colours; lanes not lit take the background. */
 CLSHADE_INLINE void clshade_shade_lanes(size_t base, const int *mat, const int *lit,
@@ -99,9 +109,7 @@ CLSHADE_INLINE void clshade_shade_lanes(size_t base, const int *mat, const int *
 #if VW == 1
     const int lit_v = lit[0];
 #else
-#define CLSHADE_LIT_LANE(j, l) l[j]
-    const intv lit_v = (intv)(CLSHADE_LANES(CLSHADE_LIT_LANE, lit)) != 0;
-#undef CLSHADE_LIT_LANE
+    const intv lit_v = clshade_lit_lanes(lit);
 #endif
     /* background lanes take the background colour */
     clshade_store_rgba(color + 4 * base, lit_v ? c[0] : RV(bg_r), lit_v ? c[1] : RV(bg_g),
@@ -271,9 +279,7 @@ __kernel void shade_barycentrics(SHADE_BARYCENTRICS_PARAMS)
      * rasterizer leaves them unwritten): zeros instead, so that those lanes,
      * whose colour is replaced, compute on ordinary numbers (no NaN or
      * denormal operands) */
-#define CLSHADE_LIT_LANE(j, l) l[j]
-    const intv covered = (intv)(CLSHADE_LANES(CLSHADE_LIT_LANE, lit)) != 0;
-#undef CLSHADE_LIT_LANE
+    const intv covered = clshade_lit_lanes(lit);
     b0 = covered ? b0 : RV(0); b1 = covered ? b1 : RV(0); b2 = covered ? b2 : RV(0);
 #endif
     realv p[3], q[3];
