@@ -115,8 +115,9 @@ def headlines(data) -> list:
     ra = _suite(data, "raster")
     if ra:
         # the host rasterizer's compiled back end against the numpy reference (issue 12's targets)
-        size = (ra.get("triangles") or {}).get("size") or [1920, 1080]
-        r520 = _row((ra.get("triangles") or {}).get("rows"), mesh="sphere 520k") or {}
+        by_triangles = ra.get("triangles") or {}
+        size = by_triangles.get("size") or [1920, 1080]
+        r520 = _row(by_triangles.get("rows"), mesh="sphere 520k") or {}
         t4 = ra.get("target_4k_2m") or {}
         for (w, h), row, record in ((size, r520, "raster.triangles.rows[mesh=sphere 520k].numba_speedup"),
                                     ((t4.get("width"), t4.get("height")), t4, "raster.target_4k_2m.numba_speedup")):
