@@ -273,7 +273,18 @@ def _tuning_text(data) -> str:
         return tn.get("error", "not run") if tn else "not run"
     if tn.get("default_is_choice"):
         return "default is fastest"
-    return f"{tn['choice']} {ratio(tn.get('choice_vs_default'))} of default"
+    text = f"{tn['choice']} {ratio(tn.get('choice_vs_default'))} of default"
+    if "choice_clearly_faster" not in tn:         # results from before the per-round comparison
+        return text
+    rounds = _faster_rounds_text(tn.get("choice_faster_rounds"))
+    return f"{text}{rounds}" if tn["choice_clearly_faster"] else f"none clearly faster (best: {text}{rounds})"
+
+
+def _faster_rounds_text(faster_rounds) -> str:
+    """', faster in K of N rounds' from [K, N] (empty where unknown)."""
+    if not faster_rounds or None in faster_rounds:
+        return ""
+    return f", faster in {faster_rounds[0]} of {faster_rounds[1]} rounds"
 
 
 DEVICES_HEADER = ["device", "runtime", "target (library default)", "kernel 1 light", "kernel 8 lights",
@@ -440,17 +451,26 @@ def tuning_section(data) -> list:
                      _target_text(r.get("target")),
                      _spread_text(r.get("spread")) if r.get("spread") else r.get("error", "–"),
                      ratio(r.get("vs_default")),
+                     f"{r['faster_rounds']} of {r['rounds']}" if "faster_rounds" in r else "–",
                      f(r.get("max_abs_diff_vs_default"))])
-    md += [table(["candidate", "target", "kernel (median, IQR, min–max, n)", "vs default", "max abs diff vs default"],
-                 rows), ""]
+    md += [table(["candidate", "target", "kernel (median, IQR, min–max, n)", "vs default", "rounds faster",
+                  "max abs diff vs default"], rows), ""]
     for r in tn.get("not_buildable", []):
         md += [f"Not tried: {r['name']} ({r['reason']}).", ""]
     if not tn.get("choice"):
         md += ["No candidate could be timed: each row gives its error.", ""]
     else:
-        md += [("The library default was the fastest candidate." if tn.get("default_is_choice") else
-                f"Fastest: {tn.get('choice')} ({ratio(tn.get('choice_vs_default'))} of the default's time); the "
-                "suites above still use the library default."), ""]
+        rounds = _faster_rounds_text(tn.get("choice_faster_rounds"))
+        if tn.get("default_is_choice"):
+            text = "The library default was the fastest candidate."
+        elif "choice_clearly_faster" in tn and not tn["choice_clearly_faster"]:
+            text = (f"No candidate was clearly faster than the library default (faster in at least 3 rounds of 4): the "
+                    f"fastest, {tn.get('choice')} ({ratio(tn.get('choice_vs_default'))} of the default's time"
+                    f"{rounds}), is within the rounds' noise.")
+        else:
+            text = (f"Fastest: {tn.get('choice')} ({ratio(tn.get('choice_vs_default'))} of the default's time"
+                    f"{rounds}); the suites above still use the library default.")
+        md += [text, ""]
     return md
 
 

@@ -15,11 +15,24 @@ launch's device time (OpenCL profiling event); the record keeps each
 candidate's spread (bench.common.spread) and the fastest candidate that
 keeps the frame.
 
+A candidate is compared with the default round by round: its time over
+the default's in the same round (the two launches were made moments
+apart), then the median of those ratios (compare_to_default).  The
+medians of the two candidates' own times are not compared: where the
+host's speed changes between rounds they can differ by more than the
+candidates do (a 15-round run once put streaming stores at 0.84x of
+Intel's default by medians, while the per-round ratios had a median of
+1.02 and the candidate was faster in 5 rounds of 15).  The fastest is
+called clearly faster only where it beat the default in at least three
+rounds of four (CLEARLY_FASTER_SHARE).
+
 The suites still run with the library default, the target a user gets from
 a plain ``clshade.Renderer(device)``: the tuning table shows whether that
 default is the measured best on this machine, and by how much the
 alternatives differ.  It does not change what is measured elsewhere."""
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -32,6 +45,9 @@ from .progress import bar as progress_bar
 LIGHTS = 8
 #: Frames within this of the default's keep the maths (the float contract).
 MAX_ABS_DIFF = 1e-5
+#: A candidate is clearly faster than the default where it was faster in at
+#: least this share of the rounds (15 rounds: 12).
+CLEARLY_FASTER_SHARE = 0.75
 
 
 class _Replay(clshade.Renderer):
@@ -90,6 +106,47 @@ def timed_in_turns(launches: dict, rounds: int, after_round=lambda k: None) -> d
     return times
 
 
+def compare_to_default(times: dict, default: str = "library default") -> dict:
+    """{name: comparison} for every candidate of times ({name: [seconds, one
+    per round]}, as timed_in_turns gives them) against the default's times:
+    ratios, the spread (bench.common.spread) of its time over the default's
+    in each round; vs_default, their median; faster_rounds of rounds, the
+    rounds it was faster in; clearly_faster, whether those are at least
+    CLEARLY_FASTER_SHARE of the rounds.  {} where the default was not timed."""
+    if default not in times:
+        return {}
+    base = np.asarray(times[default], dtype=np.float64)
+    out = {}
+    for name, values in times.items():
+        ratios = np.asarray(values, dtype=np.float64) / base
+        faster = int(np.count_nonzero(ratios < 1.0))
+        out[name] = {"ratios": common.spread(ratios), "vs_default": float(np.median(ratios)),
+                     "faster_rounds": faster, "rounds": int(ratios.size),
+                     "clearly_faster": name != default and faster >= math.ceil(CLEARLY_FASTER_SHARE * ratios.size)}
+    return out
+
+
+def choose(rows: list, times: dict) -> dict:
+    """The fastest eligible candidate: each timed row of rows (name,
+    median_s, target, keeps_the_frame) gets its compare_to_default fields
+    from times ({name: [seconds per round]}); returns the record's choice
+    fields.  The fastest by its per-round ratio to the default (by its
+    median time where the default was not timed)."""
+    paired = compare_to_default(times)
+    for row in rows:
+        if row["name"] in paired:
+            row.update(paired[row["name"]])
+    eligible = [r for r in rows if "median_s" in r and r.get("keeps_the_frame", True)]
+    best = min(eligible, key=lambda r: (r.get("vs_default", np.inf), r["median_s"])) if eligible else None
+    return {"choice": best["name"] if best else None,
+            "choice_target": best["target"] if best else None,
+            "default_is_choice": bool(best and best["name"] == "library default"),
+            "choice_vs_default": best.get("vs_default") if best else None,
+            # the fastest beat the default in 3 rounds of 4 (False: within the rounds' noise)
+            "choice_clearly_faster": bool(best and best.get("clearly_faster")),
+            "choice_faster_rounds": [best.get("faster_rounds"), best.get("rounds")] if best else None}
+
+
 def tune(device, quick: bool = False) -> dict:
     """Measure the candidates on device; the record the results file keeps."""
     width, height = (480, 270) if quick else (960, 540)
@@ -136,26 +193,18 @@ def tune(device, quick: bool = False) -> dict:
         if base is not None:
             row["max_abs_diff_vs_default"] = float(np.max(np.abs(frames[name].astype(np.float64) - base)))
             row["keeps_the_frame"] = row["max_abs_diff_vs_default"] <= MAX_ABS_DIFF
-    default_row = next((r for r in rows if r["name"] == "library default" and "median_s" in r), None)
-    for row in rows:
-        if default_row and "median_s" in row:
-            row["vs_default"] = row["median_s"] / default_row["median_s"]
-    eligible = [r for r in rows if "median_s" in r and r.get("keeps_the_frame", True)]
-    best = min(eligible, key=lambda r: r["median_s"]) if eligible else None
     return {
         "scene": f"the throughput suite's scene: UV sphere 256x128 covering every pixel, {LIGHTS} point lights "
                  "with attenuation, Blinn-Phong, float",
         "size": [width, height], "lights": LIGHTS, "rounds": rounds,
         "timing": "device time of one shade_pixels launch (profiling event) on the frame's own buffers; "
-                  "candidates in turns, the order rotating each round; one warm-up launch each",
+                  "candidates in turns, the order rotating each round; one warm-up launch each; 'vs default': "
+                  "the median over the rounds of the candidate's time over the default's in the same round",
         "max_abs_diff_allowed": MAX_ABS_DIFF,
         "library_default": default.as_dict(),
         "candidates": rows,
         "not_buildable": not_buildable,
-        "choice": best["name"] if best else None,
-        "choice_target": best["target"] if best else None,
-        "default_is_choice": bool(best and best["name"] == "library default"),
-        "choice_vs_default": best.get("vs_default") if best else None,
+        **choose(rows, times),
         "note": "The suites run with the library default (what clshade.Renderer(device) gives); "
                 "'choice' is the fastest candidate on this machine in this run",
     }

@@ -135,6 +135,43 @@ def test_the_tuning_table_when_no_candidate_built():
     assert "No candidate could be timed" in tn and "Fastest" not in tn and "(chosen)" not in tn
 
 
+def test_tuning_compares_each_candidate_with_the_default_round_by_round():
+    """Where the host slows between rounds, the medians of two candidates'
+    own times can rank them the wrong way round: here the candidate's median
+    is half the default's, but it was slower in 5 rounds of 7.  The per-round
+    ratio says so; a candidate faster in every round is clearly faster."""
+    ms = 1e-3
+    default = [20 * ms] * 4 + [10 * ms] * 3          # slow rounds first, then fast ones
+    slower = [21 * ms, 21 * ms, 9 * ms, 9 * ms, 10.5 * ms, 10.5 * ms, 10.5 * ms]
+    faster = [0.9 * t for t in default]
+    got = tuning.compare_to_default({"library default": default, "slower": slower, "faster": faster})
+    assert np.median(slower) / np.median(default) < 0.6                    # what the medians said
+    assert got["slower"]["vs_default"] == pytest.approx(1.05)
+    assert got["slower"]["faster_rounds"] == 2 and got["slower"]["rounds"] == 7
+    assert not got["slower"]["clearly_faster"]
+    assert got["faster"]["vs_default"] == pytest.approx(0.9) and got["faster"]["faster_rounds"] == 7
+    assert got["faster"]["clearly_faster"]
+    assert got["library default"]["vs_default"] == 1.0 and not got["library default"]["clearly_faster"]
+    assert tuning.compare_to_default({"faster": faster}) == {}               # no default timed
+
+
+def test_the_tuning_table_says_when_the_fastest_is_within_the_noise():
+    record = _tuning(25, 24)
+    for row, (k, n) in zip(record["candidates"], ((0, 7), (4, 7))):
+        row.update(faster_rounds=k, rounds=n)
+    noisy = {**record, "choice_clearly_faster": False, "choice_faster_rounds": [4, 7]}
+    tn = "\n".join(report.tuning_section({"tuning": noisy}))
+    assert "No candidate was clearly faster than the library default" in tn and "faster in 4 of 7 rounds" in tn
+    assert "Fastest:" not in tn and "| 4 of 7 |" in tn
+    cell = report.DEVICES_HEADER.index("tuning (8 lights)")
+    pocl = _results("pocl-cpu", "PoCL CPU", 0.020, Target(portable=False).as_dict())
+    intel = _results("intel-r-cpu", "Intel CPU", 0.025, Target(points_per_item=16).as_dict(), noisy)
+    assert report.device_rows([pocl, intel])[1][cell].startswith("none clearly faster (best: 8 points per work-item")
+    clear = {**record, "choice_clearly_faster": True, "choice_faster_rounds": [7, 7]}
+    tn = "\n".join(report.tuning_section({"tuning": clear}))
+    assert "Fastest: 8 points per work-item (0.96× of the default's time, faster in 7 of 7 rounds)" in tn
+
+
 def test_tuning_times_every_candidate_on_one_relit_gbuffer(renderer):
     """Every candidate, the library default first, is timed on the shade_pixels
     launch of the same relit G-buffer and keeps the default's frame (a fresh
@@ -147,6 +184,8 @@ def test_tuning_times_every_candidate_on_one_relit_gbuffer(renderer):
         assert row["median_s"] > 0 and row["keeps_the_frame"], name
     assert rows["library default"]["vs_default"] == 1.0
     assert record["choice"] in rows
+    assert all(row["rounds"] == record["rounds"] for row in rows.values())        # compared round by round
+    assert record["choice_faster_rounds"] == [rows[record["choice"]]["faster_rounds"], record["rounds"]]
 
 
 def test_run_to_run_asks_whether_the_last_run_lies_within_the_interval_the_earlier_runs_state(tmp_path):
