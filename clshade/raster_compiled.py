@@ -1227,14 +1227,14 @@ def _carve(buf: np.ndarray, specs) -> list:
     each starting on a 64-byte boundary."""
     out, offset = [], 0
     for shape, dtype in specs:
-        size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        size = int(math.prod(shape)) * np.dtype(dtype).itemsize
         out.append(buf[offset:offset + size].view(dtype).reshape(shape))
         offset += -(-size // 64) * 64
     return out
 
 
 def _nbytes(specs) -> int:
-    return sum(-(-int(np.prod(shape)) * np.dtype(dtype).itemsize // 64) * 64 for shape, dtype in specs)
+    return sum(-(-int(math.prod(shape)) * np.dtype(dtype).itemsize // 64) * 64 for shape, dtype in specs)
 
 
 def _ranges(n: int, n_tasks: int, least: int = 4096) -> list:
