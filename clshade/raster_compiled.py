@@ -1222,19 +1222,25 @@ class _ScratchPool:
 _SCRATCH = _ScratchPool()
 
 
+def _spec_bytes(shape, dtype) -> tuple:
+    """(bytes of an array of shape and dtype, those bytes rounded up to 64)."""
+    size = int(math.prod(shape)) * np.dtype(dtype).itemsize
+    return size, -(-size // 64) * 64
+
+
 def _carve(buf: np.ndarray, specs) -> list:
     """C-contiguous arrays of the (shape, dtype) specs laid out in buf (uint8),
     each starting on a 64-byte boundary."""
     out, offset = [], 0
     for shape, dtype in specs:
-        size = int(math.prod(shape)) * np.dtype(dtype).itemsize
+        size, padded = _spec_bytes(shape, dtype)
         out.append(buf[offset:offset + size].view(dtype).reshape(shape))
-        offset += -(-size // 64) * 64
+        offset += padded
     return out
 
 
 def _nbytes(specs) -> int:
-    return sum(-(-int(math.prod(shape)) * np.dtype(dtype).itemsize // 64) * 64 for shape, dtype in specs)
+    return sum(_spec_bytes(shape, dtype)[1] for shape, dtype in specs)
 
 
 def _ranges(n: int, n_tasks: int, least: int = 4096) -> list:
