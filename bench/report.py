@@ -7,6 +7,8 @@ import json
 import math
 from pathlib import Path
 
+from clshade import atomicio
+
 from . import headlines
 
 HERE = Path(__file__).resolve().parent
@@ -1267,7 +1269,7 @@ def write_all(base: Path = HERE, readme: bool = True) -> int:
     md += run_to_run_section(base)
     for data in all_data:
         md += [device_section(data, base), ""]
-    (base / "REPORT.md").write_text("\n".join(md).rstrip() + "\n")
+    atomicio.write_text(base / "REPORT.md", "\n".join(md).rstrip() + "\n", name="REPORT.md")
     if readme:
         _write_readme(all_data)
     return bad
@@ -1313,4 +1315,4 @@ def _write_readme(all_data) -> None:
             pre = pre[: -len("## Benchmarks")]
         text = pre.rstrip() + "\n\n" + post.strip()
     text = text.rstrip() + "\n\n## Benchmarks\n\n" + block + "\n"
-    README.write_text(text)
+    atomicio.write_text(README, text, name="README.md")

@@ -39,6 +39,8 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from clshade import atomicio
+
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 SUITES = ("accuracy", "throughput", "endtoend", "scaling", "raster", "stages", "resources", "specialize", "shadows", "antialias", "batch")
@@ -63,6 +65,13 @@ class Context:
 def _suite_module(name):
     import importlib
     return importlib.import_module(f"bench.suites.{name}")
+
+
+def _write_results(path: Path, data: dict) -> None:
+    """A device's results file, written atomically: a bench stopped mid-write leaves the file
+    it had (the report reads every results file)."""
+    atomicio.write_text(path, json.dumps(data, indent=1, default=_json_default, allow_nan=True) + "\n",
+                        name="results file")
 
 
 def _json_default(obj):
@@ -113,7 +122,7 @@ def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "imag
         data["tuning"]["seconds"] = time.perf_counter() - t0
         env["tuning_choice"] = data["tuning"].get("choice")
         results.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(data, indent=1, default=_json_default, allow_nan=True) + "\n")
+        _write_results(path, data)
         print(f"   tuning: {data['tuning'].get('choice') or data['tuning'].get('error')} fastest "
               f"in {data['tuning']['seconds']:.1f} s", file=sys.stderr)
     for name in suites:
@@ -129,7 +138,7 @@ def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "imag
         result["suite_seconds"] = time.perf_counter() - t0
         data["suites"][name] = result
         results.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(data, indent=1, default=_json_default, allow_nan=True) + "\n")
+        _write_results(path, data)
         print(f"   {name}: {status} in {result['suite_seconds']:.1f} s", file=sys.stderr)
     return path
 

@@ -250,3 +250,23 @@ def test_consistency_without_a_stages_suite_has_nothing_to_compare():
     pairs = headlines.consistency(data)
     assert [label for label, *_ in pairs] == ["Phong (reflect) frame, 64x32, 8-triangle sphere"]
     assert pairs[0][3] == pytest.approx(0.2) and pairs[0][4] is False
+
+
+def test_results_files_are_written_whole_and_never_through_a_link(tmp_path):
+    """The bench's results file replaces the old one in one step (clshade.atomicio):
+    no temporary file is left beside it, and a symbolic link in its place is refused,
+    its target untouched."""
+    run = pytest.importorskip("bench.run")
+    from clshade.errors import ValidationError
+    path = tmp_path / "pocl-cpu.json"
+    path.write_text("{}")
+    run._write_results(path, {"slug": "pocl-cpu", "value": 1.5})
+    assert __import__("json").loads(path.read_text()) == {"slug": "pocl-cpu", "value": 1.5}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pocl-cpu.json"]
+    elsewhere = tmp_path / "elsewhere.json"
+    elsewhere.write_text("kept")
+    link = tmp_path / "linked.json"
+    link.symlink_to(elsewhere)
+    with pytest.raises(ValidationError, match="symbolic link"):
+        run._write_results(link, {"slug": "x"})
+    assert elsewhere.read_text() == "kept"
