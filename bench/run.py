@@ -70,6 +70,7 @@ def _suite_module(name):
 def _write_results(path: Path, data: dict) -> None:
     """A device's results file, written atomically: a bench stopped mid-write leaves the file
     it had (the report reads every results file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     atomicio.write_text(path, json.dumps(data, indent=1, default=_json_default, allow_nan=True) + "\n",
                         name="results file")
 
@@ -121,7 +122,6 @@ def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "imag
         data["tuning"]["env"] = env
         data["tuning"]["seconds"] = time.perf_counter() - t0
         env["tuning_choice"] = data["tuning"].get("choice")
-        results.mkdir(parents=True, exist_ok=True)
         _write_results(path, data)
         print(f"   tuning: {data['tuning'].get('choice') or data['tuning'].get('error')} fastest "
               f"in {data['tuning']['seconds']:.1f} s", file=sys.stderr)
@@ -137,7 +137,6 @@ def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "imag
         result["env"] = env
         result["suite_seconds"] = time.perf_counter() - t0
         data["suites"][name] = result
-        results.mkdir(parents=True, exist_ok=True)
         _write_results(path, data)
         print(f"   {name}: {status} in {result['suite_seconds']:.1f} s", file=sys.stderr)
     return path
