@@ -285,6 +285,47 @@ CLSHADE_INLINE realv clshade_exp2f(realv y)
 }
 #endif
 
+/* Diffuse-only lighting (NO_SPECULAR, float, no shadow maps) needs no unit
+ * vectors: only cos(N, L), which is (N . L) / sqrt((N . N)(L . L)).  With N
+ * and L each scaled first by a power of two (exact) that brings its largest
+ * component's magnitude into [1, 2), both squared lengths lie in [1, 12],
+ * so that quotient neither overflows nor underflows for any finite vectors
+ * (what clshade_unit3's scaling by the largest component is for), and it
+ * takes one square root and one division per point and light, where the
+ * unit vectors N and L take a square root and two divisions each (the
+ * light math of a one-light diffuse frame: 1.15 ms of its 3.4 ms kernel at
+ * 1920x1080 on PoCL, an AMD Zen 4, against 0.67 ms this way).  The specular
+ * terms need the unit vectors (the half vector, the reflection), and so do
+ * the shadow maps' slope-scaled bias: they keep clshade_unit3. */
+#if defined(NO_SPECULAR) && !defined(SHADOWS) && !defined(CLSHADE_DOUBLE)
+#define CLSHADE_COSINE_ONLY 1
+#elif defined(CLSHADE_EXPECT_COSINE_ONLY)
+/* tests/test_diffuse_only.py builds with this to show which builds take the path below */
+#error "CLSHADE_EXPECT_COSINE_ONLY: this build lights with unit vectors, not cos(N, L) alone"
+#endif
+#ifdef CLSHADE_COSINE_ONLY
+/* (x, y, z) times 2^(127 - e), exactly, e the biased exponent of its
+ * largest magnitude m: the scaled largest magnitude is in [1, 2).  m is
+ * below 2^127 (e <= 253, so the factor is a normal float): every position
+ * and light lies within +-1e18 (validate.MAX_COORDINATE), and a difference
+ * of two within 2e18.  Below the normal range (e = 0) the factor is 2^127
+ * and the result short: the caller substitutes for vectors not above
+ * GEOM_EPS.  Returns m; *unscale = 2^(e - 127) (0 for e = 0), by which a
+ * length of the scaled vector becomes one of (x, y, z).  The factors are
+ * made from m's exponent bits alone, with no comparison turned into a
+ * number (Oclgrind 21.10 gets those wrong, see clshade_log2f). */
+CLSHADE_INLINE realv clshade_pow2_scaled3(realv x, realv y, realv z, realv *sx, realv *sy, realv *sz,
+                                          realv *unscale)
+{
+    const realv m = R_MAX(R_FABS(x), R_MAX(R_FABS(y), R_FABS(z)));
+    const intv exponent = AS_INTV(m) & 0x7f800000;                         /* e << 23 */
+    const realv scale = AS_REALV(0x7f000000 - exponent);                    /* (254 - e) << 23 */
+    *unscale = AS_REALV(exponent);
+    *sx = x * scale; *sy = y * scale; *sz = z * scale;
+    return m;
+}
+#endif
+
 /* x^y for x in [0, 1], y >= 0, with x^0 = 1 and 0^y = 0 for y > 0. */
 CLSHADE_INLINE realv clshade_pow01(realv x, realv y)
 {
@@ -319,7 +360,7 @@ CLSHADE_INLINE realv clshade_clamp01(realv x) { return R_MIN(R_MAX(x, RV(0)), RV
  * only its own code. */
 CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
                                realv px, realv py, realv pz,
-                               realv Nx, realv Ny, realv Nz, realv has_normal,
+                               realv Nx, realv Ny, realv Nz, realv has_normal, realv n2,
                                realv Ex, realv Ey, realv Ez, realv shininess,
                                __global const real *lt,
                                const int n_toon_bands, __global const real *toon_bands,
@@ -327,11 +368,42 @@ CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
 {
     const real w = (kind == KIND_DIRECTIONAL) ? (real)0 : (kind == KIND_ANY ? lt[LIGHT_POSITION + 3] : (real)1);
     realv Lx, Ly, Lz;
+#ifdef CLSHADE_COSINE_ONLY
+    /* N: the normal scaled by a power of two, n2 its squared length (clshade_light); L the
+     * same way.  d, |L|, only where attenuation, a range or a spot cone reads it. */
+    realv unscale;
+    const realv reach = SEL(clshade_pow2_scaled3(lt[LIGHT_POSITION] - px * w, lt[LIGHT_POSITION + 1] - py * w,
+                                                 lt[LIGHT_POSITION + 2] - pz * w, &Lx, &Ly, &Lz, &unscale)
+                            > GEOM_EPS, 1, 0);
+    Lx = SEL(reach > 0, Lx, 0); Ly = SEL(reach > 0, Ly, 0); Lz = SEL(reach > 0, Lz, 1);   /* a finite stand-in */
+    const realv l2 = Lx * Lx + Ly * Ly + Lz * Lz;
+    /* no direction to the light: at the point L = N (cos 1), a directional light's L is zero (cos 0) */
+    const realv cos_ln = SEL(reach > 0, (Lx * Nx + Ly * Ny + Lz * Nz) / R_SQRT(n2 * l2),
+                             kind == KIND_DIRECTIONAL ? 0 : 1);
+    realv d = RV(0);
+#ifdef NO_ATTENUATION
+    const int reads_d = with_range || kind == KIND_SPOT || kind == KIND_ANY;
+#else
+    const int reads_d = 1;
+#endif
+    if (reads_d) {
+        const realv l = R_SQRT(l2);
+        d = reach * l * unscale;
+        if (kind == KIND_SPOT || kind == KIND_ANY) {
+            /* the cone test's unit L; at the point, L = N */
+            const realv inv_l = RV(1) / l, inv_n = RV(1) / R_SQRT(n2);
+            Lx = SEL(reach > 0, Lx * inv_l, Nx * inv_n);
+            Ly = SEL(reach > 0, Ly * inv_l, Ny * inv_n);
+            Lz = SEL(reach > 0, Lz * inv_l, Nz * inv_n);
+        }
+    }
+#else
     const realv d = clshade_unit3(lt[LIGHT_POSITION] - px * w, lt[LIGHT_POSITION + 1] - py * w,
                                   lt[LIGHT_POSITION + 2] - pz * w, &Lx, &Ly, &Lz);
     if (kind != KIND_DIRECTIONAL) {
         Lx = SEL(d > 0, Lx, Nx); Ly = SEL(d > 0, Ly, Ny); Lz = SEL(d > 0, Lz, Nz);   /* light at the point: L = N */
     }
+#endif
 
     realv att = RV(1);
 #ifndef NO_ATTENUATION
@@ -360,7 +432,11 @@ CLSHADE_INLINE void clshade_light_term(const int kind, const int with_range,
         win = (range > (real)0) ? t * t : RV(1);
     }
 
+#ifdef CLSHADE_COSINE_ONLY
+    const realv LdotN = cos_ln;
+#else
     const realv LdotN = Lx * Nx + Ly * Ny + Lz * Nz;
+#endif
 #ifdef TOON
     realv kd_term = RV(0);       /* below every band (L.N < lowest edge): 0 */
     for (int i = 0; i < n_toon_bands; ++i)
@@ -471,7 +547,16 @@ CLSHADE_INLINE void clshade_light(realv px, realv py, realv pz,
                           realv *out)
 {
     realv Nx, Ny, Nz;
+#ifdef CLSHADE_COSINE_ONLY
+    /* the normal scaled by a power of two, not to unit length: the terms read cos(N, L) only */
+    realv unscale;          /* not read: no length of N is */
+    const realv has_normal = SEL(clshade_pow2_scaled3(nx, ny, nz, &Nx, &Ny, &Nz, &unscale) > GEOM_EPS, 1, 0);
+    Nx = SEL(has_normal > 0, Nx, 0); Ny = SEL(has_normal > 0, Ny, 0); Nz = SEL(has_normal > 0, Nz, 1);
+    const realv n2 = Nx * Nx + Ny * Ny + Nz * Nz;
+#else
     const realv has_normal = SEL(clshade_unit3(nx, ny, nz, &Nx, &Ny, &Nz) > 0, 1, 0);
+    const realv n2 = RV(1);
+#endif
 
     realv Ex, Ey, Ez;
 #ifdef VIEWER_AT_INFINITY
@@ -499,35 +584,43 @@ CLSHADE_INLINE void clshade_light(realv px, realv py, realv pz,
 #elif defined(N_DIR) && defined(N_POINT) && defined(N_SPOT)
 #pragma unroll
     for (int k = 0; k < N_DIR; ++k)
-        clshade_light_term(KIND_DIRECTIONAL, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
+        clshade_light_term(KIND_DIRECTIONAL, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, n2, Ex, Ey, Ez, shininess,
                            lights + k * LIGHT_STRIDE, n_toon_bands, toon_bands, acc);
 #pragma unroll
     for (int k = N_DIR; k < N_DIR + N_POINT; ++k)
-        clshade_light_term(KIND_POINT, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
+        clshade_light_term(KIND_POINT, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, n2, Ex, Ey, Ez, shininess,
                            lights + k * LIGHT_STRIDE, n_toon_bands, toon_bands, acc);
 #pragma unroll
     for (int k = N_DIR + N_POINT; k < N_DIR + N_POINT + N_SPOT; ++k)
-        clshade_light_term(KIND_SPOT, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
+        clshade_light_term(KIND_SPOT, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, n2, Ex, Ey, Ez, shininess,
                            lights + k * LIGHT_STRIDE, n_toon_bands, toon_bands, acc);
 #else
     for (int k = 0; k < n_lights; ++k)
-        clshade_light_term(KIND_ANY, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
+        clshade_light_term(KIND_ANY, MAIN_RANGE, px, py, pz, Nx, Ny, Nz, has_normal, n2, Ex, Ey, Ez, shininess,
                            lights + k * LIGHT_STRIDE, n_toon_bands, toon_bands, acc);
 #endif
 
     for (int j = extra_begin; j < extra_end; ++j) {
         const int k = extra_ids[j];
-        clshade_light_term(KIND_ANY, 1, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
+        clshade_light_term(KIND_ANY, 1, px, py, pz, Nx, Ny, Nz, has_normal, n2, Ex, Ey, Ez, shininess,
                            extra_lights + k * LIGHT_STRIDE, n_toon_bands, toon_bands, acc);
     }
     CLSHADE_UNROLL
     for (int c = 0; c < 3; ++c) {
+        /* the terms a specialised kernel knows to be zero are left out, not added as zeros
+         * (x + 0 is not x for x = -0, so the compiler keeps such an addition) */
 #ifdef NO_AMBIENT
         const realv ambient_light = RV(0);
+#elif defined(NO_RANGE) && !defined(TILED)
+        const realv ambient_light = RV(ambient[c]);      /* only range-limited lights add to acc[0..2] */
 #else
         const realv ambient_light = ambient[c] + acc[c];
 #endif
+#ifdef NO_SPECULAR
+        out[c] = m->ka[c] * ambient_light + m->kd[c] * acc[3 + c];
+#else
         out[c] = m->ka[c] * ambient_light + m->kd[c] * acc[3 + c] + m->ks[c] * acc[6 + c];
+#endif
     }
     out[3] = m->alpha;
 }

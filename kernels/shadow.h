@@ -237,14 +237,14 @@ CLSHADE_INLINE void clshade_shadowed_term(const int kind, const int with_range, 
     __global const real *lt = lights + k * LIGHT_STRIDE;
     __global const real *rec = shadows + k * SHADOW_STRIDE;
     if (rec[SHADOW_SIZE] == (real)0) {          /* casts no shadows (uniform branch) */
-        clshade_light_term(kind, with_range, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
+        clshade_light_term(kind, with_range, px, py, pz, Nx, Ny, Nz, has_normal, RV(1), Ex, Ey, Ez, shininess,
                            lt, n_toon_bands, toon_bands, acc);
         return;
     }
     realv part[9];
     CLSHADE_UNROLL
     for (int j = 0; j < 9; ++j) part[j] = RV(0);
-    clshade_light_term(kind, with_range, px, py, pz, Nx, Ny, Nz, has_normal, Ex, Ey, Ez, shininess,
+    clshade_light_term(kind, with_range, px, py, pz, Nx, Ny, Nz, has_normal, RV(1), Ex, Ey, Ez, shininess,
                        lt, n_toon_bands, toon_bands, part);
     /* N.L for the slope-scaled bias (the same L as the light term's) */
     const real w = (kind == KIND_DIRECTIONAL) ? (real)0 : (kind == KIND_ANY ? lt[LIGHT_POSITION + 3] : (real)1);
