@@ -10,6 +10,7 @@ run-time branches, one kernel for all scenes.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -196,6 +197,15 @@ def _shadow_plan(lights, scene, shadow_map, shadow_filter) -> tuple:
     return specs, Feature("shadows", True, _shadows.describe(lights, specs)), ("SHADOWS",)
 
 
+#: Plans of at most this many lights, none with a range or a cone, are kept
+#: (_plan_of_lights, the last MEMO_PLANS of them): a frame loop plans the
+#: same lights and materials every frame.
+MEMO_LIGHTS = 16
+MEMO_PLANS = 64
+# what _plan_of_lights passes for "a frame's scene": such a plan reads only whether there is one
+_A_SCENE = object()
+
+
 def make_plan(lights, materials, *, shading: str = "phong", specular: str = "blinn", precision: str = "float",
               specialize: bool = True, tiled=None, scene=None, aspect: float = 1.0, viewer=None,
               rasterizer=None, shadow_map: int = _shadows.DEFAULT_MAP_SIZE,
@@ -208,13 +218,38 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
     rasterizer: the frame's host rasterizer, listed as a setting (None: not
     listed); shadow_map, shadow_filter: the map size and filter of lights
     casting shadows that do not set their own (clshade.shadows); spheres: the
-    scene's culling.object_spheres where the caller has them (None: made here)."""
-    raster = (Feature("rasterizer", None, rasterizer),) if rasterizer is not None else ()
+    scene's culling.object_spheres where the caller has them (None: made here).
+
+    Without range-limited lights and spotlights no light is dropped for what
+    the camera sees, so the plan reads of the scene only its camera's viewer
+    and whether there is a scene: up to MEMO_LIGHTS such lights, the plan
+    comes from _plan_of_lights, which keeps the last MEMO_PLANS (lights and
+    materials are frozen, so equal ones give the same plan)."""
     lights = tuple(lights)
-    per_pixel = shading in ("phong", "toon")
-    features = []
     if viewer is None:
         viewer = viewer_of(scene.camera) if scene is not None else "local"
+    if len(lights) <= MEMO_LIGHTS and all(lt.range is None and lt.kind != "spot" for lt in lights):
+        return _plan_of_lights(lights, tuple(materials), shading, specular, precision, specialize, tiled,
+                               scene is not None, viewer, rasterizer, shadow_map, shadow_filter)
+    return _make_plan(lights, materials, shading, specular, precision, specialize, tiled, scene, aspect, viewer,
+                      rasterizer, shadow_map, shadow_filter, spheres)
+
+
+@functools.lru_cache(maxsize=MEMO_PLANS)
+def _plan_of_lights(lights: tuple, materials: tuple, shading, specular, precision, specialize, tiled,
+                    framed: bool, viewer, rasterizer, shadow_map, shadow_filter) -> Plan:
+    """make_plan of lights without a range or a cone (framed: for a frame's
+    scene; the plan reads nothing else of it)."""
+    return _make_plan(lights, materials, shading, specular, precision, specialize, tiled,
+                      _A_SCENE if framed else None, 1.0, viewer, rasterizer, shadow_map, shadow_filter, None)
+
+
+def _make_plan(lights: tuple, materials, shading, specular, precision, specialize, tiled, scene, aspect, viewer,
+               rasterizer, shadow_map, shadow_filter, spheres) -> Plan:
+    """make_plan's work (viewer given)."""
+    raster = (Feature("rasterizer", None, rasterizer),) if rasterizer is not None else ()
+    per_pixel = shading in ("phong", "toon")
+    features = []
     # not a specialisation but part of the model: the uber kernel gets it too
     viewer_defines = ("VIEWER_AT_INFINITY",) if viewer == "infinite" else ()
     if not specialize:
@@ -233,14 +268,14 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
                     lights, tuple(features) + (shadow_feature,) + raster, defines + shadow_defines, False,
                     rasterizer, specs)
 
-    view = scene.camera.view if scene is not None else np.eye(4)
     table = _LightTable(lights)
     kept, dropped = [], []
-    visible = reach = None
+    visible = reach = view = None
     if scene is not None and bool(np.any(table.has_range | table.spot)):
         # the tests that look at the visible objects are for range-limited lights and spots
-        # only: without any, the frustum, the objects' bounds and the light-to-object distances
-        # are not needed (about 0.1 ms of a one-light frame's plan)
+        # only: without any, the camera, the frustum, the objects' bounds and the
+        # light-to-object distances are not needed (about 0.1 ms of a one-light frame's plan)
+        view = scene.camera.view
         frustum = culling.camera_frustum(scene.camera, aspect)
         if spheres is None:
             spheres = culling.object_spheres(scene)

@@ -1,5 +1,7 @@
 """The plan: per-scene specialisation, light culling, tiled shading, and the
 uber kernel they are measured against."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -281,3 +283,49 @@ def test_lights_are_dropped_exactly_where_the_per_light_tests_drop_them(seed):
     kept = [i for i in range(len(lights)) if i not in dict(expected)]
     kinds = ("directional", "point", "spot")
     assert list(got.light_ids) == sorted(kept, key=lambda i: kinds.index(lights[i].kind))
+
+
+MEMO_SCENES = {
+    "point, shiny": scene_with(point=True),
+    "point and directional, matte": scene_with(point=True, directional=True, specular=False),
+    "attenuation, no ambient": scene_with(point=True, attenuation=True, ambient=False),
+    "a dark light": simple_scene(lights=[clshade.PointLight((2, 3, 4)),
+                                         clshade.PointLight((0, 1, 0), diffuse=(0, 0, 0), specular=(0, 0, 0))]),
+    "shadows": simple_scene(lights=[clshade.PointLight((2, 3, 4), shadows=True)]),
+    "orthographic": simple_scene(camera=clshade.Camera.orthographic((0, 0, 4), (0, 0, 0), (0, 1, 0), height=3.0)),
+}
+
+
+@pytest.mark.parametrize("name", list(MEMO_SCENES))
+@pytest.mark.parametrize("kw", [dict(), dict(specialize=False), dict(shading="gouraud"), dict(shading="toon")],
+                         ids=["phong", "uber", "gouraud", "toon"])
+def test_kept_plans_are_the_plans_made_from_scratch(renderer, name, kw, monkeypatch):
+    """Scenes without range-limited lights or spots have their plans kept
+    (plan.MEMO_PLANS): a frame's plan, from the same lights and materials or
+    from equal but distinct ones, is the one made from scratch for that
+    scene (the memo turned off), and the second one is found kept."""
+    from clshade import plan as plan_module
+    scene = MEMO_SCENES[name]
+    copy = clshade.Scene([clshade.Object(o.mesh, dataclasses.replace(o.material), o.model) for o in scene.objects],
+                         [dataclasses.replace(lt) for lt in scene.lights], scene.camera)
+    kept = renderer.plan(scene, 40, 30, **kw)
+    hits = plan_module._plan_of_lights.cache_info().hits
+    again = renderer.plan(copy, 40, 30, **kw)
+    assert plan_module._plan_of_lights.cache_info().hits == hits + 1
+    monkeypatch.setattr(plan_module, "MEMO_LIGHTS", -1)
+    fresh = renderer.plan(scene, 40, 30, **kw)
+    assert kept == fresh and again == fresh
+
+
+def test_a_changed_light_or_material_is_planned_anew(renderer):
+    """The kept plans are keyed by the lights' and materials' values: a light
+    whose specular goes to zero, or a material that loses it, gets its own plan."""
+    shiny = scene_with(point=True)
+    assert "NO_SPECULAR" not in renderer.plan(shiny).defines
+    dark_specular = clshade.Scene(shiny.objects, [dataclasses.replace(shiny.lights[0], specular=(0, 0, 0))],
+                                  shiny.camera)
+    assert "NO_SPECULAR" in renderer.plan(dark_specular).defines
+    matte = clshade.Scene([clshade.Object(o.mesh, MATTE, o.model) for o in shiny.objects], shiny.lights,
+                          shiny.camera)
+    assert "NO_SPECULAR" in renderer.plan(matte).defines
+    assert "NO_SPECULAR" not in renderer.plan(shiny).defines
