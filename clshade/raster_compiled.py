@@ -22,8 +22,9 @@ is numpy's code); each thread then goes on to step 3:
 2. bin_faces, bin_pieces: the faces to scan as they are and those to clip
    first (raster._classify, hidden faces skipped), and the bands of
    2**BAND_SHIFT image rows each triangle's pixel box reaches, counted per
-   band; then fill_band_items: each band's triangles, in ascending order (a
-   prefix sum over the counts says where each chunk of faces writes).
+   band; then fill_kept_items (fill_band_items for the pieces): each band's
+   triangles, in ascending order (a prefix sum over the counts says where
+   each chunk of faces writes).
    Faces come first, as face ids; the clipped pieces after them.
 3. scan_bands: each band owns its pixels.  It sets up each of its
    triangles (raster._setup, _span_bounds, _barycentric_weights: edge
@@ -622,20 +623,24 @@ def _band_range(X0, X1, X2, Y0, Y1, Y2, width, height, band_shift):
 
 
 @_jit
-def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, band_shift, bands, band_counts,
-              clipped):
+def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, band_shift, kept_face, kept_bands,
+              band_counts, clipped):
     """Faces lo..hi-1 of faces (F, 3) int32, by their vertices' outcodes
     codes (V,) uint8 (raster._classify) and window coordinates win (V, 4):
-    those to scan as they are get the first and last band their box reaches
-    in bands[f] (F,) int64 (first | last << 32) and count in band_counts
-    (B,) int64; the others get -1 there: hidden (hidden[f] (F,) bool, when
-    skip_hidden), outside the view volume, empty, or to be clipped first.
-    Those to clip go to clipped[lo:lo + n] (F,) int32, ascending; returns n."""
+    those to scan as they are go, ascending, to kept_face[lo:lo + k] (F,)
+    int32, with the first and last band their box reaches in
+    kept_bands[lo:lo + k] (F,) int64 (first | last << 32), and count in
+    band_counts (B,) int64.  Hidden faces (hidden[f] (F,) bool, when
+    skip_hidden), those outside the view volume and empty ones are left
+    out; those to clip first go to clipped[lo:lo + n] (F,) int32,
+    ascending.  Returns (k, n).  Only the faces kept are written: most of a
+    closed mesh's are hidden, and a fill pass then reads the kept ones
+    alone (fill_kept_items)."""
+    n_kept = 0
     n_clipped = 0
     band = -1
     count = 0
     for f in range(lo, hi):
-        bands[f] = -1
         if skip_hidden and hidden[f]:
             continue
         v0 = faces[f, 0]
@@ -654,7 +659,9 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, ban
                              width, height, band_shift)
         if b1 < b0:
             continue
-        bands[f] = b0 | (b1 << 32)
+        kept_face[lo + n_kept] = f
+        kept_bands[lo + n_kept] = b0 | (b1 << 32)
+        n_kept += 1
         for b in range(b0, b1 + 1):
             if b != band:           # as in fill_band_items: the current band's count in a register
                 if band >= 0:
@@ -664,7 +671,7 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, ban
             count += 1
     if band >= 0:
         band_counts[band] = count
-    return n_clipped
+    return n_kept, n_clipped
 
 
 @_jit
@@ -702,6 +709,28 @@ def fill_band_items(lo, hi, bands, first_id, band_start, items):
                 band = b
                 slot = band_start[b]
             items[slot] = first_id + i
+            slot += 1
+    if band >= 0:
+        band_start[band] = slot
+
+
+@_jit
+def fill_kept_items(lo, n, kept_face, kept_bands, band_start, items):
+    """fill_band_items for the faces bin_faces kept: entries lo..lo+n-1 of
+    kept_face and kept_bands into the bands they reach (band b's next slot
+    is items[band_start[b]], advanced here)."""
+    band = -1
+    slot = 0
+    for i in range(lo, lo + n):
+        r = kept_bands[i]
+        face = kept_face[i]
+        for b in range(r & 0xFFFFFFFF, (r >> 32) + 1):
+            if b != band:
+                if band >= 0:
+                    band_start[band] = slot
+                band = b
+                slot = band_start[b]
+            items[slot] = face
             slot += 1
     if band >= 0:
         band_start[band] = slot
@@ -1084,7 +1113,7 @@ def _wait_for(sync, index, value):
 
 @_jit
 def band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, win, faces, hidden, skip_hidden,
-               band_shift, bands, counts, n_clipped, clipped, offsets, starts, items):
+               band_shift, kept_face, kept_bands, n_kept, counts, n_clipped, clipped, offsets, starts, items):
     """The passes before a scan (project_window, bin_faces, the band lists'
     offsets, fill_band_items), run by every thread that calls this with the
     same arguments, in one call each, with no return to Python between
@@ -1100,8 +1129,9 @@ def band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, w
     chunk: PASS_CHUNK, or smaller in tests.
 
     Chunk c counts its triangles per band in counts[c] (C + 1, B) int64
-    (zeros; the last row: the clipped pieces, filled by the caller) and its
-    faces to clip in n_clipped[c] (C,) int64 (clipped[c * chunk:] as
+    (zeros; the last row: the clipped pieces, filled by the caller), its
+    faces kept in n_kept[c] and its faces to clip in n_clipped[c] (C,)
+    int64 (kept_face, kept_bands and clipped from c * chunk on, as
     bin_faces writes them).  The thread that bins the last chunk writes
     offsets (B + 1,) and starts (C + 1, B) int64 (band b's slots for chunk
     c from starts[c, b]: faces ascending, then the pieces), then
@@ -1130,8 +1160,9 @@ def band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, w
             c = _fetch_add(sync, _BIN_NEXT, 1)
             if c >= n_chunks:
                 break
-            n_clipped[c] = bin_faces(c * chunk, min((c + 1) * chunk, n_faces), faces, codes, hidden,
-                                     skip_hidden, win, width, height, band_shift, bands, counts[c], clipped)
+            n_kept[c], n_clipped[c] = bin_faces(c * chunk, min((c + 1) * chunk, n_faces), faces, codes, hidden,
+                                                skip_hidden, win, width, height, band_shift, kept_face, kept_bands,
+                                                counts[c], clipped)
             if _fetch_add(sync, _BIN_DONE, 1) == n_chunks - 1:
                 # the last chunk binned: the lists' layout, by this thread alone (B (C + 1) sums)
                 state = LISTS_READY
@@ -1157,7 +1188,7 @@ def band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, w
         c = _fetch_add(sync, _FILL_NEXT, 1)
         if c >= n_chunks:
             break
-        fill_band_items(c * chunk, min((c + 1) * chunk, n_faces), bands, 0, starts[c], items)
+        fill_kept_items(c * chunk, n_kept[c], kept_face, kept_bands, starts[c], items)
         _fetch_add(sync, _FILL_DONE, 1)
     _wait_for(sync, _FILL_DONE, n_chunks)
     return True
@@ -1306,10 +1337,11 @@ class BandLists:
         n_bands = (height + (1 << self.shift) - 1) >> self.shift
         self.chunk = PASS_CHUNK
         n_chunks = max(1, -(-n_faces // self.chunk))
-        self.codes, self.win, self.bands, self.clipped, self.items = _scratch(
-            buffers, [((n_vertices,), np.uint8), ((n_vertices, 4), np.float64), ((n_faces,), np.int64),
-                      ((n_faces,), np.int32), ((_items_capacity(n_faces, n_bands),), np.int32)])
+        self.codes, self.win, self.kept_face, self.kept_bands, self.clipped, self.items = _scratch(
+            buffers, [((n_vertices,), np.uint8), ((n_vertices, 4), np.float64), ((n_faces,), np.int32),
+                      ((n_faces,), np.int64), ((n_faces,), np.int32), ((_items_capacity(n_faces, n_bands),), np.int32)])
         self.counts = np.zeros((n_chunks + 1, n_bands), np.int64)   # per chunk and band; last row: the pieces
+        self.n_kept = np.zeros(n_chunks, np.int64)
         self.n_clipped = np.zeros(n_chunks, np.int64)
         self.offsets = np.empty(n_bands + 1, np.int64)
         self.starts = np.empty((n_chunks + 1, n_bands), np.int64)
@@ -1319,7 +1351,8 @@ class BandLists:
 
     def args(self, go_on: bool) -> tuple:
         return (go_on, self.sync, self.chunk, self.vertices, self.projection, self.width, self.height, self.codes,
-                self.win, self.faces, self.hidden, self.skip_hidden, self.shift, self.bands, self.counts,
+                self.win, self.faces, self.hidden, self.skip_hidden, self.shift, self.kept_face, self.kept_bands,
+                self.n_kept, self.counts,
                 self.n_clipped, self.clipped, self.offsets, self.starts, self.items)
 
     def go_on(self, buffers: list, clip_faces, map_tasks, n_threads: int):
