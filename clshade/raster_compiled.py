@@ -611,13 +611,18 @@ def _setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1):
 
 @numba.njit(inline="always")
 def _band_range(X0, X1, X2, Y0, Y1, Y2, width, height, band_shift):
-    """The first and last band that a triangle's pixel box reaches (the box
-    and emptiness of scan_bands' setup); last < first for none.  A triangle's
-    rows that can hold pixels lie in its box, so binning by the box loses
-    none (the scan finds the exact rows)."""
+    """The first and last band that a triangle's pixel box reaches (its rows
+    as in _pixel_box, and the emptiness of a zero area); last < first for
+    none.  A triangle's rows that can hold pixels lie in its box, so binning
+    by the box loses none (the scan finds the exact rows).  The box's
+    columns are left to the scan's setup, which drops a triangle between two
+    columns of pixel centres: at 1920x1080 a 518k-triangle sphere's binning
+    took 0.35 ms less (one thread) for 0.9% more triangles binned."""
     area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-    x0, x1, y0, y1 = _pixel_box(X0, X1, X2, Y0, Y1, Y2, width, height)
-    if area == 0 or x1 < x0 or y1 < y0:
+    half = SUBPIXEL // 2
+    y0 = max(math.ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0)
+    y1 = min(math.floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1)
+    if area == 0 or y1 < y0:
         return 0, -1
     return y0 >> band_shift, y1 >> band_shift
 
