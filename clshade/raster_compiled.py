@@ -22,9 +22,8 @@ is numpy's code); each thread then goes on to step 3:
 2. bin_faces, bin_pieces: the faces to scan as they are and those to clip
    first (raster._classify, hidden faces skipped), and the bands of
    2**BAND_SHIFT image rows each triangle's pixel box reaches, counted per
-   band; then fill_kept_items (fill_band_items for the pieces): each band's
-   triangles, in ascending order (a prefix sum over the counts says where
-   each chunk of faces writes).
+   band; then fill_band_items: each band's triangles, in ascending order (a
+   prefix sum over the counts says where each chunk of faces writes).
    Faces come first, as face ids; the clipped pieces after them.
 3. scan_bands: each band owns its pixels.  It sets up each of its
    triangles (raster._setup, _span_bounds, _barycentric_weights: edge
@@ -640,7 +639,7 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, ban
     out; those to clip first go to clipped[lo:lo + n] (F,) int32,
     ascending.  Returns (k, n).  Only the faces kept are written: most of a
     closed mesh's are hidden, and a fill pass then reads the kept ones
-    alone (fill_kept_items)."""
+    alone (fill_band_items)."""
     n_kept = 0
     n_clipped = 0
     band = -1
@@ -680,62 +679,45 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, ban
 
 
 @_jit
-def bin_pieces(piece_x, piece_y, width, height, band_shift, bands, band_counts):
+def bin_pieces(piece_x, piece_y, width, height, band_shift, first_id, kept_id, kept_bands, band_counts):
     """bin_faces for the clipped pieces: corners piece_x, piece_y (Q, 3)
-    float64 window coordinates; bands (Q,) int64, band_counts (B,) int64."""
+    float64 window coordinates.  The pieces that reach a band go, as
+    triangles first_id + p, to kept_id (Q,) int32 with their bands in
+    kept_bands (Q,) int64, and count in band_counts (B,) int64; returns how
+    many."""
+    n_kept = 0
     for p in range(piece_x.shape[0]):
         b0, b1 = _band_range(piece_x[p, 0], piece_x[p, 1], piece_x[p, 2], piece_y[p, 0], piece_y[p, 1],
                              piece_y[p, 2], width, height, band_shift)
         if b1 < b0:
-            bands[p] = -1
             continue
-        bands[p] = b0 | (b1 << 32)
+        kept_id[n_kept] = first_id + p
+        kept_bands[n_kept] = b0 | (b1 << 32)
+        n_kept += 1
         for b in range(b0, b1 + 1):
             band_counts[b] += 1
+    return n_kept
 
 
 @_jit
-def fill_band_items(lo, hi, bands, first_id, band_start, items):
-    """Write entries lo..hi-1 of bands (bin_faces, bin_pieces) into the bands
-    they reach, as triangle first_id + i: band b's next slot is
-    items[band_start[b]] (band_start (B,) int64, advanced here)."""
+def fill_band_items(lo, n, kept_id, kept_bands, band_start, items):
+    """Write the triangles bin_faces or bin_pieces kept, entries lo..lo+n-1
+    of kept_id and kept_bands, into the bands they reach: band b's next slot
+    is items[band_start[b]] (band_start (B,) int64, advanced here)."""
     # the current band's next slot kept in a register while consecutive triangles (neighbours
     # in the mesh, mostly) fall in the same band: no store-to-load chain through band_start
     band = -1
     slot = 0
-    for i in range(lo, hi):
-        r = bands[i]
-        if r < 0:
-            continue
-        for b in range(r & 0xFFFFFFFF, (r >> 32) + 1):
-            if b != band:
-                if band >= 0:
-                    band_start[band] = slot
-                band = b
-                slot = band_start[b]
-            items[slot] = first_id + i
-            slot += 1
-    if band >= 0:
-        band_start[band] = slot
-
-
-@_jit
-def fill_kept_items(lo, n, kept_face, kept_bands, band_start, items):
-    """fill_band_items for the faces bin_faces kept: entries lo..lo+n-1 of
-    kept_face and kept_bands into the bands they reach (band b's next slot
-    is items[band_start[b]], advanced here)."""
-    band = -1
-    slot = 0
     for i in range(lo, lo + n):
         r = kept_bands[i]
-        face = kept_face[i]
+        triangle = kept_id[i]
         for b in range(r & 0xFFFFFFFF, (r >> 32) + 1):
             if b != band:
                 if band >= 0:
                     band_start[band] = slot
                 band = b
                 slot = band_start[b]
-            items[slot] = face
+            items[slot] = triangle
             slot += 1
     if band >= 0:
         band_start[band] = slot
@@ -1193,7 +1175,7 @@ def band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, w
         c = _fetch_add(sync, _FILL_NEXT, 1)
         if c >= n_chunks:
             break
-        fill_kept_items(c * chunk, n_kept[c], kept_face, kept_bands, starts[c], items)
+        fill_band_items(c * chunk, n_kept[c], kept_face, kept_bands, starts[c], items)
         _fetch_add(sync, _FILL_DONE, 1)
     _wait_for(sync, _FILL_DONE, n_chunks)
     return True
@@ -1382,8 +1364,10 @@ class BandLists:
                   _ranges(self.vertices.shape[0], 4 * n_threads))
         pieces = clip_faces(clip, clipped)
         piece_x, piece_y = pieces[0][:2]
+        piece_ids = np.empty(piece_x.shape[0], np.int32)
         piece_bands = np.empty(piece_x.shape[0], np.int64)
-        bin_pieces(piece_x, piece_y, self.width, self.height, self.shift, piece_bands, self.counts[-1])
+        n_pieces = bin_pieces(piece_x, piece_y, self.width, self.height, self.shift, n_faces, piece_ids, piece_bands,
+                              self.counts[-1])
         # band_lists' layout, the pieces after each band's faces
         counts = self.counts
         np.cumsum(counts.sum(axis=0), out=self.offsets[1:])
@@ -1391,7 +1375,7 @@ class BandLists:
         self.starts = self.offsets[None, :-1] + np.cumsum(counts, axis=0) - counts
         if self.offsets[-1] > self.items.shape[0]:
             self.items, = _scratch(buffers, [((int(self.offsets[-1]),), np.int32)])
-        fill_band_items(0, piece_bands.shape[0], piece_bands, n_faces, self.starts[-1], self.items)
+        fill_band_items(0, n_pieces, piece_ids, piece_bands, self.starts[-1], self.items)
         return (pieces,)
 
 
