@@ -114,6 +114,24 @@ def spread(values) -> dict:
             "q1": q1, "q3": q3, "min": min(values), "max": max(values), "samples": values}
 
 
+def paired_ratios(numerators, denominators) -> dict:
+    """spread() of numerators[i] / denominators[i]: the ratio of two things
+    timed in turns, round by round (one sample of each per round).  Its
+    median is the comparison the suites report: a host that changes speed
+    between rounds moves both times of a round together, where the ratio
+    of the two medians ranks them by which rounds fell in a slow phase (a
+    specialise run whose host changed speed from round to round, uber
+    frames of 10.7 to 16.4 ms, gave 1.23x as the ratio of the medians and
+    1.40x as the median of the rounds' ratios).
+    Also rounds and below_one, the rounds whose ratio was below 1."""
+    a = np.asarray([float(v) for v in numerators], dtype=np.float64)
+    b = np.asarray([float(v) for v in denominators], dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"paired_ratios: {a.size} numerators for {b.size} denominators")
+    ratios = a / b
+    return {**spread(ratios), "rounds": int(ratios.size), "below_one": int(np.count_nonzero(ratios < 1.0))}
+
+
 def stage_spread(frames, keys=None) -> dict:
     """spread() of each Frame.timings key over frames."""
     keys = keys or frames[0].timings

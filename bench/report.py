@@ -40,6 +40,18 @@ def ratio(x):
     return f"{x:.2f}×" if abs(x) >= 0.1 else f"{x:.2g}×"
 
 
+def _paired_ratio(row: dict, part: str, name: str = "speedup") -> str:
+    """A ratio timed in turns (bench.common.paired_ratios; row[part_name]
+    its median): the median over the rounds, the IQR of the rounds' ratios
+    and the ratio of the two medians (row[part_name_of_medians]); records
+    from before per-round ratios give their one ratio."""
+    paired = row.get(f"{part}_ratios")
+    if not paired:
+        return ratio(row.get(f"{part}_{name}"))
+    return (f"{ratio(paired['median'])} (IQR {paired['iqr']:.2f}; of medians "
+            f"{ratio(row.get(f'{part}_{name}_of_medians'))})")
+
+
 def table(header, rows):
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |" for r in rows]
@@ -161,7 +173,7 @@ def targets(data) -> list:
         gp8 = _row(ee.get("gouraud_vs_phong_rows", []), lights=8)
         if gp8:
             out.append((f"issue 12, 3: 8-light Gouraud vs 8-light Phong, whole frame ({gp8['mesh']}, "
-                        f"{gp8['width']}x{gp8['height']})", ratio(gp8.get("frame_ratio")), "≥ 2.5×",
+                        f"{gp8['width']}x{gp8['height']})", _paired_ratio(gp8, "frame", "ratio"), "≥ 2.5×",
                         _met(gp8.get("frame_ratio"), 2.5)))
             out.append(("issue 12, 3: the same, shading stage only", ratio(gp8.get("shade_ratio")), "(for scale)",
                         None))
@@ -170,10 +182,10 @@ def targets(data) -> list:
         one = next((r for r in sp["rows"] if r["scene"].startswith("1 point, diffuse only")), None)
         if one:
             out.append(("issue 5, 12 (3): specialised vs uber, 1 point light diffuse only (frame)",
-                        ratio(one["frame_speedup"]), "≥ 1.3×", one["frame_speedup"] >= 1.3))
-            out.append(("issue 5: the same, relighting a G-buffer", ratio(one["relight_speedup"]), "(for scale)",
+                        _paired_ratio(one, "frame"), "≥ 1.3×", one["frame_speedup"] >= 1.3))
+            out.append(("issue 5: the same, relighting a G-buffer", _paired_ratio(one, "relight"), "(for scale)",
                         None))
-            out.append(("issue 5: the same, kernel only", ratio(one["kernel_speedup"]), "(for scale)", None))
+            out.append(("issue 5: the same, kernel only", _paired_ratio(one, "kernel"), "(for scale)", None))
         last = sp["light_rows"][-1] if sp.get("light_rows") else None
         if last and "tiled_vs_8" in last:
             out.append((f"issue 5: tiled, {last['lights']} lights vs 8 lights (frame)", ratio(last["tiled_vs_8"]),
@@ -927,9 +939,12 @@ def device_section(data, base: Path = HERE) -> str:
         gp_rows = ee.get("gouraud_vs_phong_rows") or ([ee["gouraud_vs_phong"]] if ee.get("gouraud_vs_phong") else [])
         for gp in gp_rows:
             md += ["", f"Gouraud vs Phong, {gp['mesh']}, {gp.get('lights', 1)} light(s) ({gp['vertices']} vertices, "
-                   f"{gp['covered_pixels']} covered pixels): whole frame {ratio(gp['frame_ratio'])}, shading stage "
-                   f"{ratio(gp['shade_ratio'])}, kernels {ratio(gp['kernel_ratio'])} (Phong time ÷ Gouraud time"
-                   + ("; their frames made in turns" if gp.get("timed") == "in turns" else "") + ")."]
+                   f"{gp['covered_pixels']} covered pixels): whole frame {_paired_ratio(gp, 'frame', 'ratio')}, "
+                   f"shading stage {_paired_ratio(gp, 'shade', 'ratio')}, kernels {_paired_ratio(gp, 'kernel', 'ratio')} "
+                   "(Phong time ÷ Gouraud time"
+                   + ("; their frames made in turns" if gp.get("timed") == "in turns" else "")
+                   + ("; the median over the rounds of the two times' ratio in the same round, then the ratio of the "
+                      "two medians" if "frame_ratios" in gp else "") + ")."]
         md.append("")
         _moderngl_section(md, ee)
         for name in ee.get("images", []):
@@ -1040,17 +1055,22 @@ def device_section(data, base: Path = HERE) -> str:
         md += [f"{sp['size'][0]}x{sp['size'][1]}, median of {sp['repeats']} frames after a warm-up"
                + ("; the two variants of each row made in turns, frames and relights alike. "
                   if sp.get("timed") == "in turns" else ". ") + f"{sp.get('scene_note', '')}", ""]
+        paired = any("frame_ratios" in r for r in sp["rows"])
         md.append(table(["scene", "uber frame ms", "specialised frame ms", "frame speed-up",
                          "uber relight ms", "specialised relight ms", "relight speed-up",
                          "uber kernel ms", "specialised kernel ms", "kernel speed-up", "variant"],
                         [[r["scene"], f(r["uber_frame_s"] * 1e3), f(r["specialized_frame_s"] * 1e3),
-                          ratio(r["frame_speedup"]), f(r["uber_relight_s"] * 1e3),
-                          f(r["specialized_relight_s"] * 1e3), ratio(r["relight_speedup"]),
+                          _paired_ratio(r, "frame"), f(r["uber_relight_s"] * 1e3),
+                          f(r["specialized_relight_s"] * 1e3), _paired_ratio(r, "relight"),
                           f(r["uber_kernel_s"] * 1e3),
-                          f(r["specialized_kernel_s"] * 1e3), ratio(r["kernel_speedup"]), f"`{r['defines']}`"]
+                          f(r["specialized_kernel_s"] * 1e3), _paired_ratio(r, "kernel"), f"`{r['defines']}`"]
                          for r in sp["rows"]]))
         md += ["", "Relight: the frame again on its own G-buffer (`render(..., gbuffer=frame.gbuffer)`), "
-               "everything but rasterization.", ""]
+               "everything but rasterization."
+               + (" Speed-ups: the median over the rounds of uber's time ÷ the specialised variant's in the same "
+                  "round (IQR of those ratios), then the ratio of the two medians; the first is the comparison "
+                  "(a host that changes speed between rounds moves a round's two times together)." if paired else ""),
+               ""]
         md.append("")
         md.append(table(["lights", "brute frame ms", "tiled frame ms", "tiles (host) ms", "brute kernel ms",
                          "tiled kernel ms", "tiled relight ms", "tiled ÷ tiled(8), frame", "relight"],

@@ -115,14 +115,13 @@ def compare_to_default(times: dict, default: str = "library default") -> dict:
     CLEARLY_FASTER_SHARE of the rounds.  {} where the default was not timed."""
     if default not in times:
         return {}
-    base = np.asarray(times[default], dtype=np.float64)
     out = {}
     for name, values in times.items():
-        ratios = np.asarray(values, dtype=np.float64) / base
-        faster = int(np.count_nonzero(ratios < 1.0))
-        out[name] = {"ratios": common.spread(ratios), "vs_default": float(np.median(ratios)),
-                     "faster_rounds": faster, "rounds": int(ratios.size),
-                     "clearly_faster": name != default and faster >= math.ceil(CLEARLY_FASTER_SHARE * ratios.size)}
+        paired = common.paired_ratios(values, times[default])
+        ratios = {k: v for k, v in paired.items() if k not in ("rounds", "below_one")}
+        faster, rounds = paired["below_one"], paired["rounds"]
+        out[name] = {"ratios": ratios, "vs_default": ratios["median"], "faster_rounds": faster, "rounds": rounds,
+                     "clearly_faster": name != default and faster >= math.ceil(CLEARLY_FASTER_SHARE * rounds)}
     return out
 
 

@@ -270,3 +270,41 @@ def test_results_files_are_written_whole_and_never_through_a_link(tmp_path):
     with pytest.raises(ValidationError, match="symbolic link"):
         run._write_results(link, {"slug": "x"})
     assert elsewhere.read_text() == "kept"
+
+
+def test_paired_ratios_are_each_rounds_own():
+    """paired_ratios divides each round's numerator by the same round's
+    denominator: its median, IQR, the rounds and those below 1; lists that
+    do not pair are refused."""
+    common = pytest.importorskip("bench.common")
+    got = common.paired_ratios([4.0, 3.0, 10.0, 2.0], [2.0, 2.0, 4.0, 4.0])
+    assert got["samples"] == [2.0, 1.5, 2.5, 0.5]
+    assert got["median"] == pytest.approx(1.75) and got["iqr"] == pytest.approx(2.125 - 1.25)
+    assert got["rounds"] == 4 and got["below_one"] == 1
+    with pytest.raises(ValueError, match="3 numerators for 2 denominators"):
+        common.paired_ratios([1, 2, 3], [1, 2])
+
+
+def test_specialise_speedups_are_the_rounds_ratios_and_the_report_gives_both():
+    """The specialise suite's speed-ups are the median of the rounds' ratios
+    (uber ÷ specialised in the same round), not the ratio of the medians,
+    which the record and the report keep beside it."""
+    specialize = pytest.importorskip("bench.suites.specialize")
+    ms = 1e-3
+    uber = [16.1, 16.2, 16.4, 11.1, 14.7, 11.2, 10.7, 10.7, 15.4, 11.3]
+    spec = [10.8, 10.4, 10.7, 10.8, 10.3, 8.0, 8.3, 8.0, 11.0, 10.8]
+    out = {}
+    for key, values in (("uber", uber), ("specialized", spec)):
+        sp = {"samples": [v * ms for v in values], "median": float(np.median(values)) * ms}
+        for part in ("frame", "relight", "kernel"):
+            out[f"{key}_{part}"] = sp
+            out[f"{key}_{part}_s"] = sp["median"]
+    specialize._speedups(out, "uber", "specialized")
+    rounds = np.median(np.asarray(uber) / np.asarray(spec))
+    assert out["frame_speedup"] == pytest.approx(rounds) and rounds > 1.3
+    of_medians = np.median(uber) / np.median(spec)
+    assert out["frame_speedup_of_medians"] == pytest.approx(of_medians) and of_medians < 1.3
+    row = {"scene": "1 point, diffuse only (test)", **out}
+    targets = report.targets({"suites": {"specialize": {"rows": [row], "light_rows": []}}})
+    line = next(t for t in targets if t[0].startswith("issue 5, 12 (3)"))
+    assert line[1].startswith(f"{rounds:.2f}×") and "of medians 1.23×" in line[1] and line[3] is True

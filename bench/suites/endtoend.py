@@ -226,7 +226,7 @@ def clshade_frames_in_turns(renderer, scene, width, height, repeats, shadings, s
     """clshade_frames for several shading modes of one scene, their frames
     made in turns (each mode's previous frame alive until its next, as in
     a user's loop): {shading: (median of each stage, spread of the frame
-    time, last frame)}."""
+    time, last frame, each round's Frame.timings)}."""
     for shading in shadings:
         renderer.render(scene, width, height, shading=shading, specular=specular)     # warm-up (build)
     timings = {shading: [] for shading in shadings}
@@ -239,7 +239,7 @@ def clshade_frames_in_turns(renderer, scene, width, height, repeats, shadings, s
     for shading, runs in timings.items():
         stages = {k: common.median([t[k] for t in runs]) for k in runs[0]}
         stages["outside"] = common.median([common.outside_raster_and_shade(t) for t in runs])
-        out[shading] = (stages, common.spread([t["total"] for t in runs]), last[shading])
+        out[shading] = (stages, common.spread([t["total"] for t in runs]), last[shading], runs)
     return out
 
 
@@ -376,17 +376,22 @@ def run(ctx) -> dict:
               "vertices": int(gp_mesh.n_vertices), "width": width, "height": height}
         # in turns (phong, gouraud, phong, ...): a ratio of two blocks timed one after the
         # other would carry whatever the machine did between them
-        for shading, (stages, total, frame) in clshade_frames_in_turns(
+        rounds = {}
+        for shading, (stages, total, frame, runs) in clshade_frames_in_turns(
                 ctx.renderer, gp_scene, width, height, repeats, ("phong", "gouraud"), specular="blinn").items():
             gp[shading] = stages
             gp[f"{shading}_frame"] = total
+            rounds[shading] = runs
         gp["timed"] = "in turns"
         bar.advance(f"gouraud vs phong, {n_lights} light(s)")
         gp["covered_pixels"] = int(np.count_nonzero(frame.gbuffer.face_id >= 0))
         del frame
-        gp["frame_ratio"] = gp["phong"]["total"] / gp["gouraud"]["total"]
-        gp["shade_ratio"] = gp["phong"]["shade"] / gp["gouraud"]["shade"]
-        gp["kernel_ratio"] = gp["phong"]["kernel"] / gp["gouraud"]["kernel"]
+        # Phong's time over Gouraud's in each round (common.paired_ratios), then the ratio of the medians
+        for part, key in (("frame", "total"), ("shade", "shade"), ("kernel", "kernel")):
+            paired = common.paired_ratios([t[key] for t in rounds["phong"]], [t[key] for t in rounds["gouraud"]])
+            gp[f"{part}_ratios"] = paired
+            gp[f"{part}_ratio"] = paired["median"]
+            gp[f"{part}_ratio_of_medians"] = gp["phong"][key] / gp["gouraud"][key]
         gp_rows.append(gp)
     bar.close()
     saved = _save_images(ctx, images)

@@ -102,19 +102,33 @@ def _time(renderer, scene, w, h, repeats, variants: dict) -> dict:
         for key, kw in variants.items():
             relit[key].append(dict(renderer.render(scene, w, h, gbuffer=first[key], **kw).timings))
     return {key: (common.spread([t["total"] for t in frames[key]]),
-                  common.median([t["kernel"] for t in frames[key]]),
+                  common.spread([t["kernel"] for t in frames[key]]),
                   common.median([t.get("tiles", 0.0) for t in frames[key]]),
                   common.spread([t["total"] for t in relit[key]]), last[key]) for key in variants}
 
 
 def _record(out: dict, key: str, timed: tuple):
-    """Store _time's frame, kernel and relight medians (and the frame and
-    relight spreads: n, IQR) in out under key; return (tile lists s, the last frame's plan)."""
-    frame, kernel_s, tiles_s, relight, last = timed
+    """Store _time's frame, kernel and relight medians (and their spreads:
+    n, IQR, the samples in the order taken) in out under key; return (tile
+    lists s, the last frame's plan)."""
+    frame, kernel, tiles_s, relight, last = timed
     out[f"{key}_frame_s"], out[f"{key}_kernel_s"], out[f"{key}_relight_s"] = \
-        frame["median"], kernel_s, relight["median"]
-    out[f"{key}_frame"], out[f"{key}_relight"] = frame, relight
+        frame["median"], kernel["median"], relight["median"]
+    out[f"{key}_frame"], out[f"{key}_kernel"], out[f"{key}_relight"] = frame, kernel, relight
     return tiles_s, last
+
+
+def _speedups(out: dict, slow: str, fast: str) -> None:
+    """out's frame, relight and kernel speed-ups of variant fast over slow:
+    the median of the rounds' ratios (common.paired_ratios: the variants'
+    frames, and their relights, were made in turns), with their spread
+    (*_ratios) and, for comparison, the ratio of the two medians
+    (*_speedup_of_medians)."""
+    for part in ("frame", "relight", "kernel"):
+        paired = common.paired_ratios(out[f"{slow}_{part}"]["samples"], out[f"{fast}_{part}"]["samples"])
+        out[f"{part}_ratios"] = paired
+        out[f"{part}_speedup"] = paired["median"]
+        out[f"{part}_speedup_of_medians"] = out[f"{slow}_{part}_s"] / out[f"{fast}_{part}_s"]
 
 
 def run(ctx) -> dict:
@@ -131,9 +145,7 @@ def run(ctx) -> dict:
             _, plan = _record(out, key, timed[key])
         out["defines"] = " ".join(plan.defines)
         bar.advance(f"{label}", 2)
-        out["kernel_speedup"] = out["uber_kernel_s"] / out["specialized_kernel_s"]
-        out["frame_speedup"] = out["uber_frame_s"] / out["specialized_frame_s"]
-        out["relight_speedup"] = out["uber_relight_s"] / out["specialized_relight_s"]
+        _speedups(out, "uber", "specialized")
         rows.append(out)
     light_rows = []
     for n in counts:
