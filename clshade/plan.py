@@ -229,8 +229,11 @@ def make_plan(lights, materials, *, shading: str = "phong", specular: str = "bli
     if viewer is None:
         viewer = viewer_of(scene.camera) if scene is not None else "local"
     if len(lights) <= MEMO_LIGHTS and all(lt.range is None and lt.kind != "spot" for lt in lights):
-        return _plan_of_lights(lights, tuple(materials), shading, specular, precision, specialize, tiled,
-                               scene is not None, viewer, rasterizer, shadow_map, shadow_filter)
+        try:
+            return _plan_of_lights(lights, tuple(materials), shading, specular, precision, specialize, tiled,
+                                   scene is not None, viewer, rasterizer, shadow_map, shadow_filter)
+        except TypeError:       # something unhashable among them (not clshade's frozen lights and materials)
+            pass
     return _make_plan(lights, materials, shading, specular, precision, specialize, tiled, scene, aspect, viewer,
                       rasterizer, shadow_map, shadow_filter, spheres)
 

@@ -329,3 +329,21 @@ def test_a_changed_light_or_material_is_planned_anew(renderer):
                           shiny.camera)
     assert "NO_SPECULAR" in renderer.plan(matte).defines
     assert "NO_SPECULAR" not in renderer.plan(shiny).defines
+
+
+def test_unhashable_materials_are_planned_without_the_memo():
+    """A material that cannot be hashed (not clshade's frozen kind) is planned
+    from scratch: the same plan as an equal Material's."""
+    from clshade import plan as plan_module
+
+    class UnhashableMaterial(clshade.Material):
+        __hash__ = None
+
+    lights = [clshade.PointLight((2, 3, 4))]
+    odd = UnhashableMaterial(diffuse=(0.7, 0.5, 0.3), specular=(0, 0, 0))
+    with pytest.raises(TypeError):
+        hash(odd)
+    got = plan_module.make_plan(lights, [odd], rasterizer="numba")
+    want = plan_module.make_plan(lights, [clshade.Material(diffuse=(0.7, 0.5, 0.3), specular=(0, 0, 0))],
+                                 rasterizer="numba")
+    assert got.defines == want.defines and got.features == want.features and "NO_SPECULAR" in got.defines
