@@ -123,8 +123,7 @@ def run_device(device, suites, quick, argv, results=RESULTS, images=HERE / "imag
         data["tuning"]["seconds"] = time.perf_counter() - t0
         env["tuning_choice"] = data["tuning"].get("choice")
         _write_results(path, data)
-        print(f"   tuning: {data['tuning'].get('choice') or data['tuning'].get('error')} fastest "
-              f"in {data['tuning']['seconds']:.1f} s", file=sys.stderr)
+        print(f"   tuning: {tuning.outcome(data['tuning'])} in {data['tuning']['seconds']:.1f} s", file=sys.stderr)
     for name in suites:
         t0 = time.perf_counter()
         try:

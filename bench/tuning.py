@@ -125,6 +125,22 @@ def compare_to_default(times: dict, default: str = "library default") -> dict:
     return out
 
 
+def outcome(record: dict) -> str:
+    """One line for a tuning record: its error, or the candidate that was
+    clearly faster than the library default, or that none was (with the
+    best of them), as the report's tuning table says it."""
+    if record.get("error"):
+        return f"failed: {record['error']}"
+    choice = record.get("choice")
+    if choice is None:
+        return "no candidate timed"
+    if record.get("default_is_choice"):
+        return "the library default fastest"
+    if record.get("choice_clearly_faster", True):
+        return f"{choice} clearly faster than the library default"
+    return f"none clearly faster than the library default (best: {choice})"
+
+
 def choose(rows: list, times: dict) -> dict:
     """The fastest eligible candidate: each timed row of rows (name,
     median_s, target, keeps_the_frame) gets its compare_to_default fields

@@ -308,3 +308,19 @@ def test_specialise_speedups_are_the_rounds_ratios_and_the_report_gives_both():
     targets = report.targets({"suites": {"specialize": {"rows": [row], "light_rows": []}}})
     line = next(t for t in targets if t[0].startswith("issue 5, 12 (3)"))
     assert line[1].startswith(f"{rounds:.2f}×") and "of medians 1.23×" in line[1] and line[3] is True
+
+
+@pytest.mark.parametrize("record, line", [
+    ({"choice": "plain image stores", "default_is_choice": False, "choice_clearly_faster": False},
+     "none clearly faster than the library default (best: plain image stores)"),
+    ({"choice": "work-group 64", "default_is_choice": False, "choice_clearly_faster": True},
+     "work-group 64 clearly faster than the library default"),
+    ({"choice": "library default", "default_is_choice": True, "choice_clearly_faster": False},
+     "the library default fastest"),
+    ({"choice": None}, "no candidate timed"),
+    ({"error": "RuntimeError: no device"}, "failed: RuntimeError: no device"),
+])
+def test_the_tuning_line_says_whether_the_fastest_is_clearly_faster(record, line):
+    """The bench's progress line after the tuning names a candidate as faster
+    only where it was clearly faster, as the report's tuning table does."""
+    assert tuning.outcome(record) == line
