@@ -462,17 +462,24 @@ def _floor(x):
 
 
 @numba.njit(inline="always")
-def _pixel_box(X0, X1, X2, Y0, Y1, Y2, width, height):
-    """The first and last column and row (int64) of the pixels whose centres
-    a triangle's corners (fixed-point window coordinates) can reach, clamped
-    to the image (raster._setup's box); empty where last < first.  In
+def _pixel_range(a, b, c, size):
+    """The first and last pixel index (int64) along one axis whose centre
+    three fixed-point window coordinates a, b, c can reach, clamped to
+    [0, size - 1] (raster._setup's box); empty where last < first.  In
     integers: the same values (exact below 2**53), with no conversions back
     to float."""
     half = SUBPIXEL // 2
-    x0 = max(math.ceil((min(min(X0, X1), X2) - half) / SUBPIXEL), 0)
-    x1 = min(math.floor((max(max(X0, X1), X2) - half) / SUBPIXEL), width - 1)
-    y0 = max(math.ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0)
-    y1 = min(math.floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1)
+    first = max(math.ceil((min(min(a, b), c) - half) / SUBPIXEL), 0)
+    last = min(math.floor((max(max(a, b), c) - half) / SUBPIXEL), size - 1)
+    return first, last
+
+
+@numba.njit(inline="always")
+def _pixel_box(X0, X1, X2, Y0, Y1, Y2, width, height):
+    """The first and last column and row (int64) of a triangle's pixel box
+    (_pixel_range of its corners' X and Y)."""
+    x0, x1 = _pixel_range(X0, X1, X2, width)
+    y0, y1 = _pixel_range(Y0, Y1, Y2, height)
     return x0, x1, y0, y1
 
 
@@ -609,25 +616,23 @@ def _setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1):
 
 
 @numba.njit(inline="always")
-def _band_range(X0, X1, X2, Y0, Y1, Y2, width, height, band_shift):
-    """The first and last band that a triangle's pixel box reaches (its rows
-    as in _pixel_box, and the emptiness of a zero area); last < first for
+def _band_range(X0, X1, X2, Y0, Y1, Y2, height, band_shift):
+    """The first and last band that a triangle's pixel box reaches (its rows,
+    _pixel_range, and the emptiness of a zero area); last < first for
     none.  A triangle's rows that can hold pixels lie in its box, so binning
     by the box loses none (the scan finds the exact rows).  The box's
     columns are left to the scan's setup, which drops a triangle between two
     columns of pixel centres: at 1920x1080 a 518k-triangle sphere's binning
     took 0.35 ms less (one thread) for 0.9% more triangles binned."""
     area = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-    half = SUBPIXEL // 2
-    y0 = max(math.ceil((min(min(Y0, Y1), Y2) - half) / SUBPIXEL), 0)
-    y1 = min(math.floor((max(max(Y0, Y1), Y2) - half) / SUBPIXEL), height - 1)
+    y0, y1 = _pixel_range(Y0, Y1, Y2, height)
     if area == 0 or y1 < y0:
         return 0, -1
     return y0 >> band_shift, y1 >> band_shift
 
 
 @_jit
-def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, band_shift, kept_face, kept_bands,
+def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, height, band_shift, kept_face, kept_bands,
               band_counts, clipped):
     """Faces lo..hi-1 of faces (F, 3) int32, by their vertices' outcodes
     codes (V,) uint8 (raster._classify) and window coordinates win (V, 4):
@@ -660,7 +665,7 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, ban
             n_clipped += 1
             continue
         b0, b1 = _band_range(win[v0, 0], win[v1, 0], win[v2, 0], win[v0, 1], win[v1, 1], win[v2, 1],
-                             width, height, band_shift)
+                             height, band_shift)
         if b1 < b0:
             continue
         kept_face[lo + n_kept] = f
@@ -679,7 +684,7 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, width, height, ban
 
 
 @_jit
-def bin_pieces(piece_x, piece_y, width, height, band_shift, first_id, kept_id, kept_bands, band_counts):
+def bin_pieces(piece_x, piece_y, height, band_shift, first_id, kept_id, kept_bands, band_counts):
     """bin_faces for the clipped pieces: corners piece_x, piece_y (Q, 3)
     float64 window coordinates.  The pieces that reach a band go, as
     triangles first_id + p, to kept_id (Q,) int32 with their bands in
@@ -688,7 +693,7 @@ def bin_pieces(piece_x, piece_y, width, height, band_shift, first_id, kept_id, k
     n_kept = 0
     for p in range(piece_x.shape[0]):
         b0, b1 = _band_range(piece_x[p, 0], piece_x[p, 1], piece_x[p, 2], piece_y[p, 0], piece_y[p, 1],
-                             piece_y[p, 2], width, height, band_shift)
+                             piece_y[p, 2], height, band_shift)
         if b1 < b0:
             continue
         kept_id[n_kept] = first_id + p
@@ -1148,7 +1153,7 @@ def band_lists(go_on, sync, chunk, vertices, projection, width, height, codes, w
             if c >= n_chunks:
                 break
             n_kept[c], n_clipped[c] = bin_faces(c * chunk, min((c + 1) * chunk, n_faces), faces, codes, hidden,
-                                                skip_hidden, win, width, height, band_shift, kept_face, kept_bands,
+                                                skip_hidden, win, height, band_shift, kept_face, kept_bands,
                                                 counts[c], clipped)
             if _fetch_add(sync, _BIN_DONE, 1) == n_chunks - 1:
                 # the last chunk binned: the lists' layout, by this thread alone (B (C + 1) sums)
@@ -1366,7 +1371,7 @@ class BandLists:
         piece_x, piece_y = pieces[0][:2]
         piece_ids = np.empty(piece_x.shape[0], np.int32)
         piece_bands = np.empty(piece_x.shape[0], np.int64)
-        n_pieces = bin_pieces(piece_x, piece_y, self.width, self.height, self.shift, n_faces, piece_ids, piece_bands,
+        n_pieces = bin_pieces(piece_x, piece_y, self.height, self.shift, n_faces, piece_ids, piece_bands,
                               self.counts[-1])
         # band_lists' layout, the pieces after each band's faces
         counts = self.counts
