@@ -73,6 +73,7 @@ SMALL_BOX = 8           # triangles at most this many pixels wide test each pixe
 ROW_BOX = 16            # vector rows: boxes at most this many pixels wide take a row at a time
 ROW_LANES = 16          # the widest vector rows (_box_rows16): the band buffers' slack past the last pixel
 MASKED_SPAN_LANES = 8   # pixels per _span_step8 (vector rows: wider boxes' spans)
+SETUP_LANES = 32        # triangles set up at a time (_setup_lanes; a power of two)
 PREFETCH_FACES = 32     # how many triangles ahead scan_bands asks for face rows,
 PREFETCH_CORNERS = 16   # and for corners' window coordinates
 # bytes of scratch buffers kept between frames (_ScratchPool): enough for a 2M-triangle mesh's
@@ -728,6 +729,74 @@ def fill_band_items(lo, n, kept_id, kept_bands, band_start, items):
         band_start[band] = slot
 
 
+# _setup_lanes' fields, each a run of SETUP_LANES float64 lanes: the corners' (X, Y, 1 / w, z) (12
+# fields), then _setup_in_band's results and the weights' scales
+(_L_AREA, _L_X0, _L_Y0, _L_BW, _L_ROW_A, _L_ROW_B, _L_E0, _L_BIAS0, _L_SX0, _L_SY0, _L_E1, _L_BIAS1, _L_SX1, _L_SY1,
+ _L_E2, _L_BIAS2, _L_SX2, _L_SY2, _L_Z0, _L_ZX, _L_ZY, _L_WS0, _L_WS1, _L_WS2) = range(12, 36)
+_LANE_FIELDS = 36
+
+
+@numba.njit(inline="always")
+def _setup_lanes(lanes, width, height, gy0, gy1):
+    """_setup_in_band for SETUP_LANES triangles at once, for the band of image
+    rows gy0..gy1: lanes (_LANE_FIELDS * SETUP_LANES,) float64 holds each
+    field as SETUP_LANES lanes (field f of lane i at f * SETUP_LANES + i);
+    fields 0-11 are the corners' X, Y, 1 / w and z (corner 0, 1, 2), read
+    here, and the _L_* fields are written: _setup_in_band's results
+    (integers as float64, exact) and the weights' scales ws_i = (1 / w_i) / A.
+    One loop of a constant length over one array at constant offsets, with
+    no call and no store that could alias a load: LLVM vectorises it
+    (_setup_in_band's branches become selects), eight triangles a step with
+    AVX-512, with the scalar code's operations lane by lane, so the same
+    values (a triangle's setup took 22 ns one at a time, 5 ns this way, at
+    1920x1080 on the 518k-triangle sphere)."""
+    n = SETUP_LANES
+    for i in range(n):
+        (area, x0, y0, bw, row_a, row_b, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2, sy2,
+         z0, zx, zy) = _setup_in_band(lanes[i], lanes[n + i], lanes[3 * n + i], lanes[4 * n + i],
+                                      lanes[5 * n + i], lanes[7 * n + i], lanes[8 * n + i], lanes[9 * n + i],
+                                      lanes[11 * n + i], width, height, gy0, gy1)
+        lanes[_L_AREA * n + i] = area
+        lanes[_L_X0 * n + i] = x0
+        lanes[_L_Y0 * n + i] = y0
+        lanes[_L_BW * n + i] = bw
+        lanes[_L_ROW_A * n + i] = row_a
+        lanes[_L_ROW_B * n + i] = row_b
+        lanes[_L_E0 * n + i] = e0
+        lanes[_L_BIAS0 * n + i] = bias0
+        lanes[_L_SX0 * n + i] = sx0
+        lanes[_L_SY0 * n + i] = sy0
+        lanes[_L_E1 * n + i] = e1
+        lanes[_L_BIAS1 * n + i] = bias1
+        lanes[_L_SX1 * n + i] = sx1
+        lanes[_L_SY1 * n + i] = sy1
+        lanes[_L_E2 * n + i] = e2
+        lanes[_L_BIAS2 * n + i] = bias2
+        lanes[_L_SX2 * n + i] = sx2
+        lanes[_L_SY2 * n + i] = sy2
+        lanes[_L_Z0 * n + i] = z0
+        lanes[_L_ZX * n + i] = zx
+        lanes[_L_ZY * n + i] = zy
+        # raster._barycentric_weights: q_i = E_i * (w_i / A) at each fragment, E_i its edge
+        # function there (exact: the sum of the same integers as raster's)
+        lanes[_L_WS0 * n + i] = lanes[2 * n + i] / area
+        lanes[_L_WS1 * n + i] = lanes[6 * n + i] / area
+        lanes[_L_WS2 * n + i] = lanes[10 * n + i] / area
+
+
+@numba.njit(inline="always")
+def _lane_setup(lanes, i):
+    """Lane i's setup from _setup_lanes: (x0, y0, bw, e0, bias0, sx0, sy0,
+    ..., sy2, z0, zx, zy, ws0, ws1, ws2), the integers as int64."""
+    n = SETUP_LANES
+    return (int(lanes[_L_X0 * n + i]), int(lanes[_L_Y0 * n + i]), int(lanes[_L_BW * n + i]),
+            lanes[_L_E0 * n + i], lanes[_L_BIAS0 * n + i], lanes[_L_SX0 * n + i], lanes[_L_SY0 * n + i],
+            lanes[_L_E1 * n + i], lanes[_L_BIAS1 * n + i], lanes[_L_SX1 * n + i], lanes[_L_SY1 * n + i],
+            lanes[_L_E2 * n + i], lanes[_L_BIAS2 * n + i], lanes[_L_SX2 * n + i], lanes[_L_SY2 * n + i],
+            lanes[_L_Z0 * n + i], lanes[_L_ZX * n + i], lanes[_L_ZY * n + i],
+            lanes[_L_WS0 * n + i], lanes[_L_WS1 * n + i], lanes[_L_WS2 * n + i])
+
+
 @_jit
 def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, items, n_faces, faces, win,
                piece_x, piece_y, piece_inv_w, piece_z, piece_face, piece_bary, face_material, width, height,
@@ -750,7 +819,8 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
     p = t - n_faces (piece_* (Q, 3) float64, piece_face (Q,) int32), whose
     corners have the original face's barycentrics piece_bary[p] (3, 3).
     Each triangle is set up here (raster._setup's operations, in its
-    order) in every band it reaches, then scanned on the band's rows.
+    order) in every band it reaches, SETUP_LANES of the band's triangles at
+    a time (_setup_lanes, vectorised), then scanned on the band's rows.
     Without vector_rows, triangles at most small_box pixels wide test each
     pixel of their box, wider ones step their spans (_span_step, four
     pixels at a time, then the scalar loop).  With vector_rows, those at
@@ -769,6 +839,9 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
     # the narrow path's covered pixels of one triangle (at most band_rows rows of small_box
     # columns): local row << 8 | column
     cand_at = np.empty(band_rows * small_box, np.int64)
+    # the setups of SETUP_LANES triangles at a time (_setup_lanes)
+    lanes = np.empty(_LANE_FIELDS * SETUP_LANES)
+    last_listed = offsets[n_bands] - 1
     while True:
         band = _fetch_add(next_band, 0, 1)
         if band >= n_bands:
@@ -786,62 +859,48 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
         pieces = False
         last_item = offsets[band + 1] - 1
         for j in range(first_item, last_item + 1):
-            # The corners of a band's triangles lie scattered through faces and win, and one
-            # triangle's setup and scan is too long for the CPU to reach the next ones' loads on
-            # its own: ask for the face rows PREFETCH_FACES triangles ahead and the window
-            # coordinates of the corners PREFETCH_CORNERS ahead (whose face rows have arrived).
-            ahead = items[min(j + PREFETCH_FACES, last_item)]
+            lane = (j - first_item) & (SETUP_LANES - 1)
+            if lane == 0:
+                # the next SETUP_LANES triangles' corners (the last one repeated past the band's
+                # end), then their setups at once (_setup_lanes)
+                for i in range(SETUP_LANES):
+                    t = items[min(j + i, last_item)]
+                    if t < n_faces:
+                        for c in range(3):
+                            v = faces[t, c]
+                            lanes[(4 * c) * SETUP_LANES + i] = win[v, 0]
+                            lanes[(4 * c + 1) * SETUP_LANES + i] = win[v, 1]
+                            lanes[(4 * c + 2) * SETUP_LANES + i] = win[v, 2]
+                            lanes[(4 * c + 3) * SETUP_LANES + i] = win[v, 3]
+                    else:
+                        pieces = True
+                        p = t - n_faces
+                        for c in range(3):
+                            lanes[(4 * c) * SETUP_LANES + i] = piece_x[p, c]
+                            lanes[(4 * c + 1) * SETUP_LANES + i] = piece_y[p, c]
+                            lanes[(4 * c + 2) * SETUP_LANES + i] = piece_inv_w[p, c]
+                            lanes[(4 * c + 3) * SETUP_LANES + i] = piece_z[p, c]
+                _setup_lanes(lanes, width, height, gy0, gy1)
+            # The corners of the next lanes' triangles lie scattered through faces and win: ask
+            # for the face rows PREFETCH_FACES triangles past the next SETUP_LANES and for the
+            # window coordinates of the corners SETUP_LANES ahead (whose face rows have arrived).
+            ahead = items[min(j + SETUP_LANES + PREFETCH_FACES, last_listed)]
             if ahead < n_faces:
                 _prefetch(faces, 3 * ahead)
-            ahead = items[min(j + PREFETCH_CORNERS, last_item)]
+            ahead = items[min(j + SETUP_LANES, last_listed)]
             if ahead < n_faces:
                 _prefetch(win, 4 * faces[ahead, 0])
                 _prefetch(win, 4 * faces[ahead, 1])
                 _prefetch(win, 4 * faces[ahead, 2])
-            t = items[j]
-            slot = j - first_item
-            if t < n_faces:
-                face = t
-                v = faces[t, 0]
-                X0 = win[v, 0]
-                Y0 = win[v, 1]
-                w0 = win[v, 2]
-                d0 = win[v, 3]
-                v = faces[t, 1]
-                X1 = win[v, 0]
-                Y1 = win[v, 1]
-                w1 = win[v, 2]
-                d1 = win[v, 3]
-                v = faces[t, 2]
-                X2 = win[v, 0]
-                Y2 = win[v, 1]
-                w2 = win[v, 2]
-                d2 = win[v, 3]
-            else:
-                pieces = True
-                p = t - n_faces
-                face = piece_face[p]
-                X0 = piece_x[p, 0]
-                Y0 = piece_y[p, 0]
-                w0 = piece_inv_w[p, 0]
-                d0 = piece_z[p, 0]
-                X1 = piece_x[p, 1]
-                Y1 = piece_y[p, 1]
-                w1 = piece_inv_w[p, 1]
-                d1 = piece_z[p, 1]
-                X2 = piece_x[p, 2]
-                Y2 = piece_y[p, 2]
-                w2 = piece_inv_w[p, 2]
-                d2 = piece_z[p, 2]
-            (area, x0, y0, bw, row_a, row_b, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2, sy2,
-             z0, zx, zy) = _setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1)
+            row_a = int(lanes[_L_ROW_A * SETUP_LANES + lane])
+            row_b = int(lanes[_L_ROW_B * SETUP_LANES + lane])
             if row_a > row_b:
                 continue
-            # raster._barycentric_weights: q_i = E_i * (w_i / A) at each fragment, E_i its
-            # edge function there (exact: the sum of the same integers as raster's)
-            ws0 = w0 / area
-            ws1 = w1 / area
-            ws2 = w2 / area
+            t = items[j]
+            face = t if t < n_faces else piece_face[t - n_faces]
+            slot = j - first_item
+            (x0, y0, bw, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2, sy2, z0, zx, zy, ws0, ws1,
+             ws2) = _lane_setup(lanes, lane)
             if vector_rows and bw <= row_box and bw <= ROW_LANES:
                 # a row at a time, its columns as lanes: no branch per pixel, and one store per
                 # plane and row (the width's test is the same for every row of the triangle)

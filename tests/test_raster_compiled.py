@@ -441,6 +441,61 @@ def test_narrow_boxes_at_the_last_pixels_of_a_band(monkeypatch, vector_rows, sph
     assert ref.covered[-1, -1] and not ref.covered[0, 0]
 
 
+def test_setups_made_in_lanes_are_the_one_triangle_setups():
+    # scan_bands sets its triangles up SETUP_LANES at a time (_setup_lanes, a loop the
+    # compiler vectorises); each lane must hold what _setup_in_band gives that triangle
+    # alone, bit for bit: random corners on and off the image, and the hard ones (zero
+    # area, repeated corners, horizontal and vertical edges, boxes between pixel centres)
+    import numba
+    from clshade import raster_compiled as rc
+    n = rc.SETUP_LANES
+
+    @numba.njit(error_model="numpy")        # as the rasterizer: a zero area divides to inf, unused
+    def in_lanes(lanes, width, height, gy0, gy1):
+        rc._setup_lanes(lanes, width, height, gy0, gy1)
+
+    @numba.njit(error_model="numpy")        # as the rasterizer: a zero area divides to inf, unused
+    def one_at_a_time(lanes, width, height, gy0, gy1, out):
+        for i in range(n):
+            (area, x0, y0, bw, row_a, row_b, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2, sy2,
+             z0, zx, zy) = rc._setup_in_band(lanes[i], lanes[n + i], lanes[3 * n + i], lanes[4 * n + i],
+                                             lanes[5 * n + i], lanes[7 * n + i], lanes[8 * n + i],
+                                             lanes[9 * n + i], lanes[11 * n + i], width, height, gy0, gy1)
+            values = (area, float(x0), float(y0), float(bw), float(row_a), float(row_b), e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2,
+                      sy2, z0, zx, zy, lanes[2 * n + i] / area, lanes[6 * n + i] / area, lanes[10 * n + i] / area)
+            for k in numba.literal_unroll(range(24)):
+                out[k, i] = values[k]
+
+    rng = np.random.default_rng(7)
+    width, height, sub = 37, 29, raster.SUBPIXEL
+    checked = 0
+    for trial in range(200):
+        lanes = np.zeros(rc._LANE_FIELDS * n)
+        corners = lanes[:12 * n].reshape(3, 4, n)          # corner, (X, Y, 1/w, z), lane
+        scale = [2, 8, 40][trial % 3]
+        centre = rng.integers(-3 * sub, 40 * sub, size=(2, 1))
+        corners[:, :2] = centre + rng.integers(-scale * sub, scale * sub, size=(3, 2, n))
+        corners[:, 2] = rng.uniform(0.1, 3.0, size=(3, n))
+        corners[:, 3] = rng.uniform(-1.2, 1.2, size=(3, n))
+        hard = rng.integers(0, 6, size=n)
+        corners[1, :2, hard == 1] = corners[0, :2, hard == 1]                     # repeated corner
+        corners[2, :2, hard == 2] = 2 * corners[1, :2, hard == 2] - corners[0, :2, hard == 2]   # collinear
+        corners[1, 1, hard == 3] = corners[0, 1, hard == 3]                       # horizontal edge
+        corners[2, 0, hard == 4] = corners[1, 0, hard == 4]                       # vertical edge
+        corners[:, :2, hard == 5] = (np.floor(corners[:, :2, hard == 5] / sub) * sub + 4)  # between centres
+        gy0 = int(rng.integers(0, height))
+        gy1 = min(height - 1, gy0 + int(rng.integers(0, 16)))
+        expected = np.zeros((24, n))
+        one_at_a_time(lanes, width, height, gy0, gy1, expected)
+        in_lanes(lanes, width, height, gy0, gy1)
+        got = lanes[12 * n:].reshape(24, n)
+        rows = expected[4] <= expected[5]                    # lanes the scan rasterizes
+        assert np.array_equal(got[4] <= got[5], rows)
+        assert np.array_equal(got[:, rows].view(np.uint64), expected[:, rows].view(np.uint64))
+        checked += np.count_nonzero(rows)
+    assert checked > 1000
+
+
 # -- where numba cannot be used ----------------------------------------------
 
 def test_falls_back_to_numpy_with_one_warning(monkeypatch):
