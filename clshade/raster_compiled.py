@@ -651,11 +651,13 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, height, band_shift
     band = -1
     count = 0
     for f in range(lo, hi):
-        if skip_hidden and hidden[f]:
+        # unsigned indices: numba adds no negative-index wrap-around to each load
+        u = np.uint64(f)
+        if skip_hidden and hidden[u]:
             continue
-        v0 = faces[f, 0]
-        v1 = faces[f, 1]
-        v2 = faces[f, 2]
+        v0 = np.uint64(faces[u, 0])
+        v1 = np.uint64(faces[u, 1])
+        v2 = np.uint64(faces[u, 2])
         c0 = codes[v0]
         c1 = codes[v1]
         c2 = codes[v2]
@@ -669,18 +671,19 @@ def bin_faces(lo, hi, faces, codes, hidden, skip_hidden, win, height, band_shift
                              height, band_shift)
         if b1 < b0:
             continue
-        kept_face[lo + n_kept] = f
-        kept_bands[lo + n_kept] = b0 | (b1 << 32)
+        at = np.uint64(lo + n_kept)
+        kept_face[at] = f
+        kept_bands[at] = b0 | (b1 << 32)
         n_kept += 1
         for b in range(b0, b1 + 1):
             if b != band:           # as in fill_band_items: the current band's count in a register
                 if band >= 0:
-                    band_counts[band] = count
+                    band_counts[np.uint64(band)] = count
                 band = b
-                count = band_counts[b]
+                count = band_counts[np.uint64(b)]
             count += 1
     if band >= 0:
-        band_counts[band] = count
+        band_counts[np.uint64(band)] = count
     return n_kept, n_clipped
 
 
@@ -712,21 +715,22 @@ def fill_band_items(lo, n, kept_id, kept_bands, band_start, items):
     is items[band_start[b]] (band_start (B,) int64, advanced here)."""
     # the current band's next slot kept in a register while consecutive triangles (neighbours
     # in the mesh, mostly) fall in the same band: no store-to-load chain through band_start
+    # (unsigned indices: numba adds no negative-index wrap-around to each access)
     band = -1
-    slot = 0
+    slot = np.uint64(0)
     for i in range(lo, lo + n):
-        r = kept_bands[i]
-        triangle = kept_id[i]
+        r = kept_bands[np.uint64(i)]
+        triangle = kept_id[np.uint64(i)]
         for b in range(r & 0xFFFFFFFF, (r >> 32) + 1):
             if b != band:
                 if band >= 0:
-                    band_start[band] = slot
+                    band_start[np.uint64(band)] = slot
                 band = b
-                slot = band_start[b]
+                slot = np.uint64(band_start[np.uint64(b)])
             items[slot] = triangle
-            slot += 1
+            slot += np.uint64(1)
     if band >= 0:
-        band_start[band] = slot
+        band_start[np.uint64(band)] = slot
 
 
 # _setup_lanes' fields, each a run of SETUP_LANES float64 lanes: the corners' (X, Y, 1 / w, z) (12
@@ -864,10 +868,11 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
                 # the next SETUP_LANES triangles' corners (the last one repeated past the band's
                 # end), then their setups at once (_setup_lanes)
                 for i in range(SETUP_LANES):
-                    t = items[min(j + i, last_item)]
+                    t = items[np.uint64(min(j + i, last_item))]
                     if t < n_faces:
                         for c in range(3):
-                            v = faces[t, c]
+                            # unsigned: no negative-index wrap-around on these loads
+                            v = np.uint64(faces[np.uint64(t), c])
                             lanes[(4 * c) * SETUP_LANES + i] = win[v, 0]
                             lanes[(4 * c + 1) * SETUP_LANES + i] = win[v, 1]
                             lanes[(4 * c + 2) * SETUP_LANES + i] = win[v, 2]
@@ -884,11 +889,12 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
             # The corners of the next lanes' triangles lie scattered through faces and win: ask
             # for the face rows PREFETCH_FACES triangles past the next SETUP_LANES and for the
             # window coordinates of the corners SETUP_LANES ahead (whose face rows have arrived).
-            ahead = items[min(j + SETUP_LANES + PREFETCH_FACES, last_listed)]
+            ahead = items[np.uint64(min(j + SETUP_LANES + PREFETCH_FACES, last_listed))]
             if ahead < n_faces:
                 _prefetch(faces, 3 * ahead)
-            ahead = items[min(j + SETUP_LANES, last_listed)]
+            ahead = items[np.uint64(min(j + SETUP_LANES, last_listed))]
             if ahead < n_faces:
+                ahead = np.uint64(ahead)
                 _prefetch(win, 4 * faces[ahead, 0])
                 _prefetch(win, 4 * faces[ahead, 1])
                 _prefetch(win, 4 * faces[ahead, 2])
@@ -896,7 +902,7 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
             row_b = int(lanes[_L_ROW_B * SETUP_LANES + lane])
             if row_a > row_b:
                 continue
-            t = items[j]
+            t = items[np.uint64(j)]
             face = t if t < n_faces else piece_face[t - n_faces]
             slot = j - first_item
             (x0, y0, bw, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2, sy2, z0, zx, zy, ws0, ws1,
