@@ -741,6 +741,35 @@ _LANE_FIELDS = 36
 
 
 @numba.njit(inline="always")
+def _gather_lanes(lanes, items, j, last_item, n_faces, faces, win, piece_x, piece_y, piece_inv_w, piece_z):
+    """The corners of triangles items[j], items[j + 1], ... (the last, items[last_item],
+    repeated past it) into _setup_lanes' first 12 fields, SETUP_LANES of them: a face's
+    from win[faces[t]], a clipped piece's from piece_x, piece_y, piece_inv_w, piece_z
+    (scan_bands' argument conventions).  Returns whether any was a piece."""
+    pieces = False
+    n = SETUP_LANES
+    for i in range(n):
+        t = items[np.uint64(min(j + i, last_item))]
+        if t < n_faces:
+            for c in range(3):
+                # unsigned: no negative-index wrap-around on these loads
+                v = np.uint64(faces[np.uint64(t), c])
+                lanes[(4 * c) * n + i] = win[v, 0]
+                lanes[(4 * c + 1) * n + i] = win[v, 1]
+                lanes[(4 * c + 2) * n + i] = win[v, 2]
+                lanes[(4 * c + 3) * n + i] = win[v, 3]
+        else:
+            pieces = True
+            p = t - n_faces
+            for c in range(3):
+                lanes[(4 * c) * n + i] = piece_x[p, c]
+                lanes[(4 * c + 1) * n + i] = piece_y[p, c]
+                lanes[(4 * c + 2) * n + i] = piece_inv_w[p, c]
+                lanes[(4 * c + 3) * n + i] = piece_z[p, c]
+    return pieces
+
+
+@numba.njit(inline="always")
 def _setup_lanes(lanes, width, height, gy0, gy1):
     """_setup_in_band for SETUP_LANES triangles at once, for the band of image
     rows gy0..gy1: lanes (_LANE_FIELDS * SETUP_LANES,) float64 holds each
@@ -865,26 +894,9 @@ def scan_bands(next_band, band_shift, small_box, vector_rows, row_box, offsets, 
         for j in range(first_item, last_item + 1):
             lane = (j - first_item) & (SETUP_LANES - 1)
             if lane == 0:
-                # the next SETUP_LANES triangles' corners (the last one repeated past the band's
-                # end), then their setups at once (_setup_lanes)
-                for i in range(SETUP_LANES):
-                    t = items[np.uint64(min(j + i, last_item))]
-                    if t < n_faces:
-                        for c in range(3):
-                            # unsigned: no negative-index wrap-around on these loads
-                            v = np.uint64(faces[np.uint64(t), c])
-                            lanes[(4 * c) * SETUP_LANES + i] = win[v, 0]
-                            lanes[(4 * c + 1) * SETUP_LANES + i] = win[v, 1]
-                            lanes[(4 * c + 2) * SETUP_LANES + i] = win[v, 2]
-                            lanes[(4 * c + 3) * SETUP_LANES + i] = win[v, 3]
-                    else:
-                        pieces = True
-                        p = t - n_faces
-                        for c in range(3):
-                            lanes[(4 * c) * SETUP_LANES + i] = piece_x[p, c]
-                            lanes[(4 * c + 1) * SETUP_LANES + i] = piece_y[p, c]
-                            lanes[(4 * c + 2) * SETUP_LANES + i] = piece_inv_w[p, c]
-                            lanes[(4 * c + 3) * SETUP_LANES + i] = piece_z[p, c]
+                # the next SETUP_LANES triangles' corners, then their setups at once
+                pieces |= _gather_lanes(lanes, items, j, last_item, n_faces, faces, win, piece_x, piece_y,
+                                        piece_inv_w, piece_z)
                 _setup_lanes(lanes, width, height, gy0, gy1)
             # The corners of the next lanes' triangles lie scattered through faces and win: ask
             # for the face rows PREFETCH_FACES triangles past the next SETUP_LANES and for the

@@ -48,8 +48,9 @@ def scan_depth_bands(next_band, band_shift, small_box, offsets, items, n_faces, 
     bands written, taking the bands one at a time from the counter
     next_band (1,) int64 shared with the other threads running this
     function, as raster_compiled.scan_bands does, until none is left.
-    Each triangle is set up here, in every band it reaches,
-    with raster_compiled.scan_bands' operations in its order (edge
+    Each triangle is set up here, in every band it reaches, SETUP_LANES
+    at a time (raster_compiled._setup_lanes), with
+    raster_compiled.scan_bands' operations in its order (edge
     functions, box, rows, depth plane: nothing of the barycentrics), then
     scanned as there:
 
@@ -74,6 +75,8 @@ def scan_depth_bands(next_band, band_shift, small_box, offsets, items, n_faces, 
     empty_window = np.float32(np.inf)
     # the narrow path's covered pixels of one triangle: local row << 8 | column
     cand_at = np.empty(band_rows * small_box, np.int64)
+    lanes = np.empty(rc._LANE_FIELDS * rc.SETUP_LANES)
+    last_listed = offsets[n_bands] - 1
     best[:] = np.inf
     while True:
         band = rc._fetch_add(next_band, 0, 1)
@@ -83,47 +86,34 @@ def scan_depth_bands(next_band, band_shift, small_box, offsets, items, n_faces, 
         gy1 = min(gy0 + band_rows, height) - 1
         row_lo[:] = width
         row_hi[:] = -1
+        first_item = offsets[band]
         last_item = offsets[band + 1] - 1
-        for j in range(offsets[band], last_item + 1):
-            # scan_bands' prefetches: face rows, then the corners' window coordinates, ahead (written
-            # out here too: as an inlined helper given the arrays, scan_bands measured 10% slower)
-            ahead = items[min(j + rc.PREFETCH_FACES, last_item)]
+        for j in range(first_item, last_item + 1):
+            lane = (j - first_item) & (rc.SETUP_LANES - 1)
+            if lane == 0:
+                # scan_bands' setups, SETUP_LANES triangles at a time (no 1 / w: the weights' scales
+                # are left unused)
+                rc._gather_lanes(lanes, items, j, last_item, n_faces, faces, win, piece_x, piece_y, piece_z,
+                                 piece_z)
+                rc._setup_lanes(lanes, width, height, gy0, gy1)
+            # scan_bands' prefetches: face rows, then the corners' window coordinates, for the next
+            # lanes (written out here too: as an inlined helper given the arrays, scan_bands
+            # measured 10% slower)
+            ahead = items[np.uint64(min(j + rc.SETUP_LANES + rc.PREFETCH_FACES, last_listed))]
             if ahead < n_faces:
                 rc._prefetch(faces, 3 * ahead)
-            ahead = items[min(j + rc.PREFETCH_CORNERS, last_item)]
+            ahead = items[np.uint64(min(j + rc.SETUP_LANES, last_listed))]
             if ahead < n_faces:
+                ahead = np.uint64(ahead)
                 rc._prefetch(win, 4 * faces[ahead, 0])
                 rc._prefetch(win, 4 * faces[ahead, 1])
                 rc._prefetch(win, 4 * faces[ahead, 2])
-            t = items[j]
-            if t < n_faces:
-                v = faces[t, 0]
-                X0 = win[v, 0]
-                Y0 = win[v, 1]
-                d0 = win[v, 3]
-                v = faces[t, 1]
-                X1 = win[v, 0]
-                Y1 = win[v, 1]
-                d1 = win[v, 3]
-                v = faces[t, 2]
-                X2 = win[v, 0]
-                Y2 = win[v, 1]
-                d2 = win[v, 3]
-            else:
-                p = t - n_faces
-                X0 = piece_x[p, 0]
-                Y0 = piece_y[p, 0]
-                d0 = piece_z[p, 0]
-                X1 = piece_x[p, 1]
-                Y1 = piece_y[p, 1]
-                d1 = piece_z[p, 1]
-                X2 = piece_x[p, 2]
-                Y2 = piece_y[p, 2]
-                d2 = piece_z[p, 2]
-            (_, x0, y0, bw, row_a, row_b, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2, sy2,
-             z0, zx, zy) = rc._setup_in_band(X0, Y0, d0, X1, Y1, d1, X2, Y2, d2, width, height, gy0, gy1)
+            row_a = int(lanes[rc._L_ROW_A * rc.SETUP_LANES + lane])
+            row_b = int(lanes[rc._L_ROW_B * rc.SETUP_LANES + lane])
             if row_a > row_b:
                 continue
+            (x0, y0, bw, e0, bias0, sx0, sy0, e1, bias1, sx1, sy1, e2, bias2, sx2, sy2, z0, zx, zy, _, _,
+             _) = rc._lane_setup(lanes, lane)
             for row in range(row_a, row_b + 1):         # the box's columns, as far as the rows go
                 r = y0 + row - gy0
                 row_lo[r] = min(row_lo[r], x0)
