@@ -74,8 +74,7 @@ ROW_BOX = 16            # vector rows: boxes at most this many pixels wide take 
 ROW_LANES = 16          # the widest vector rows (_box_rows16): the band buffers' slack past the last pixel
 MASKED_SPAN_LANES = 8   # pixels per _span_step8 (vector rows: wider boxes' spans)
 SETUP_LANES = 32        # triangles set up at a time (_setup_lanes; a power of two)
-PREFETCH_FACES = 32     # how many triangles ahead scan_bands asks for face rows,
-PREFETCH_CORNERS = 16   # and for corners' window coordinates
+PREFETCH_FACES = 32     # how many triangles past the next SETUP_LANES scan_bands asks for face rows
 # bytes of scratch buffers kept between frames (_ScratchPool): enough for a 2M-triangle mesh's
 SCRATCH_KEEP = 320 << 20
 
