@@ -27,7 +27,8 @@ is numpy's code); each thread then goes on to step 3:
    Faces come first, as face ids; the clipped pieces after them.
 3. scan_bands: each band owns its pixels.  It sets up each of its
    triangles (raster._setup, _span_bounds, _barycentric_weights: edge
-   functions, box, rows, depth plane) from the window coordinates, scans
+   functions, box, rows, depth plane) from the window coordinates,
+   SETUP_LANES triangles at a time in a loop LLVM vectorises, scans
    their spans on its rows (raster._spans), keeps the smallest
    (depth, face id) per pixel in band-sized buffers, then writes face id,
    material id, depth and the barycentric planes straight into the
